@@ -1,0 +1,117 @@
+"""The paper's fully spiking actor-critic for stable-baselines3, in two implementations.
+
+Actor and critic are separate networks of three Linear -> Leaky layers (64 each, beta 0.999,
+threshold 1, subtract reset with snnTorch's one-step delay); the observation is held for C cycles,
+membranes start at zero for every control step, and the last layer's spike rate feeds SB3's linear
+action and value heads.
+
+Both implementations read the same parameters (one nn.Linear per layer), so a policy trained with
+one runs with the other:
+- "snntorch": built from snntorch.Leaky, the reference;
+- "fused": fused_lif.FusedSpikingStack, actor and critic stacked, layer-wise scans.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import snntorch
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+from torch import nn
+
+from snncompile.policies.fused_lif import FusedSpikingStack
+
+IMPLEMENTATIONS = ("snntorch", "fused")
+
+
+@dataclass(frozen=True)
+class SpikingConfig:
+    """Architecture of one spiking network; saved as plain JSON values in policy_kwargs."""
+
+    cycles: int = 10
+    beta: float = 0.999
+    threshold: float = 1.0
+    hidden: tuple = (64, 64, 64)
+
+
+def _linears(n_in: int, hidden: tuple) -> nn.ModuleList:
+    sizes = (n_in, *hidden)
+    return nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+
+
+class SpikingActorCritic(nn.Module):
+    """SB3 mlp_extractor: features -> (actor spike rates, critic spike rates)."""
+
+    def __init__(self, feature_dim: int, config: SpikingConfig, implementation: str = "fused"):
+        super().__init__()
+        if implementation not in IMPLEMENTATIONS:
+            raise ValueError(f"implementation must be one of {IMPLEMENTATIONS}, "
+                             f"got {implementation!r}")
+        self.config, self.implementation = config, implementation
+        self.actor = _linears(feature_dim, config.hidden)
+        self.critic = _linears(feature_dim, config.hidden)
+        self.latent_dim_pi = self.latent_dim_vf = config.hidden[-1]
+        # Leaky modules hold no parameters; kept out of the state dict so both twins load alike.
+        self._leaky = [snntorch.Leaky(beta=config.beta, threshold=config.threshold)
+                       for _ in config.hidden]
+
+    def forward(self, features: torch.Tensor):
+        """(actor rates, critic rates), each (B, hidden[-1])."""
+        if self.implementation == "fused":
+            rates = self._fused(features, [self.actor, self.critic])
+            return rates[0], rates[1]
+        return self._snntorch(features, self.actor), self._snntorch(features, self.critic)
+
+    def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
+        """Actor spike rates only."""
+        if self.implementation == "fused":
+            return self._fused(features, [self.actor])[0]
+        return self._snntorch(features, self.actor)
+
+    def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
+        """Critic spike rates only."""
+        if self.implementation == "fused":
+            return self._fused(features, [self.critic])[0]
+        return self._snntorch(features, self.critic)
+
+    def _fused(self, x: torch.Tensor, nets: list) -> torch.Tensor:
+        params = []
+        for layer in range(len(self.config.hidden)):
+            params.append(torch.stack([net[layer].weight for net in nets]))
+            params.append(torch.stack([net[layer].bias for net in nets]))
+        cfg = self.config
+        return FusedSpikingStack.apply(x.contiguous(), cfg.cycles, cfg.beta, cfg.threshold,
+                                       *params)
+
+    def _snntorch(self, x: torch.Tensor, net: nn.ModuleList) -> torch.Tensor:
+        """The paper's loop: for each cycle, each layer: Linear then Leaky; rate of the last."""
+        mems = [lif.reset_mem() for lif in self._leaky]
+        total = 0.0
+        for _ in range(self.config.cycles):
+            spikes = x
+            for layer, (linear, lif) in enumerate(zip(net, self._leaky)):
+                spikes, mems[layer] = lif(linear(spikes), mems[layer])
+            total = total + spikes
+        return total / self.config.cycles
+
+
+class SpikingActorCriticPolicy(ActorCriticPolicy):
+    """ActorCriticPolicy whose actor and critic are the paper's spiking networks."""
+
+    def __init__(self, *args, cycles: int = 10, beta: float = 0.999, threshold: float = 1.0,
+                 hidden: tuple | list = (64, 64, 64), implementation: str = "fused", **kwargs):
+        self.spiking_config = SpikingConfig(int(cycles), float(beta), float(threshold),
+                                            tuple(int(h) for h in hidden))
+        self.spiking_implementation = implementation
+        super().__init__(*args, **kwargs)
+
+    def _build_mlp_extractor(self) -> None:
+        self.mlp_extractor = SpikingActorCritic(self.features_dim, self.spiking_config,
+                                                self.spiking_implementation)
+
+    def set_implementation(self, implementation: str) -> None:
+        """Switch between the snnTorch reference and the fused twin (same parameters)."""
+        if implementation not in IMPLEMENTATIONS:
+            raise ValueError(f"implementation must be one of {IMPLEMENTATIONS}")
+        self.spiking_implementation = self.mlp_extractor.implementation = implementation

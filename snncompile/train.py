@@ -1,0 +1,144 @@
+"""PPO training of spiking and ANN policies with the paper's settings (facts file, "PPO setup").
+
+Writes into the output folder: progress.csv and TensorBoard logs, last.zip (checkpoint every 1e6
+steps, at the end and on Ctrl-C), best.zip (highest rollout mean episode reward),
+train_state.json (what --resume needs).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
+from tqdm import tqdm
+
+from snncompile.errors import SnnCompileError
+from snncompile.policies.ann import AnnActorCriticPolicy
+from snncompile.policies.spiking import SpikingActorCriticPolicy
+from snncompile.quad.vecenv import QuadVecEnv
+
+CHECKPOINT_EVERY = 1_000_000
+
+
+@dataclass(frozen=True)
+class PPOSettings:
+    """The paper's PPO hyper-parameters (SB3 defaults unless listed in the facts file)."""
+
+    n_envs: int = 100
+    n_steps: int = 1000
+    batch_size: int = 5000
+    n_epochs: int = 10
+    gamma: float = 0.999
+    learning_rate: float = 3e-4
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+
+
+def policy_spec(kind: str, cycles: int, implementation: str = "fused"):
+    """(policy class, policy_kwargs) for 'snn' or 'ann'; kwargs are plain JSON values."""
+    if kind == "snn":
+        return SpikingActorCriticPolicy, dict(cycles=cycles, beta=0.999, threshold=1.0,
+                                              hidden=[64, 64, 64], implementation=implementation,
+                                              log_std_init=0.0)
+    if kind == "ann":
+        return AnnActorCriticPolicy, dict(hidden=[64, 64, 64], activation="relu", log_std_init=0.0)
+    raise SnnCompileError(f"unknown policy kind {kind!r}: expected 'snn' or 'ann'")
+
+
+def make_model(kind: str, cycles: int, env, seed: int, settings: PPOSettings,
+               implementation: str = "fused", tensorboard_log: str | None = None) -> PPO:
+    """A fresh PPO model on env with the paper's settings."""
+    policy, kwargs = policy_spec(kind, cycles, implementation)
+    ppo_args = {k: v for k, v in asdict(settings).items() if k != "n_envs"}
+    return PPO(policy, env, policy_kwargs=kwargs, seed=seed, verbose=0, device="cpu",
+               tensorboard_log=tensorboard_log, **ppo_args)
+
+
+class TrainingMonitor(BaseCallback):
+    """Progress bar, CSV row per rollout, best.zip by rollout mean reward, periodic last.zip."""
+
+    def __init__(self, out: Path, total: int, best_reward: float, next_checkpoint: int):
+        super().__init__()
+        self.out, self.total = out, total
+        self.best_reward, self.next_checkpoint = best_reward, next_checkpoint
+        self.bar = None
+        self._t0 = self._steps0 = 0
+
+    def _on_training_start(self) -> None:
+        self._t0, self._steps0 = time.time(), self.num_timesteps
+        self.bar = tqdm(total=self.total, initial=self.num_timesteps, unit="step",
+                        unit_scale=True, dynamic_ncols=True)
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.bar.update(self.num_timesteps - self.bar.n)
+        rate = (self.num_timesteps - self._steps0) / max(time.time() - self._t0, 1e-9)
+        rewards = [ep["r"] for ep in self.model.ep_info_buffer]
+        mean = sum(rewards) / len(rewards) if rewards else float("nan")
+        self.bar.set_postfix(steps_per_s=f"{rate:,.0f}", ep_rew_mean=f"{mean:.2f}")
+        self.logger.record("time/env_steps_per_s", rate)
+        if rewards and mean > self.best_reward:
+            self.best_reward = mean
+            self.model.save(self.out / "best.zip")
+        if self.num_timesteps >= self.next_checkpoint:
+            save_checkpoint(self.model, self.out, self.best_reward)
+            self.next_checkpoint += CHECKPOINT_EVERY
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
+
+
+def save_checkpoint(model: PPO, out: Path, best_reward: float) -> None:
+    """last.zip plus the JSON --resume reads; written to temporary names first, then renamed."""
+    model.save(out / "last.tmp.zip")
+    (out / "last.tmp.zip").replace(out / "last.zip")
+    state = {"num_timesteps": int(model.num_timesteps), "best_reward": best_reward}
+    (out / "train_state.tmp.json").write_text(json.dumps(state))
+    (out / "train_state.tmp.json").replace(out / "train_state.json")
+
+
+def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0,
+          resume: bool = False, implementation: str = "fused", settings=PPOSettings()) -> PPO:
+    """Train (or resume) a policy until `timesteps` total env steps; returns the model."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    env = QuadVecEnv(settings.n_envs, seed=seed, randomize_params=True, start="paper")
+    model, best = _load_or_create(kind, cycles, env, seed, settings, implementation, out, resume)
+    model.set_logger(configure(str(out), ["csv", "tensorboard"]))
+    done = model.num_timesteps
+    next_ckpt = (done // CHECKPOINT_EVERY + 1) * CHECKPOINT_EVERY
+    monitor = TrainingMonitor(out, timesteps, best, next_ckpt)
+    try:
+        if timesteps > done:
+            model.learn(timesteps - done, callback=monitor, reset_num_timesteps=not resume)
+    except KeyboardInterrupt:
+        print("interrupted: saving a checkpoint")
+    finally:
+        save_checkpoint(model, out, monitor.best_reward)
+    return model
+
+
+def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path, resume: bool):
+    last = out / "last.zip"
+    if not resume:
+        if last.exists():
+            raise SnnCompileError(f"{last} exists: pass --resume to continue, or choose a new --out")
+        return make_model(kind, cycles, env, seed, settings, implementation), float("-inf")
+    if not last.exists():
+        raise SnnCompileError(f"--resume: no checkpoint {last}")
+    state = json.loads((out / "train_state.json").read_text())
+    model = PPO.load(last, env=env, device="cpu")  # our own checkpoint: trusted
+    model.num_timesteps = state["num_timesteps"]
+    return model, state["best_reward"]
