@@ -29,6 +29,53 @@ def _as_int_steps(args: argparse.Namespace) -> argparse.Namespace:
     return args
 
 
+def _cmd_eval(args: argparse.Namespace) -> None:
+    import json
+
+    from snncompile.evaluate import fly_episodes, load_sb3_policy, summarize, torch_controller
+
+    if not args.deterministic:
+        import torch
+
+        torch.manual_seed(args.seed)
+    controller = torch_controller(load_sb3_policy(args.policy), args.deterministic)
+    stats, _ = fly_episodes(controller, args.episodes, seed=args.seed, randomize=args.dr,
+                            start=args.start)
+    table = summarize(stats)
+    table.update(policy=str(args.policy), seed=args.seed, deterministic=args.deterministic,
+                 domain_randomization=args.dr, start=args.start)
+    if args.json:
+        print(json.dumps(table, indent=2))
+    else:
+        _print_table(table)
+
+
+def _print_table(table: dict) -> None:
+    keys = ("episodes", "mean_reward", "std_reward", "max_reward", "mean_length", "mean_speed",
+            "max_speed", "mean_gates")
+    print(f"{'':>12} {'all':>10} {'crashed':>10} {'successful':>10}")
+    for key in keys:
+        row = [table.get(key), table["crashed"].get(key), table["successful"].get(key)]
+        print(f"{key:>12} " + " ".join(f"{v:>10.2f}" if v is not None else f"{'-':>10}"
+                                         for v in row))
+    print(f"{'crash rate':>12} {table['crash_rate']:>9.1f}%")
+
+
+def _add_eval(sub) -> None:
+    p = sub.add_parser("eval", help="fly a policy N episodes, Table 1 metrics")
+    p.add_argument("policy", help="SB3 .zip from `snncompile train`")
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--deterministic", dest="deterministic", action="store_true", default=True)
+    group.add_argument("--stochastic", dest="deterministic", action="store_false")
+    p.add_argument("--dr", action="store_true", help="domain randomization on")
+    p.add_argument("--start", choices=["paper", "gate"], default="paper")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_eval)
+
+
 def add_all(sub) -> None:
     """Register every subcommand on the argparse sub-parser collection."""
     _add_train(sub)
+    _add_eval(sub)

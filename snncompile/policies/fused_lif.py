@@ -1,134 +1,196 @@
-"""The fast twin of the snnTorch spiking stack: layer-wise LIF scans with a hand-written backward.
+"""The fast twin of the snnTorch spiking stack: one compiled kernel per observation row.
 
-The paper's network has no recurrence between layers, so instead of stepping all three layers
-cycle by cycle (3 C small matmuls and 3 C passes over (B, 64) membranes each way), we run one
-layer through all C cycles, then the next: each layer is one big matmul over the B*C spike rows
-plus one compiled scan that keeps a row's 64 membranes in registers for all C cycles. The
-backward pass is the same scan run in reverse (adjoint of the membrane recursion), plus matmuls.
+Why this shape: at PPO's batch of 5000, stepping three layers cycle by cycle in torch streams
+(B, 64) membranes through memory 3 C times each way, and that traffic, not the matmuls, sets
+the speed. Here each (network, observation) row runs all three layers through all C cycles with
+its membranes in registers, and layers 2 and 3 are event-driven: a binary input spike adds one
+weight row. The backward pass recomputes the row's forward (cheaper than storing it) and runs
+the adjoint of the membrane recursion in reverse, accumulating weight gradients per thread.
 
 Semantics are snnTorch Leaky with the defaults the paper used (facts file, "snnTorch Leaky
-semantics"): m[t] = beta m[t-1] + I[t] - thr * s[t-1] (s[t-1] detached), s[t] = H(m[t] - thr)
-strict, atan surrogate with alpha = 2, membranes start at zero for every observation.
-
-Layout: tensors are (A, B, C, N) with A networks (actor and critic stacked), B observations,
-C cycles, N neurons, so that each observation's C x N block is contiguous.
+semantics"): m[t] = beta m[t-1] + I[t] - thr s[t-1] (reset s[t-1] detached),
+s[t] = H(m[t] - thr) strict, atan surrogate alpha = 2, membranes zero for every observation.
+Layer 1's current is held over the cycles and computed once with torch (F.linear, as nn.Linear).
 """
 
 from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import torch
+import torch.nn.functional as F
 from numba import njit, prange
 
 ATAN_ALPHA = 2.0  # snntorch.surrogate.atan default
 
 
-@njit(cache=True, parallel=True)
-def lif_scan_forward(current, beta, threshold, spikes, surrogate):
-    """Membrane recursion over C for every (network, observation) row; writes spikes and dS/dU.
+@njit(cache=True, inline="always")
+def _lif_step(mem, prev, current, beta, threshold):
+    """One cycle of one layer in place: returns nothing; prev becomes this cycle's spikes."""
+    for n in range(mem.shape[0]):
+        m = beta * mem[n] + current[n] - prev[n] * threshold
+        mem[n] = m
+        prev[n] = 1.0 if m - threshold > 0 else 0.0
 
-    current may have a zero stride over C (layer 1: the held observation's constant current)."""
-    n_net, n_obs, n_cyc, n_neu = spikes.shape
-    half_alpha = current.dtype.type(ATAN_ALPHA / 2.0)
-    slope = current.dtype.type(math.pi * ATAN_ALPHA / 2.0)
-    one = current.dtype.type(1.0)
+
+@njit(cache=True, inline="always")
+def _event_current(spikes, weight_t, bias, out):
+    """out = bias + sum of the rows of weight_t (inputs x outputs) whose input spiked."""
+    n = out.shape[0]
+    for k in range(n):
+        out[k] = bias[k]
+    for j in range(spikes.shape[0]):
+        if spikes[j] != 0.0:
+            for k in range(n):
+                out[k] += weight_t[j, k]
+
+
+@njit(cache=True)
+def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes):
+    """Forward of one row; mems/spikes are (3, C, N) records of every layer and cycle."""
+    n = i1.shape[0]
+    mem = np.zeros((3, n), dtype=i1.dtype)
+    prev = np.zeros((3, n), dtype=i1.dtype)
+    current = np.empty(n, dtype=i1.dtype)
+    for t in range(cycles):
+        _lif_step(mem[0], prev[0], i1, beta, threshold)
+        _event_current(prev[0], w2t, b2, current)
+        _lif_step(mem[1], prev[1], current, beta, threshold)
+        _event_current(prev[1], w3t, b3, current)
+        _lif_step(mem[2], prev[2], current, beta, threshold)
+        for layer in range(3):
+            for k in range(n):
+                mems[layer, t, k] = mem[layer, k]
+                spikes[layer, t, k] = prev[layer, k]
+
+
+@njit(cache=True, parallel=True)
+def fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates):
+    """Spike rates of the last layer, (A, B, N), for every (network, observation) row."""
+    n_net, n_obs, n = i1.shape
     for row in prange(n_net * n_obs):
         a, b = row // n_obs, row % n_obs
-        mem = np.zeros(n_neu, dtype=current.dtype)
-        prev = np.zeros(n_neu, dtype=current.dtype)
-        for t in range(n_cyc):
-            for n in range(n_neu):
-                m = beta * mem[n] + current[a, b, t, n] - prev[n] * threshold
-                shifted = m - threshold
-                s = one if shifted > 0 else current.dtype.type(0.0)
-                mem[n], prev[n] = m, s
-                spikes[a, b, t, n] = s
-                surrogate[a, b, t, n] = half_alpha / (one + (slope * shifted) ** 2)
+        mems = np.empty((3, cycles, n), dtype=i1.dtype)
+        spikes = np.empty((3, cycles, n), dtype=i1.dtype)
+        _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, beta, threshold, mems,
+                     spikes)
+        for k in range(n):
+            total = 0.0
+            for t in range(cycles):
+                total += spikes[2, t, k]
+            rates[a, b, k] = total / cycles
 
 
-@njit(cache=True, parallel=True)
-def lif_scan_backward(grad_spikes, surrogate, beta, grad_current):
-    """Adjoint of the recursion: dL/dI[t] = dL/ds[t] dS/dU[t] + beta dL/dI[t+1] (reset detached)."""
-    n_net, n_obs, n_cyc, n_neu = surrogate.shape
-    for row in prange(n_net * n_obs):
-        a, b = row // n_obs, row % n_obs
-        acc = np.zeros(n_neu, dtype=surrogate.dtype)
-        for t in range(n_cyc - 1, -1, -1):
-            for n in range(n_neu):
-                acc[n] = grad_spikes[a, b, t, n] * surrogate[a, b, t, n] + beta * acc[n]
-                grad_current[a, b, t, n] = acc[n]
+_SLOPE = np.float32(math.pi * ATAN_ALPHA / 2.0)
+_HALF_ALPHA = np.float32(ATAN_ALPHA / 2.0)
+
+
+@njit(cache=True, inline="always")
+def _surrogate(m, threshold):
+    """atan surrogate dS/dU at U = m - thr (alpha = 2), in the precision of m."""
+    x = _SLOPE * (m - threshold)
+    return _HALF_ALPHA / (np.float32(1.0) + x * x)
+
+
+# Gradients may be reassociated (fastmath): they need 1e-5, not bit-exactness; the forward
+# recomputation (_row_forward) is compiled without fastmath so spikes stay bit-exact.
+@njit(cache=True, fastmath=True)
+def _layer_backward(grad_spk, mems, inputs, weight, beta, threshold, grad_w_t, grad_b, grad_in):
+    """Reverse-time adjoint of one layer for one row.
+
+    grad_spk (C, N) = dL/ds; accumulates dW^T (inputs x outputs) event-driven over input spikes
+    and db; writes dL/d(input spikes) (C, N_in) into grad_in unless it is empty."""
+    cycles, n = grad_spk.shape
+    acc = np.zeros(n, dtype=mems.dtype)
+    for t in range(cycles - 1, -1, -1):
+        for k in range(n):
+            acc[k] = grad_spk[t, k] * _surrogate(mems[t, k], threshold) + beta * acc[k]
+        for k in range(n):
+            grad_b[k] += acc[k]
+        for j in range(inputs.shape[1]):
+            if inputs[t, j] != 0.0:
+                for k in range(n):
+                    grad_w_t[j, k] += acc[k]
+        n_in = grad_in.shape[1]
+        for j in range(n_in):
+            grad_in[t, j] = 0.0
+        for k in range(n):
+            for j in range(n_in):
+                grad_in[t, j] += weight[k, j] * acc[k]
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def fused_backward(i1, w2, w2t, b2, w3, w3t, b3, cycles, beta, threshold, grad_rates,
+                   grad_w2t, grad_b2, grad_w3t, grad_b3, grad_i1):
+    """Gradients for every row; per-thread partial sums in grad_* (P, A, ...) arrays."""
+    n_net, n_obs, n = i1.shape
+    n_parts = grad_w2t.shape[0]
+    for part in prange(n_parts):
+        mems = np.empty((3, cycles, n), dtype=i1.dtype)
+        spikes = np.empty((3, cycles, n), dtype=i1.dtype)
+        g3 = np.empty((cycles, n), dtype=i1.dtype)
+        g2 = np.empty((cycles, n), dtype=i1.dtype)
+        g1 = np.empty((cycles, n), dtype=i1.dtype)
+        none = np.empty((0, n), dtype=i1.dtype)
+        for row in range(part, n_net * n_obs, n_parts):
+            a, b = row // n_obs, row % n_obs
+            _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, beta, threshold, mems,
+                         spikes)
+            for t in range(cycles):
+                for k in range(n):
+                    g3[t, k] = grad_rates[a, b, k] / cycles
+            _layer_backward(g3, mems[2], spikes[1], w3[a], beta, threshold, grad_w3t[part, a],
+                            grad_b3[part, a], g2)
+            _layer_backward(g2, mems[1], spikes[0], w2[a], beta, threshold, grad_w2t[part, a],
+                            grad_b2[part, a], g1)
+            acc = np.zeros(n, dtype=i1.dtype)
+            for t in range(cycles - 1, -1, -1):
+                for k in range(n):
+                    acc[k] = g1[t, k] * _surrogate(mems[0, t, k], threshold) + beta * acc[k]
+                for k in range(n):  # held input: the gradients of all cycles add up
+                    grad_i1[a, b, k] += acc[k]
 
 
 def _np(t: torch.Tensor) -> np.ndarray:
-    return t.detach().numpy()
-
-
-def _scan(current: torch.Tensor, beta, threshold, cycles: int):
-    """Run lif_scan_forward; current is (A, B, C, N) or (A, B, N) held over the cycles."""
-    if current.dim() == 3:
-        current = current.unsqueeze(2).expand(-1, -1, cycles, -1)
-    spikes = torch.empty(current.shape, dtype=current.dtype)
-    surrogate = torch.empty_like(spikes)
-    lif_scan_forward(_np(current), beta, threshold, _np(spikes), _np(surrogate))
-    return spikes, surrogate
-
-
-def _scan_back(grad_spikes: torch.Tensor, surrogate: torch.Tensor, beta) -> torch.Tensor:
-    grad_current = torch.empty_like(surrogate)
-    lif_scan_backward(_np(grad_spikes), _np(surrogate), beta, _np(grad_current))
-    return grad_current
-
-
-def _dense(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
-    """Per-network affine map: x (A, R, K), weight (A, N, K), bias (A, N) -> (A, R, N)."""
-    return torch.baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2))
+    return t.detach().contiguous().numpy()
 
 
 class FusedSpikingStack(torch.autograd.Function):
-    """A stacked networks of Linear -> LIF layers, observation held for C cycles, rate readout.
+    """A stacked networks of three Linear -> LIF layers (equal widths), observation held for C
+    cycles, rate readout of the last layer.
 
-    forward(x (B, K), cycles, beta, threshold, w1, b1, w2, b2, ...) -> rates (A, B, N_last)."""
+    forward(x (B, K), cycles, beta, threshold, w1, b1, w2, b2, w3, b3) with w (A, N, N_in) and
+    b (A, N) -> rates (A, B, N)."""
 
     @staticmethod
-    def forward(ctx, x, cycles, beta, threshold, *params):
-        n_net, batch = params[0].shape[0], x.shape[0]
-        dtype = np.float32 if x.dtype == torch.float32 else np.float64
-        beta_c, thr_c = dtype(beta), dtype(threshold)
-        layer_in = x.unsqueeze(0).expand(n_net, -1, -1)
-        current = _dense(layer_in, params[0], params[1])  # held: computed once, not C times
-        saved = [layer_in]
-        for layer in range(len(params) // 2):
-            if layer > 0:
-                flat = spikes.reshape(n_net, batch * cycles, -1)
-                saved.append(flat)
-                current = _dense(flat, params[2 * layer], params[2 * layer + 1])
-                current = current.reshape(n_net, batch, cycles, -1)
-            spikes, surrogate = _scan(current, beta_c, thr_c, cycles)
-            saved.append(surrogate)
-        ctx.cycles, ctx.beta = cycles, beta_c
-        ctx.save_for_backward(*saved, *params[0::2])
-        return spikes.mean(dim=2)
+    def forward(ctx, x, cycles, beta, threshold, w1, b1, w2, b2, w3, b3):
+        scalar = np.float32 if x.dtype == torch.float32 else np.float64
+        beta_c, thr_c = scalar(beta), scalar(threshold)
+        i1 = torch.stack([F.linear(x, w1[a], b1[a]) for a in range(w1.shape[0])])
+        rates = torch.empty_like(i1)
+        w2t, w3t = _np(w2.transpose(1, 2)), _np(w3.transpose(1, 2))
+        fused_forward(_np(i1), w2t, _np(b2), w3t, _np(b3), cycles, beta_c, thr_c, _np(rates))
+        ctx.save_for_backward(x, i1, w1, w2, b2, w3, b3)
+        ctx.constants = (cycles, beta_c, thr_c)
+        return rates
 
     @staticmethod
     def backward(ctx, grad_rates):
-        n_layers = len(ctx.saved_tensors) // 3
-        saved = ctx.saved_tensors
-        inputs, surrogates, weights = saved[0::2][:n_layers], saved[1::2][:n_layers], saved[-n_layers:]
-        cycles, beta = ctx.cycles, ctx.beta
-        n_net, batch = grad_rates.shape[:2]
-        grad_spikes = (grad_rates / cycles).unsqueeze(2).expand(-1, -1, cycles, -1)
-        grads = [None] * (2 * n_layers)
-        for layer in range(n_layers - 1, -1, -1):
-            grad_current = _scan_back(grad_spikes.contiguous(), surrogates[layer], beta)
-            if layer == 0:  # constant current: gradients of all cycles add up
-                grad_current = grad_current.sum(dim=2)
-            else:
-                grad_current = grad_current.reshape(n_net, batch * cycles, -1)
-            grads[2 * layer] = torch.bmm(grad_current.transpose(1, 2), inputs[layer])
-            grads[2 * layer + 1] = grad_current.sum(dim=1)
-            if layer > 0:
-                grad_spikes = torch.bmm(grad_current, weights[layer]).reshape(
-                    n_net, batch, cycles, -1)
+        x, i1, w1, w2, b2, w3, b3 = ctx.saved_tensors
+        cycles, beta, threshold = ctx.constants
+        parts = numba.get_num_threads()
+        n_net, n = w2.shape[0], w2.shape[1]
+        new = lambda *shape: np.zeros(shape, dtype=_np(i1).dtype)  # noqa: E731
+        gw2t, gw3t = new(parts, n_net, n, n), new(parts, n_net, n, n)
+        gb2, gb3, gi1 = new(parts, n_net, n), new(parts, n_net, n), new(*i1.shape)
+        fused_backward(_np(i1), _np(w2), _np(w2.transpose(1, 2)), _np(b2), _np(w3),
+                       _np(w3.transpose(1, 2)), _np(b3), cycles, beta, threshold,
+                       _np(grad_rates), gw2t, gb2, gw3t, gb3, gi1)
+        grad_i1 = torch.from_numpy(gi1)
+        grad_w1 = torch.bmm(grad_i1.transpose(1, 2), x.unsqueeze(0).expand(n_net, -1, -1))
+        grads = (grad_w1, grad_i1.sum(dim=1),
+                 torch.from_numpy(gw2t.sum(0)).transpose(1, 2), torch.from_numpy(gb2.sum(0)),
+                 torch.from_numpy(gw3t.sum(0)).transpose(1, 2), torch.from_numpy(gb3.sum(0)))
         return (None, None, None, None, *grads)

@@ -76,6 +76,9 @@ class SpikingActorCritic(nn.Module):
         return self._snntorch(features, self.critic)
 
     def _fused(self, x: torch.Tensor, nets: list) -> torch.Tensor:
+        if len(set(self.config.hidden)) != 1 or len(self.config.hidden) != 3:
+            raise ValueError(f"the fused implementation needs three equal hidden layers, got "
+                             f"{self.config.hidden}; use implementation='snntorch'")
         params = []
         for layer in range(len(self.config.hidden)):
             params.append(torch.stack([net[layer].weight for net in nets]))

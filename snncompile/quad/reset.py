@@ -34,9 +34,9 @@ BLOCK_EPISODES = 32
 def start_episode(row, gate_mode, randomize, nominal, gates, state, params):
     """Fill state and params of one drone from one row of uniforms; returns the target gate.
 
-    "paper" start: the paper's box, first target uniform over the 8 passages. "gate" start: 1 m
-    in front of the drawn gate, facing through it; velocity, attitude, rate and motor draws as in
-    the paper box."""
+    "paper" start: the paper's box, first target uniform over the 8 passages. "gate" start (the
+    public code's): 1 m in front of the drawn gate; velocity, attitude (yaw included), rate and
+    motor draws as in the paper box."""
     target = min(int(row[0] * gates.shape[0]), gates.shape[0] - 1)
     for i in range(dyn.STATE_SIZE):
         state[i] = PAPER_LOW[i] + (PAPER_HIGH[i] - PAPER_LOW[i]) * row[1 + i]
@@ -47,7 +47,6 @@ def start_episode(row, gate_mode, randomize, nominal, gates, state, params):
         state[0] = gates[target, 0] - START_DISTANCE_GATE_MODE * math.cos(yaw)
         state[1] = gates[target, 1] - START_DISTANCE_GATE_MODE * math.sin(yaw)
         state[2] = gates[target, 2]
-        state[8] = yaw
     low, high = RANDOMIZATION_RANGE
     for i in range(N_PARAMS):
         scale = low + (high - low) * row[1 + dyn.STATE_SIZE + i] if randomize else 1.0

@@ -1,0 +1,106 @@
+"""Closed-loop evaluation: any controller flies N episodes batched in the VecEnv core.
+
+A controller is any callable mapping observations (N, 20) float32 to actions (N, 4); torch
+policies, the numpy reference and later backends all plug in here. Metrics follow the paper's
+Table 1, split into crashed and successful episodes (an episode is successful when it reaches
+the time limit)."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from snncompile.errors import SnnCompileError
+from snncompile.quad import dynamics as dyn
+from snncompile.quad.core import EpisodeStats, QuadBatch
+
+Controller = Callable[[np.ndarray], np.ndarray]
+CRASH_REASONS = ("ground", "out_of_box", "missed_gate", "rate_limit")
+
+
+def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize: bool = False,
+                 start: str = "paper", record_obs: int = 0) -> tuple[list[EpisodeStats], np.ndarray]:
+    """Fly `episodes` episodes at once (drone i seeded with seed + i, one episode each).
+
+    Returns the per-episode statistics and, if record_obs > 0, up to that many observations seen
+    in flight (for calibration and conformance checks)."""
+    core = QuadBatch(episodes, randomize_params=randomize, start=start)
+    core.seed([seed + i for i in range(episodes)])
+    obs = core.reset_all()
+    active = np.ones(episodes, dtype=bool)
+    results: list[EpisodeStats | None] = [None] * episodes
+    recorded, n_recorded = [], 0
+    while active.any():
+        if n_recorded < record_obs:
+            recorded.append(obs[active].copy())
+            n_recorded += recorded[-1].shape[0]
+        actions = np.asarray(controller(obs.copy()), dtype=np.float64)
+        reasons = core.step(actions)
+        for k in np.flatnonzero(active & (reasons != dyn.RUNNING)):
+            results[k] = core.episode_stats(k)
+            active[k] = False
+        core.states[~active, 3:12] = 0.0  # parked drones: keep them numerically quiet
+        core.states[~active, 0:3] = (0.0, 0.0, -1.0)
+    seen = np.concatenate(recorded)[:record_obs] if recorded else np.zeros((0, dyn.OBS_SIZE))
+    return results, seen
+
+
+def _group(stats: list[EpisodeStats]) -> dict:
+    if not stats:
+        return {"episodes": 0}
+    r = np.array([s.episode_return for s in stats])
+    return {"episodes": len(stats), "mean_reward": float(r.mean()), "std_reward": float(r.std()),
+            "max_reward": float(r.max()),
+            "mean_length": float(np.mean([s.length for s in stats])),
+            "mean_speed": float(np.mean([s.mean_speed for s in stats])),
+            "max_speed": float(np.max([s.max_speed for s in stats])),
+            "mean_gates": float(np.mean([s.gates_passed for s in stats]))}
+
+
+def summarize(stats: list[EpisodeStats]) -> dict:
+    """Table 1 metrics over all episodes plus `crashed` and `successful` groups."""
+    crashed = [s for s in stats if s.end_reason in CRASH_REASONS]
+    successful = [s for s in stats if s.end_reason not in CRASH_REASONS]
+    table = _group(stats)
+    table["crash_rate"] = 100.0 * len(crashed) / len(stats)
+    table["end_reasons"] = {r: sum(s.end_reason == r for s in stats)
+                            for r in (*CRASH_REASONS, "time_limit")}
+    table["crashed"], table["successful"] = _group(crashed), _group(successful)
+    return table
+
+
+def load_sb3_policy(path: str | Path):
+    """PPO model from an SB3 zip made by `snncompile train`, with one-line errors.
+
+    Trusted files only: SB3 unpickles parts of the zip (compile reads zips safely instead)."""
+    from stable_baselines3 import PPO
+
+    path = Path(path)
+    if not path.is_file():
+        raise SnnCompileError(f"{path}: no such policy file")
+    if not zipfile.is_zipfile(path):
+        raise SnnCompileError(f"{path}: not a stable-baselines3 zip (corrupt or wrong file)")
+    try:
+        model = PPO.load(path, device="cpu")
+    except Exception as err:  # SB3 raises many types for broken zips
+        raise SnnCompileError(f"{path}: cannot load policy ({type(err).__name__}: {err})") from None
+    _check_spaces(path, model)
+    return model
+
+
+def _check_spaces(path: Path, model) -> None:
+    obs_shape, act_shape = model.observation_space.shape, model.action_space.shape
+    if obs_shape != (dyn.OBS_SIZE,) or act_shape != (dyn.ACTION_SIZE,):
+        raise SnnCompileError(f"{path}: policy expects observations {obs_shape} and actions "
+                              f"{act_shape}, the env has ({dyn.OBS_SIZE},) and ({dyn.ACTION_SIZE},)")
+
+
+def torch_controller(model, deterministic: bool = True) -> Controller:
+    """Controller from an SB3 model (mean action when deterministic)."""
+    def act(obs: np.ndarray) -> np.ndarray:
+        return model.predict(obs, deterministic=deterministic)[0]
+
+    return act

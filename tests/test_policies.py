@@ -1,0 +1,101 @@
+"""The fused spiking twin against the snnTorch reference; SB3 integration; the ANN baseline."""
+
+import numpy as np
+import pytest
+import snntorch
+import torch
+
+from snncompile.policies import fused_lif
+from snncompile.policies.spiking import SpikingActorCritic, SpikingConfig
+from snncompile.quad.vecenv import QuadVecEnv
+from snncompile.train import PPOSettings, make_model
+
+
+def _random_net(cycles=10, seed=0, scale=0.6):
+    torch.manual_seed(seed)
+    net = SpikingActorCritic(20, SpikingConfig(cycles=cycles))
+    for p in net.parameters():
+        torch.nn.init.normal_(p, 0.0, scale)
+    return net, torch.randn(300, 20)
+
+
+def _snntorch_layer_spikes(net, x, layers):
+    """Per-layer spikes (C, B, N) of the actor from plain snntorch modules."""
+    lifs = [snntorch.Leaky(beta=0.999, threshold=1.0) for _ in range(3)]
+    mems = [lif.reset_mem() for lif in lifs]
+    record = [[] for _ in range(3)]
+    for _ in range(net.config.cycles):
+        s = x
+        for i, (linear, lif) in enumerate(zip(layers, lifs)):
+            s, mems[i] = lif(linear(s), mems[i])
+            record[i].append(s)
+    return [torch.stack(r).detach().numpy() for r in record]
+
+
+@pytest.mark.parametrize("cycles", [1, 5, 10])
+def test_fused_and_snntorch_give_identical_rates_and_close_gradients(cycles):
+    net, x = _random_net(cycles)
+    grads = {}
+    for impl in ("snntorch", "fused"):
+        net.implementation = impl
+        net.zero_grad()
+        actor, critic = net(x)
+        assert 0.05 < actor.mean().item() < 0.95  # the test exercises spiking, not saturation
+        (actor.sum() * 1.3 + (critic**2).sum()).backward()
+        grads[impl] = ([actor.detach(), critic.detach()],
+                       [p.grad.clone() for p in net.parameters()])
+    ref_out, ref_grad = grads["snntorch"]
+    out, grad = grads["fused"]
+    for a, b in zip(out, ref_out):
+        assert torch.equal(a, b)
+    for g, r in zip(grad, ref_grad):
+        assert (g - r).abs().max() <= 1e-5 * r.abs().max()
+
+
+def test_fused_spikes_equal_snntorch_spikes_in_every_layer():
+    net, x = _random_net()
+    ref = _snntorch_layer_spikes(net, x, net.actor)
+    with torch.no_grad():
+        i1 = net.actor[0](x).numpy()
+    w2t = net.actor[1].weight.detach().numpy().T.copy()
+    w3t = net.actor[2].weight.detach().numpy().T.copy()
+    b2, b3 = net.actor[1].bias.detach().numpy(), net.actor[2].bias.detach().numpy()
+    for row in range(0, 300, 7):
+        mems = np.empty((3, 10, 64), np.float32)
+        spikes = np.empty_like(mems)
+        fused_lif._row_forward(i1[row], w2t, b2, w3t, b3, 10, np.float32(0.999),
+                               np.float32(1.0), mems, spikes)
+        for layer in range(3):
+            np.testing.assert_array_equal(spikes[layer], ref[layer][:, row])
+
+
+def _tiny_settings():
+    return PPOSettings(n_envs=4, n_steps=32, batch_size=64, n_epochs=1)
+
+
+def test_sb3_policy_actions_agree_between_implementations():
+    env = QuadVecEnv(4, seed=0)
+    model = make_model("snn", 5, env, 0, _tiny_settings())
+    obs = torch.as_tensor(env.reset())
+    actions = {}
+    for impl in ("snntorch", "fused"):
+        model.policy.set_implementation(impl)
+        with torch.no_grad():
+            actions[impl] = model.policy.get_distribution(obs).distribution.mean
+    assert torch.equal(actions["snntorch"], actions["fused"])
+
+
+def test_policy_kwargs_are_plain_json():
+    """compile reads the architecture from these values without unpickling anything."""
+    import json
+
+    for kind in ("snn", "ann"):
+        model = make_model(kind, 5, QuadVecEnv(4, seed=0), 0, _tiny_settings())
+        json.dumps(model.policy_kwargs)
+
+
+def test_ann_baseline_architecture():
+    model = make_model("ann", 5, QuadVecEnv(4, seed=0), 0, _tiny_settings())
+    linears = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
+    relus = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, torch.nn.ReLU)]
+    assert [m.out_features for m in linears] == [64, 64, 64] and len(relus) == 3
