@@ -9,7 +9,7 @@ def _cmd_train(args: argparse.Namespace) -> None:
     from snncompile.train import train
 
     train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed, resume=args.resume,
-          implementation=args.impl)
+          implementation=args.impl, start=args.start)
 
 
 def _add_train(sub) -> None:
@@ -21,6 +21,8 @@ def _add_train(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.zip")
     p.add_argument("--impl", choices=["fused", "snntorch"], default="fused")
+    p.add_argument("--start", choices=["paper", "gate"], default="paper",
+                   help="episode start mode (paper: the paper's wide box)")
     p.set_defaults(func=lambda a: _cmd_train(_as_int_steps(a)))
 
 

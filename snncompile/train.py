@@ -12,7 +12,6 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
@@ -109,12 +108,14 @@ def save_checkpoint(model: PPO, out: Path, best_reward: float) -> None:
 
 
 def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0,
-          resume: bool = False, implementation: str = "fused", settings=PPOSettings()) -> PPO:
-    """Train (or resume) a policy until `timesteps` total env steps; returns the model."""
+          resume: bool = False, implementation: str = "fused", settings=PPOSettings(),
+          start: str = "paper") -> PPO:
+    """Train (or resume) a policy until `timesteps` total env steps; returns the model.
+
+    Domain randomization is on (paper Sec. 2.6); `start` picks the episode start mode."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(max(1, torch.get_num_threads()))
-    env = QuadVecEnv(settings.n_envs, seed=seed, randomize_params=True, start="paper")
+    env = QuadVecEnv(settings.n_envs, seed=seed, randomize_params=True, start=start)
     model, best = _load_or_create(kind, cycles, env, seed, settings, implementation, out, resume)
     model.set_logger(configure(str(out), ["csv", "tensorboard"]))
     done = model.num_timesteps

@@ -32,55 +32,73 @@ def _lif_step(mem, prev, current, beta, threshold):
     for n in range(mem.shape[0]):
         m = beta * mem[n] + current[n] - prev[n] * threshold
         mem[n] = m
-        prev[n] = 1.0 if m - threshold > 0 else 0.0
+        prev[n] = m - threshold > 0  # branchless: spikes are unpredictable
 
 
 @njit(cache=True, inline="always")
-def _event_current(spikes, weight_t, bias, out):
+def _active_inputs(spikes, active):
+    """Indices of the inputs that spiked, compacted without branches; returns their count."""
+    count = 0
+    for j in range(spikes.shape[0]):
+        active[count] = j
+        count += spikes[j] != 0.0
+    return count
+
+
+@njit(cache=True, inline="always")
+def _event_current(spikes, weight_t, bias, out, active):
     """out = bias + sum of the rows of weight_t (inputs x outputs) whose input spiked."""
     n = out.shape[0]
     for k in range(n):
         out[k] = bias[k]
-    for j in range(spikes.shape[0]):
-        if spikes[j] != 0.0:
-            for k in range(n):
-                out[k] += weight_t[j, k]
+    for q in range(_active_inputs(spikes, active)):
+        row = weight_t[active[q]]
+        for k in range(n):
+            out[k] += row[k]
 
 
 @njit(cache=True)
-def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes):
-    """Forward of one row; mems/spikes are (3, C, N) records of every layer and cycle."""
+def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, scratch):
+    """Forward of one row; mems/spikes (3, C, N) record every layer and cycle.
+
+    scratch (3, N) is caller-owned so that rows do not allocate."""
     n = i1.shape[0]
-    mem = np.zeros((3, n), dtype=i1.dtype)
-    prev = np.zeros((3, n), dtype=i1.dtype)
-    current = np.empty(n, dtype=i1.dtype)
-    for t in range(cycles):
-        _lif_step(mem[0], prev[0], i1, beta, threshold)
-        _event_current(prev[0], w2t, b2, current)
-        _lif_step(mem[1], prev[1], current, beta, threshold)
-        _event_current(prev[1], w3t, b3, current)
-        _lif_step(mem[2], prev[2], current, beta, threshold)
-        for layer in range(3):
+    mem, prev, current = scratch[0], scratch[1], scratch[2]
+    active = np.empty(n, dtype=np.int64)
+    for layer in range(3):
+        for k in range(n):
+            mem[k], prev[k] = 0.0, 0.0
+        for t in range(cycles):
+            if layer == 0:
+                current[:] = i1
+            else:
+                _event_current(spikes[layer - 1, t], w2t if layer == 1 else w3t,
+                               b2 if layer == 1 else b3, current, active)
+            _lif_step(mem, prev, current, beta, threshold)
             for k in range(n):
-                mems[layer, t, k] = mem[layer, k]
-                spikes[layer, t, k] = prev[layer, k]
+                mems[layer, t, k] = mem[k]
+                spikes[layer, t, k] = prev[k]
 
 
 @njit(cache=True, parallel=True)
-def fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates):
-    """Spike rates of the last layer, (A, B, N), for every (network, observation) row."""
+def fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, n_parts):
+    """Spike rates of the last layer, (A, B, N), for every (network, observation) row.
+
+    Rows are dealt to n_parts workers (one per thread) that each own their scratch memory."""
     n_net, n_obs, n = i1.shape
-    for row in prange(n_net * n_obs):
-        a, b = row // n_obs, row % n_obs
+    for part in prange(n_parts):
         mems = np.empty((3, cycles, n), dtype=i1.dtype)
         spikes = np.empty((3, cycles, n), dtype=i1.dtype)
-        _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, beta, threshold, mems,
-                     spikes)
-        for k in range(n):
-            total = 0.0
-            for t in range(cycles):
-                total += spikes[2, t, k]
-            rates[a, b, k] = total / cycles
+        scratch = np.empty((3, n), dtype=i1.dtype)
+        for row in range(part, n_net * n_obs, n_parts):
+            a, b = row // n_obs, row % n_obs
+            _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, beta, threshold, mems,
+                         spikes, scratch)
+            for k in range(n):
+                total = 0.0
+                for t in range(cycles):
+                    total += spikes[2, t, k]
+                rates[a, b, k] = total / cycles
 
 
 _SLOPE = np.float32(math.pi * ATAN_ALPHA / 2.0)
@@ -97,32 +115,33 @@ def _surrogate(m, threshold):
 # Gradients may be reassociated (fastmath): they need 1e-5, not bit-exactness; the forward
 # recomputation (_row_forward) is compiled without fastmath so spikes stay bit-exact.
 @njit(cache=True, fastmath=True)
-def _layer_backward(grad_spk, mems, inputs, weight, beta, threshold, grad_w_t, grad_b, grad_in):
-    """Reverse-time adjoint of one layer for one row.
+def _layer_backward(grad_spk, mems, inputs, weight_t, beta, threshold, grad_w_t, grad_b,
+                    grad_in):
+    """Reverse-time adjoint of one layer for one row (weight_t is W transposed, inputs x outputs).
 
     grad_spk (C, N) = dL/ds; accumulates dW^T (inputs x outputs) event-driven over input spikes
     and db; writes dL/d(input spikes) (C, N_in) into grad_in unless it is empty."""
     cycles, n = grad_spk.shape
     acc = np.zeros(n, dtype=mems.dtype)
+    active = np.empty(inputs.shape[1], dtype=np.int64)
     for t in range(cycles - 1, -1, -1):
         for k in range(n):
             acc[k] = grad_spk[t, k] * _surrogate(mems[t, k], threshold) + beta * acc[k]
         for k in range(n):
             grad_b[k] += acc[k]
-        for j in range(inputs.shape[1]):
-            if inputs[t, j] != 0.0:
-                for k in range(n):
-                    grad_w_t[j, k] += acc[k]
-        n_in = grad_in.shape[1]
-        for j in range(n_in):
-            grad_in[t, j] = 0.0
-        for k in range(n):
-            for j in range(n_in):
-                grad_in[t, j] += weight[k, j] * acc[k]
+        for q in range(_active_inputs(inputs[t], active)):
+            row = grad_w_t[active[q]]
+            for k in range(n):
+                row[k] += acc[k]
+        for j in range(grad_in.shape[1]):  # dL/d(input spike j) = sum_k W[k, j] acc[k]
+            total = np.float32(0.0)
+            for k in range(n):
+                total += weight_t[j, k] * acc[k]
+            grad_in[t, j] = total
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def fused_backward(i1, w2, w2t, b2, w3, w3t, b3, cycles, beta, threshold, grad_rates,
+def fused_backward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, grad_rates,
                    grad_w2t, grad_b2, grad_w3t, grad_b3, grad_i1):
     """Gradients for every row; per-thread partial sums in grad_* (P, A, ...) arrays."""
     n_net, n_obs, n = i1.shape
@@ -133,17 +152,17 @@ def fused_backward(i1, w2, w2t, b2, w3, w3t, b3, cycles, beta, threshold, grad_r
         g3 = np.empty((cycles, n), dtype=i1.dtype)
         g2 = np.empty((cycles, n), dtype=i1.dtype)
         g1 = np.empty((cycles, n), dtype=i1.dtype)
-        none = np.empty((0, n), dtype=i1.dtype)
+        scratch = np.empty((3, n), dtype=i1.dtype)
         for row in range(part, n_net * n_obs, n_parts):
             a, b = row // n_obs, row % n_obs
             _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, beta, threshold, mems,
-                         spikes)
+                         spikes, scratch)
             for t in range(cycles):
                 for k in range(n):
                     g3[t, k] = grad_rates[a, b, k] / cycles
-            _layer_backward(g3, mems[2], spikes[1], w3[a], beta, threshold, grad_w3t[part, a],
+            _layer_backward(g3, mems[2], spikes[1], w3t[a], beta, threshold, grad_w3t[part, a],
                             grad_b3[part, a], g2)
-            _layer_backward(g2, mems[1], spikes[0], w2[a], beta, threshold, grad_w2t[part, a],
+            _layer_backward(g2, mems[1], spikes[0], w2t[a], beta, threshold, grad_w2t[part, a],
                             grad_b2[part, a], g1)
             acc = np.zeros(n, dtype=i1.dtype)
             for t in range(cycles - 1, -1, -1):
@@ -166,12 +185,14 @@ class FusedSpikingStack(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x, cycles, beta, threshold, w1, b1, w2, b2, w3, b3):
-        scalar = np.float32 if x.dtype == torch.float32 else np.float64
-        beta_c, thr_c = scalar(beta), scalar(threshold)
+        if x.dtype != torch.float32:
+            raise TypeError(f"the fused spiking kernels run in float32, got {x.dtype}")
+        beta_c, thr_c = np.float32(beta), np.float32(threshold)
         i1 = torch.stack([F.linear(x, w1[a], b1[a]) for a in range(w1.shape[0])])
         rates = torch.empty_like(i1)
         w2t, w3t = _np(w2.transpose(1, 2)), _np(w3.transpose(1, 2))
-        fused_forward(_np(i1), w2t, _np(b2), w3t, _np(b3), cycles, beta_c, thr_c, _np(rates))
+        fused_forward(_np(i1), w2t, _np(b2), w3t, _np(b3), cycles, beta_c, thr_c, _np(rates),
+                      min(numba.get_num_threads(), i1.shape[0] * i1.shape[1]))
         ctx.save_for_backward(x, i1, w1, w2, b2, w3, b3)
         ctx.constants = (cycles, beta_c, thr_c)
         return rates
@@ -185,8 +206,8 @@ class FusedSpikingStack(torch.autograd.Function):
         new = lambda *shape: np.zeros(shape, dtype=_np(i1).dtype)  # noqa: E731
         gw2t, gw3t = new(parts, n_net, n, n), new(parts, n_net, n, n)
         gb2, gb3, gi1 = new(parts, n_net, n), new(parts, n_net, n), new(*i1.shape)
-        fused_backward(_np(i1), _np(w2), _np(w2.transpose(1, 2)), _np(b2), _np(w3),
-                       _np(w3.transpose(1, 2)), _np(b3), cycles, beta, threshold,
+        fused_backward(_np(i1), _np(w2.transpose(1, 2)), _np(b2), _np(w3.transpose(1, 2)),
+                       _np(b3), cycles, beta, threshold,
                        _np(grad_rates), gw2t, gb2, gw3t, gb3, gi1)
         grad_i1 = torch.from_numpy(gi1)
         grad_w1 = torch.bmm(grad_i1.transpose(1, 2), x.unsqueeze(0).expand(n_net, -1, -1))
