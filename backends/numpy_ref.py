@@ -1,0 +1,171 @@
+"""The reference interpreter: the executable definition of every op's semantics.
+
+A loop over the graph's nodes plus a table of one small function per op type. Batched over
+observations; float64 or float32. Returns outputs, a trace (spikes per LIF node and cycle,
+membranes on request) and activity counters. Nodes whose value cannot change between cycles
+(nothing stateful upstream, e.g. layer 1 of a held observation) are computed once per step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from snncompile import ops
+from snncompile.ir import STATEFUL_OPS, Graph
+
+
+@dataclass
+class Activity:
+    """What one node did during a run (totals over the batch and all cycles)."""
+
+    evaluations: int = 0  # times the node ran (per observation: cycles or 1)
+    neuron_updates: int = 0
+    spikes: int = 0
+    synaptic_events: int = 0  # spike-driven weight reads (Dense fed by spikes)
+    macs: int = 0  # multiply-accumulates of a Dense fed by real values
+
+
+@dataclass
+class Result:
+    """Outputs (B, out), spikes[node] (C, B, N) uint8, membranes[node] (C, B, N), activity."""
+
+    outputs: np.ndarray
+    spikes: dict = field(default_factory=dict)
+    membranes: dict = field(default_factory=dict)
+    activity: dict = field(default_factory=dict)
+
+
+def _dense(op: ops.Dense, x, state, act: Activity, spiking_input: bool):
+    if spiking_input:
+        act.synaptic_events += int(x.sum()) * op.weight.shape[0]
+    else:
+        act.macs += x.shape[0] * op.weight.size
+    return x @ state["weight_t"] + state["bias"]
+
+
+def _relu(op, x, state, act, spiking_input):
+    return np.maximum(x, 0)
+
+
+def _identity(op, x, state, act, spiking_input):
+    return x
+
+
+def _lif(op: ops.LIF, x, state, act: Activity, spiking_input):
+    v, prev = state["v"], state["s"]
+    beta, thr = state["beta"], state["thr"]
+    if op.reset_timing == "delayed":
+        v = _DELAYED_RESET[op.reset](beta, v, x, prev, thr)
+    else:
+        v = beta * v + x
+    s = (v > thr).astype(v.dtype)
+    if op.reset_timing == "immediate":
+        v = _IMMEDIATE_RESET[op.reset](v, s, thr)
+    state["v"], state["s"] = v, s
+    act.neuron_updates += v.size
+    act.spikes += int(s.sum())
+    return s
+
+
+_DELAYED_RESET = {
+    "subtract": lambda beta, v, x, r, thr: beta * v + x - r * thr,
+    "zero": lambda beta, v, x, r, thr: (1 - r) * (beta * v) + x,
+    "none": lambda beta, v, x, r, thr: beta * v + x,
+}
+_IMMEDIATE_RESET = {
+    "subtract": lambda v, s, thr: v - s * thr,
+    "zero": lambda v, s, thr: v * (1 - s),
+    "none": lambda v, s, thr: v,
+}
+
+
+def _readout(op, x, state, act, spiking_input):
+    return state["sum"] / state["cycles"]
+
+
+EVAL = {ops.Dense: _dense, ops.ReLU: _relu, ops.LIF: _lif, ops.RateReadout: _readout,
+        ops.Output: _identity}
+
+
+def _init_state(op, batch: int, dtype, cycles: int) -> dict:
+    if isinstance(op, ops.Dense):
+        return {"weight_t": op.weight.T.astype(dtype), "bias": op.bias.astype(dtype)}
+    if isinstance(op, ops.LIF):
+        zeros = np.zeros((batch, op.size), dtype=dtype)
+        return {"v": zeros, "s": zeros.copy(), "beta": dtype(op.beta), "thr": dtype(op.threshold)}
+    if isinstance(op, ops.RateReadout):
+        return {"sum": np.zeros((batch, op.size), dtype=dtype), "cycles": dtype(cycles)}
+    return {}
+
+
+class Interpreter:
+    """Runs one graph; the plan (which nodes run per cycle, which once) is made once."""
+
+    def __init__(self, graph: Graph, dtype=np.float64):
+        self.graph, self.dtype = graph, np.dtype(dtype).type
+        self.input = graph.input_node()
+        self.output = graph.output_node()
+        cycle_nodes = graph.per_cycle_nodes()
+        stateful = {n for n in graph.nodes() if isinstance(graph.op(n), STATEFUL_OPS)}
+        self.held = [n for n in cycle_nodes if n != self.input and n not in stateful
+                     and not self._after(n, stateful)]
+        self.looped = [n for n in cycle_nodes if n != self.input and n not in self.held]
+        self.once = graph.per_step_nodes()
+        self.readouts = [n for n in self.once if isinstance(graph.op(n), ops.RateReadout)]
+        self.spiking = {n for n in graph.nodes() if isinstance(graph.op(n), ops.LIF)}
+
+    def _after(self, name: str, stateful: set) -> bool:
+        src = self.graph.source(name)
+        while src is not None:
+            if src in stateful:
+                return True
+            src = self.graph.source(src)
+        return False
+
+    def run(self, obs: np.ndarray, membranes: bool = False) -> Result:
+        """Outputs and trace for a batch of observations (B, obs_size)."""
+        obs = np.asarray(obs, dtype=self.dtype)
+        g, cycles = self.graph, self.graph.cycles
+        state = {n: _init_state(g.op(n), obs.shape[0], self.dtype, cycles) for n in g.nodes()}
+        result = Result(outputs=np.empty(0), activity={n: Activity() for n in g.nodes()})
+        values = {self.input: obs}
+        self._eval_all(self.held, values, state, result)
+        record = {n: [] for n in self.looped if n in self.spiking}
+        mem_record = {n: [] for n in record} if membranes else {}
+        for _ in range(cycles if self.looped else 1):
+            self._eval_all(self.looped, values, state, result)
+            for n in record:
+                record[n].append(values[n].astype(np.uint8))
+                if membranes:
+                    mem_record[n].append(state[n]["v"].copy())
+            for r in self.readouts:
+                state[r]["sum"] = state[r]["sum"] + values[g.source(r)]
+        self._eval_all(self.once, values, state, result)
+        result.outputs = values[self.output]
+        result.spikes = {n: np.stack(v) for n, v in record.items()}
+        result.membranes = {n: np.stack(v) for n, v in mem_record.items()}
+        return result
+
+    def _eval_all(self, names, values, state, result) -> None:
+        for name in names:
+            op, src = self.graph.op(name), self.graph.source(name)
+            act = result.activity[name]
+            try:
+                values[name] = EVAL[type(op)](op, values[src], state[name], act,
+                                              src in self.spiking)
+            except Exception as err:
+                raise RuntimeError(f"while executing {self.graph.line(name)}: {err}") from err
+            act.evaluations += 1
+
+
+def run(graph: Graph, obs: np.ndarray, dtype=np.float64, membranes: bool = False) -> Result:
+    """One-shot convenience: Interpreter(graph, dtype).run(obs)."""
+    return Interpreter(graph, dtype).run(obs, membranes)
+
+
+def make_controller(graph: Graph, dtype=np.float64):
+    """Closed-loop controller: observations (N, obs) -> actions (N, out)."""
+    interpreter = Interpreter(graph, dtype)
+    return lambda obs: interpreter.run(obs).outputs

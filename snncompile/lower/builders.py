@@ -1,0 +1,50 @@
+"""Graph builders shared by the lowerings: the paper's spiking MLP and the ANN baseline."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from snncompile import ops
+from snncompile.ir import FORMAT_VERSION, Graph
+from snncompile.verify import verify
+
+CONTROL_PERIOD_S = 0.01  # the env's dt: one control step (facts file, 100 Hz)
+
+
+def policy_attrs(cycles: int, obs_size: int, out_size: int, source: dict) -> dict:
+    """Graph attributes every lowered policy carries; actors also carry the action mapping."""
+    attrs = {"cycles": int(cycles), "obs_size": int(obs_size), "output_size": int(out_size),
+             "control_period_s": CONTROL_PERIOD_S, "format_version": FORMAT_VERSION,
+             "source": source}
+    if source.get("network") in ("actor", "action"):
+        attrs.update(action_clip=[-1.0, 1.0], action_map="U = (clip(a, -1, 1) + 1) / 2")
+    return attrs
+
+
+def _dense(weight, bias) -> ops.Dense:
+    return ops.Dense(np.ascontiguousarray(weight), np.ascontiguousarray(bias))
+
+
+def spiking_mlp(layers, head, lif: dict, attrs: dict, output: str) -> Graph:
+    """Input -> (Dense -> LIF) x len(layers) -> RateReadout -> Dense head -> Output."""
+    graph = Graph(attrs)
+    prev = graph.add("obs", ops.Input(int(layers[0][0].shape[1])))
+    for i, (w, b) in enumerate(layers, start=1):
+        prev = graph.add(f"fc{i}", _dense(w, b), prev)
+        prev = graph.add(f"lif{i}", ops.LIF(int(w.shape[0]), **lif), prev)
+    prev = graph.add("rate", ops.RateReadout(int(layers[-1][0].shape[0])), prev)
+    prev = graph.add("head", _dense(*head), prev)
+    graph.add(output, ops.Output(int(head[0].shape[0])), prev)
+    return verify(graph)
+
+
+def relu_mlp(layers, head, attrs: dict, output: str) -> Graph:
+    """Input -> (Dense -> ReLU) x len(layers) -> Dense head -> Output."""
+    graph = Graph(attrs)
+    prev = graph.add("obs", ops.Input(int(layers[0][0].shape[1])))
+    for i, (w, b) in enumerate(layers, start=1):
+        prev = graph.add(f"fc{i}", _dense(w, b), prev)
+        prev = graph.add(f"relu{i}", ops.ReLU(int(w.shape[0])), prev)
+    prev = graph.add("head", _dense(*head), prev)
+    graph.add(output, ops.Output(int(head[0].shape[0])), prev)
+    return verify(graph)

@@ -1,0 +1,88 @@
+"""Lower an SB3 PPO zip made by `snncompile train` without executing anything from the file.
+
+SB3's own PPO.load unpickles code stored in the zip. Here the architecture comes only from plain
+JSON values (policy_kwargs and the spaces' shapes in the zip's `data` entry; ":serialized:"
+entries are ignored) and the weights from policy.pth read with torch.load(weights_only=True).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import zipfile
+from pathlib import Path
+
+import torch
+
+from snncompile.errors import SnnCompileError
+from snncompile.lower.builders import policy_attrs, relu_mlp, spiking_mlp
+from snncompile.quad.dynamics import ACTION_SIZE, OBS_SIZE
+
+NETWORKS = {"actor": ("actor", "policy_net", "action_net", "action"),
+            "critic": ("critic", "value_net", "value_net", "value")}
+
+
+def read_sb3_zip(path: Path) -> tuple[dict, dict]:
+    """(data JSON, state dict of numpy arrays) from the zip; one-line errors naming the file."""
+    if not path.is_file():
+        raise SnnCompileError(f"{path}: no such policy file")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data"))
+            raw = zf.read("policy.pth")
+        state = torch.load(io.BytesIO(raw), weights_only=True, map_location="cpu")
+    except zipfile.BadZipFile:
+        raise SnnCompileError(f"{path}: not a stable-baselines3 zip (corrupt or wrong file)") from None
+    except KeyError as err:
+        raise SnnCompileError(f"{path}: missing zip entry {err}") from None
+    except Exception as err:  # json / torch unpickler errors come in many types
+        raise SnnCompileError(f"{path}: unreadable policy ({type(err).__name__}: {err})") from None
+    return data, {k: v.detach().numpy().copy() for k, v in state.items()}
+
+
+def _check_spaces(path: Path, data: dict) -> None:
+    for key, expected in (("observation_space", OBS_SIZE), ("action_space", ACTION_SIZE)):
+        shape = data.get(key, {}).get("_shape")
+        if shape != [expected]:
+            raise SnnCompileError(f"{path}: {key} has shape {shape}, the env needs [{expected}]")
+
+
+def _weights(path: Path, state: dict, key: str):
+    try:
+        return state[f"{key}.weight"], state[f"{key}.bias"]
+    except KeyError:
+        raise SnnCompileError(f"{path}: policy weights lack {key}.weight/bias") from None
+
+
+def policy_kind(path: Path, data: dict) -> str:
+    """'snn' or 'ann' from the plain policy_kwargs written by snncompile's policy classes."""
+    kwargs = data.get("policy_kwargs", {})
+    if "cycles" in kwargs:
+        return "snn"
+    if "activation" in kwargs:
+        return "ann"
+    module = data.get("policy_class", {}).get("__module__", "?")
+    raise SnnCompileError(f"{path}: not an snncompile policy (policy class from {module!r}); "
+                          "train with `snncompile train` or lower an nn.Sequential")
+
+
+def lower_sb3_zip(path: str | Path, network: str = "actor"):
+    """Graph of the actor (action means) or the critic (value) of a policy zip."""
+    path = Path(path)
+    data, state = read_sb3_zip(path)
+    _check_spaces(path, data)
+    kind, kwargs = policy_kind(path, data), data["policy_kwargs"]
+    snn_key, ann_key, head_key, output = NETWORKS[network]
+    n_layers = len(kwargs["hidden"])
+    source = {"kind": kind, "network": network, "file": path.name,
+              "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+    head = _weights(path, state, head_key)
+    if kind == "snn":
+        layers = [_weights(path, state, f"mlp_extractor.{snn_key}.{i}") for i in range(n_layers)]
+        lif = {"beta": float(kwargs["beta"]), "threshold": float(kwargs["threshold"]),
+               "reset": "subtract", "reset_timing": "delayed"}
+        attrs = policy_attrs(kwargs["cycles"], OBS_SIZE, head[0].shape[0], source)
+        return spiking_mlp(layers, head, lif, attrs, output)
+    layers = [_weights(path, state, f"mlp_extractor.{ann_key}.{2 * i}") for i in range(n_layers)]
+    return relu_mlp(layers, head, policy_attrs(1, OBS_SIZE, head[0].shape[0], source), output)

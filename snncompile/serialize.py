@@ -1,0 +1,103 @@
+"""The .snn file format: a zip holding graph.json (structure, scalars) and one .npy per array.
+
+Versioned (ir.FORMAT_VERSION), generic over the ops' dataclass fields, never pickled (arrays are
+read with allow_pickle=False). Saving writes a temporary file and renames it, so a crash never
+leaves a half-written file; loading validates everything before it returns a graph.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from snncompile import ops
+from snncompile.errors import SnnCompileError
+from snncompile.ir import FORMAT_VERSION, Graph
+from snncompile.verify import verify
+
+MAGIC = "snncompile-graph"
+
+
+def graph_to_json(graph: Graph) -> dict:
+    """Structure of the graph; arrays are referenced by entry name with shape and dtype."""
+    nodes = []
+    for name in graph.nodes():
+        op = graph.op(name)
+        arrays = {k: {"entry": f"arrays/{name}.{k}.npy", "shape": list(v.shape),
+                      "dtype": str(v.dtype)} for k, v in ops.array_fields(op).items()}
+        nodes.append({"name": name, "op": type(op).__name__, "source": graph.source(name),
+                      "fields": ops.scalar_fields(op), "arrays": arrays})
+    return {"format": MAGIC, "version": FORMAT_VERSION, "attrs": graph.attrs, "nodes": nodes}
+
+
+def save(graph: Graph, path: str | Path) -> Path:
+    """Write graph to path atomically; returns the path."""
+    path = Path(path)
+    verify(graph)
+    tmp = path.with_name(path.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("graph.json", json.dumps(graph_to_json(graph), indent=1, sort_keys=True))
+        for name in graph.nodes():
+            for field, array in ops.array_fields(graph.op(name)).items():
+                buf = io.BytesIO()
+                np.save(buf, array, allow_pickle=False)
+                zf.writestr(f"arrays/{name}.{field}.npy", buf.getvalue())
+    os.replace(tmp, path)
+    return path
+
+
+def load(path: str | Path) -> Graph:
+    """Read and verify a .snn file; any problem raises SnnCompileError naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise SnnCompileError(f"{path}: no such graph file")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            graph = _from_zip(zf)
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError, json.JSONDecodeError) as err:
+        raise SnnCompileError(f"{path}: corrupt graph file ({type(err).__name__}: {err})") from None
+    except SnnCompileError as err:
+        raise SnnCompileError(f"{path}: {err}") from None
+    return graph
+
+
+def _from_zip(zf: zipfile.ZipFile) -> Graph:
+    doc = json.loads(zf.read("graph.json"))
+    if doc.get("format") != MAGIC:
+        raise SnnCompileError("not an snncompile graph file")
+    if doc.get("version") != FORMAT_VERSION:
+        raise SnnCompileError(f"format version {doc.get('version')} is not supported "
+                              f"(this snncompile reads version {FORMAT_VERSION})")
+    graph = Graph(doc["attrs"])
+    for node in doc["nodes"]:
+        graph.add(node["name"], _build_op(zf, node), node["source"])
+    return verify(graph)
+
+
+def _build_op(zf: zipfile.ZipFile, node: dict):
+    cls = ops.OP_TYPES.get(node["op"])
+    if cls is None:
+        raise SnnCompileError(f"node {node['name']!r}: unknown op type {node['op']!r}")
+    arrays = {k: _read_array(zf, node["name"], k, spec) for k, spec in node["arrays"].items()}
+    try:
+        return cls(**node["fields"], **arrays)
+    except TypeError as err:
+        raise SnnCompileError(f"node {node['name']!r}: fields do not match {cls.__name__} "
+                              f"({err})") from None
+
+
+def _read_array(zf: zipfile.ZipFile, node: str, field: str, spec: dict) -> np.ndarray:
+    try:
+        data = zf.read(spec["entry"])
+    except KeyError:
+        raise SnnCompileError(f"node {node!r}: array {field!r} missing ({spec['entry']})") from None
+    array = np.load(io.BytesIO(data), allow_pickle=False)
+    if list(array.shape) != spec["shape"] or str(array.dtype) != spec["dtype"]:
+        raise SnnCompileError(f"node {node!r}: array {field!r} has shape {list(array.shape)} "
+                              f"{array.dtype}, expected {spec['shape']} {spec['dtype']}")
+    return array
