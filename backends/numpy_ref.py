@@ -169,3 +169,8 @@ def make_controller(graph: Graph, dtype=np.float64):
     """Closed-loop controller: observations (N, obs) -> actions (N, out)."""
     interpreter = Interpreter(graph, dtype)
     return lambda obs: interpreter.run(obs).outputs
+
+
+def make_float32_controller(graph: Graph):
+    """Closed-loop controller computing in float32 (the torch policies' precision)."""
+    return make_controller(graph, np.float32)

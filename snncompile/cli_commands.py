@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import json
+
+from snncompile.errors import SnnCompileError
 
 
 def _cmd_train(args: argparse.Namespace) -> None:
@@ -31,21 +34,44 @@ def _as_int_steps(args: argparse.Namespace) -> argparse.Namespace:
     return args
 
 
-def _cmd_eval(args: argparse.Namespace) -> None:
-    import json
+def _controller(args: argparse.Namespace):
+    """Torch policy (SB3 zip) or a compiled graph on a backend."""
+    from snncompile.evaluate import load_sb3_policy, torch_controller
 
-    from snncompile.evaluate import fly_episodes, load_sb3_policy, summarize, torch_controller
+    if args.policy.endswith(".zip") and args.backend in (None, "torch"):
+        if not args.deterministic:
+            import torch
 
+            torch.manual_seed(args.seed)
+        return torch_controller(load_sb3_policy(args.policy), args.deterministic), "torch"
     if not args.deterministic:
-        import torch
+        raise SnnCompileError("--stochastic needs the torch policy (graphs output mean actions)")
+    import backends
 
-        torch.manual_seed(args.seed)
-    controller = torch_controller(load_sb3_policy(args.policy), args.deterministic)
+    graph, name = _load_graph(args.policy), args.backend or "numpy"
+    return backends.controller_factory(name)(graph), name
+
+
+def _load_graph(path: str):
+    """A .snn graph, or the actor of a policy zip lowered on the fly (imports torch)."""
+    if path.endswith(".zip"):
+        from snncompile.lower import lower_sb3_zip
+
+        return lower_sb3_zip(path)
+    from snncompile import serialize
+
+    return serialize.load(path)
+
+
+def _cmd_eval(args: argparse.Namespace) -> None:
+    from snncompile.evaluate import fly_episodes, summarize
+
+    controller, backend = _controller(args)
     stats, _ = fly_episodes(controller, args.episodes, seed=args.seed, randomize=args.dr,
                             start=args.start)
     table = summarize(stats)
-    table.update(policy=str(args.policy), seed=args.seed, deterministic=args.deterministic,
-                 domain_randomization=args.dr, start=args.start)
+    table.update(policy=str(args.policy), backend=backend, seed=args.seed,
+                 deterministic=args.deterministic, domain_randomization=args.dr, start=args.start)
     if args.json:
         print(json.dumps(table, indent=2))
     else:
@@ -65,7 +91,9 @@ def _print_table(table: dict) -> None:
 
 def _add_eval(sub) -> None:
     p = sub.add_parser("eval", help="fly a policy N episodes, Table 1 metrics")
-    p.add_argument("policy", help="SB3 .zip from `snncompile train`")
+    p.add_argument("policy", help="SB3 .zip from `snncompile train`, or a compiled .snn graph")
+    p.add_argument("--backend", default=None,
+                   help="torch (zip only, default for zips) or a backend for graphs (numpy...)")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=0)
     group = p.add_mutually_exclusive_group()
@@ -77,7 +105,118 @@ def _add_eval(sub) -> None:
     p.set_defaults(func=_cmd_eval)
 
 
+def _cmd_compile(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from snncompile import serialize
+    from snncompile.lower import lower_sb3_zip
+
+    if args.target != "float":
+        raise SnnCompileError(f"target {args.target!r}: only 'float' is available so far")
+    out = Path(args.output)
+    serialize.save(lower_sb3_zip(args.policy), out)
+    written = [str(out)]
+    if args.critic:
+        critic_out = out.with_name(out.stem + "_critic" + out.suffix)
+        serialize.save(lower_sb3_zip(args.policy, "critic"), critic_out)
+        written.append(str(critic_out))
+    print("wrote " + ", ".join(written))
+
+
+def _add_compile(sub) -> None:
+    p = sub.add_parser("compile", help="lower a policy zip to a graph file (no code from the zip runs)")
+    p.add_argument("policy", help="SB3 .zip from `snncompile train`")
+    p.add_argument("-o", "--output", required=True, help="graph file to write (.snn)")
+    p.add_argument("--target", default="float")
+    p.add_argument("--critic", action="store_true", help="also write the value network (_critic)")
+    p.set_defaults(func=_cmd_compile)
+
+
+def _cmd_show(args: argparse.Namespace) -> None:
+    print(_load_graph(args.file).text())
+
+
+def _add_show(sub) -> None:
+    p = sub.add_parser("show", help="print a graph, one node per line")
+    p.add_argument("file", help=".snn graph (or a policy .zip, lowered on the fly)")
+    p.set_defaults(func=_cmd_show)
+
+
+def _cmd_check(args: argparse.Namespace) -> None:
+    import backends
+    from backends import numpy_ref
+    from snncompile import check
+    from snncompile.evaluate import load_sb3_policy
+
+    graph, model = _load_graph(args.file), load_sb3_policy(args.against)
+    obs = check.recorded_observations(model, args.observations, args.seed)
+    dtype = {"numpy": "float64", "numpy-f32": "float32"}[args.backend]
+    report = {"file": args.file, "against": args.against, "backend": args.backend,
+              "open_loop": check.open_loop(
+                  graph, model, lambda g, o: numpy_ref.run(g, o, dtype, membranes=True), obs)}
+    if args.episodes:
+        controller = backends.controller_factory(args.backend)(graph)
+        report["closed_loop"] = check.closed_loop(model, controller, args.episodes, args.seed)
+    print(json.dumps(report, indent=2) if args.json else _check_summary(report))
+
+
+def _check_summary(report: dict) -> str:
+    ol = report["open_loop"]
+    lines = [f"actions: max diff {ol['max_action_diff']:.3g}, "
+             f"{100 * ol['actions_within_1e-5']:.3f} % within 1e-5"]
+    if "spikes" in ol:
+        sp = ol["spikes"]
+        lines.append(f"spikes: agreement per layer {sp['per_layer_agreement']}, "
+                     f"{sp['observations_with_flips']} observations with flips, "
+                     f"{sp['first_flips_near_threshold']} of them explained (near threshold)")
+    if "closed_loop" in report:
+        cl = report["closed_loop"]
+        lines.append(f"closed loop: crash rate diff {cl['crash_rate_diff_points']:+.2f} points, "
+                     f"mean reward rel diff {100 * cl['mean_reward_rel_diff']:.2f} %")
+    return "\n".join(lines)
+
+
+def _add_check(sub) -> None:
+    p = sub.add_parser("check", help="compare a graph on a backend with the torch policy")
+    p.add_argument("file", help=".snn graph")
+    p.add_argument("--against", required=True, help="the SB3 policy zip it came from")
+    p.add_argument("--backend", choices=["numpy", "numpy-f32"], default="numpy")
+    p.add_argument("--observations", type=int, default=10000)
+    p.add_argument("--episodes", type=int, default=0, help="closed-loop episodes (0: skip)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_check)
+
+
+def _cmd_nir(args: argparse.Namespace) -> None:
+    from snncompile import nir_io, serialize
+
+    if args.action == "export":
+        nir_io.export_nir(_load_graph(args.file), args.output)
+    else:
+        graph = nir_io.import_nir(args.file, cycles=args.cycles, reset=args.reset,
+                                  reset_timing=args.reset_timing)
+        serialize.save(graph, args.output)
+    print(f"wrote {args.output}")
+
+
+def _add_nir(sub) -> None:
+    p = sub.add_parser("nir", help="NIR export / import (lossless for snncompile graphs)")
+    p.add_argument("action", choices=["export", "import"])
+    p.add_argument("file", help="graph to export, or NIR file to import")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--cycles", type=int, default=None, help="import: cycles per control step")
+    p.add_argument("--reset", choices=["zero", "subtract", "none"], default="zero",
+                   help="import without snncompile metadata: reset mode to assume")
+    p.add_argument("--reset-timing", choices=["delayed", "immediate"], default="delayed")
+    p.set_defaults(func=_cmd_nir)
+
+
 def add_all(sub) -> None:
     """Register every subcommand on the argparse sub-parser collection."""
     _add_train(sub)
     _add_eval(sub)
+    _add_compile(sub)
+    _add_show(sub)
+    _add_check(sub)
+    _add_nir(sub)

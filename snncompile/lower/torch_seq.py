@@ -41,9 +41,13 @@ def _leaky(path: str, module: snntorch.Leaky, in_size: int):
             raise SnnCompileError(f"module {path} (Leaky): {flag} is not supported")
     if float(getattr(module, "graded_spikes_factor", 1.0)) != 1.0:
         raise SnnCompileError(f"module {path} (Leaky): graded_spikes_factor must be 1")
+    if not module.reset_delay:
+        # snnTorch's reset_delay=False also keeps the delayed reset and compensates for it,
+        # which differs from a plain immediate reset when v stays above threshold after a spike.
+        raise SnnCompileError(f"module {path} (Leaky): reset_delay=False is not supported; "
+                              "use the default reset_delay=True")
     return ops.LIF(in_size, _scalar(path, module, "beta"), _scalar(path, module, "threshold"),
-                   RESET_NAMES[module.reset_mechanism],
-                   "delayed" if module.reset_delay else "immediate")
+                   RESET_NAMES[module.reset_mechanism], "delayed")
 
 
 def _relu(path: str, module: nn.ReLU, in_size: int):

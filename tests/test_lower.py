@@ -1,0 +1,135 @@
+"""Lowering SB3 zips (without running code from them) and torch Sequentials."""
+
+import base64
+import json
+import pickle
+import zipfile
+
+import numpy as np
+import pytest
+import snntorch
+import torch
+from torch import nn
+
+from backends import numpy_ref
+from snncompile.check import torch_actions
+from snncompile.cli import main
+from snncompile.errors import SnnCompileError
+from snncompile.lower import lower_sb3_zip, lower_sequential
+from snncompile.quad.vecenv import QuadVecEnv
+from snncompile.train import PPOSettings, make_model
+
+
+@pytest.fixture(scope="module")
+def policy_zips(tmp_path_factory):
+    """A small seeded SNN (C = 5) and ANN, saved as SB3 zips (untrained, random weights)."""
+    folder = tmp_path_factory.mktemp("policies")
+    settings = PPOSettings(n_envs=4, n_steps=32, batch_size=64, n_epochs=1)
+    paths = {}
+    for kind in ("snn", "ann"):
+        model = make_model(kind, 5, QuadVecEnv(4, seed=0), 0, settings)
+        paths[kind] = folder / f"{kind}.zip"
+        model.save(paths[kind])
+    return paths
+
+
+@pytest.mark.parametrize("kind", ["snn", "ann"])
+def test_lowered_policy_matches_the_torch_actions(policy_zips, kind):
+    from snncompile.evaluate import load_sb3_policy
+
+    graph = lower_sb3_zip(policy_zips[kind])
+    obs = np.random.default_rng(0).standard_normal((500, 20)).astype(np.float32)
+    ours = numpy_ref.run(graph, obs, dtype=np.float32).outputs
+    ref = torch_actions(load_sb3_policy(policy_zips[kind]), obs)
+    assert np.abs(ours - ref).max() < 1e-5
+    assert graph.cycles == (5 if kind == "snn" else 1)
+
+
+def test_critic_lowers_to_the_value_network(policy_zips):
+    from snncompile.evaluate import load_sb3_policy
+
+    graph = lower_sb3_zip(policy_zips["snn"], "critic")
+    model = load_sb3_policy(policy_zips["snn"])
+    obs = np.random.default_rng(1).standard_normal((200, 20)).astype(np.float32)
+    with torch.no_grad():
+        values = model.policy.predict_values(torch.as_tensor(obs)).numpy()
+    assert graph.output_node() == "value"
+    assert np.abs(numpy_ref.run(graph, obs, np.float32).outputs - values).max() < 1e-5
+
+
+class _Payload:
+    """Unpickling this runs code: it writes a marker file."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_compile_neither_runs_nor_needs_pickled_entries(policy_zips, tmp_path):
+    marker = tmp_path / "code_ran"
+    evil = tmp_path / "evil.zip"
+    with zipfile.ZipFile(policy_zips["snn"]) as zin, zipfile.ZipFile(evil, "w") as zout:
+        for item in zin.namelist():
+            data = zin.read(item)
+            if item == "data":
+                doc = json.loads(data)
+                payload = base64.b64encode(pickle.dumps(_Payload(marker))).decode()
+                for value in doc.values():
+                    if isinstance(value, dict) and ":serialized:" in value:
+                        value[":serialized:"] = payload
+                data = json.dumps(doc)
+            zout.writestr(item, data)
+    graph = lower_sb3_zip(evil)
+    assert not marker.exists() and graph.cycles == 5
+    from stable_baselines3 import PPO
+
+    try:  # the payload is live: SB3's own loader executes it
+        PPO.load(evil)
+    except Exception:
+        pass
+    assert marker.exists()
+
+
+def test_bad_policy_files_give_one_line_errors(policy_zips, tmp_path, capsys):
+    (tmp_path / "junk.zip").write_bytes(b"not a zip")
+    assert main(["compile", str(tmp_path / "junk.zip"), "-o", str(tmp_path / "x.snn")]) == 2
+    assert main(["compile", str(tmp_path / "none.zip"), "-o", str(tmp_path / "x.snn")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"snncompile: error: {tmp_path / 'junk.zip'}: not a stable-baselines3 zip "
+                   "(corrupt or wrong file)",
+                   f"snncompile: error: {tmp_path / 'none.zip'}: no such policy file"]
+    assert not (tmp_path / "x.snn").exists()
+
+
+def test_policy_with_other_spaces_is_rejected(policy_zips, tmp_path):
+    wrong = tmp_path / "wrong.zip"
+    with zipfile.ZipFile(policy_zips["ann"]) as zin, zipfile.ZipFile(wrong, "w") as zout:
+        for item in zin.namelist():
+            data = zin.read(item)
+            if item == "data":
+                doc = json.loads(data)
+                doc["observation_space"]["_shape"] = [12]
+                data = json.dumps(doc)
+            zout.writestr(item, data)
+    with pytest.raises(SnnCompileError, match=r"wrong.zip: observation_space has shape \[12\]"):
+        lower_sb3_zip(wrong)
+
+
+def test_sequential_with_unsupported_module_names_it():
+    model = nn.Sequential(nn.Linear(4, 8), snntorch.Leaky(beta=0.9), nn.Conv1d(1, 1, 3))
+    with pytest.raises(SnnCompileError, match=r"module model.2 \(Conv1d\) is not supported; "
+                                              "supported modules: Linear, Leaky, ReLU"):
+        lower_sequential(model, obs_size=4)
+    with pytest.raises(SnnCompileError, match="reset_delay=False is not supported"):
+        lower_sequential(nn.Sequential(nn.Linear(4, 4), snntorch.Leaky(0.9, reset_delay=False)), 4)
+
+
+def test_sequential_relu_network_lowers_and_matches_torch():
+    torch.manual_seed(0)
+    model = nn.Sequential(nn.Linear(5, 16), nn.ReLU(), nn.Linear(16, 2))
+    graph = lower_sequential(model, obs_size=5)
+    x = torch.randn(100, 5)
+    expected = model(x).detach().numpy()
+    assert np.abs(numpy_ref.run(graph, x.numpy()).outputs - expected).max() < 1e-5

@@ -1,0 +1,76 @@
+"""NIR export/import: lossless round trip, plain-reader compatibility, snnTorch-convention files."""
+
+import numpy as np
+import pytest
+
+nir = pytest.importorskip("nir", reason="needs the nir package")
+
+from backends import numpy_ref  # noqa: E402
+from snncompile import ops  # noqa: E402
+from snncompile.errors import SnnCompileError  # noqa: E402
+from snncompile.nir_io import NirAssumptionWarning, export_nir, import_nir  # noqa: E402
+from tests.test_ir import small_snn  # noqa: E402
+
+
+def test_export_import_is_bitwise_lossless(tmp_path):
+    graph = small_snn(cycles=7)
+    back = import_nir(export_nir(graph, tmp_path / "g.nir"))
+    assert back.text() == graph.text() and back.attrs == graph.attrs
+    assert all(ops.ops_equal(graph.op(n), back.op(n)) for n in graph.nodes())
+    obs = np.random.default_rng(0).standard_normal((300, 6))
+    assert np.array_equal(numpy_ref.run(graph, obs).outputs, numpy_ref.run(back, obs).outputs)
+
+
+def test_exported_file_reads_as_plain_nir_in_snntorch_convention(tmp_path):
+    plain = nir.read(export_nir(small_snn(), tmp_path / "g.nir"))
+    lif = plain.nodes["lif1"]
+    assert isinstance(lif, nir.LIF) and lif.tau.shape == (8,)
+    np.testing.assert_allclose(lif.tau, 1e-4 / (1 - 0.95))
+    np.testing.assert_allclose(lif.r, 1 / (1 - 0.95))
+    assert isinstance(plain.nodes["fc1"], nir.Affine)
+
+
+def _snntorch_style_file(path, beta=0.9, n_in=6, n=8):
+    """What snnTorch's exporter writes: Affine + LIF with per-neuron arrays, dt = 1e-4."""
+    rng = np.random.default_rng(0)
+    dt = 1e-4
+    nodes = {
+        "input": nir.Input(input_type={"input": np.array([n_in])}),
+        "fc": nir.Affine(weight=rng.normal(0, 1, (n, n_in)).astype(np.float32),
+                         bias=np.zeros(n, np.float32)),
+        "lif": nir.LIF(tau=np.full(n, dt / (1 - beta)), r=np.full(n, 1 / (1 - beta)),
+                       v_leak=np.zeros(n), v_threshold=np.ones(n), v_reset=np.zeros(n)),
+        "output": nir.Output(output_type={"output": np.array([n])}),
+    }
+    edges = [("input", "fc"), ("fc", "lif"), ("lif", "output")]
+    nir.write(path, nir.NIRGraph(nodes=nodes, edges=edges))
+    return path
+
+
+def test_snntorch_convention_import_warns_about_assumptions(tmp_path):
+    path = _snntorch_style_file(tmp_path / "snntorch.nir")
+    with pytest.warns(NirAssumptionWarning, match="reset='zero', reset_timing='delayed'"):
+        graph = import_nir(path, cycles=5)
+    lif = graph.op("lif")
+    assert lif.beta == pytest.approx(0.9, abs=1e-12) and lif.reset == "zero"
+    assert graph.cycles == 5 and "rate" in graph.nodes()
+
+
+def test_nir_import_errors_name_the_file_and_node(tmp_path):
+    with pytest.raises(SnnCompileError, match="no such NIR file"):
+        import_nir(tmp_path / "missing.nir")
+    (tmp_path / "bad.nir").write_bytes(b"garbage")
+    with pytest.raises(SnnCompileError, match="bad.nir: not a readable NIR file"):
+        import_nir(tmp_path / "bad.nir")
+
+
+def test_relu_graphs_do_not_export(tmp_path):
+    from snncompile.ir import Graph
+
+    graph = Graph()
+    graph.add("x", ops.Input(2))
+    graph.add("r", ops.ReLU(2), "x")
+    graph.add("y", ops.Output(2), "r")
+    with pytest.raises(SnnCompileError, match="'r' \\(ReLU\\) has no NIR primitive"):
+        export_nir(graph, tmp_path / "x.nir")
+    assert not (tmp_path / "x.nir").exists()
