@@ -1,6 +1,7 @@
 """PPO training of spiking and ANN policies with the paper's settings (facts file, "PPO setup").
 
-Writes into the output folder: progress.csv and TensorBoard logs, last.zip (checkpoint every 1e6
+Writes into the output folder: progress.csv (a resumed run keeps the earlier rows in
+progress_<steps>.csv) and TensorBoard logs, last.zip (checkpoint every 1e6
 steps, at the end and on Ctrl-C), best.zip (highest rollout mean episode reward),
 train_state.json (what --resume needs).
 """
@@ -117,6 +118,7 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     out.mkdir(parents=True, exist_ok=True)
     env = QuadVecEnv(settings.n_envs, seed=seed, randomize_params=True, start=start)
     model, best = _load_or_create(kind, cycles, env, seed, settings, implementation, out, resume)
+    _keep_earlier_log(out, model.num_timesteps)
     model.set_logger(configure(str(out), ["csv", "tensorboard"]))
     done = model.num_timesteps
     next_ckpt = (done // CHECKPOINT_EVERY + 1) * CHECKPOINT_EVERY
@@ -129,6 +131,13 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     finally:
         save_checkpoint(model, out, monitor.best_reward)
     return model
+
+
+def _keep_earlier_log(out: Path, num_timesteps: int) -> None:
+    """SB3's CSV logger truncates progress.csv: keep a resumed run's earlier rows beside it."""
+    log = out / "progress.csv"
+    if num_timesteps > 0 and log.exists():
+        log.replace(out / f"progress_{num_timesteps:09d}.csv")
 
 
 def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path, resume: bool):

@@ -1,0 +1,48 @@
+"""Copy a training run's best policy into examples/policies with its curve and eval table.
+
+    python examples/ship_policy.py runs/snn_c10 snn_c10 [--episodes 1000]
+
+Writes NAME.zip (best.zip of the run), NAME_training.csv (steps, rollout mean episode reward)
+and .png, and NAME_eval.json
+(`snncompile eval --episodes N --json`: deterministic, nominal parameters, seed 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+from snncompile.evaluate import fly_episodes, load_sb3_policy, summarize, torch_controller
+from snncompile.report import PAPER_CONVERGED, plot_training, read_training_csv
+
+POLICIES = Path(__file__).parent / "policies"
+
+
+def ship(run: Path, name: str, episodes: int) -> None:
+    """Copy, plot and evaluate one run."""
+    POLICIES.mkdir(exist_ok=True)
+    target = POLICIES / f"{name}.zip"
+    shutil.copyfile(run / "best.zip", target)
+    steps, rewards = read_training_csv(run / "progress.csv")
+    (POLICIES / f"{name}_training.csv").write_text(
+        "timesteps,ep_rew_mean\n" + "".join(f"{s:.0f},{r}\n" for s, r in zip(steps, rewards)))
+    plot_training(run / "progress.csv", POLICIES / f"{name}_training.png",
+                  f"{name}: PPO training (domain randomization, stochastic)",
+                  PAPER_CONVERGED.get(name))
+    model = load_sb3_policy(target)
+    table = summarize(fly_episodes(torch_controller(model), episodes, seed=0)[0])
+    table.update(policy=target.name, num_timesteps=int(model.num_timesteps), seed=0,
+                 deterministic=True, domain_randomization=False, start="paper")
+    (POLICIES / f"{name}_eval.json").write_text(json.dumps(table, indent=2) + "\n")
+    print(json.dumps({k: table[k] for k in ("mean_reward", "crash_rate", "mean_gates")}))
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path)
+    parser.add_argument("name")
+    parser.add_argument("--episodes", type=int, default=1000)
+    args = parser.parse_args()
+    ship(args.run, args.name, args.episodes)
