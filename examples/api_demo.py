@@ -1,0 +1,66 @@
+"""The Python API under the CLI: lower a policy, run the reference backend, read the trace.
+
+    python examples/api_demo.py [POLICY.zip]   (default: the shipped SNN if present, else ANN)
+
+Writes examples/spike_raster.png for a spiking policy.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from backends import numpy_ref
+from snncompile import serialize
+from snncompile.evaluate import fly_episodes
+from snncompile.lower import lower_sb3_zip
+
+POLICIES = Path(__file__).parent / "policies"
+
+
+def spike_raster(result: numpy_ref.Result, observation: int, path: Path) -> None:
+    """One observation's spikes: neurons of every LIF layer against the C cycles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    layers = list(result.spikes)
+    fig, axes = plt.subplots(1, len(layers), figsize=(3 * len(layers), 4), sharey=True)
+    for ax, name in zip(np.atleast_1d(axes), layers):
+        ax.imshow(result.spikes[name][:, observation, :].T, aspect="auto", cmap="Greys",
+                  interpolation="nearest")
+        ax.set(title=name, xlabel="cycle")
+    np.atleast_1d(axes)[0].set_ylabel("neuron")
+    fig.suptitle("spikes for one observation (black = spike)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main(policy: Path) -> None:
+    """Lower, save, reload, run on in-flight observations, print per-layer activity."""
+    graph = lower_sb3_zip(policy)  # reads the zip without unpickling anything
+    print(graph.text())
+    graph = serialize.load(serialize.save(graph, Path("/tmp") / (policy.stem + ".snn")))
+    interpreter = numpy_ref.Interpreter(graph)
+    _, observations = fly_episodes(lambda o: interpreter.run(o).outputs, 20, record_obs=500)
+    result = interpreter.run(observations)
+    print(f"actions for {len(observations)} observations: shape {result.outputs.shape}")
+    for name, act in result.activity.items():
+        if act.spikes or act.synaptic_events or act.macs:
+            per_obs = len(observations)
+            print(f"  {name:>6}: {act.spikes / per_obs:8.1f} spikes, "
+                  f"{act.synaptic_events / per_obs:8.1f} synaptic events, "
+                  f"{act.macs / per_obs:8.1f} MACs per inference")
+    if result.spikes:
+        spike_raster(result, 0, Path(__file__).parent / "spike_raster.png")
+        print("wrote examples/spike_raster.png")
+
+
+if __name__ == "__main__":
+    default = next((POLICIES / n for n in ("snn_c10.zip", "snn_c5.zip", "ann.zip")
+                    if (POLICIES / n).exists()), None)
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else default)
