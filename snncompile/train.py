@@ -9,6 +9,7 @@ train_state.json (what --resume needs).
 from __future__ import annotations
 
 import json
+import signal
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -123,6 +124,9 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     done = model.num_timesteps
     next_ckpt = (done // CHECKPOINT_EVERY + 1) * CHECKPOINT_EVERY
     monitor = TrainingMonitor(out, timesteps, best, next_ckpt)
+    signal.signal(signal.SIGTERM, _interrupt)  # `kill` (and nohup'd runs) checkpoint like Ctrl-C
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # background jobs ignore SIGINT
+        signal.signal(signal.SIGINT, _interrupt)
     try:
         if timesteps > done:
             model.learn(timesteps - done, callback=monitor, reset_num_timesteps=not resume)
@@ -133,11 +137,18 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     return model
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
 def _keep_earlier_log(out: Path, num_timesteps: int) -> None:
     """SB3's CSV logger truncates progress.csv: keep a resumed run's earlier rows beside it."""
     log = out / "progress.csv"
     if num_timesteps > 0 and log.exists():
-        log.replace(out / f"progress_{num_timesteps:09d}.csv")
+        part, n = out / f"progress_{num_timesteps:09d}.csv", 1
+        while part.exists():  # a run killed before its next checkpoint resumes at the same step
+            part, n = out / f"progress_{num_timesteps:09d}_{n}.csv", n + 1
+        log.replace(part)
 
 
 def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path, resume: bool):

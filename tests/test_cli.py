@@ -1,0 +1,43 @@
+"""The CLI as a user meets it: JSON outputs, show, eval on a backend, one-line errors."""
+
+import json
+
+import pytest
+
+from snncompile.cli import main
+from tests.test_lower import policy_zips  # noqa: F401  (module-scoped fixture)
+
+
+def test_bench_env_json_has_the_promised_keys(capsys):
+    assert main(["bench", "env", "--json", "--seconds", "0.2", "--num-envs", "10"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["drone_steps_per_s"] > 0 and result["single_env_steps_per_s"] > 0
+
+
+def test_compile_show_and_eval_on_the_numpy_backend(policy_zips, tmp_path, capsys):  # noqa: F811
+    graph = tmp_path / "snn.snn"
+    assert main(["compile", str(policy_zips["snn"]), "-o", str(graph), "--critic"]) == 0
+    assert (tmp_path / "snn_critic.snn").exists()
+    capsys.readouterr()
+    assert main(["show", str(graph)]) == 0
+    shown = capsys.readouterr().out.splitlines()
+    assert "lif3 = LIF(n=64, beta=0.999, threshold=1.0, reset=subtract, reset_timing=delayed)"\
+        " <- fc3" in shown
+    tables = {}
+    for policy, backend in ((policy_zips["snn"], "torch"), (graph, "numpy-f32")):
+        assert main(["eval", str(policy), "--backend", backend, "--episodes", "8", "--json"]) == 0
+        tables[backend] = json.loads(capsys.readouterr().out)
+    # same seeded episodes; float rounding (MKL vs OpenBLAS) may nudge a chaotic flight a little
+    assert tables["torch"]["episodes"] == tables["numpy-f32"]["episodes"] == 8
+    for key in ("mean_reward", "mean_length", "mean_speed"):
+        assert tables["torch"][key] == pytest.approx(tables["numpy-f32"][key], rel=0.1)
+    assert tables["numpy-f32"]["backend"] == "numpy-f32"
+
+
+def test_unknown_backend_is_a_one_line_error(policy_zips, tmp_path, capsys):  # noqa: F811
+    graph = tmp_path / "snn.snn"
+    main(["compile", str(policy_zips["snn"]), "-o", str(graph)])
+    capsys.readouterr()
+    assert main(["eval", str(graph), "--backend", "loihi9", "--episodes", "2"]) == 2
+    assert capsys.readouterr().err.strip() == ("snncompile: error: unknown backend 'loihi9'; "
+                                               "known backends: numpy, numpy-f32")

@@ -1,0 +1,45 @@
+"""Training plumbing on tiny seeded runs: checkpoints, best.zip, resume, logs, bad input."""
+
+import json
+
+import pytest
+
+from snncompile.errors import SnnCompileError
+from snncompile.evaluate import fly_episodes, load_sb3_policy, summarize, torch_controller
+from snncompile.report import read_training_csv
+from snncompile.train import PPOSettings, train
+
+TINY = PPOSettings(n_envs=4, n_steps=64, batch_size=128, n_epochs=1)
+
+
+def test_train_checkpoints_and_resumes(tmp_path):
+    out = tmp_path / "run"
+    model = train("snn", 2, 512, out, settings=TINY)
+    assert model.num_timesteps == 512
+    assert {p.name for p in out.iterdir()} >= {"last.zip", "best.zip", "train_state.json",
+                                               "progress.csv"}
+    assert json.loads((out / "train_state.json").read_text())["num_timesteps"] == 512
+    resumed = train("snn", 2, 1024, out, resume=True, settings=TINY)
+    assert resumed.num_timesteps == 1024
+    steps, rewards = read_training_csv(out / "progress.csv")
+    assert steps == sorted(steps) and steps[-1] == 1024 and len(steps) == len(rewards) == 4
+    assert load_sb3_policy(out / "best.zip").policy.spiking_config.cycles == 2
+
+
+def test_train_refuses_to_overwrite_and_to_resume_nothing(tmp_path):
+    train("ann", 1, 256, tmp_path / "a", settings=TINY)
+    with pytest.raises(SnnCompileError, match="exists: pass --resume"):
+        train("ann", 1, 256, tmp_path / "a", settings=TINY)
+    with pytest.raises(SnnCompileError, match="no checkpoint"):
+        train("ann", 1, 256, tmp_path / "b", resume=True, settings=TINY)
+
+
+def test_eval_table_splits_crashed_and_successful(tmp_path):
+    train("ann", 1, 256, tmp_path / "a", settings=TINY)
+    model = load_sb3_policy(tmp_path / "a" / "last.zip")
+    table = summarize(fly_episodes(torch_controller(model), 20, seed=3)[0])
+    assert table["episodes"] == 20
+    assert table["crashed"]["episodes"] + table["successful"]["episodes"] == 20
+    assert table["crash_rate"] == pytest.approx(100 * table["crashed"]["episodes"] / 20)
+    again = summarize(fly_episodes(torch_controller(model), 20, seed=3)[0])
+    assert again == table  # seeded and deterministic
