@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from snncompile import fixedpoint as fx
 from snncompile import ops
 from snncompile.ir import STATEFUL_OPS, Graph
 
@@ -25,6 +26,8 @@ class Activity:
     spikes: int = 0
     synaptic_events: int = 0  # spike-driven weight reads (Dense fed by spikes)
     macs: int = 0  # multiply-accumulates of a Dense fed by real values
+    saturations: int = 0  # integer values clamped (membranes, quantized inputs)
+    wraps: int = 0  # integer currents that wrapped around
 
 
 @dataclass
@@ -85,18 +88,70 @@ def _readout(op, x, state, act, spiking_input):
     return state["sum"] / state["cycles"]
 
 
+def _host_dense(op: ops.HostDense, x, state, act, spiking_input):
+    act.macs += x.shape[0] * op.weight.size
+    return fx.dense_float32(x, op.weight, op.bias)
+
+
+def _quantize(op: ops.Quantize, x, state, act, spiking_input):
+    q, saturated = fx.quantize(x, op.scale, op.bits)
+    act.saturations += saturated
+    if op.exp_bits:
+        mant, exp = fx.encode_mant_exp(q, op.mant_bits, op.exp_bits)
+        q = mant << exp
+    return q
+
+
+def _int_dense(op: ops.IntDense, x, state, act, spiking_input):
+    if spiking_input:
+        act.synaptic_events += int(x.sum()) * op.weight.shape[0]
+    else:
+        act.macs += x.shape[0] * op.weight.size
+    raw = fx.shift(x @ state["weight_t"], op.shift) + op.bias
+    act.wraps += fx.wrap_count(raw, op.current_bits)
+    return fx.wrap(raw, op.current_bits)
+
+
+def _int_lif(op: ops.IntLIF, x, state, act, spiking_input):
+    v, s, saturated = fx.lif_step(state["v"], state["s"], x, op.decay, op.threshold, op.reset,
+                                  op.v_bits)
+    state["v"], state["s"] = v, s
+    act.neuron_updates += v.size
+    act.spikes += int(s.sum())
+    act.saturations += saturated
+    return s
+
+
+def _int_readout(op, x, state, act, spiking_input):
+    return state["sum"]
+
+
+def _dequantize(op: ops.Dequantize, x, state, act, spiking_input):
+    return x * op.scale
+
+
 EVAL = {ops.Dense: _dense, ops.ReLU: _relu, ops.LIF: _lif, ops.RateReadout: _readout,
-        ops.Output: _identity}
+        ops.Output: _identity, ops.HostDense: _host_dense, ops.Quantize: _quantize,
+        ops.IntDense: _int_dense, ops.IntLIF: _int_lif, ops.IntRateReadout: _int_readout,
+        ops.Dequantize: _dequantize}
 
 
 def _init_state(op, batch: int, dtype, cycles: int) -> dict:
     if isinstance(op, ops.Dense):
         return {"weight_t": op.weight.T.astype(dtype), "bias": op.bias.astype(dtype)}
-    if isinstance(op, ops.LIF):
-        zeros = np.zeros((batch, op.size), dtype=dtype)
-        return {"v": zeros, "s": zeros.copy(), "beta": dtype(op.beta), "thr": dtype(op.threshold)}
+    if isinstance(op, ops.IntDense):
+        return {"weight_t": op.weight.T.astype(np.int64)}
+    if isinstance(op, (ops.LIF, ops.IntLIF)):
+        kind = np.int64 if isinstance(op, ops.IntLIF) else dtype
+        zeros = np.zeros((batch, op.size), dtype=kind)
+        state = {"v": zeros, "s": zeros.copy()}
+        if isinstance(op, ops.LIF):
+            state.update(beta=dtype(op.beta), thr=dtype(op.threshold))
+        return state
     if isinstance(op, ops.RateReadout):
         return {"sum": np.zeros((batch, op.size), dtype=dtype), "cycles": dtype(cycles)}
+    if isinstance(op, ops.IntRateReadout):
+        return {"sum": np.zeros((batch, op.size), dtype=np.int64)}
     return {}
 
 
@@ -113,8 +168,9 @@ class Interpreter:
                      and not self._after(n, stateful)]
         self.looped = [n for n in cycle_nodes if n != self.input and n not in self.held]
         self.once = graph.per_step_nodes()
-        self.readouts = [n for n in self.once if isinstance(graph.op(n), ops.RateReadout)]
-        self.spiking = {n for n in graph.nodes() if isinstance(graph.op(n), ops.LIF)}
+        self.readouts = [n for n in self.once
+                         if isinstance(graph.op(n), (ops.RateReadout, ops.IntRateReadout))]
+        self.spiking = {n for n in graph.nodes() if isinstance(graph.op(n), STATEFUL_OPS)}
 
     def _after(self, name: str, stateful: set) -> bool:
         src = self.graph.source(name)
@@ -174,3 +230,12 @@ def make_controller(graph: Graph, dtype=np.float64):
 def make_float32_controller(graph: Graph):
     """Closed-loop controller computing in float32 (the torch policies' precision)."""
     return make_controller(graph, np.float32)
+
+
+def make_int_controller(graph: Graph):
+    """Closed-loop controller for an integer graph (bit-exact fixedpoint semantics)."""
+    if not any(isinstance(graph.op(n), ops.INT_OPS) for n in graph.nodes()):
+        from snncompile.errors import SnnCompileError
+
+        raise SnnCompileError("backend numpy-int needs an integer graph: compile with --target")
+    return make_controller(graph, np.float64)

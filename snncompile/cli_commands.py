@@ -105,16 +105,49 @@ def _add_eval(sub) -> None:
     p.set_defaults(func=_cmd_eval)
 
 
+def _parse_approx(items: list[str]) -> dict:
+    allowed = {}
+    for item in items or []:
+        key, _, value = item.partition("=")
+        if key != "reset" or not value:
+            raise SnnCompileError(f"--allow-approx {item!r}: expected reset=<mode>")
+        allowed[key] = value
+    return allowed
+
+
+def _compile_integer(graph, args, out) -> None:
+    from backends import numpy_ref
+    from snncompile import quant_report, quantize, serialize, targets
+    from snncompile.drc import check_design_rules
+
+    profile = targets.get_profile(args.target)
+    float_ctl = numpy_ref.make_controller(graph)
+    obs = quant_report.calibration_observations(float_ctl, args.calibrate_episodes)
+    int_graph, layers, notes = quantize.quantize(graph, profile, obs, _parse_approx(
+        args.allow_approx))
+    cores = check_design_rules(int_graph, profile)
+    report = quant_report.build_report(
+        profile.name, layers, notes, cores, lambda o: numpy_ref.run(graph, o),
+        lambda o: numpy_ref.run(int_graph, o), obs)
+    serialize.save(int_graph, out)
+    report_path = out.with_name(out.stem + ".report.json")
+    report_path.write_text(json.dumps(report, indent=2) + "\n")
+    print(json.dumps(report, indent=2) if args.json else quant_report.format_report(report))
+
+
 def _cmd_compile(args: argparse.Namespace) -> None:
     from pathlib import Path
 
-    from snncompile import serialize
+    from snncompile import serialize, targets
     from snncompile.lower import lower_sb3_zip
 
-    if args.target != "float":
-        raise SnnCompileError(f"target {args.target!r}: only 'float' is available so far")
     out = Path(args.output)
-    serialize.save(lower_sb3_zip(args.policy), out)
+    graph = lower_sb3_zip(args.policy)
+    if args.target not in ("float", "cortex-m7-float"):
+        if targets.get_profile(args.target).integer:
+            _compile_integer(graph, args, out)
+            return
+    serialize.save(graph, out)
     written = [str(out)]
     if args.critic:
         critic_out = out.with_name(out.stem + "_critic" + out.suffix)
@@ -127,7 +160,13 @@ def _add_compile(sub) -> None:
     p = sub.add_parser("compile", help="lower a policy zip to a graph file (no code from the zip runs)")
     p.add_argument("policy", help="SB3 .zip from `snncompile train`")
     p.add_argument("-o", "--output", required=True, help="graph file to write (.snn)")
-    p.add_argument("--target", default="float")
+    p.add_argument("--target", default="float",
+                   help="float, cortex-m7-float, or an integer target: loihi1, loihi2, cortex-m7")
+    p.add_argument("--calibrate-episodes", type=int, default=50,
+                   help="integer targets: episodes flown to calibrate current ranges")
+    p.add_argument("--allow-approx", action="append", metavar="reset=zero",
+                   help="approximate semantics the target lacks (e.g. Loihi 1's reset)")
+    p.add_argument("--json", action="store_true", help="print the quantization report as JSON")
     p.add_argument("--critic", action="store_true", help="also write the value network (_critic)")
     p.set_defaults(func=_cmd_compile)
 

@@ -15,7 +15,7 @@ from snncompile import ops
 from snncompile.errors import SnnCompileError
 
 FORMAT_VERSION = 1
-STATEFUL_OPS = (ops.LIF,)  # ops whose output depends on earlier cycles
+STATEFUL_OPS = (ops.LIF, ops.IntLIF)  # ops whose output depends on earlier cycles
 
 
 class GraphError(SnnCompileError):

@@ -84,14 +84,99 @@ class Output:
     size: int
 
 
+# ---- integer ops (semantics of every integer function: snncompile.fixedpoint) ----
+
+
+@dataclass(frozen=True, eq=False)
+class HostDense:
+    """y = b + sum_j W[:, j] x[j] in float32, summed in index order j = 0, 1, ... with no fused
+    multiply-add: the float observation's layer-1 current as a host or MCU FPU computes it."""
+
+    weight: np.ndarray
+    bias: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.weight.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class Quantize:
+    """q = saturate(round_half_away(x * scale), bits), per element (scale is per neuron); with
+    exp_bits > 0, q is then rounded to the nearest mant << exp (signed mant_bits mantissa,
+    exp in [0, 2^exp_bits)), Loihi's bias encoding for the injected current."""
+
+    scale: np.ndarray
+    bits: int
+    mant_bits: int = 0
+    exp_bits: int = 0
+
+    @property
+    def size(self) -> int:
+        return int(self.scale.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class IntDense:
+    """y = wrap(((W x) << shift) + b, current_bits) with integer W (out, in) and b (out,)."""
+
+    weight: np.ndarray
+    bias: np.ndarray
+    shift: int
+    current_bits: int
+
+    @property
+    def size(self) -> int:
+        return int(self.weight.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class IntLIF:
+    """Integer LIF, delayed reset (r[t] = s[t-1]), per neuron, in execution order:
+
+    v[t] = saturate(decay(v[t-1], d) + I[t] - r[t] thr, v_bits)      (reset "subtract")
+    v[t] = saturate(decay((1 - r[t]) v[t-1], d) + I[t], v_bits)      (reset "zero")
+    s[t] = 1 if v[t] > thr else 0                                     (strict)
+    decay(v, d) = sign(v) ((|v| (4096 - d)) >> 12); thr is per neuron (per-channel scales)."""
+
+    threshold: np.ndarray
+    decay: int
+    reset: str
+    v_bits: int
+
+    @property
+    def size(self) -> int:
+        return int(self.threshold.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class IntRateReadout:
+    """n = sum over the C cycles of s[t]: integer spike counts, once per control step."""
+
+    size: int
+
+
+@dataclass(frozen=True, eq=False)
+class Dequantize:
+    """y = x * scale (float64, per element): integer accumulators back to real values."""
+
+    scale: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.scale.shape[0])
+
+
 FLOAT_OPS = (Input, Dense, ReLU, LIF, RateReadout, Output)
-OP_TYPES = {cls.__name__: cls for cls in FLOAT_OPS}
+INT_OPS = (HostDense, Quantize, IntDense, IntLIF, IntRateReadout, Dequantize)
+OP_TYPES = {cls.__name__: cls for cls in FLOAT_OPS + INT_OPS}
 
 
-def register(cls):
-    """Add an op type to the name table used by serialization (integer ops register here)."""
-    OP_TYPES[cls.__name__] = cls
-    return cls
+def _brief(value):
+    if isinstance(value, np.ndarray):
+        lo, hi = value.min(), value.max()
+        return _fmt(lo.item()) if lo == hi else f"[{_fmt(lo.item())}..{_fmt(hi.item())}]"
+    return value
 
 
 def array_fields(op) -> dict[str, np.ndarray]:
@@ -122,11 +207,13 @@ def op_size(op) -> int:
 def describe(op) -> str:
     """Short one-line description used by the text form and in error messages."""
     name = type(op).__name__
-    if isinstance(op, Dense):
-        return f"{name}({op.weight.shape[1]}->{op.weight.shape[0]})"
     extra = {k: v for k, v in scalar_fields(op).items() if k != "size"}
-    args = ", ".join([f"n={op_size(op)}"] + [f"{k}={_fmt(v)}" for k, v in extra.items()])
-    return f"{name}({args})"
+    if isinstance(op, (Dense, HostDense, IntDense)):
+        head = [f"{op.weight.shape[1]}->{op.weight.shape[0]}"]
+    else:
+        head = [f"n={op_size(op)}"]
+        extra.update({k: _brief(v) for k, v in array_fields(op).items()})
+    return f"{name}({', '.join(head + [f'{k}={_fmt(v)}' for k, v in extra.items()])})"
 
 
 def _fmt(value) -> str:

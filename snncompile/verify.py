@@ -63,7 +63,16 @@ def _check_lif(graph, name, op, in_size):
         _fail(graph, name, f"threshold {op.threshold} must be positive and finite")
 
 
-_CHECKS = {"Dense": _check_dense, "LIF": _check_lif}
+def _check_int_lif(graph, name, op, in_size):
+    _check_elementwise(graph, name, op, in_size)
+    if not 0 <= op.decay <= 4096:
+        _fail(graph, name, f"decay {op.decay} outside the 12-bit range [0, 4096]")
+    if (op.threshold <= 0).any():
+        _fail(graph, name, "thresholds must be positive integers")
+
+
+_CHECKS = {"Dense": _check_dense, "HostDense": _check_dense, "IntDense": _check_dense,
+           "LIF": _check_lif, "IntLIF": _check_int_lif}
 
 
 def _check_stateful_placement(graph: Graph) -> None:

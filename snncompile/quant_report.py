@@ -1,0 +1,55 @@
+"""The quantization report: static per-layer figures plus what calibration flight showed.
+
+The run functions (float and integer interpreters) are passed in, so this module depends on no
+backend."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from snncompile.evaluate import fly_episodes
+
+
+def calibration_observations(float_controller, episodes: int, count: int = 5000,
+                             seed: int = 10_000) -> np.ndarray:
+    """Observations from flying the float graph (nominal parameters, seeds apart from eval's)."""
+    _, obs = fly_episodes(float_controller, episodes, seed=seed, record_obs=count)
+    return obs
+
+
+def build_report(target: str, layers, notes, cores, float_run, int_run, obs) -> dict:
+    """JSON-ready report: per layer figures, saturation/wrap events on the calibration
+    observations, action error of the integer graph against float."""
+    ref, result = float_run(obs), int_run(obs)
+    per_layer = []
+    for layer in layers:
+        act = result.activity.get(layer.node)
+        events = {"saturations": act.saturations, "wraps": act.wraps} if act else {}
+        per_layer.append({"node": layer.node, "kind": layer.kind, **layer.figures, **events,
+                          "cores": cores.get(layer.node)})
+    error = np.abs(result.outputs - ref.outputs)
+    return {"target": target, "calibration_observations": int(obs.shape[0]),
+            "approximations": list(notes), "layers": per_layer,
+            "action_error": {"max": float(error.max()), "mean": float(error.mean()),
+                             "p99": float(np.quantile(error, 0.99))}}
+
+
+def format_report(report: dict) -> str:
+    """Human-readable table of the report."""
+    lines = [f"target {report['target']}: action error vs float "
+             f"max {report['action_error']['max']:.4f}, mean {report['action_error']['mean']:.4f}"
+             f" over {report['calibration_observations']} calibration observations"]
+    lines += [f"  approximation: {note}" for note in report["approximations"]]
+    for layer in report["layers"]:
+        figures = ", ".join(f"{k}={_short(v)}" for k, v in layer.items()
+                            if k not in ("node", "kind") and v is not None)
+        lines.append(f"  {layer['node']:>11} ({layer['kind']}): {figures}")
+    return "\n".join(lines)
+
+
+def _short(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_short(v) for v in value) + "]"
+    return str(value)

@@ -1,0 +1,119 @@
+"""Hardware target profiles as data: arithmetic, limits, features and energy/time tables.
+
+Every number cites its source (see ../shared/facts/hardware.md for the collected facts):
+[Davies18] Davies et al., "Loihi: a neuromorphic manycore processor", IEEE Micro 38(1), 2018
+           (Table 2: energy and time per event, pre-silicon, 0.75 V).
+[Lava]     Lava's bit-accurate LIF model (lava proc/lif/models.py, PyLifModelBitAcc): 24-bit u
+           and v, 12-bit decays, <<6 on input and threshold, u wraps, v saturates.
+[SANAFE]   Boyle et al., IEEE TCAD 2025, SANA-FE arch/loihi.yaml (silicon-calibrated Loihi).
+[Intel21]  Intel Loihi 2 brief 2021; Orchard et al., SiPS 2021.
+[ST]       STM32H743 (Cortex-M7, 480 MHz) facts; INDIflight compiler flags.
+[Horowitz] Horowitz, ISSCC 2014, 45 nm arithmetic and memory energies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from snncompile.errors import SnnCompileError
+
+
+@dataclass(frozen=True)
+class EnergyEntry:
+    """Energy (pJ) and time (ns) of one event kind, with its source; estimate=True if no
+    measured or published figure exists for this target."""
+
+    energy_pj: float
+    time_ns: float
+    source: str
+    estimate: bool = False
+
+
+@dataclass(frozen=True)
+class TargetProfile:
+    """One compilation target. Integer profiles quantize; float profiles keep float32."""
+
+    name: str
+    integer: bool
+    weight_bits: int = 8
+    weight_exp_range: tuple = (-8, 7)  # power-of-two weight scale exponents allowed
+    per_channel_weights: bool = False
+    current_bits: int = 24  # synaptic current u (wraps)
+    v_bits: int = 24  # membrane (saturates)
+    decay_bits: int = 12
+    input_shift: int = 6  # Loihi: u += input << 6 [Lava]
+    threshold_shift: int = 6  # Loihi: thr = mant << 6, so thresholds are multiples of 64 [Lava]
+    threshold_mant_bits: int = 17  # unsigned threshold mantissa [Davies18]
+    bias_mant_bits: int = 13  # signed bias mantissa, bias = mant << exp [Davies18]
+    bias_exp_bits: int = 3
+    reset_modes: tuple = ("subtract", "zero")
+    graded_spikes: bool = False
+    neurons_per_core: int = 1024
+    input_axons_per_core: int = 4096
+    output_axons_per_core: int = 4096
+    synapse_memory_bits: int = 128 * 1024 * 8
+    cores_per_chip: int = 128
+    core_per_layer: bool = True  # neuromorphic: layers on their own cores; MCU: one CPU for all
+    first_layer_on: str = "host"  # where W1 x + b1 of the float observation is computed
+    sources: tuple = ()
+    energy: dict = field(default_factory=dict)
+    notes: str = ""
+
+
+_LOIHI1_ENERGY = {  # [Davies18] Table 2
+    "synaptic_op": EnergyEntry(23.6, 3.5, "Davies18 Table 2 (synaptic spike op, minimum)"),
+    "neuron_update_active": EnergyEntry(81.0, 8.4, "Davies18 Table 2"),
+    "neuron_update_inactive": EnergyEntry(52.0, 5.3, "Davies18 Table 2"),
+    "spike_in_tile": EnergyEntry(1.7, 2.1, "Davies18 Table 2"),
+    "hop_east_west": EnergyEntry(3.0, 4.1, "Davies18 Table 2"),
+    "hop_north_south": EnergyEntry(4.0, 6.5, "Davies18 Table 2"),
+    "barrier_sync_1_32_tiles": EnergyEntry(0.0, 465.0, "Davies18 Table 2 (113-465 ns, upper)"),
+}
+
+LOIHI1 = TargetProfile(
+    name="loihi1", integer=True, reset_modes=("zero",), graded_spikes=False,
+    sources=("Davies18", "Lava", "SANAFE"), energy=_LOIHI1_ENERGY,
+    notes="Loihi 1 resets v to 0 on a spike: no subtract reset [Davies18, Lava]. 128 cores, "
+          "1024 compartments, 4096 in/out axons, 128 KB synapse memory per core [Davies18].")
+
+LOIHI2 = TargetProfile(
+    name="loihi2", integer=True, reset_modes=("subtract", "zero"), graded_spikes=True,
+    neurons_per_core=8192, synapse_memory_bits=128 * 1024 * 8, first_layer_on="embedded-x86",
+    sources=("Intel21",),
+    energy={k: EnergyEntry(e.energy_pj, e.time_ns, "estimate: Loihi 1 figure "
+                           f"({e.source}); Intel publishes no Loihi 2 per-op table", True)
+            for k, e in _LOIHI1_ENERGY.items()},
+    notes="Programmable (microcode) neurons allow subtract reset; graded spikes up to 24 bits; "
+          "8192 neurons per core, 128 cores, 6 embedded x86 cores [Intel21]. Synapse memory per "
+          "core is not published; 128 KB (Loihi 1) is assumed.")
+
+CORTEX_M7 = TargetProfile(
+    name="cortex-m7", integer=True, per_channel_weights=True, current_bits=32, v_bits=32,
+    input_shift=8, threshold_shift=0, threshold_mant_bits=30, bias_mant_bits=32, bias_exp_bits=0,
+    neurons_per_core=1 << 20, input_axons_per_core=1 << 20, output_axons_per_core=1 << 20,
+    synapse_memory_bits=128 * 1024 * 8, cores_per_chip=1, core_per_layer=False,
+    first_layer_on="mcu-fpu", sources=("ST", "Horowitz"),
+    energy={"cpu_cycle": EnergyEntry(850.0, 1e9 / 480e6,
+                                     "estimate: 0.35-0.5 W at 480 MHz, 0.7-1.0 nJ per cycle "
+                                     "(ST DS12110 to be checked)", True)},
+    notes="STM32H743: 2 MB flash, 1 MB RAM (128 KB DTCM holds weights and state); int8 "
+          "weights with per-channel scales, int32 state; layer 1 in float32 on the FPU [ST].")
+
+CORTEX_M7_FLOAT = TargetProfile(
+    name="cortex-m7-float", integer=False, weight_bits=32, per_channel_weights=False,
+    current_bits=32, v_bits=32, input_shift=0, threshold_shift=0, cores_per_chip=1,
+    core_per_layer=False,
+    neurons_per_core=1 << 20, input_axons_per_core=1 << 20, output_axons_per_core=1 << 20,
+    synapse_memory_bits=1024 * 1024 * 8, first_layer_on="mcu-fpu", sources=("ST",),
+    energy=CORTEX_M7.energy,
+    notes="float32 throughout on the FPU (fpv5-d16), as the paper's deployment [ST].")
+
+PROFILES = {p.name: p for p in (LOIHI1, LOIHI2, CORTEX_M7, CORTEX_M7_FLOAT)}
+
+
+def get_profile(name: str) -> TargetProfile:
+    """Profile by name; unknown names list the known ones."""
+    if name not in PROFILES:
+        raise SnnCompileError(f"unknown target {name!r}; known targets: {', '.join(PROFILES)}, "
+                              "float")
+    return PROFILES[name]
