@@ -16,6 +16,23 @@ RESET_MODES = ("subtract", "zero", "none")
 RESET_TIMINGS = ("delayed", "immediate")
 
 
+class _SizedByWeight:
+    """Ops whose output size is the number of rows of their weight matrix."""
+
+    @property
+    def size(self) -> int:
+        return int(self.weight.shape[0])
+
+
+class _SizedByVector:
+    """Ops whose output size is the length of their per-neuron parameter vector."""
+    vector_field = ""
+
+    @property
+    def size(self) -> int:
+        return int(getattr(self, self.vector_field).shape[0])
+
+
 @dataclass(frozen=True, eq=False)
 class Input:
     """x[t] = observation, the same at every cycle of a control step (held input)."""
@@ -24,15 +41,11 @@ class Input:
 
 
 @dataclass(frozen=True, eq=False)
-class Dense:
+class Dense(_SizedByWeight):
     """y = W x + b, with W of shape (out, in) and b of shape (out,)."""
 
     weight: np.ndarray
     bias: np.ndarray
-
-    @property
-    def size(self) -> int:
-        return int(self.weight.shape[0])
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,20 +101,16 @@ class Output:
 
 
 @dataclass(frozen=True, eq=False)
-class HostDense:
+class HostDense(_SizedByWeight):
     """y = b + sum_j W[:, j] x[j] in float32, summed in index order j = 0, 1, ... with no fused
     multiply-add: the float observation's layer-1 current as a host or MCU FPU computes it."""
 
     weight: np.ndarray
     bias: np.ndarray
 
-    @property
-    def size(self) -> int:
-        return int(self.weight.shape[0])
-
 
 @dataclass(frozen=True, eq=False)
-class Quantize:
+class Quantize(_SizedByVector):
     """q = saturate(round_half_away(x * scale), bits), per element (scale is per neuron); with
     exp_bits > 0, q is then rounded to the nearest mant << exp (signed mant_bits mantissa,
     exp in [0, 2^exp_bits)), Loihi's bias encoding for the injected current."""
@@ -110,14 +119,11 @@ class Quantize:
     bits: int
     mant_bits: int = 0
     exp_bits: int = 0
-
-    @property
-    def size(self) -> int:
-        return int(self.scale.shape[0])
+    vector_field = "scale"
 
 
 @dataclass(frozen=True, eq=False)
-class IntDense:
+class IntDense(_SizedByWeight):
     """y = wrap(((W x) << shift) + b, current_bits) with integer W (out, in) and b (out,)."""
 
     weight: np.ndarray
@@ -125,13 +131,9 @@ class IntDense:
     shift: int
     current_bits: int
 
-    @property
-    def size(self) -> int:
-        return int(self.weight.shape[0])
-
 
 @dataclass(frozen=True, eq=False)
-class IntLIF:
+class IntLIF(_SizedByVector):
     """Integer LIF, delayed reset (r[t] = s[t-1]), per neuron, in execution order:
 
     v[t] = saturate(decay(v[t-1], d) + I[t] - r[t] thr, v_bits)      (reset "subtract")
@@ -143,10 +145,7 @@ class IntLIF:
     decay: int
     reset: str
     v_bits: int
-
-    @property
-    def size(self) -> int:
-        return int(self.threshold.shape[0])
+    vector_field = "threshold"
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,14 +156,11 @@ class IntRateReadout:
 
 
 @dataclass(frozen=True, eq=False)
-class Dequantize:
+class Dequantize(_SizedByVector):
     """y = x * scale (float64, per element): integer accumulators back to real values."""
 
     scale: np.ndarray
-
-    @property
-    def size(self) -> int:
-        return int(self.scale.shape[0])
+    vector_field = "scale"
 
 
 FLOAT_OPS = (Input, Dense, ReLU, LIF, RateReadout, Output)

@@ -67,20 +67,29 @@ class _Payload:
         return (open, (self.marker, "w"))
 
 
-def test_compile_neither_runs_nor_needs_pickled_entries(policy_zips, tmp_path):
-    marker = tmp_path / "code_ran"
-    evil = tmp_path / "evil.zip"
-    with zipfile.ZipFile(policy_zips["snn"]) as zin, zipfile.ZipFile(evil, "w") as zout:
+def _with_edited_data(src, dst, edit):
+    """Copy a policy zip, passing its `data` JSON through edit(doc)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
         for item in zin.namelist():
             data = zin.read(item)
             if item == "data":
                 doc = json.loads(data)
-                payload = base64.b64encode(pickle.dumps(_Payload(marker))).decode()
-                for value in doc.values():
-                    if isinstance(value, dict) and ":serialized:" in value:
-                        value[":serialized:"] = payload
+                edit(doc)
                 data = json.dumps(doc)
             zout.writestr(item, data)
+    return dst
+
+
+def test_compile_neither_runs_nor_needs_pickled_entries(policy_zips, tmp_path):
+    marker = tmp_path / "code_ran"
+    payload = base64.b64encode(pickle.dumps(_Payload(marker))).decode()
+
+    def poison(doc):
+        for value in doc.values():
+            if isinstance(value, dict) and ":serialized:" in value:
+                value[":serialized:"] = payload
+
+    evil = _with_edited_data(policy_zips["snn"], tmp_path / "evil.zip", poison)
     graph = lower_sb3_zip(evil)
     assert not marker.exists() and graph.cycles == 5
     from stable_baselines3 import PPO
@@ -104,15 +113,8 @@ def test_bad_policy_files_give_one_line_errors(policy_zips, tmp_path, capsys):
 
 
 def test_policy_with_other_spaces_is_rejected(policy_zips, tmp_path):
-    wrong = tmp_path / "wrong.zip"
-    with zipfile.ZipFile(policy_zips["ann"]) as zin, zipfile.ZipFile(wrong, "w") as zout:
-        for item in zin.namelist():
-            data = zin.read(item)
-            if item == "data":
-                doc = json.loads(data)
-                doc["observation_space"]["_shape"] = [12]
-                data = json.dumps(doc)
-            zout.writestr(item, data)
+    wrong = _with_edited_data(policy_zips["ann"], tmp_path / "wrong.zip",
+                              lambda doc: doc["observation_space"].update(_shape=[12]))
     with pytest.raises(SnnCompileError, match=r"wrong.zip: observation_space has shape \[12\]"):
         lower_sb3_zip(wrong)
 
