@@ -157,7 +157,8 @@ def _cmd_compile(args: argparse.Namespace) -> None:
 
 
 def _add_compile(sub) -> None:
-    p = sub.add_parser("compile", help="lower a policy zip to a graph file (no code from the zip runs)")
+    p = sub.add_parser("compile",
+                       help="lower a policy zip to a graph file (no code from the zip runs)")
     p.add_argument("policy", help="SB3 .zip from `snncompile train`")
     p.add_argument("-o", "--output", required=True, help="graph file to write (.snn)")
     p.add_argument("--target", default="float",

@@ -22,7 +22,8 @@ CRASH_REASONS = ("ground", "out_of_box", "missed_gate", "rate_limit")
 
 
 def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize: bool = False,
-                 start: str = "paper", record_obs: int = 0) -> tuple[list[EpisodeStats], np.ndarray]:
+                 start: str = "paper",
+                 record_obs: int = 0) -> tuple[list[EpisodeStats], np.ndarray]:
     """Fly `episodes` episodes at once (drone i seeded with seed + i, one episode each).
 
     Returns the per-episode statistics and, if record_obs > 0, up to that many observations seen
@@ -95,7 +96,8 @@ def _check_spaces(path: Path, model) -> None:
     obs_shape, act_shape = model.observation_space.shape, model.action_space.shape
     if obs_shape != (dyn.OBS_SIZE,) or act_shape != (dyn.ACTION_SIZE,):
         raise SnnCompileError(f"{path}: policy expects observations {obs_shape} and actions "
-                              f"{act_shape}, the env has ({dyn.OBS_SIZE},) and ({dyn.ACTION_SIZE},)")
+                              f"{act_shape}, the env has ({dyn.OBS_SIZE},) and "
+                              f"({dyn.ACTION_SIZE},)")
 
 
 def torch_controller(model, deterministic: bool = True) -> Controller:

@@ -155,7 +155,8 @@ def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path
     last = out / "last.zip"
     if not resume:
         if last.exists():
-            raise SnnCompileError(f"{last} exists: pass --resume to continue, or choose a new --out")
+            raise SnnCompileError(f"{last} exists: pass --resume to continue, or choose a new "
+                                  "--out")
         return make_model(kind, cycles, env, seed, settings, implementation), float("-inf")
     if not last.exists():
         raise SnnCompileError(f"--resume: no checkpoint {last}")

@@ -28,7 +28,8 @@ def test_text_form_is_one_line_per_node_and_stable():
     graph = small_snn()
     lines = [line for line in graph.text().splitlines() if not line.startswith("#")]
     assert lines[0] == "obs = Input(n=6)"
-    assert lines[2].startswith("lif1 = LIF(n=8, beta=0.95, threshold=1.0") and lines[2].endswith("<- fc1")
+    assert lines[2].startswith("lif1 = LIF(n=8, beta=0.95, threshold=1.0")
+    assert lines[2].endswith("<- fc1")
     assert len(lines) == len(graph) and graph.text() == small_snn().text()
 
 

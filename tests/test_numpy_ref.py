@@ -8,9 +8,9 @@ from torch import nn
 
 from backends import numpy_ref
 from snncompile import ops
+from snncompile.check import spike_agreement
 from snncompile.ir import Graph
 from snncompile.lower import lower_sequential
-from snncompile.check import spike_agreement
 from tests.test_ir import small_snn
 
 # One neuron, beta 0.5, threshold 1, input 0.75 held for 6 cycles (all values exact in binary).

@@ -118,7 +118,8 @@ def test_integer_graph_tracks_the_float_graph_and_round_trips(tmp_path):
         assert {layer.node for layer in layers} >= {"fc1", "lif1", "fc2", "head"}
         back = serialize.load(serialize.save(int_graph, tmp_path / f"{profile.name}.snn"))
         assert back.op("fc2").weight.dtype == np.int8
-        assert np.array_equal(numpy_ref.run(back, obs).outputs, numpy_ref.run(int_graph, obs).outputs)
+        assert np.array_equal(numpy_ref.run(back, obs).outputs,
+                              numpy_ref.run(int_graph, obs).outputs)
 
 
 def test_loihi1_subtract_reset_needs_an_explicit_approximation():

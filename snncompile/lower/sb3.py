@@ -33,7 +33,8 @@ def read_sb3_zip(path: Path) -> tuple[dict, dict]:
             raw = zf.read("policy.pth")
         state = torch.load(io.BytesIO(raw), weights_only=True, map_location="cpu")
     except zipfile.BadZipFile:
-        raise SnnCompileError(f"{path}: not a stable-baselines3 zip (corrupt or wrong file)") from None
+        raise SnnCompileError(f"{path}: not a stable-baselines3 zip (corrupt or wrong file)") \
+            from None
     except KeyError as err:
         raise SnnCompileError(f"{path}: missing zip entry {err}") from None
     except Exception as err:  # json / torch unpickler errors come in many types

@@ -8,6 +8,7 @@ inserted after it), and the remaining layers run once per control step.
 from __future__ import annotations
 
 import snntorch
+import numpy as np
 import torch
 from torch import nn
 
@@ -22,8 +23,8 @@ RESET_NAMES = {"subtract": "subtract", "zero": "zero", "none": "none"}
 
 def _linear(path: str, module: nn.Linear, in_size: int):
     weight = module.weight.detach().cpu().numpy().astype("float32", copy=True)
-    bias = (module.bias.detach().cpu().numpy().astype("float32", copy=True) if module.bias is not None
-            else torch.zeros(module.out_features).numpy())
+    bias = (module.bias.detach().cpu().numpy().astype("float32", copy=True)
+            if module.bias is not None else np.zeros(module.out_features, dtype=np.float32))
     return ops.Dense(weight, bias)
 
 

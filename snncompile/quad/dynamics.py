@@ -17,7 +17,20 @@ import math
 import numpy as np
 from numba import njit
 
-from snncompile.quad.params import GRAVITY, K_L, K_P, K_Q, K_R, K_RD, K_W, K_X, K_Y, TAU, W_MAX, W_MIN
+from snncompile.quad.params import (
+    GRAVITY,
+    K_L,
+    K_P,
+    K_Q,
+    K_R,
+    K_RD,
+    K_W,
+    K_X,
+    K_Y,
+    TAU,
+    W_MAX,
+    W_MIN,
+)
 from snncompile.quad.track import GATE_HALF_SIZE
 
 STATE_SIZE = 16

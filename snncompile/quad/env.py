@@ -1,4 +1,4 @@
-"""Single-drone gymnasium interface to the gate-racing core (registered as snncompile/QuadGates-v0)."""
+"""Single-drone gymnasium interface to the gate-racing core (id snncompile/QuadGates-v0)."""
 
 from __future__ import annotations
 
