@@ -7,8 +7,8 @@ inserted after it), and the remaining layers run once per control step.
 
 from __future__ import annotations
 
-import snntorch
 import numpy as np
+import snntorch
 import torch
 from torch import nn
 
