@@ -43,3 +43,26 @@ def test_eval_table_splits_crashed_and_successful(tmp_path):
     assert table["crash_rate"] == pytest.approx(100 * table["crashed"]["episodes"] / 20)
     again = summarize(fly_episodes(torch_controller(model), 20, seed=3)[0])
     assert again == table  # seeded and deterministic
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_interrupting_training_leaves_a_usable_checkpoint(tmp_path, sig):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    code = ("from snncompile.train import PPOSettings, train; "
+            "train('ann', 1, 10**9, %r, settings=PPOSettings(n_envs=4, n_steps=64, "
+            "batch_size=128, n_epochs=1))" % str(out))
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not (out / "best.zip").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(getattr(signal, sig))
+    assert proc.wait(timeout=120) == 0
+    state = json.loads((out / "train_state.json").read_text())
+    assert state["num_timesteps"] > 0
+    assert load_sb3_policy(out / "last.zip").num_timesteps == state["num_timesteps"]
