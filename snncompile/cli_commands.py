@@ -117,18 +117,13 @@ def _parse_approx(items: list[str]) -> dict:
 
 def _compile_integer(graph, args, out) -> None:
     from backends import numpy_ref
-    from snncompile import quant_report, quantize, serialize, targets
-    from snncompile.drc import check_design_rules
+    from snncompile import quant_report, serialize, targets
 
-    profile = targets.get_profile(args.target)
-    float_ctl = numpy_ref.make_controller(graph)
-    obs = quant_report.calibration_observations(float_ctl, args.calibrate_episodes)
-    int_graph, layers, notes = quantize.quantize(graph, profile, obs, _parse_approx(
-        args.allow_approx))
-    cores = check_design_rules(int_graph, profile)
-    report = quant_report.build_report(
-        profile.name, layers, notes, cores, lambda o: numpy_ref.run(graph, o),
-        lambda o: numpy_ref.run(int_graph, o), obs)
+    obs = quant_report.calibration_observations(numpy_ref.make_controller(graph),
+                                                args.calibrate_episodes)
+    int_graph, report = quant_report.compile_integer(
+        graph, targets.get_profile(args.target), obs, _parse_approx(args.allow_approx),
+        numpy_ref.run)
     serialize.save(int_graph, out)
     report_path = out.with_name(out.stem + ".report.json")
     report_path.write_text(json.dumps(report, indent=2) + "\n")

@@ -7,7 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from snncompile.drc import check_design_rules
 from snncompile.evaluate import fly_episodes
+from snncompile.quantize import quantize
+from snncompile.targets import TargetProfile
 
 
 def calibration_observations(float_controller, episodes: int, count: int = 5000,
@@ -15,6 +18,17 @@ def calibration_observations(float_controller, episodes: int, count: int = 5000,
     """Observations from flying the float graph (nominal parameters, seeds apart from eval's)."""
     _, obs = fly_episodes(float_controller, episodes, seed=seed, record_obs=count)
     return obs
+
+
+def compile_integer(graph, profile: TargetProfile, obs: np.ndarray, allow_approx: dict, run):
+    """quantize + design rules + report; run(graph, obs) -> Result is the interpreter to use.
+
+    Returns (integer graph, report dict)."""
+    int_graph, layers, notes = quantize(graph, profile, obs, allow_approx)
+    cores = check_design_rules(int_graph, profile)
+    report = build_report(profile.name, layers, notes, cores, lambda o: run(graph, o),
+                          lambda o: run(int_graph, o), obs)
+    return int_graph, report
 
 
 def build_report(target: str, layers, notes, cores, float_run, int_run, obs) -> dict:
