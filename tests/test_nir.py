@@ -74,3 +74,37 @@ def test_relu_graphs_do_not_export(tmp_path):
     with pytest.raises(SnnCompileError, match="'r' \\(ReLU\\) has no NIR primitive"):
         export_nir(graph, tmp_path / "x.nir")
     assert not (tmp_path / "x.nir").exists()
+
+
+def _leaky_net():
+    import snntorch
+    import torch
+
+    torch.manual_seed(0)
+    return torch.nn.Sequential(torch.nn.Linear(6, 8), snntorch.Leaky(beta=0.9),
+                               torch.nn.Linear(8, 8), snntorch.Leaky(beta=0.9))
+
+
+def test_our_exporter_handles_the_linear_leaky_network(tmp_path):
+    from snncompile.lower import lower_sequential
+
+    graph = lower_sequential(_leaky_net(), obs_size=6, cycles=4)
+    back = import_nir(export_nir(graph, tmp_path / "ours.nir"))
+    obs = np.random.default_rng(1).standard_normal((50, 6))
+    assert np.array_equal(numpy_ref.run(graph, obs).outputs, numpy_ref.run(back, obs).outputs)
+
+
+def test_snntorch_exported_file_imports_when_snntorchs_exporter_works(tmp_path):
+    pytest.importorskip("nirtorch", reason="snnTorch's NIR exporter needs the nirtorch package")
+    import torch
+    from snntorch.export_nir import export_to_nir
+
+    try:  # snnTorch 1.0 + nirtorch 2.6 fail here with a type-inference error (noted in README)
+        exported = export_to_nir(_leaky_net(), torch.randn(1, 6))
+        nir.write(tmp_path / "snntorch.nir", exported)
+    except Exception as err:
+        pytest.skip(f"snnTorch's own export_to_nir fails with the installed versions: "
+                    f"{type(err).__name__}: {str(err)[:120]}")
+    with pytest.warns(NirAssumptionWarning):
+        graph = import_nir(tmp_path / "snntorch.nir", cycles=4, reset="subtract")
+    assert len(graph.nodes_of(ops.LIF)) == 2
