@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from snncompile import ops
+from snncompile.errors import SnnCompileError
 from snncompile.evaluate import fly_episodes, summarize, torch_controller
 from snncompile.policies.trace import record_layers
 
@@ -64,13 +66,15 @@ def spike_agreement(ref_spikes, ref_mems, torch_spikes, threshold: float) -> dic
 
 
 def open_loop(graph, model, run_backend, obs: np.ndarray) -> dict:
-    """Action and spike comparison on recorded observations."""
+    """Action and spike comparison on recorded observations (actor graphs)."""
+    if graph.output_node() != "action":
+        raise SnnCompileError(f"check compares actor graphs; this graph outputs "
+                              f"{graph.output_node()!r}")
     result = run_backend(graph, obs)
-    reference = torch_actions(model, obs) if graph.output_node() == "action" else None
-    diff = np.abs(result.outputs - reference).max(axis=1)
+    diff = np.abs(result.outputs - torch_actions(model, obs)).max(axis=1)
     report = {"observations": int(obs.shape[0]), "max_action_diff": float(diff.max()),
               "actions_within_1e-5": float((diff <= ACTION_TOLERANCE).mean())}
-    lif_nodes = [n for n in graph.nodes() if n.startswith("lif")]
+    lif_nodes = graph.nodes_of(ops.LIF)
     if lif_nodes:
         spikes, _ = record_layers(model.policy.mlp_extractor, obs)
         threshold = float(graph.op(lif_nodes[0]).threshold)
