@@ -41,3 +41,18 @@ def test_unknown_backend_is_a_one_line_error(policy_zips, tmp_path, capsys):  # 
     assert main(["eval", str(graph), "--backend", "loihi9", "--episodes", "2"]) == 2
     assert capsys.readouterr().err.strip() == ("snncompile: error: unknown backend 'loihi9'; "
                                                "known backends: numpy, numpy-f32, numpy-int")
+
+
+def test_check_reports_agreement_and_explains_flips(policy_zips, tmp_path, capsys):  # noqa: F811
+    graph = tmp_path / "snn.snn"
+    main(["compile", str(policy_zips["snn"]), "-o", str(graph)])
+    capsys.readouterr()
+    assert main(["check", str(graph), "--against", str(policy_zips["snn"]), "--observations",
+                 "600", "--episodes", "6", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    ol = report["open_loop"]
+    assert ol["observations"] == 600 and ol["actions_within_1e-5"] >= 0.99
+    spikes = ol["spikes"]
+    assert len(spikes["per_layer_agreement"]) == 3 and min(spikes["per_layer_agreement"]) > 0.999
+    assert spikes["first_flips_near_threshold"] == spikes["observations_with_flips"]
+    assert report["closed_loop"]["episodes"] == 6
