@@ -1,35 +1,50 @@
 """`snncompile bench train`: PPO env-steps/s of the ANN, the snnTorch SNN and the fused SNN.
 
-All three run in one process on the same env and the paper's PPO settings, a few PPO iterations
-each (rollout of 100 x 1000 steps, then 10 epochs of minibatches of 5000), so the ratios
-compare like with like on this machine at this moment."""
+All three run on the same env and the paper's PPO settings, a few PPO iterations each (rollout
+of 100 x 1000 steps, then 10 epochs of minibatches of 5000) after one warm-up iteration (numba
+compilation, allocator). Each runs in a fresh Python process, one after the other, so thread
+pools and caches of one do not slow the next; the ratios compare like with like."""
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import time
 
 from snncompile.quad.vecenv import QuadVecEnv
 from snncompile.train import PPOSettings, make_model
 
+CASES = {"ann_steps_per_s": ("ann", "fused"), "snn_snntorch_steps_per_s": ("snn", "snntorch"),
+         "snn_fused_steps_per_s": ("snn", "fused")}
 
-def _steps_per_s(kind: str, cycles: int, implementation: str, iterations: int,
-                 settings: PPOSettings, seed: int) -> float:
+
+def steps_per_s(kind: str, cycles: int, implementation: str, iterations: int, seed: int = 0,
+                settings: PPOSettings = PPOSettings()) -> float:
+    """Env-steps/s of `iterations` PPO iterations after a warm-up iteration, in this process."""
     env = QuadVecEnv(settings.n_envs, seed=seed)
     model = make_model(kind, cycles, env, seed, settings, implementation)
     steps = iterations * settings.n_steps * settings.n_envs
-    model.learn(settings.n_steps * settings.n_envs)  # warm-up: numba compile, allocator
+    model.learn(settings.n_steps * settings.n_envs)
     start = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
     return steps / (time.perf_counter() - start)
 
 
-def bench_train(iterations: int = 2, cycles: int = 10, seed: int = 0,
-                settings: PPOSettings = PPOSettings()) -> dict:
+def _in_subprocess(kind: str, cycles: int, implementation: str, iterations: int) -> float:
+    code = ("import json, sys; from snncompile.bench_train import steps_per_s; "
+            f"print(json.dumps(steps_per_s({kind!r}, {cycles}, {implementation!r}, "
+            f"{iterations})))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def bench_train(iterations: int = 2, cycles: int = 10) -> dict:
     """JSON-ready dict of env-steps/s for the three policies and their ratios."""
-    ann = _steps_per_s("ann", cycles, "fused", iterations, settings, seed)
-    snn_ref = _steps_per_s("snn", cycles, "snntorch", iterations, settings, seed)
-    snn_fused = _steps_per_s("snn", cycles, "fused", iterations, settings, seed)
-    return {"benchmark": "train", "cycles": cycles, "iterations": iterations,
-            "ann_steps_per_s": ann, "snn_snntorch_steps_per_s": snn_ref,
-            "snn_fused_steps_per_s": snn_fused, "fused_over_snntorch": snn_fused / snn_ref,
-            "ann_over_fused": ann / snn_fused}
+    result = {"benchmark": "train", "cycles": cycles, "iterations": iterations}
+    for key, (kind, implementation) in CASES.items():
+        result[key] = _in_subprocess(kind, cycles, implementation, iterations)
+    result["fused_over_snntorch"] = result["snn_fused_steps_per_s"] / \
+        result["snn_snntorch_steps_per_s"]
+    result["ann_over_fused"] = result["ann_steps_per_s"] / result["snn_fused_steps_per_s"]
+    return result
