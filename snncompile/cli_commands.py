@@ -49,6 +49,10 @@ def _controller(args: argparse.Namespace):
     import backends
 
     graph, name = _load_graph(args.policy), args.backend or "numpy"
+    sizes = (graph.op(graph.input_node()).size, graph.op(graph.output_node()).size)
+    if sizes != (20, 4):
+        raise SnnCompileError(f"{args.policy}: graph maps {sizes[0]} inputs to {sizes[1]} "
+                              f"outputs ({graph.output_node()!r}); flying needs 20 -> 4")
     return backends.controller_factory(name)(graph), name
 
 

@@ -56,3 +56,11 @@ def test_check_reports_agreement_and_explains_flips(policy_zips, tmp_path, capsy
     assert len(spikes["per_layer_agreement"]) == 3 and min(spikes["per_layer_agreement"]) > 0.999
     assert spikes["first_flips_near_threshold"] == spikes["observations_with_flips"]
     assert report["closed_loop"]["episodes"] == 6
+
+
+def test_eval_refuses_a_critic_graph(policy_zips, tmp_path, capsys):  # noqa: F811
+    main(["compile", str(policy_zips["snn"]), "-o", str(tmp_path / "p.snn"), "--critic"])
+    capsys.readouterr()
+    assert main(["eval", str(tmp_path / "p_critic.snn"), "--episodes", "2"]) == 2
+    assert "graph maps 20 inputs to 1 outputs ('value'); flying needs 20 -> 4" in \
+        capsys.readouterr().err
