@@ -74,10 +74,9 @@ def _weight_scale(name: str, weight: np.ndarray, profile: TargetProfile) -> np.n
                     "remove it or give it weights")
     if profile.per_channel_weights:
         return limit / peak
+    # The power-of-two scale is folded into the layer's bias and threshold; whether those fit
+    # their encodings is checked where they are built (_threshold, _bias) and by the DRC.
     exponent = int(np.floor(np.log2(limit / peak[0])))
-    lo, hi = profile.weight_exp_range
-    if not lo - 16 <= exponent <= hi + 16:
-        _fail(name, f"weights need a scale 2^{exponent}, outside what the target can shift")
     return np.full(weight.shape[0], 2.0 ** exponent)
 
 
