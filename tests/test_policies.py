@@ -64,9 +64,33 @@ def test_fused_spikes_equal_snntorch_spikes_in_every_layer():
         mems = np.empty((3, 10, 64), np.float32)
         spikes = np.empty_like(mems)
         fused_lif._row_forward(i1[row], w2t, b2, w3t, b3, 10, np.float32(0.999),
-                               np.float32(1.0), mems, spikes, np.empty((3, 64), np.float32))
+                               np.float32(1.0), mems, spikes, np.empty((3, 64), np.float32),
+                               np.empty(64, np.int64))
         for layer in range(3):
             np.testing.assert_array_equal(spikes[layer], ref[layer][:, row])
+
+
+def test_interleaved_forwards_keep_their_own_membrane_records():
+    """Two differentiated forwards before either backward (records come from a pool) must each
+    get the gradients of their own inputs."""
+    net, x = _random_net()
+    y = torch.randn(300, 20)
+    grads = []
+    for inputs in ((x,), (y,), (x, y)):
+        net.zero_grad()
+        outs = [net(v)[0] for v in inputs]
+        sum(o.sum() for o in outs).backward()
+        grads.append([p.grad.clone() for p in net.actor.parameters()])
+    for g_x, g_y, g_both in zip(*grads):
+        assert torch.allclose(g_x + g_y, g_both, rtol=1e-5, atol=1e-6)
+
+
+def test_fused_refuses_widths_it_was_not_compiled_for():
+    net = SpikingActorCritic(20, SpikingConfig(hidden=(32, 32, 32)))
+    with pytest.raises(ValueError, match="compiled for 3 layers of 64.*snntorch"):
+        net(torch.randn(4, 20))
+    net.implementation = "snntorch"
+    assert net(torch.randn(4, 20))[0].shape == (4, 32)
 
 
 def _tiny_settings():

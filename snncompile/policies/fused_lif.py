@@ -3,9 +3,14 @@
 Why this shape: at PPO's batch of 5000, stepping three layers cycle by cycle in torch streams
 (B, 64) membranes through memory 3 C times each way, and that traffic, not the matmuls, sets
 the speed. Here each (network, observation) row runs all three layers through all C cycles with
-its membranes in registers, and layers 2 and 3 are event-driven: a binary input spike adds one
-weight row. The backward pass recomputes the row's forward (cheaper than storing it) and runs
-the adjoint of the membrane recursion in reverse, accumulating weight gradients per thread.
+its membranes in L1, and layers 2 and 3 are event-driven: a binary input spike adds one weight
+row. A forward that will be differentiated records the row's membranes (the spikes follow from
+them: s = m > thr), so the backward only runs the adjoint of the membrane recursion in reverse,
+accumulating weight gradients per thread.
+
+The layer width is a compile-time constant (WIDTH, the paper's 64): with a fixed trip count
+LLVM unrolls the 64-wide row operations and drops their runtime checks (measured 15 % faster
+per PPO minibatch than the same code over runtime widths).
 
 Semantics are snnTorch Leaky with the defaults the paper used (facts file, "snnTorch Leaky
 semantics"): m[t] = beta m[t-1] + I[t] - thr s[t-1] (reset s[t-1] detached),
@@ -24,12 +29,14 @@ import torch.nn.functional as F
 from numba import njit, prange
 
 ATAN_ALPHA = 2.0  # snntorch.surrogate.atan default
+WIDTH = 64  # neurons per layer the kernels are compiled for
+LAYERS = 3
 
 
 @njit(cache=True, inline="always")
 def _lif_step(mem, prev, current, beta, threshold):
     """One cycle of one layer in place: returns nothing; prev becomes this cycle's spikes."""
-    for n in range(mem.shape[0]):
+    for n in range(WIDTH):
         m = beta * mem[n] + current[n] - prev[n] * threshold
         mem[n] = m
         prev[n] = m - threshold > 0  # branchless: spikes are unpredictable
@@ -39,7 +46,7 @@ def _lif_step(mem, prev, current, beta, threshold):
 def _active_inputs(spikes, active):
     """Indices of the inputs that spiked, compacted without branches; returns their count."""
     count = 0
-    for j in range(spikes.shape[0]):
+    for j in range(WIDTH):
         active[count] = j
         count += spikes[j] != 0.0
     return count
@@ -48,25 +55,22 @@ def _active_inputs(spikes, active):
 @njit(cache=True, inline="always")
 def _event_current(spikes, weight_t, bias, out, active):
     """out = bias + sum of the rows of weight_t (inputs x outputs) whose input spiked."""
-    n = out.shape[0]
-    for k in range(n):
+    for k in range(WIDTH):
         out[k] = bias[k]
     for q in range(_active_inputs(spikes, active)):
         row = weight_t[active[q]]
-        for k in range(n):
+        for k in range(WIDTH):
             out[k] += row[k]
 
 
 @njit(cache=True)
-def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, scratch):
+def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, scratch, active):
     """Forward of one row; mems/spikes (3, C, N) record every layer and cycle.
 
-    scratch (3, N) is caller-owned so that rows do not allocate."""
-    n = i1.shape[0]
+    scratch (3, N) and active (N,) are caller-owned so that rows do not allocate."""
     mem, prev, current = scratch[0], scratch[1], scratch[2]
-    active = np.empty(n, dtype=np.int64)
-    for layer in range(3):
-        for k in range(n):
+    for layer in range(LAYERS):
+        for k in range(WIDTH):
             mem[k], prev[k] = 0.0, 0.0
         for t in range(cycles):
             if layer == 0:
@@ -75,26 +79,30 @@ def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, sc
                 _event_current(spikes[layer - 1, t], w2t if layer == 1 else w3t,
                                b2 if layer == 1 else b3, current, active)
             _lif_step(mem, prev, current, beta, threshold)
-            for k in range(n):
+            for k in range(WIDTH):
                 mems[layer, t, k] = mem[k]
                 spikes[layer, t, k] = prev[k]
 
 
 @njit(cache=True, parallel=True)
-def fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, n_parts):
+def fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record, n_parts):
     """Spike rates of the last layer, (A, B, N), for every (network, observation) row.
 
-    Rows are dealt to n_parts workers (one per thread) that each own their scratch memory."""
-    n_net, n_obs, n = i1.shape
+    record is (A, B, 3, C, N) to keep every row's membranes for the backward, or (0, 0, 3, C, N)
+    to keep none. Rows are dealt to n_parts workers (one per thread) that own their scratch."""
+    n_net, n_obs, _ = i1.shape
+    keep = record.shape[0] > 0
     for part in prange(n_parts):
-        mems = np.empty((3, cycles, n), dtype=i1.dtype)
-        spikes = np.empty((3, cycles, n), dtype=i1.dtype)
-        scratch = np.empty((3, n), dtype=i1.dtype)
+        own_mems = np.empty((LAYERS, cycles, WIDTH), dtype=i1.dtype)
+        spikes = np.empty((LAYERS, cycles, WIDTH), dtype=i1.dtype)
+        scratch = np.empty((3, WIDTH), dtype=i1.dtype)
+        active = np.empty(WIDTH, dtype=np.int64)
         for row in range(part, n_net * n_obs, n_parts):
             a, b = row // n_obs, row % n_obs
+            mems = record[a, b] if keep else own_mems
             _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, beta, threshold, mems,
-                         spikes, scratch)
-            for k in range(n):
+                         spikes, scratch, active)
+            for k in range(WIDTH):
                 total = 0.0
                 for t in range(cycles):
                     total += spikes[2, t, k]
@@ -112,63 +120,75 @@ def _surrogate(m, threshold):
     return _HALF_ALPHA / (np.float32(1.0) + x * x)
 
 
-# Gradients may be reassociated (fastmath): they need 1e-5, not bit-exactness; the forward
-# recomputation (_row_forward) is compiled without fastmath so spikes stay bit-exact.
+# Gradients may be reassociated (fastmath): they need 1e-5, not bit-exactness; the spikes the
+# backward uses come from the recorded membranes, compared exactly as in the forward.
 @njit(cache=True, fastmath=True)
 def _layer_backward(grad_spk, mems, inputs, weight_t, beta, threshold, grad_w_t, grad_b,
-                    grad_in):
+                    grad_in, acc, active):
     """Reverse-time adjoint of one layer for one row (weight_t is W transposed, inputs x outputs).
 
     grad_spk (C, N) = dL/ds; accumulates dW^T (inputs x outputs) event-driven over input spikes
-    and db; writes dL/d(input spikes) (C, N_in) into grad_in unless it is empty."""
-    cycles, n = grad_spk.shape
-    acc = np.zeros(n, dtype=mems.dtype)
-    active = np.empty(inputs.shape[1], dtype=np.int64)
+    and db; writes dL/d(input spikes) (C, N_in) into grad_in. acc (N,) is
+    caller-owned scratch."""
+    cycles = grad_spk.shape[0]
+    for k in range(WIDTH):
+        acc[k] = 0.0
     for t in range(cycles - 1, -1, -1):
-        for k in range(n):
+        for k in range(WIDTH):
             acc[k] = grad_spk[t, k] * _surrogate(mems[t, k], threshold) + beta * acc[k]
-        for k in range(n):
+        for k in range(WIDTH):
             grad_b[k] += acc[k]
         for q in range(_active_inputs(inputs[t], active)):
             row = grad_w_t[active[q]]
-            for k in range(n):
+            for k in range(WIDTH):
                 row[k] += acc[k]
-        for j in range(grad_in.shape[1]):  # dL/d(input spike j) = sum_k W[k, j] acc[k]
+        for j in range(WIDTH):  # dL/d(input spike j) = sum_k W[k, j] acc[k]
             total = np.float32(0.0)
-            for k in range(n):
+            for k in range(WIDTH):
                 total += weight_t[j, k] * acc[k]
             grad_in[t, j] = total
 
 
+@njit(cache=True, inline="always")
+def _spikes_of(mems, threshold, spikes):
+    """The spikes a recorded forward emitted: s = H(m - thr), the forward's own comparison."""
+    for layer in range(LAYERS):
+        for t in range(mems.shape[1]):
+            for k in range(WIDTH):
+                spikes[layer, t, k] = mems[layer, t, k] - threshold > 0
+
+
 @njit(cache=True, parallel=True, fastmath=True)
-def fused_backward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, grad_rates,
+def fused_backward(record, w2t, w3t, cycles, beta, threshold, grad_rates,
                    grad_w2t, grad_b2, grad_w3t, grad_b3, grad_i1):
-    """Gradients for every row; per-thread partial sums in grad_* (P, A, ...) arrays."""
-    n_net, n_obs, n = i1.shape
+    """Gradients for every row of a recorded forward; per-thread partial sums in grad_* (P, A,
+    ...) arrays."""
+    n_net, n_obs = record.shape[0], record.shape[1]
     n_parts = grad_w2t.shape[0]
     for part in prange(n_parts):
-        mems = np.empty((3, cycles, n), dtype=i1.dtype)
-        spikes = np.empty((3, cycles, n), dtype=i1.dtype)
-        g3 = np.empty((cycles, n), dtype=i1.dtype)
-        g2 = np.empty((cycles, n), dtype=i1.dtype)
-        g1 = np.empty((cycles, n), dtype=i1.dtype)
-        scratch = np.empty((3, n), dtype=i1.dtype)
+        spikes = np.empty((LAYERS, cycles, WIDTH), dtype=record.dtype)
+        g3 = np.empty((cycles, WIDTH), dtype=record.dtype)
+        g2 = np.empty((cycles, WIDTH), dtype=record.dtype)
+        g1 = np.empty((cycles, WIDTH), dtype=record.dtype)
+        acc = np.empty(WIDTH, dtype=record.dtype)
+        active = np.empty(WIDTH, dtype=np.int64)
         for row in range(part, n_net * n_obs, n_parts):
             a, b = row // n_obs, row % n_obs
-            _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, beta, threshold, mems,
-                         spikes, scratch)
+            mems = record[a, b]
+            _spikes_of(mems, threshold, spikes)
             for t in range(cycles):
-                for k in range(n):
+                for k in range(WIDTH):
                     g3[t, k] = grad_rates[a, b, k] / cycles
             _layer_backward(g3, mems[2], spikes[1], w3t[a], beta, threshold, grad_w3t[part, a],
-                            grad_b3[part, a], g2)
+                            grad_b3[part, a], g2, acc, active)
             _layer_backward(g2, mems[1], spikes[0], w2t[a], beta, threshold, grad_w2t[part, a],
-                            grad_b2[part, a], g1)
-            acc = np.zeros(n, dtype=i1.dtype)
+                            grad_b2[part, a], g1, acc, active)
+            for k in range(WIDTH):
+                acc[k] = 0.0
             for t in range(cycles - 1, -1, -1):
-                for k in range(n):
+                for k in range(WIDTH):
                     acc[k] = g1[t, k] * _surrogate(mems[0, t, k], threshold) + beta * acc[k]
-                for k in range(n):  # held input: the gradients of all cycles add up
+                for k in range(WIDTH):  # held input: the gradients of all cycles add up
                     grad_i1[a, b, k] += acc[k]
 
 
@@ -176,8 +196,29 @@ def _np(t: torch.Tensor) -> np.ndarray:
     return t.detach().contiguous().numpy()
 
 
+class _RecordPool:
+    """Reuses the large membrane records between minibatches: a fresh 50-100 MB array per
+    forward costs page faults comparable to the recomputation it saves. A record goes back to
+    the pool only after its backward has run, so no live forward ever shares one."""
+
+    def __init__(self):
+        self._free: dict[tuple, list[np.ndarray]] = {}
+
+    def take(self, shape: tuple) -> np.ndarray:
+        free = self._free.get(shape)
+        return free.pop() if free else np.empty(shape, dtype=np.float32)
+
+    def give(self, record: np.ndarray) -> None:
+        free = self._free.setdefault(record.shape, [])
+        if len(free) < 2:
+            free.append(record)
+
+
+_POOL = _RecordPool()
+
+
 class FusedSpikingStack(torch.autograd.Function):
-    """A stacked networks of three Linear -> LIF layers (equal widths), observation held for C
+    """A stacked networks of three Linear -> LIF layers (WIDTH each), observation held for C
     cycles, rate readout of the last layer.
 
     forward(x (B, K), cycles, beta, threshold, w1, b1, w2, b2, w3, b3) with w (A, N, N_in) and
@@ -187,28 +228,37 @@ class FusedSpikingStack(torch.autograd.Function):
     def forward(ctx, x, cycles, beta, threshold, w1, b1, w2, b2, w3, b3):
         if x.dtype != torch.float32:
             raise TypeError(f"the fused spiking kernels run in float32, got {x.dtype}")
+        if w2.shape[1:] != (WIDTH, WIDTH) or w3.shape[1:] != (WIDTH, WIDTH):
+            raise ValueError(f"the fused kernels are compiled for {WIDTH} neurons per layer, got "
+                             f"{tuple(w2.shape[1:])}; use implementation='snntorch'")
         beta_c, thr_c = np.float32(beta), np.float32(threshold)
         i1 = torch.stack([F.linear(x, w1[a], b1[a]) for a in range(w1.shape[0])])
         rates = torch.empty_like(i1)
+        n_net, n_obs = i1.shape[0], i1.shape[1]
+        differentiated = any(ctx.needs_input_grad)
+        record = _POOL.take((n_net, n_obs, LAYERS, cycles, WIDTH)) if differentiated else \
+            np.empty((0, 0, LAYERS, cycles, WIDTH), dtype=np.float32)
         w2t, w3t = _np(w2.transpose(1, 2)), _np(w3.transpose(1, 2))
         fused_forward(_np(i1), w2t, _np(b2), w3t, _np(b3), cycles, beta_c, thr_c, _np(rates),
-                      min(numba.get_num_threads(), i1.shape[0] * i1.shape[1]))
-        ctx.save_for_backward(x, i1, w1, w2, b2, w3, b3)
-        ctx.constants = (cycles, beta_c, thr_c)
+                      record, min(numba.get_num_threads(), n_net * n_obs))
+        ctx.save_for_backward(x, w2, w3)
+        ctx.record, ctx.constants = record, (cycles, beta_c, thr_c)
         return rates
 
     @staticmethod
     def backward(ctx, grad_rates):
-        x, i1, w1, w2, b2, w3, b3 = ctx.saved_tensors
+        x, w2, w3 = ctx.saved_tensors
         cycles, beta, threshold = ctx.constants
         parts = numba.get_num_threads()
-        n_net, n = w2.shape[0], w2.shape[1]
-        new = lambda *shape: np.zeros(shape, dtype=_np(i1).dtype)  # noqa: E731
-        gw2t, gw3t = new(parts, n_net, n, n), new(parts, n_net, n, n)
-        gb2, gb3, gi1 = new(parts, n_net, n), new(parts, n_net, n), new(*i1.shape)
-        fused_backward(_np(i1), _np(w2.transpose(1, 2)), _np(b2), _np(w3.transpose(1, 2)),
-                       _np(b3), cycles, beta, threshold,
-                       _np(grad_rates), gw2t, gb2, gw3t, gb3, gi1)
+        n_net, n_obs = ctx.record.shape[0], ctx.record.shape[1]
+        new = lambda *shape: np.zeros(shape, dtype=np.float32)  # noqa: E731
+        gw2t, gw3t = new(parts, n_net, WIDTH, WIDTH), new(parts, n_net, WIDTH, WIDTH)
+        gb2, gb3, gi1 = new(parts, n_net, WIDTH), new(parts, n_net, WIDTH), \
+            new(n_net, n_obs, WIDTH)
+        fused_backward(ctx.record, _np(w2.transpose(1, 2)), _np(w3.transpose(1, 2)), cycles,
+                       beta, threshold, _np(grad_rates), gw2t, gb2, gw3t, gb3, gi1)
+        _POOL.give(ctx.record)
+        ctx.record = None
         grad_i1 = torch.from_numpy(gi1)
         grad_w1 = torch.bmm(grad_i1.transpose(1, 2), x.unsqueeze(0).expand(n_net, -1, -1))
         grads = (grad_w1, grad_i1.sum(dim=1),

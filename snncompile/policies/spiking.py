@@ -8,7 +8,7 @@ action and value heads.
 Both implementations read the same parameters (one nn.Linear per layer), so a policy trained with
 one runs with the other:
 - "snntorch": built from snntorch.Leaky, the reference;
-- "fused": fused_lif.FusedSpikingStack, actor and critic stacked, layer-wise scans.
+- "fused": fused_lif.FusedSpikingStack, actor and critic stacked in one compiled kernel.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
-from snncompile.policies.fused_lif import FusedSpikingStack
+from snncompile.policies.fused_lif import LAYERS, WIDTH, FusedSpikingStack
 
 IMPLEMENTATIONS = ("snntorch", "fused")
 
@@ -76,9 +76,9 @@ class SpikingActorCritic(nn.Module):
         return self._snntorch(features, self.critic)
 
     def _fused(self, x: torch.Tensor, nets: list) -> torch.Tensor:
-        if len(set(self.config.hidden)) != 1 or len(self.config.hidden) != 3:
-            raise ValueError(f"the fused implementation needs three equal hidden layers, got "
-                             f"{self.config.hidden}; use implementation='snntorch'")
+        if tuple(self.config.hidden) != (WIDTH,) * LAYERS:
+            raise ValueError(f"the fused implementation is compiled for {LAYERS} layers of "
+                             f"{WIDTH}, got {self.config.hidden}; use implementation='snntorch'")
         params = []
         for layer in range(len(self.config.hidden)):
             params.append(torch.stack([net[layer].weight for net in nets]))
