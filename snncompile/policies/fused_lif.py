@@ -4,7 +4,8 @@ Why this shape: at PPO's batch of 5000, stepping three layers cycle by cycle in 
 (B, 64) membranes through memory 3 C times each way, and that traffic, not the matmuls, sets
 the speed. Here each (network, observation) row runs all three layers through all C cycles with
 its membranes in L1, and layers 2 and 3 are event-driven: a binary input spike adds one weight
-row. A forward that will be differentiated records the row's membranes (the spikes follow from
+row, walked in ascending order through a 64-bit mask of the spikes (a branch-free walk of set
+bits; cheaper than compacting spike indices). A forward that will be differentiated records the row's membranes (the spikes follow from
 them: s = m > thr), so the backward only runs the adjoint of the membrane recursion in reverse,
 accumulating weight gradients per thread.
 
@@ -27,6 +28,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from numba import njit, prange
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 ATAN_ALPHA = 2.0  # snntorch.surrogate.atan default
 WIDTH = 64  # neurons per layer the kernels are compiled for
@@ -43,31 +45,48 @@ def _lif_step(mem, prev, current, beta, threshold):
 
 
 @njit(cache=True, inline="always")
-def _active_inputs(spikes, active):
-    """Indices of the inputs that spiked, compacted without branches; returns their count."""
-    count = 0
+def _spike_mask(spikes):
+    """The layer's spikes as a WIDTH-bit mask (bit j = input j spiked)."""
+    mask = np.uint64(0)
     for j in range(WIDTH):
-        active[count] = j
-        count += spikes[j] != 0.0
-    return count
+        mask |= np.uint64(spikes[j] != 0.0) << np.uint64(j)
+    return mask
 
 
 @njit(cache=True, inline="always")
-def _event_current(spikes, weight_t, bias, out, active):
-    """out = bias + sum of the rows of weight_t (inputs x outputs) whose input spiked."""
+def _mask_of_membranes(mems, threshold):
+    """The spikes a recorded forward emitted, s = H(m - thr) (its own comparison), as a mask."""
+    mask = np.uint64(0)
+    for j in range(WIDTH):
+        mask |= np.uint64(mems[j] - threshold > 0) << np.uint64(j)
+    return mask
+
+
+@njit(cache=True, inline="always")
+def _next_input(mask):
+    """(lowest set bit's index, mask without it): walks the spiking inputs in ascending order."""
+    return trailing_zeros(mask), mask & (mask - np.uint64(1))
+
+
+@njit(cache=True, inline="always")
+def _event_current(spikes, weight_t, bias, out):
+    """out = bias + sum of the rows of weight_t (inputs x outputs) whose input spiked, added in
+    ascending input order."""
     for k in range(WIDTH):
         out[k] = bias[k]
-    for q in range(_active_inputs(spikes, active)):
-        row = weight_t[active[q]]
+    mask = _spike_mask(spikes)
+    while mask:
+        j, mask = _next_input(mask)
+        row = weight_t[j]
         for k in range(WIDTH):
             out[k] += row[k]
 
 
 @njit(cache=True)
-def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, scratch, active):
+def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, scratch):
     """Forward of one row; mems/spikes (3, C, N) record every layer and cycle.
 
-    scratch (3, N) and active (N,) are caller-owned so that rows do not allocate."""
+    scratch (3, N) is caller-owned so that rows do not allocate."""
     mem, prev, current = scratch[0], scratch[1], scratch[2]
     for layer in range(LAYERS):
         for k in range(WIDTH):
@@ -77,7 +96,7 @@ def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, sc
                 current[:] = i1
             else:
                 _event_current(spikes[layer - 1, t], w2t if layer == 1 else w3t,
-                               b2 if layer == 1 else b3, current, active)
+                               b2 if layer == 1 else b3, current)
             _lif_step(mem, prev, current, beta, threshold)
             for k in range(WIDTH):
                 mems[layer, t, k] = mem[k]
@@ -96,17 +115,16 @@ def fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record, 
         own_mems = np.empty((LAYERS, cycles, WIDTH), dtype=i1.dtype)
         spikes = np.empty((LAYERS, cycles, WIDTH), dtype=i1.dtype)
         scratch = np.empty((3, WIDTH), dtype=i1.dtype)
-        active = np.empty(WIDTH, dtype=np.int64)
         for row in range(part, n_net * n_obs, n_parts):
             a, b = row // n_obs, row % n_obs
             mems = record[a, b] if keep else own_mems
             _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, beta, threshold, mems,
-                         spikes, scratch, active)
-            for k in range(WIDTH):
-                total = 0.0
+                         spikes, scratch)
+            for k in range(WIDTH):  # float32 count / C: snnTorch's rounding, bit for bit
+                total = np.float32(0.0)
                 for t in range(cycles):
                     total += spikes[2, t, k]
-                rates[a, b, k] = total / cycles
+                rates[a, b, k] = total / np.float32(cycles)
 
 
 _SLOPE = np.float32(math.pi * ATAN_ALPHA / 2.0)
@@ -138,13 +156,13 @@ def _transposed_product(weight_t, vector, out):
 # Gradients may be reassociated (fastmath): they need 1e-5, not bit-exactness; the spikes the
 # backward uses come from the recorded membranes, compared exactly as in the forward.
 @njit(cache=True, fastmath=True)
-def _layer_backward(grad_spk, mems, inputs, weight_t, beta, threshold, grad_w_t, grad_b,
-                    grad_in, acc, active):
+def _layer_backward(grad_spk, mems, input_mems, weight_t, beta, threshold, grad_w_t, grad_b,
+                    grad_in, acc):
     """Reverse-time adjoint of one layer for one row (weight_t is W transposed, inputs x outputs).
 
-    grad_spk (C, N) = dL/ds; accumulates dW^T (inputs x outputs) event-driven over input spikes
-    and db; writes dL/d(input spikes) (C, N_in) into grad_in. acc (N,) is
-    caller-owned scratch."""
+    grad_spk (C, N) = dL/ds; input_mems (C, N_in) are the recorded membranes of the layer below,
+    whose spikes drove this one. Accumulates dW^T (inputs x outputs) event-driven over those
+    spikes and db; writes dL/d(input spikes) (C, N_in) into grad_in. acc (N,) is scratch."""
     cycles = grad_spk.shape[0]
     for k in range(WIDTH):
         acc[k] = 0.0
@@ -153,20 +171,13 @@ def _layer_backward(grad_spk, mems, inputs, weight_t, beta, threshold, grad_w_t,
             acc[k] = grad_spk[t, k] * _surrogate(mems[t, k], threshold) + beta * acc[k]
         for k in range(WIDTH):
             grad_b[k] += acc[k]
-        for q in range(_active_inputs(inputs[t], active)):
-            row = grad_w_t[active[q]]
+        mask = _mask_of_membranes(input_mems[t], threshold)
+        while mask:
+            j, mask = _next_input(mask)
+            row = grad_w_t[j]
             for k in range(WIDTH):
                 row[k] += acc[k]
         _transposed_product(weight_t, acc, grad_in[t])
-
-
-@njit(cache=True, inline="always")
-def _spikes_of(mems, threshold, spikes):
-    """The spikes a recorded forward emitted: s = H(m - thr), the forward's own comparison."""
-    for layer in range(LAYERS):
-        for t in range(mems.shape[1]):
-            for k in range(WIDTH):
-                spikes[layer, t, k] = mems[layer, t, k] - threshold > 0
 
 
 @njit(cache=True, parallel=True, fastmath=True)
@@ -178,23 +189,20 @@ def fused_backward(record, w2t, w3t, cycles, beta, threshold, grad_rates,
     n_parts = grad_w2t.shape[0]
     inv_cycles = np.float32(1.0) / np.float32(cycles)  # a float32 multiply, not a float64 divide
     for part in prange(n_parts):
-        spikes = np.empty((LAYERS, cycles, WIDTH), dtype=record.dtype)
         g3 = np.empty((cycles, WIDTH), dtype=record.dtype)
         g2 = np.empty((cycles, WIDTH), dtype=record.dtype)
         g1 = np.empty((cycles, WIDTH), dtype=record.dtype)
         acc = np.empty(WIDTH, dtype=record.dtype)
-        active = np.empty(WIDTH, dtype=np.int64)
         for row in range(part, n_net * n_obs, n_parts):
             a, b = row // n_obs, row % n_obs
             mems = record[a, b]
-            _spikes_of(mems, threshold, spikes)
             for t in range(cycles):
                 for k in range(WIDTH):
                     g3[t, k] = grad_rates[a, b, k] * inv_cycles
-            _layer_backward(g3, mems[2], spikes[1], w3t[a], beta, threshold, grad_w3t[part, a],
-                            grad_b3[part, a], g2, acc, active)
-            _layer_backward(g2, mems[1], spikes[0], w2t[a], beta, threshold, grad_w2t[part, a],
-                            grad_b2[part, a], g1, acc, active)
+            _layer_backward(g3, mems[2], mems[1], w3t[a], beta, threshold, grad_w3t[part, a],
+                            grad_b3[part, a], g2, acc)
+            _layer_backward(g2, mems[1], mems[0], w2t[a], beta, threshold, grad_w2t[part, a],
+                            grad_b2[part, a], g1, acc)
             for k in range(WIDTH):
                 acc[k] = 0.0
             for t in range(cycles - 1, -1, -1):
