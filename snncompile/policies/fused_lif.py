@@ -4,10 +4,10 @@ Why this shape: at PPO's batch of 5000, stepping three layers cycle by cycle in 
 (B, 64) membranes through memory 3 C times each way, and that traffic, not the matmuls, sets
 the speed. Here each (network, observation) row runs all three layers through all C cycles with
 its membranes in L1, and layers 2 and 3 are event-driven: a binary input spike adds one weight
-row, walked in ascending order through a 64-bit mask of the spikes (a branch-free walk of set
-bits; cheaper than compacting spike indices). A forward that will be differentiated records the row's membranes (the spikes follow from
-them: s = m > thr), so the backward only runs the adjoint of the membrane recursion in reverse,
-accumulating weight gradients per thread.
+row, the spikes walked in ascending order through a 64-bit mask (cheaper than compacting spike
+indices). A forward that will be differentiated records the row's membranes (the spikes follow
+from them: s = m > thr), so the backward only runs the adjoint of the membrane recursion in
+reverse, accumulating weight gradients per thread.
 
 The layer width is a compile-time constant (WIDTH, the paper's 64): with a fixed trip count
 LLVM unrolls the 64-wide row operations and drops their runtime checks (measured 15 % faster
