@@ -33,9 +33,12 @@ from numba.cpython.unsafe.numbers import trailing_zeros
 ATAN_ALPHA = 2.0  # snntorch.surrogate.atan default
 WIDTH = 64  # neurons per layer the kernels are compiled for
 LAYERS = 3
+# error_model="numpy": Python's ZeroDivisionError check on every float division is a branch in
+# each loop, which keeps LLVM from vectorizing the surrogate (measured: scalar vdivss loops).
+_KERNEL = dict(cache=True, error_model="numpy")
 
 
-@njit(cache=True, inline="always")
+@njit(**_KERNEL, inline="always")
 def _lif_step(mem, prev, current, beta, threshold):
     """One cycle of one layer in place: returns nothing; prev becomes this cycle's spikes."""
     for n in range(WIDTH):
@@ -44,7 +47,7 @@ def _lif_step(mem, prev, current, beta, threshold):
         prev[n] = m - threshold > 0  # branchless: spikes are unpredictable
 
 
-@njit(cache=True, inline="always")
+@njit(**_KERNEL, inline="always")
 def _spike_mask(spikes):
     """The layer's spikes as a WIDTH-bit mask (bit j = input j spiked)."""
     mask = np.uint64(0)
@@ -53,7 +56,7 @@ def _spike_mask(spikes):
     return mask
 
 
-@njit(cache=True, inline="always")
+@njit(**_KERNEL, inline="always")
 def _mask_of_membranes(mems, threshold):
     """The spikes a recorded forward emitted, s = H(m - thr) (its own comparison), as a mask."""
     mask = np.uint64(0)
@@ -62,13 +65,13 @@ def _mask_of_membranes(mems, threshold):
     return mask
 
 
-@njit(cache=True, inline="always")
+@njit(**_KERNEL, inline="always")
 def _next_input(mask):
     """(lowest set bit's index, mask without it): walks the spiking inputs in ascending order."""
     return trailing_zeros(mask), mask & (mask - np.uint64(1))
 
 
-@njit(cache=True, inline="always")
+@njit(**_KERNEL, inline="always")
 def _event_current(spikes, weight_t, bias, out):
     """out = bias + sum of the rows of weight_t (inputs x outputs) whose input spiked, added in
     ascending input order."""
@@ -82,7 +85,7 @@ def _event_current(spikes, weight_t, bias, out):
             out[k] += row[k]
 
 
-@njit(cache=True)
+@njit(**_KERNEL)
 def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, scratch):
     """Forward of one row; mems/spikes (3, C, N) record every layer and cycle.
 
@@ -103,7 +106,7 @@ def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, sc
                 spikes[layer, t, k] = prev[k]
 
 
-@njit(cache=True, parallel=True)
+@njit(**_KERNEL, parallel=True)
 def fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record, n_parts):
     """Spike rates of the last layer, (A, B, N), for every (network, observation) row.
 
@@ -131,14 +134,14 @@ _SLOPE = np.float32(math.pi * ATAN_ALPHA / 2.0)
 _HALF_ALPHA = np.float32(ATAN_ALPHA / 2.0)
 
 
-@njit(cache=True, inline="always")
+@njit(**_KERNEL, inline="always")
 def _surrogate(m, threshold):
     """atan surrogate dS/dU at U = m - thr (alpha = 2), in the precision of m."""
     x = _SLOPE * (m - threshold)
     return _HALF_ALPHA / (np.float32(1.0) + x * x)
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(**_KERNEL, fastmath=True, inline="always")
 def _transposed_product(weight_t, vector, out):
     """out = W^T vector as dot products of weight_t's rows, four at a time: each load of
     vector[k] then feeds four independent sums (measured ~1.7x the one-row-at-a-time loop)."""
@@ -155,7 +158,7 @@ def _transposed_product(weight_t, vector, out):
 
 # Gradients may be reassociated (fastmath): they need 1e-5, not bit-exactness; the spikes the
 # backward uses come from the recorded membranes, compared exactly as in the forward.
-@njit(cache=True, fastmath=True)
+@njit(**_KERNEL, fastmath=True)
 def _layer_backward(grad_spk, mems, input_mems, weight_t, beta, threshold, grad_w_t, grad_b,
                     grad_in, acc):
     """Reverse-time adjoint of one layer for one row (weight_t is W transposed, inputs x outputs).
@@ -180,7 +183,7 @@ def _layer_backward(grad_spk, mems, input_mems, weight_t, beta, threshold, grad_
         _transposed_product(weight_t, acc, grad_in[t])
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(**_KERNEL, parallel=True, fastmath=True)
 def fused_backward(record, w2t, w3t, cycles, beta, threshold, grad_rates,
                    grad_w2t, grad_b2, grad_w3t, grad_b3, grad_i1):
     """Gradients for every row of a recorded forward; per-thread partial sums in grad_* (P, A,
