@@ -5,7 +5,7 @@ import pytest
 import snntorch
 import torch
 
-from snncompile.policies import fused_lif
+from snncompile.policies import fused_lif, native
 from snncompile.policies.spiking import SpikingActorCritic, SpikingConfig
 from snncompile.quad.vecenv import QuadVecEnv
 from snncompile.train import PPOSettings, make_model
@@ -32,8 +32,12 @@ def _snntorch_layer_spikes(net, x, layers):
     return [torch.stack(r).detach().numpy() for r in record]
 
 
+@pytest.mark.parametrize("kernel", fused_lif.KERNELS)
 @pytest.mark.parametrize("cycles", [1, 5, 10])
-def test_fused_and_snntorch_give_identical_rates_and_close_gradients(cycles):
+def test_fused_and_snntorch_give_identical_rates_and_close_gradients(cycles, kernel, monkeypatch):
+    if kernel == "c" and not native.available():
+        pytest.skip(f"C kernels need a C compiler (gcc): {native.unavailable_reason()}")
+    monkeypatch.setenv("SNNCOMPILE_KERNELS", kernel)
     net, x = _random_net(cycles)
     grads = {}
     for impl in ("snntorch", "fused"):
@@ -67,6 +71,36 @@ def test_fused_spikes_equal_snntorch_spikes_in_every_layer():
                                np.float32(1.0), mems, spikes, np.empty((3, 64), np.float32))
         for layer in range(3):
             np.testing.assert_array_equal(spikes[layer], ref[layer][:, row])
+
+
+def _kernel_run(kernel, monkeypatch, net, x):
+    monkeypatch.setenv("SNNCOMPILE_KERNELS", kernel)
+    net.zero_grad()
+    actor, critic = net(x)
+    (actor.sum() * 1.3 + (critic ** 2).sum()).backward()
+    return [actor.detach(), critic.detach()], [p.grad.clone() for p in net.parameters()]
+
+
+def test_c_kernels_match_numba_kernels_bit_for_bit_forward(monkeypatch):
+    """The C twin (csrc/) against the numba kernels: same rates to the bit (same arithmetic in
+    the same order), gradients to 1e-5 relative; batches large enough to use both threads."""
+    if not native.available():
+        pytest.skip(f"C kernels need a C compiler (gcc): {native.unavailable_reason()}")
+    torch.manual_seed(3)
+    net = SpikingActorCritic(20, SpikingConfig(cycles=7))
+    x = torch.randn(1500, 20) * 2
+    ref_out, ref_grad = _kernel_run("numba", monkeypatch, net, x)
+    out, grad = _kernel_run("c", monkeypatch, net, x)
+    for a, b in zip(out, ref_out):
+        assert torch.equal(a, b)
+    for g, r in zip(grad, ref_grad):
+        assert (g - r).abs().max() <= 1e-5 * r.abs().max()
+
+
+def test_unknown_kernel_choice_is_refused(monkeypatch):
+    monkeypatch.setenv("SNNCOMPILE_KERNELS", "fortran")
+    with pytest.raises(ValueError, match="SNNCOMPILE_KERNELS must be one of c, numba, auto"):
+        fused_lif.kernel_name()
 
 
 def test_interleaved_forwards_keep_their_own_membrane_records():

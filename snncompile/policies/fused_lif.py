@@ -22,6 +22,7 @@ Layer 1's current is held over the cycles and computed once with torch (F.linear
 from __future__ import annotations
 
 import math
+import os
 
 import numba
 import numpy as np
@@ -30,9 +31,12 @@ import torch.nn.functional as F
 from numba import njit, prange
 from numba.cpython.unsafe.numbers import trailing_zeros
 
+from snncompile.policies import native
+
 ATAN_ALPHA = 2.0  # snntorch.surrogate.atan default
 WIDTH = 64  # neurons per layer the kernels are compiled for
 LAYERS = 3
+MAX_CYCLES = 256  # the C kernels' per-row buffers (csrc/lif_common.h)
 # error_model="numpy": Python's ZeroDivisionError check on every float division is a branch in
 # each loop, which keeps LLVM from vectorizing the surrogate (measured: scalar vdivss loops).
 _KERNEL = dict(cache=True, error_model="numpy")
@@ -240,6 +244,55 @@ class _RecordPool:
 _POOL = _RecordPool()
 
 
+KERNELS = ("c", "numba")
+
+
+def kernel_name() -> str:
+    """Which kernels the fused stack runs: SNNCOMPILE_KERNELS = c | numba | auto (default: the C
+    kernels where this machine can build them, else numba; both give the same forward bits)."""
+    choice = os.environ.get("SNNCOMPILE_KERNELS", "auto")
+    if choice not in (*KERNELS, "auto"):
+        raise ValueError(f"SNNCOMPILE_KERNELS must be one of c, numba, auto; got {choice!r}")
+    if choice == "c" and not native.available():
+        raise RuntimeError(f"SNNCOMPILE_KERNELS=c but the C kernels are unavailable: "
+                           f"{native.unavailable_reason()}")
+    if choice == "auto":
+        return "c" if native.available() else "numba"
+    return choice
+
+
+def _forward_kernel(kernel, i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record):
+    threads = numba.get_num_threads()
+    if kernel == "c":
+        native.forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record, threads)
+    else:
+        fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record,
+                      min(threads, i1.shape[0] * i1.shape[1]))
+
+
+def _record_shape(kernel, n_net, n_obs, cycles) -> tuple:
+    """What a differentiated forward keeps per row: the C kernels recompute layer 1."""
+    layers = native.RECORDED_LAYERS if kernel == "c" else LAYERS
+    return (n_net, n_obs, layers, cycles, WIDTH)
+
+
+def _backward_kernel(kernel, record, i1, w2, w3, cycles, beta, threshold, grad_rates):
+    """(dW2^T, db2, dW3^T, db3, dL/dI1) from a recorded forward, w2, w3 as nn.Linear holds them."""
+    threads = numba.get_num_threads()
+    if kernel == "c":
+        return native.backward(record, i1, w2, w3, cycles, beta, threshold, grad_rates,
+                               threads)
+    n_net, n_obs = record.shape[:2]
+    new = lambda *shape: np.zeros(shape, dtype=np.float32)  # noqa: E731
+    gw2t, gw3t = new(threads, n_net, WIDTH, WIDTH), new(threads, n_net, WIDTH, WIDTH)
+    gb2, gb3, gi1 = new(threads, n_net, WIDTH), new(threads, n_net, WIDTH), \
+        new(n_net, n_obs, WIDTH)
+    fused_backward(record, np.ascontiguousarray(w2.transpose(0, 2, 1)),
+                   np.ascontiguousarray(w3.transpose(0, 2, 1)), cycles, beta, threshold,
+                   grad_rates, gw2t, gb2, gw3t, gb3, gi1)
+    return gw2t.sum(0), gb2.sum(0), gw3t.sum(0), gb3.sum(0), gi1
+
+
 class FusedSpikingStack(torch.autograd.Function):
     """A stacked networks of three Linear -> LIF layers (WIDTH each), observation held for C
     cycles, rate readout of the last layer.
@@ -254,37 +307,36 @@ class FusedSpikingStack(torch.autograd.Function):
         if w2.shape[1:] != (WIDTH, WIDTH) or w3.shape[1:] != (WIDTH, WIDTH):
             raise ValueError(f"the fused kernels are compiled for {WIDTH} neurons per layer, got "
                              f"{tuple(w2.shape[1:])}; use implementation='snntorch'")
+        if not 1 <= cycles <= MAX_CYCLES:
+            raise ValueError(f"the fused kernels run 1 to {MAX_CYCLES} cycles, got {cycles}")
         beta_c, thr_c = np.float32(beta), np.float32(threshold)
         i1 = torch.stack([F.linear(x, w1[a], b1[a]) for a in range(w1.shape[0])])
         rates = torch.empty_like(i1)
         n_net, n_obs = i1.shape[0], i1.shape[1]
-        differentiated = any(ctx.needs_input_grad)
-        record = _POOL.take((n_net, n_obs, LAYERS, cycles, WIDTH)) if differentiated else \
-            np.empty((0, 0, LAYERS, cycles, WIDTH), dtype=np.float32)
-        w2t, w3t = _np(w2.transpose(1, 2)), _np(w3.transpose(1, 2))
-        fused_forward(_np(i1), w2t, _np(b2), w3t, _np(b3), cycles, beta_c, thr_c, _np(rates),
-                      record, min(numba.get_num_threads(), n_net * n_obs))
-        ctx.save_for_backward(x, w2, w3)
-        ctx.record, ctx.constants = record, (cycles, beta_c, thr_c)
+        kernel = kernel_name()
+        shape = _record_shape(kernel, n_net, n_obs, cycles)
+        record = _POOL.take(shape) if any(ctx.needs_input_grad) else \
+            np.empty((0, 0, *shape[2:]), dtype=np.float32)
+        _forward_kernel(kernel, _np(i1), _np(w2.transpose(1, 2)), _np(b2),
+                        _np(w3.transpose(1, 2)), _np(b3), cycles, beta_c, thr_c, _np(rates),
+                        record)
+        ctx.save_for_backward(x, i1, w2, w3)
+        ctx.record, ctx.constants = record, (kernel, cycles, beta_c, thr_c)
         return rates
 
     @staticmethod
     def backward(ctx, grad_rates):
-        x, w2, w3 = ctx.saved_tensors
-        cycles, beta, threshold = ctx.constants
-        parts = numba.get_num_threads()
-        n_net, n_obs = ctx.record.shape[0], ctx.record.shape[1]
-        new = lambda *shape: np.zeros(shape, dtype=np.float32)  # noqa: E731
-        gw2t, gw3t = new(parts, n_net, WIDTH, WIDTH), new(parts, n_net, WIDTH, WIDTH)
-        gb2, gb3, gi1 = new(parts, n_net, WIDTH), new(parts, n_net, WIDTH), \
-            new(n_net, n_obs, WIDTH)
-        fused_backward(ctx.record, _np(w2.transpose(1, 2)), _np(w3.transpose(1, 2)), cycles,
-                       beta, threshold, _np(grad_rates), gw2t, gb2, gw3t, gb3, gi1)
+        x, i1, w2, w3 = ctx.saved_tensors
+        kernel, cycles, beta, threshold = ctx.constants
+        gw2t, gb2, gw3t, gb3, gi1 = _backward_kernel(kernel, ctx.record, _np(i1), _np(w2),
+                                                     _np(w3), cycles, beta, threshold,
+                                                     _np(grad_rates))
         _POOL.give(ctx.record)
         ctx.record = None
         grad_i1 = torch.from_numpy(gi1)
+        n_net = grad_i1.shape[0]
         grad_w1 = torch.bmm(grad_i1.transpose(1, 2), x.unsqueeze(0).expand(n_net, -1, -1))
         grads = (grad_w1, grad_i1.sum(dim=1),
-                 torch.from_numpy(gw2t.sum(0)).transpose(1, 2), torch.from_numpy(gb2.sum(0)),
-                 torch.from_numpy(gw3t.sum(0)).transpose(1, 2), torch.from_numpy(gb3.sum(0)))
+                 torch.from_numpy(gw2t).transpose(1, 2), torch.from_numpy(gb2),
+                 torch.from_numpy(gw3t).transpose(1, 2), torch.from_numpy(gb3))
         return (None, None, None, None, *grads)

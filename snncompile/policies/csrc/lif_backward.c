@@ -1,0 +1,115 @@
+/* Backward of the fused spiking stack from a recorded forward, one network, rows [0, n_rows).
+ * Layer 1 is recomputed with the forward's own function (lif_forward.c, no contraction), so its
+ * spikes here are the forward's.
+ *
+ * The adjoint of m[t] = beta m[t-1] + I[t] - thr s[t-1] (reset detached), run in reverse:
+ * acc[t] = dL/ds[t] * surrogate(m[t]) + beta acc[t+1] is dL/dI[t]; weight gradients add acc[t]
+ * to the rows of the inputs that spiked at t; dL/d(input spikes)[t] = W^T acc[t].
+ * Gradients need 1e-5, not bit-exactness: compiled with -ffp-contract=fast (FMA). */
+#include "lif_common.h"
+
+#define SLOPE 3.14159265358979323846f /* pi * alpha / 2 with alpha = 2 (snnTorch atan) */
+#define HALF_ALPHA 1.0f
+
+static inline v8 surrogate(v8 m, float thr)
+{
+    v8 x = splat(SLOPE) * (m - splat(thr));
+    return splat(HALF_ALPHA) / (splat(1.0f) + x * x);
+}
+
+static uint64_t mask_of_membranes(const float *mems, float thr)
+{
+    v8 spikes[VECS];
+    for (int v = 0; v < VECS; v++) spikes[v] = spikes_of(load8(mems + LANES * v), thr);
+    return mask_of(spikes);
+}
+
+/* acc_all[t] = dL/dI[t] of one layer; grad_b and grad_w_t (inputs x outputs) accumulate.
+ * grad_spk (C, W), or one row (W) held for all cycles when held is set. */
+static void layer_adjoint(int cycles, float beta, float thr, const float *grad_spk, int held,
+                          const float *mems, const float *input_mems, float *grad_w_t,
+                          float *grad_b, float *acc_all)
+{
+    v8 acc[VECS];
+    for (int v = 0; v < VECS; v++) acc[v] = splat(0.0f);
+    for (int t = cycles - 1; t >= 0; t--) {
+        const float *g = grad_spk + (held ? 0 : t * WIDTH);
+        for (int v = 0; v < VECS; v++) {
+            acc[v] = load8(g + LANES * v) * surrogate(load8(mems + t * WIDTH + LANES * v), thr)
+                     + splat(beta) * acc[v];
+            store8(acc_all + t * WIDTH + LANES * v, acc[v]);
+            store8(grad_b + LANES * v, load8(grad_b + LANES * v) + acc[v]);
+        }
+        for (uint64_t mask = mask_of_membranes(input_mems + t * WIDTH, thr); mask;
+             mask &= mask - 1) {
+            float *row = grad_w_t + (size_t)__builtin_ctzll(mask) * WIDTH;
+            for (int v = 0; v < VECS; v++) store8(row + LANES * v, load8(row + LANES * v) + acc[v]);
+        }
+    }
+}
+
+/* grad_in[t] = W^T acc_all[t] for every cycle, W (outputs x inputs): a broadcast of acc[t][k]
+ * times row k of W, two cycles at a time so each loaded row feeds sixteen accumulators. */
+static void input_gradient(int cycles, const float *weight, const float *acc_all,
+                           float *grad_in)
+{
+    int t = 0;
+    for (; t + 1 < cycles; t += 2) {
+        v8 g0[VECS], g1[VECS];
+        for (int v = 0; v < VECS; v++) g0[v] = g1[v] = splat(0.0f);
+        for (int k = 0; k < WIDTH; k++) {
+            v8 a0 = splat(acc_all[t * WIDTH + k]), a1 = splat(acc_all[(t + 1) * WIDTH + k]);
+            for (int v = 0; v < VECS; v++) {
+                v8 w = load8(weight + k * WIDTH + LANES * v);
+                g0[v] += a0 * w;
+                g1[v] += a1 * w;
+            }
+        }
+        for (int v = 0; v < VECS; v++) {
+            store8(grad_in + t * WIDTH + LANES * v, g0[v]);
+            store8(grad_in + (t + 1) * WIDTH + LANES * v, g1[v]);
+        }
+    }
+    for (; t < cycles; t++) {
+        v8 g0[VECS];
+        for (int v = 0; v < VECS; v++) g0[v] = splat(0.0f);
+        for (int k = 0; k < WIDTH; k++) {
+            v8 a0 = splat(acc_all[t * WIDTH + k]);
+            for (int v = 0; v < VECS; v++) g0[v] += a0 * load8(weight + k * WIDTH + LANES * v);
+        }
+        for (int v = 0; v < VECS; v++) store8(grad_in + t * WIDTH + LANES * v, g0[v]);
+    }
+}
+
+/* record (n_rows, 2, C, W) from lif_forward and i1 (n_rows, W) its layer-1 currents; w2, w3
+ * (W, W) as nn.Linear stores them (outputs x inputs); grad_rates (n_rows, W). Accumulates gw2t,
+ * gw3t (inputs x outputs), gb2, gb3; writes grad_i1 (n_rows, W) = dL/d(layer-1 current),
+ * summed over the held cycles. */
+void lif_backward(int n_rows, int cycles, float beta, float thr, const float *record,
+                  const float *i1, const float *w2, const float *w3, const float *grad_rates,
+                  float *gw2t, float *gb2, float *gw3t, float *gb3, float *grad_i1)
+{
+    float grad3[WIDTH], mems1[MAX_CYCLES * WIDTH];
+    float acc_all[MAX_CYCLES * WIDTH], grad_in[MAX_CYCLES * WIDTH];
+    size_t layer_size = (size_t)cycles * WIDTH;
+    for (int r = 0; r < n_rows; r++) {
+        const float *rec = record + (size_t)r * RECORDED_LAYERS * layer_size;
+        const float *mems2 = rec, *mems3 = rec + layer_size;
+        lif_layer1(cycles, beta, thr, i1 + (size_t)r * WIDTH, mems1, 0);
+        for (int k = 0; k < WIDTH; k++) grad3[k] = grad_rates[(size_t)r * WIDTH + k] / cycles;
+        layer_adjoint(cycles, beta, thr, grad3, 1, mems3, mems2, gw3t, gb3, acc_all);
+        input_gradient(cycles, w3, acc_all, grad_in);
+        layer_adjoint(cycles, beta, thr, grad_in, 0, mems2, mems1, gw2t, gb2, acc_all);
+        input_gradient(cycles, w2, acc_all, grad_in);
+        v8 acc[VECS], total[VECS];
+        for (int v = 0; v < VECS; v++) acc[v] = total[v] = splat(0.0f);
+        for (int t = cycles - 1; t >= 0; t--)
+            for (int v = 0; v < VECS; v++) {
+                acc[v] = load8(grad_in + t * WIDTH + LANES * v)
+                         * surrogate(load8(mems1 + t * WIDTH + LANES * v), thr)
+                         + splat(beta) * acc[v];
+                total[v] += acc[v]; /* held input: the gradients of all cycles add up */
+            }
+        for (int v = 0; v < VECS; v++) store8(grad_i1 + (size_t)r * WIDTH + LANES * v, total[v]);
+    }
+}

@@ -1,0 +1,55 @@
+/* Shared definitions of the C fused spiking kernels: 64-wide rows as eight 8-float vectors
+ * (GCC/Clang vector extensions; the compiler picks the instructions for the host). */
+#ifndef LIF_COMMON_H
+#define LIF_COMMON_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#define WIDTH 64
+#define LANES 8
+#define VECS (WIDTH / LANES)
+#define LAYERS 3
+#define RECORDED_LAYERS 2 /* layers 2 and 3; layer 1 is recomputed by the backward */
+#define MAX_CYCLES 256
+
+typedef float v8 __attribute__((vector_size(32)));
+typedef int32_t vi8 __attribute__((vector_size(32)));
+
+static inline v8 load8(const float *p) { v8 v; memcpy(&v, p, sizeof v); return v; }
+static inline void store8(float *p, v8 v) { memcpy(p, &v, sizeof v); }
+static inline v8 splat(float x) { return (v8){x, x, x, x, x, x, x, x}; }
+
+/* 1.0 where m - thr > 0 (the reference's strict comparison), else 0.0. */
+static inline v8 spikes_of(v8 m, float thr)
+{
+    vi8 fired = (m - splat(thr)) > splat(0.0f);
+    return (v8)(fired & (vi8)splat(1.0f));
+}
+
+/* The 64 spikes of a layer (eight vectors of 0.0 / 1.0) as a bit mask, bit j = neuron j. */
+static inline uint64_t mask_of(const v8 *spikes)
+{
+    uint64_t mask = 0;
+    for (int v = 0; v < VECS; v++) {
+#ifdef __AVX__
+        /* the sign bit of 1.0 is clear, so compare first: movmsk reads sign bits */
+        vi8 on = (vi8)spikes[v] != (vi8)splat(0.0f);
+        unsigned bits = (unsigned)__builtin_ia32_movmskps256((v8)on);
+#else
+        unsigned bits = 0;
+        for (int l = 0; l < LANES; l++) bits |= (unsigned)(spikes[v][l] != 0.0f) << l;
+void lif_layer1(int cycles, float beta, float thr, const float *i1, float *mems,
+                uint64_t *masks);
+
+#endif
+        mask |= (uint64_t)bits << (LANES * v);
+    }
+    return mask;
+}
+
+void lif_layer1(int cycles, float beta, float thr, const float *i1, float *mems,
+                uint64_t *masks);
+
+#endif

@@ -1,0 +1,169 @@
+"""The C twin of the numba fused kernels (csrc/): compiled once per machine, loaded with ctypes.
+
+Same record layout and the same forward arithmetic as fused_lif's numba kernels (bit-identical
+rates and membranes, checked by the tests); about 1.7x faster per PPO minibatch here, because
+GCC's vector types keep a row's currents and gradients in registers. The library is built on
+first use with the system C compiler into a cache keyed by the sources, flags and CPU; without a
+compiler, `available()` is False and fused_lif keeps its numba kernels.
+
+Rows are split over a small thread pool (ctypes releases the GIL during a call)."""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+SOURCES = Path(__file__).parent / "csrc"
+# The forward must round like the reference: no contraction into fused multiply-adds.
+FLAGS = {"lif_forward.c": ["-ffp-contract=off"],
+         "lif_backward.c": ["-ffp-contract=fast", "-ffast-math", "-mrecip"]}
+COMMON_FLAGS = ["-O3", "-march=native", "-fPIC", "-std=gnu11"]
+_ROWS_PER_THREAD = 512  # below this a batch runs in the calling thread (pool hand-off costs)
+
+_FLOAT_P = ctypes.c_void_p
+_SCALARS = [ctypes.c_int, ctypes.c_int, ctypes.c_float, ctypes.c_float]
+
+
+def _compiler() -> str | None:
+    return shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+
+
+def _cpu_signature() -> str:
+    try:
+        flags = [ln for ln in Path("/proc/cpuinfo").read_text().splitlines()
+                 if ln.startswith("flags")]
+        return flags[0] if flags else platform.processor()
+    except OSError:
+        return platform.processor()
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("SNNCOMPILE_CACHE") or os.environ.get("XDG_CACHE_HOME") \
+        or Path.home() / ".cache"
+    return Path(base) / "snncompile"
+
+
+def _build(compiler: str) -> Path:
+    """Compile the kernels (if this machine has not yet) and return the library's path."""
+    files = sorted(SOURCES.glob("*.[ch]"))
+    key = hashlib.sha256()
+    for f in files:
+        key.update(f.name.encode() + f.read_bytes())
+    key.update(repr((compiler, COMMON_FLAGS, FLAGS, _cpu_signature())).encode())
+    target = _cache_dir() / f"liblif-{key.hexdigest()[:16]}.so"
+    if target.exists():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+        objects = []
+        for name, flags in FLAGS.items():
+            obj = Path(tmp) / (name + ".o")
+            subprocess.run([compiler, *COMMON_FLAGS, *flags, "-c", str(SOURCES / name), "-o",
+                            str(obj)], check=True, capture_output=True, text=True)
+            objects.append(str(obj))
+        built = Path(tmp) / target.name
+        subprocess.run([compiler, "-shared", *objects, "-o", str(built)], check=True,
+                       capture_output=True, text=True)
+        os.replace(built, target)  # atomic: a half-written library is never loaded
+    return target
+
+
+@lru_cache(maxsize=1)
+def _library():
+    """The loaded library, or the one-line reason it is not available."""
+    compiler = _compiler()
+    if compiler is None:
+        return "no C compiler (set CC or install gcc)"
+    try:
+        lib = ctypes.CDLL(str(_build(compiler)))
+    except subprocess.CalledProcessError as err:
+        first = (err.stderr or "").strip().splitlines()
+        return f"{compiler} failed: {first[0] if first else err}"
+    except OSError as err:
+        return f"cannot build or load the C kernels: {err}"
+    lib.lif_forward.argtypes = _SCALARS + [_FLOAT_P] * 7
+    lib.lif_backward.argtypes = _SCALARS + [_FLOAT_P] * 10
+    return lib
+
+
+def available() -> bool:
+    return not isinstance(_library(), str)
+
+
+def unavailable_reason() -> str | None:
+    lib = _library()
+    return lib if isinstance(lib, str) else None
+
+
+@lru_cache(maxsize=4)
+def _pool(threads: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=threads, thread_name_prefix="snncompile-lif")
+
+
+def _chunks(n_rows: int, threads: int) -> list[tuple[int, int]]:
+    parts = max(1, min(threads, n_rows // _ROWS_PER_THREAD))
+    return [(n_rows * p // parts, n_rows * (p + 1) // parts) for p in range(parts)]
+
+
+def _run(tasks: list, threads: int) -> None:
+    if len(tasks) == 1 or threads == 1:
+        for task in tasks:
+            task()
+        return
+    for future in [_pool(threads).submit(task) for task in tasks]:
+        future.result()
+
+
+def _ptr(array: np.ndarray, offset_rows: int = 0) -> int:
+    return array.ctypes.data + offset_rows * array.strides[0]
+
+
+RECORDED_LAYERS = 2  # layers 2 and 3; the backward recomputes layer 1 from its current
+
+
+def forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record, threads):
+    """As fused_lif.fused_forward, but record is (A, B, 2, C, N) (or empty): layers 2 and 3."""
+    lib, keep = _library(), record.shape[0] > 0
+    tasks = []
+    for a in range(i1.shape[0]):
+        for lo, hi in _chunks(i1.shape[1], threads):
+            tasks.append(lambda a=a, lo=lo, hi=hi: lib.lif_forward(
+                hi - lo, cycles, beta, threshold, _ptr(i1[a], lo), _ptr(w2t[a]), _ptr(b2[a]),
+                _ptr(w3t[a]), _ptr(b3[a]), _ptr(rates[a], lo),
+                _ptr(record[a], lo) if keep else None))
+    _run(tasks, threads)
+
+
+def backward(record, i1, w2, w3, cycles, beta, threshold, grad_rates, threads):
+    """Gradients from a recorded forward and its layer-1 currents i1 (A, B, N): (dW2^T, db2,
+    dW3^T, db3) each (A, ...), summed over rows, and dL/dI1 (A, B, N). w2, w3 (A, N, N) as
+    nn.Linear stores them."""
+    lib = _library()
+    n_net, n_obs, n = grad_rates.shape
+    chunks = _chunks(n_obs, threads)
+    parts = np.zeros((len(chunks), n_net, 2 * n * n + 2 * n), dtype=np.float32)
+    grad_i1 = np.empty((n_net, n_obs, n), dtype=np.float32)
+    tasks = []
+    for c, (lo, hi) in enumerate(chunks):
+        for a in range(n_net):
+            gw2t, gw3t = parts[c, a, :n * n], parts[c, a, n * n:2 * n * n]
+            gb2, gb3 = parts[c, a, 2 * n * n:2 * n * n + n], parts[c, a, 2 * n * n + n:]
+            tasks.append(lambda a=a, lo=lo, hi=hi, gw2t=gw2t, gb2=gb2, gw3t=gw3t, gb3=gb3:
+                         lib.lif_backward(hi - lo, cycles, beta, threshold, _ptr(record[a], lo),
+                                          _ptr(i1[a], lo), _ptr(w2[a]), _ptr(w3[a]),
+                                          _ptr(grad_rates[a], lo), _ptr(gw2t), _ptr(gb2),
+                                          _ptr(gw3t), _ptr(gb3), _ptr(grad_i1[a], lo)))
+    _run(tasks, threads)
+    total = parts.sum(axis=0)
+    return (total[:, :n * n].reshape(n_net, n, n), total[:, 2 * n * n:2 * n * n + n],
+            total[:, n * n:2 * n * n].reshape(n_net, n, n), total[:, 2 * n * n + n:], grad_i1)
