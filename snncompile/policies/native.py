@@ -115,8 +115,10 @@ def _chunks(n_rows: int, threads: int) -> list[tuple[int, int]]:
     return [(n_rows * p // parts, n_rows * (p + 1) // parts) for p in range(parts)]
 
 
-def _run(tasks: list, threads: int) -> None:
-    if len(tasks) == 1 or threads == 1:
+def _run(tasks: list, threads: int, rows: int) -> None:
+    """Run the tasks, on the pool only when the batch is worth the hand-off (measured: waking a
+    worker costs about 0.3 ms, a PPO rollout step's 200 rows take about as long)."""
+    if threads == 1 or len(tasks) == 1 or rows < 2 * _ROWS_PER_THREAD:
         for task in tasks:
             task()
         return
@@ -141,7 +143,7 @@ def forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record, thread
                 hi - lo, cycles, beta, threshold, _ptr(i1[a], lo), _ptr(w2t[a]), _ptr(b2[a]),
                 _ptr(w3t[a]), _ptr(b3[a]), _ptr(rates[a], lo),
                 _ptr(record[a], lo) if keep else None))
-    _run(tasks, threads)
+    _run(tasks, threads, i1.shape[0] * i1.shape[1])
 
 
 def backward(record, i1, w2, w3, cycles, beta, threshold, grad_rates, threads):
@@ -163,7 +165,7 @@ def backward(record, i1, w2, w3, cycles, beta, threshold, grad_rates, threads):
                                           _ptr(i1[a], lo), _ptr(w2[a]), _ptr(w3[a]),
                                           _ptr(grad_rates[a], lo), _ptr(gw2t), _ptr(gb2),
                                           _ptr(gw3t), _ptr(gb3), _ptr(grad_i1[a], lo)))
-    _run(tasks, threads)
+    _run(tasks, threads, n_net * n_obs)
     total = parts.sum(axis=0)
     return (total[:, :n * n].reshape(n_net, n, n), total[:, 2 * n * n:2 * n * n + n],
             total[:, n * n:2 * n * n].reshape(n_net, n, n), total[:, 2 * n * n + n:], grad_i1)

@@ -24,28 +24,60 @@ static uint64_t mask_of_membranes(const float *mems, float thr)
     return mask_of(spikes);
 }
 
+/* row j of grad_w_t += delta for every input j set in mask */
+static inline void add_to_rows(float *grad_w_t, uint64_t mask, const v8 *delta)
+{
+    for (; mask; mask &= mask - 1) {
+        float *row = grad_w_t + (size_t)__builtin_ctzll(mask) * WIDTH;
+        for (int v = 0; v < VECS; v++) store8(row + LANES * v, load8(row + LANES * v) + delta[v]);
+    }
+}
+
+/* One reverse step: acc = dL/ds[t] * surrogate(m[t]) + beta acc, kept in acc_all[t]. */
+static inline void adjoint_step(int t, float beta, float thr, const float *grad_spk, int held,
+                                const float *mems, v8 *acc, float *acc_all)
+{
+    const float *g = grad_spk + (held ? 0 : t * WIDTH);
+    for (int v = 0; v < VECS; v++) {
+        acc[v] = load8(g + LANES * v) * surrogate(load8(mems + t * WIDTH + LANES * v), thr)
+                 + splat(beta) * acc[v];
+        store8(acc_all + t * WIDTH + LANES * v, acc[v]);
+    }
+}
+
 /* acc_all[t] = dL/dI[t] of one layer; grad_b and grad_w_t (inputs x outputs) accumulate.
- * grad_spk (C, W), or one row (W) held for all cycles when held is set. */
+ * grad_spk (C, W), or one row (W) held for all cycles when held is set. Cycles go in pairs: an
+ * input that spiked in both gets the pair's sum in one read-modify-write of its weight row
+ * (the row updates are what bounds this loop). */
 static void layer_adjoint(int cycles, float beta, float thr, const float *grad_spk, int held,
                           const float *mems, const float *input_mems, float *grad_w_t,
                           float *grad_b, float *acc_all)
 {
-    v8 acc[VECS];
-    for (int v = 0; v < VECS; v++) acc[v] = splat(0.0f);
-    for (int t = cycles - 1; t >= 0; t--) {
-        const float *g = grad_spk + (held ? 0 : t * WIDTH);
+    v8 acc[VECS], bias_sum[VECS];
+    for (int v = 0; v < VECS; v++) acc[v] = bias_sum[v] = splat(0.0f);
+    int t = cycles - 1;
+    for (; t >= 1; t -= 2) {
+        v8 late[VECS], early[VECS], both[VECS];
+        adjoint_step(t, beta, thr, grad_spk, held, mems, acc, acc_all);
+        for (int v = 0; v < VECS; v++) late[v] = acc[v];
+        adjoint_step(t - 1, beta, thr, grad_spk, held, mems, acc, acc_all);
         for (int v = 0; v < VECS; v++) {
-            acc[v] = load8(g + LANES * v) * surrogate(load8(mems + t * WIDTH + LANES * v), thr)
-                     + splat(beta) * acc[v];
-            store8(acc_all + t * WIDTH + LANES * v, acc[v]);
-            store8(grad_b + LANES * v, load8(grad_b + LANES * v) + acc[v]);
+            early[v] = acc[v];
+            both[v] = late[v] + early[v];
+            bias_sum[v] += both[v];
         }
-        for (uint64_t mask = mask_of_membranes(input_mems + t * WIDTH, thr); mask;
-             mask &= mask - 1) {
-            float *row = grad_w_t + (size_t)__builtin_ctzll(mask) * WIDTH;
-            for (int v = 0; v < VECS; v++) store8(row + LANES * v, load8(row + LANES * v) + acc[v]);
-        }
+        uint64_t m_late = mask_of_membranes(input_mems + t * WIDTH, thr);
+        uint64_t m_early = mask_of_membranes(input_mems + (t - 1) * WIDTH, thr);
+        add_to_rows(grad_w_t, m_late & m_early, both);
+        add_to_rows(grad_w_t, m_late & ~m_early, late);
+        add_to_rows(grad_w_t, m_early & ~m_late, early);
     }
+    if (t == 0) {
+        adjoint_step(0, beta, thr, grad_spk, held, mems, acc, acc_all);
+        for (int v = 0; v < VECS; v++) bias_sum[v] += acc[v];
+        add_to_rows(grad_w_t, mask_of_membranes(input_mems, thr), acc);
+    }
+    for (int v = 0; v < VECS; v++) store8(grad_b + LANES * v, load8(grad_b + LANES * v) + bias_sum[v]);
 }
 
 /* grad_in[t] = W^T acc_all[t] for every cycle, W (outputs x inputs): a broadcast of acc[t][k]
