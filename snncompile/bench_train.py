@@ -2,8 +2,10 @@
 
 All three run on the same env and the paper's PPO settings, a few PPO iterations each (rollout
 of 100 x 1000 steps, then 10 epochs of minibatches of 5000) after one warm-up iteration (numba
-compilation, allocator). Each runs in a fresh Python process, one after the other, so thread
-pools and caches of one do not slow the next; the ratios compare like with like."""
+compilation, allocator). Each runs in a fresh Python process, so thread pools and caches of one
+do not slow the next. This machine is shared and its speed drifts by tens of percent over
+minutes, so the three cases run round-robin `repeats` times and each figure is the best of its
+runs (every run is kept under "samples"); the ratios compare like with like."""
 
 from __future__ import annotations
 
@@ -39,11 +41,18 @@ def _in_subprocess(kind: str, cycles: int, implementation: str, iterations: int)
     return float(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
-def bench_train(iterations: int = 2, cycles: int = 10) -> dict:
-    """JSON-ready dict of env-steps/s for the three policies and their ratios."""
-    result = {"benchmark": "train", "cycles": cycles, "iterations": iterations}
-    for key, (kind, implementation) in CASES.items():
-        result[key] = _in_subprocess(kind, cycles, implementation, iterations)
+def bench_train(iterations: int = 2, cycles: int = 10, repeats: int = 2) -> dict:
+    """JSON-ready dict of env-steps/s for the three policies (best of `repeats` interleaved runs)
+    and their ratios."""
+    from snncompile.policies.fused_lif import kernel_name
+
+    samples = {key: [] for key in CASES}
+    for _ in range(repeats):
+        for key, (kind, implementation) in CASES.items():
+            samples[key].append(_in_subprocess(kind, cycles, implementation, iterations))
+    result = {"benchmark": "train", "cycles": cycles, "iterations": iterations,
+              "repeats": repeats, "fused_kernels": kernel_name(), "samples": samples}
+    result.update({key: max(runs) for key, runs in samples.items()})
     result["fused_over_snntorch"] = result["snn_fused_steps_per_s"] / \
         result["snn_snntorch_steps_per_s"]
     result["ann_over_fused"] = result["ann_steps_per_s"] / result["snn_fused_steps_per_s"]

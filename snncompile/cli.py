@@ -21,12 +21,14 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     else:
         from snncompile import bench_train
 
-        result = bench_train.bench_train(iterations=args.iterations)
+        result = bench_train.bench_train(iterations=args.iterations, repeats=args.repeats)
     if args.json:
         _print_json(result)
     else:
         for key, value in result.items():
-            print(f"{key:>28}: {value:,.1f}" if isinstance(value, float) else f"{key:>28}: {value}")
+            if key != "samples":
+                print(f"{key:>28}: {value:,.1f}" if isinstance(value, float) else
+                      f"{key:>28}: {value}")
 
 
 def _add_bench(sub) -> None:
@@ -36,6 +38,8 @@ def _add_bench(sub) -> None:
     p.add_argument("--num-envs", type=int, default=100)
     p.add_argument("--seconds", type=float, default=3.0)
     p.add_argument("--iterations", type=int, default=2, help="PPO iterations per policy (train)")
+    p.add_argument("--repeats", type=int, default=2,
+                   help="interleaved runs per policy, best kept (train)")
     p.set_defaults(func=_cmd_bench)
 
 

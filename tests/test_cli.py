@@ -64,3 +64,15 @@ def test_eval_refuses_a_critic_graph(policy_zips, tmp_path, capsys):  # noqa: F8
     assert main(["eval", str(tmp_path / "p_critic.snn"), "--episodes", "2"]) == 2
     assert "graph maps 20 inputs to 1 outputs ('value'); flying needs 20 -> 4" in \
         capsys.readouterr().err
+
+
+def test_bench_train_keeps_the_best_of_interleaved_runs(monkeypatch):
+    from snncompile import bench_train
+
+    runs = iter([40.0, 2.0, 8.0, 44.0, 1.5, 9.0])  # ann, snntorch, fused; twice, round-robin
+    monkeypatch.setattr(bench_train, "_in_subprocess", lambda *args: next(runs))
+    result = bench_train.bench_train(iterations=1, repeats=2)
+    assert result["samples"]["snn_fused_steps_per_s"] == [8.0, 9.0]
+    assert (result["ann_steps_per_s"], result["snn_snntorch_steps_per_s"],
+            result["snn_fused_steps_per_s"]) == (44.0, 2.0, 9.0)
+    assert result["fused_over_snntorch"] == 4.5 and result["ann_over_fused"] == 44.0 / 9.0
