@@ -156,3 +156,34 @@ def test_ann_baseline_architecture():
     linears = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
     relus = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, torch.nn.ReLU)]
     assert [m.out_features for m in linears] == [64, 64, 64] and len(relus) == 3
+
+
+def test_without_a_c_compiler_the_fused_stack_falls_back_to_numba(monkeypatch, tmp_path):
+    monkeypatch.setattr(native.shutil, "which", lambda name: None)
+    native._library.cache_clear()
+    try:
+        assert not native.available()
+        assert "no C compiler" in native.unavailable_reason()
+        monkeypatch.delenv("SNNCOMPILE_KERNELS", raising=False)
+        assert fused_lif.kernel_name() == "numba"
+        monkeypatch.setenv("SNNCOMPILE_KERNELS", "c")
+        with pytest.raises(RuntimeError, match="C kernels are unavailable: no C compiler"):
+            fused_lif.kernel_name()
+    finally:
+        monkeypatch.undo()
+        native._library.cache_clear()
+
+
+def test_a_broken_compiler_is_reported_in_one_line(monkeypatch, tmp_path):
+    fake = tmp_path / "cc"
+    fake.write_text("#!/bin/sh\necho 'fake-cc: cannot compile' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    monkeypatch.setenv("SNNCOMPILE_CACHE", str(tmp_path / "cache"))
+    native._library.cache_clear()
+    try:
+        assert native.unavailable_reason() == f"{fake} failed: fake-cc: cannot compile"
+        assert not list((tmp_path / "cache").rglob("*.so"))  # nothing half-written is left
+    finally:
+        monkeypatch.undo()
+        native._library.cache_clear()
