@@ -67,9 +67,10 @@ def make_model(kind: str, cycles: int, env, seed: int, settings: PPOSettings,
 class TrainingMonitor(BaseCallback):
     """Progress bar, CSV row per rollout, best.zip by rollout mean reward, periodic last.zip."""
 
-    def __init__(self, out: Path, total: int, best_reward: float, next_checkpoint: int):
+    def __init__(self, out: Path, total: int, best_reward: float, next_checkpoint: int,
+                 run: dict):
         super().__init__()
-        self.out, self.total = out, total
+        self.out, self.total, self.run = out, total, run
         self.best_reward, self.next_checkpoint = best_reward, next_checkpoint
         self.bar = None
         self._t0 = self._steps0 = 0
@@ -93,18 +94,19 @@ class TrainingMonitor(BaseCallback):
             self.best_reward = mean
             self.model.save(self.out / "best.zip")
         if self.num_timesteps >= self.next_checkpoint:
-            save_checkpoint(self.model, self.out, self.best_reward)
+            save_checkpoint(self.model, self.out, self.best_reward, self.run)
             self.next_checkpoint += CHECKPOINT_EVERY
 
     def _on_training_end(self) -> None:
         self.bar.close()
 
 
-def save_checkpoint(model: PPO, out: Path, best_reward: float) -> None:
-    """last.zip plus the JSON --resume reads; written to temporary names first, then renamed."""
+def save_checkpoint(model: PPO, out: Path, best_reward: float, run: dict) -> None:
+    """last.zip plus the JSON --resume reads (steps, best reward, and the run's policy, cycles
+    and start mode); written to temporary names first, then renamed."""
     model.save(out / "last.tmp.zip")
     (out / "last.tmp.zip").replace(out / "last.zip")
-    state = {"num_timesteps": int(model.num_timesteps), "best_reward": best_reward}
+    state = {"num_timesteps": int(model.num_timesteps), "best_reward": best_reward, "run": run}
     (out / "train_state.tmp.json").write_text(json.dumps(state))
     (out / "train_state.tmp.json").replace(out / "train_state.json")
 
@@ -117,13 +119,15 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     Domain randomization is on (paper Sec. 2.6); `start` picks the episode start mode."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    run = {"policy": kind, "cycles": cycles if kind == "snn" else None, "start": start}
     env = QuadVecEnv(settings.n_envs, seed=seed, randomize_params=True, start=start)
-    model, best = _load_or_create(kind, cycles, env, seed, settings, implementation, out, resume)
+    model, best = _load_or_create(kind, cycles, env, seed, settings, implementation, out, resume,
+                                  run)
     _keep_earlier_log(out, model.num_timesteps)
     model.set_logger(configure(str(out), ["csv", "tensorboard"]))
     done = model.num_timesteps
     next_ckpt = (done // CHECKPOINT_EVERY + 1) * CHECKPOINT_EVERY
-    monitor = TrainingMonitor(out, timesteps, best, next_ckpt)
+    monitor = TrainingMonitor(out, timesteps, best, next_ckpt, run)
     signal.signal(signal.SIGTERM, _interrupt)  # `kill` (and nohup'd runs) checkpoint like Ctrl-C
     if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # background jobs ignore SIGINT
         signal.signal(signal.SIGINT, _interrupt)
@@ -133,8 +137,17 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     except KeyboardInterrupt:
         print("interrupted: saving a checkpoint")
     finally:
-        save_checkpoint(model, out, monitor.best_reward)
+        save_checkpoint(model, out, monitor.best_reward, run)
     return model
+
+
+def _check_same_run(path: Path, saved: dict | None, requested: dict) -> None:
+    """--resume must continue the same experiment: another policy, cycle count or start mode
+    would silently splice two runs into one curve."""
+    for key, value in (saved or {}).items():
+        if requested.get(key) != value:
+            raise SnnCompileError(f"{path}: this run was trained with {key}={value!r}; resume it "
+                                  f"with the same (got {key}={requested.get(key)!r})")
 
 
 def _interrupt(signum, frame) -> None:
@@ -151,7 +164,8 @@ def _keep_earlier_log(out: Path, num_timesteps: int) -> None:
         log.replace(part)
 
 
-def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path, resume: bool):
+def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path, resume: bool,
+                    run: dict):
     last = out / "last.zip"
     if not resume:
         if last.exists():
@@ -161,6 +175,7 @@ def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path
     if not last.exists():
         raise SnnCompileError(f"--resume: no checkpoint {last}")
     state = json.loads((out / "train_state.json").read_text())
+    _check_same_run(out / "train_state.json", state.get("run"), run)
     model = PPO.load(last, env=env, device="cpu")  # our own checkpoint: trusted
     model.num_timesteps = state["num_timesteps"]
     return model, state["best_reward"]

@@ -34,6 +34,19 @@ def test_train_refuses_to_overwrite_and_to_resume_nothing(tmp_path):
         train("ann", 1, 256, tmp_path / "b", resume=True, settings=TINY)
 
 
+def test_resume_refuses_another_start_mode_or_cycle_count(tmp_path):
+    train("snn", 2, 256, tmp_path / "a", settings=TINY, start="gate")
+    state = json.loads((tmp_path / "a" / "train_state.json").read_text())
+    assert state["run"] == {"policy": "snn", "cycles": 2, "start": "gate"}
+    with pytest.raises(SnnCompileError, match="train_state.json: this run was trained with "
+                                              "start='gate'.*got start='paper'"):
+        train("snn", 2, 512, tmp_path / "a", resume=True, settings=TINY)
+    with pytest.raises(SnnCompileError, match="cycles=2.*got cycles=5"):
+        train("snn", 5, 512, tmp_path / "a", resume=True, settings=TINY, start="gate")
+    assert train("snn", 2, 512, tmp_path / "a", resume=True, settings=TINY,
+                 start="gate").num_timesteps == 512
+
+
 def test_eval_table_splits_crashed_and_successful(tmp_path):
     train("ann", 1, 256, tmp_path / "a", settings=TINY)
     model = load_sb3_policy(tmp_path / "a" / "last.zip")
