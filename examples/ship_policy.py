@@ -3,8 +3,9 @@
     python examples/ship_policy.py runs/snn_c10 snn_c10 [--episodes 1000]
 
 Writes NAME.zip (best.zip of the run), NAME_training.csv (steps, rollout mean episode reward)
-and .png, and NAME_eval.json
-(`snncompile eval --episodes N --json`: deterministic, nominal parameters, seed 0).
+and .png, and NAME_eval.json (`snncompile eval --episodes N --json`: deterministic, nominal
+parameters, seed 0, the paper's start box); with --gate-start-eval also NAME_eval_gate.json
+(`--start gate`: 1 m in front of a random gate, the public code's start).
 """
 
 from __future__ import annotations
@@ -20,23 +21,34 @@ from snncompile.report import PAPER_CONVERGED, plot_training, read_training_csv
 POLICIES = Path(__file__).parent / "policies"
 
 
-def ship(run: Path, name: str, episodes: int) -> None:
-    """Copy, plot and evaluate one run."""
+def _evaluate(model, episodes: int, start: str, target: Path, trained_from: str) -> dict:
+    table = summarize(fly_episodes(torch_controller(model), episodes, seed=0, start=start)[0])
+    table.update(policy=target.name, num_timesteps=int(model.num_timesteps), seed=0,
+                 deterministic=True, domain_randomization=False, start=start,
+                 trained_from_start=trained_from)
+    return table
+
+
+def ship(run: Path, name: str, episodes: int, gate_start_eval: bool) -> None:
+    """Copy, plot and evaluate one run (from the paper's start box; with gate_start_eval also
+    from the public code's gate start, into NAME_eval_gate.json)."""
     POLICIES.mkdir(exist_ok=True)
     target = POLICIES / f"{name}.zip"
     shutil.copyfile(run / "best.zip", target)
     steps, rewards = read_training_csv(run / "progress.csv")
     (POLICIES / f"{name}_training.csv").write_text(
         "timesteps,ep_rew_mean\n" + "".join(f"{s:.0f},{r}\n" for s, r in zip(steps, rewards)))
+    state = json.loads((run / "train_state.json").read_text())
+    trained_from = state.get("run", {}).get("start", "paper")
     plot_training(run / "progress.csv", POLICIES / f"{name}_training.png",
-                  f"{name}: PPO training (domain randomization, stochastic)",
-                  PAPER_CONVERGED.get(name))
+                  f"{name}: PPO training (domain randomization, stochastic, {trained_from} start)",
+                  PAPER_CONVERGED.get(name.removesuffix("_gate")))
     model = load_sb3_policy(target)
-    table = summarize(fly_episodes(torch_controller(model), episodes, seed=0)[0])
-    table.update(policy=target.name, num_timesteps=int(model.num_timesteps), seed=0,
-                 deterministic=True, domain_randomization=False, start="paper")
-    (POLICIES / f"{name}_eval.json").write_text(json.dumps(table, indent=2) + "\n")
-    print(json.dumps({k: table[k] for k in ("mean_reward", "crash_rate", "mean_gates")}))
+    for start, suffix in (("paper", ""), ("gate", "_gate"))[:2 if gate_start_eval else 1]:
+        table = _evaluate(model, episodes, start, target, trained_from)
+        (POLICIES / f"{name}_eval{suffix}.json").write_text(json.dumps(table, indent=2) + "\n")
+        print(start, json.dumps({k: table[k] for k in ("mean_reward", "crash_rate",
+                                                        "mean_gates")}))
 
 
 if __name__ == "__main__":
@@ -44,5 +56,7 @@ if __name__ == "__main__":
     parser.add_argument("run", type=Path)
     parser.add_argument("name")
     parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--gate-start-eval", action="store_true",
+                        help="also evaluate from gate starts (NAME_eval_gate.json)")
     args = parser.parse_args()
-    ship(args.run, args.name, args.episodes)
+    ship(args.run, args.name, args.episodes, args.gate_start_eval)
