@@ -1,5 +1,8 @@
 """The fast twin of the snnTorch spiking stack: one compiled kernel per observation row.
 
+Two builds of the same kernels: C (csrc/, loaded by native.py, the default where a C compiler
+exists) and the numba code below (the fallback); kernel_name() says which runs.
+
 Why this shape: at PPO's batch of 5000, stepping three layers cycle by cycle in torch streams
 (B, 64) membranes through memory 3 C times each way, and that traffic, not the matmuls, sets
 the speed. Here each (network, observation) row runs all three layers through all C cycles with
