@@ -3,9 +3,9 @@
 The same forward arithmetic as fused_lif's numba kernels (bit-identical rates and membranes,
 checked by the tests); PPO training with them ran 1.57x faster here (11,623 vs 7,412 env-steps/s
 in one window), because GCC's vector types keep a row's currents and gradients in registers.
-The record keeps layers 2 and 3 only: the backward recomputes layer 1 from its held current. The library is built on
-first use with the system C compiler into a cache keyed by the sources, flags and CPU; without a
-compiler, `available()` is False and fused_lif keeps its numba kernels.
+The record keeps layers 2 and 3 only: the backward recomputes layer 1 from its held current.
+The library is built on first use with the system C compiler into a cache keyed by the sources,
+flags and CPU; without a compiler, `available()` is False and fused_lif keeps its numba kernels.
 
 Rows are split over a small thread pool (ctypes releases the GIL during a call)."""
 
