@@ -44,8 +44,9 @@ def ship(run: Path, name: str, episodes: int, gate_start_eval: bool) -> None:
                   f"{name}: PPO training (domain randomization, stochastic, {trained_from} start)",
                   PAPER_CONVERGED.get(name.removesuffix("_gate")))
     model = load_sb3_policy(target)
-    for start, suffix in (("paper", ""), ("gate", "_gate"))[:2 if gate_start_eval else 1]:
+    for start in ("paper", "gate") if gate_start_eval else ("paper",):
         table = _evaluate(model, episodes, start, target, trained_from)
+        suffix = "_gate" if start == "gate" else ""
         (POLICIES / f"{name}_eval{suffix}.json").write_text(json.dumps(table, indent=2) + "\n")
         print(start, json.dumps({k: table[k] for k in ("mean_reward", "crash_rate",
                                                         "mean_gates")}))

@@ -55,17 +55,9 @@ def _lif_step(mem, prev, current, beta, threshold):
 
 
 @njit(**_KERNEL, inline="always")
-def _spike_mask(spikes):
-    """The layer's spikes as a WIDTH-bit mask (bit j = input j spiked)."""
-    mask = np.uint64(0)
-    for j in range(WIDTH):
-        mask |= np.uint64(spikes[j] != 0.0) << np.uint64(j)
-    return mask
-
-
-@njit(**_KERNEL, inline="always")
 def _mask_of_membranes(mems, threshold):
-    """The spikes a recorded forward emitted, s = H(m - thr) (its own comparison), as a mask."""
+    """A layer's spikes s = H(m - thr) (the LIF step's own comparison) as a WIDTH-bit mask, bit
+    j = neuron j; the forward and the backward both read spikes this way from membranes."""
     mask = np.uint64(0)
     for j in range(WIDTH):
         mask |= np.uint64(mems[j] - threshold > 0) << np.uint64(j)
@@ -79,12 +71,11 @@ def _next_input(mask):
 
 
 @njit(**_KERNEL, inline="always")
-def _event_current(spikes, weight_t, bias, out):
-    """out = bias + sum of the rows of weight_t (inputs x outputs) whose input spiked, added in
+def _event_current(mask, weight_t, bias, out):
+    """out = bias + the rows of weight_t (inputs x outputs) of the inputs set in mask, added in
     ascending input order."""
     for k in range(WIDTH):
         out[k] = bias[k]
-    mask = _spike_mask(spikes)
     while mask:
         j, mask = _next_input(mask)
         row = weight_t[j]
@@ -105,8 +96,8 @@ def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, sc
             if layer == 0:
                 current[:] = i1
             else:
-                _event_current(spikes[layer - 1, t], w2t if layer == 1 else w3t,
-                               b2 if layer == 1 else b3, current)
+                _event_current(_mask_of_membranes(mems[layer - 1, t], threshold),
+                               w2t if layer == 1 else w3t, b2 if layer == 1 else b3, current)
             _lif_step(mem, prev, current, beta, threshold)
             for k in range(WIDTH):
                 mems[layer, t, k] = mem[k]

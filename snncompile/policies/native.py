@@ -154,19 +154,16 @@ def backward(record, i1, w2, w3, cycles, beta, threshold, grad_rates, threads):
     lib = _library()
     n_net, n_obs, n = grad_rates.shape
     chunks = _chunks(n_obs, threads)
-    parts = np.zeros((len(chunks), n_net, 2 * n * n + 2 * n), dtype=np.float32)
+    # each task accumulates into its own slice of these; the chunks are summed at the end
+    gw2t, gw3t = (np.zeros((len(chunks), n_net, n, n), dtype=np.float32) for _ in range(2))
+    gb2, gb3 = (np.zeros((len(chunks), n_net, n), dtype=np.float32) for _ in range(2))
     grad_i1 = np.empty((n_net, n_obs, n), dtype=np.float32)
     tasks = []
     for c, (lo, hi) in enumerate(chunks):
         for a in range(n_net):
-            gw2t, gw3t = parts[c, a, :n * n], parts[c, a, n * n:2 * n * n]
-            gb2, gb3 = parts[c, a, 2 * n * n:2 * n * n + n], parts[c, a, 2 * n * n + n:]
-            tasks.append(lambda a=a, lo=lo, hi=hi, gw2t=gw2t, gb2=gb2, gw3t=gw3t, gb3=gb3:
-                         lib.lif_backward(hi - lo, cycles, beta, threshold, _ptr(record[a], lo),
-                                          _ptr(i1[a], lo), _ptr(w2[a]), _ptr(w3[a]),
-                                          _ptr(grad_rates[a], lo), _ptr(gw2t), _ptr(gb2),
-                                          _ptr(gw3t), _ptr(gb3), _ptr(grad_i1[a], lo)))
+            tasks.append(lambda c=c, a=a, lo=lo, hi=hi: lib.lif_backward(
+                hi - lo, cycles, beta, threshold, _ptr(record[a], lo), _ptr(i1[a], lo),
+                _ptr(w2[a]), _ptr(w3[a]), _ptr(grad_rates[a], lo), _ptr(gw2t[c, a]),
+                _ptr(gb2[c, a]), _ptr(gw3t[c, a]), _ptr(gb3[c, a]), _ptr(grad_i1[a], lo)))
     _run(tasks, threads, n_net * n_obs)
-    total = parts.sum(axis=0)
-    return (total[:, :n * n].reshape(n_net, n, n), total[:, 2 * n * n:2 * n * n + n],
-            total[:, n * n:2 * n * n].reshape(n_net, n, n), total[:, 2 * n * n + n:], grad_i1)
+    return gw2t.sum(0), gb2.sum(0), gw3t.sum(0), gb3.sum(0), grad_i1
