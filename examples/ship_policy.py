@@ -21,11 +21,12 @@ from snncompile.report import PAPER_CONVERGED, plot_training, read_training_csv
 POLICIES = Path(__file__).parent / "policies"
 
 
-def _evaluate(model, episodes: int, start: str, target: Path, trained_from: str) -> dict:
+def _evaluate(model, episodes: int, start: str, target: Path, run: Path,
+              trained_from: str) -> dict:
     table = summarize(fly_episodes(torch_controller(model), episodes, seed=0, start=start)[0])
     table.update(policy=target.name, num_timesteps=int(model.num_timesteps), seed=0,
                  deterministic=True, domain_randomization=False, start=start,
-                 trained_from_start=trained_from)
+                 training_run=run.as_posix(), trained_from_start=trained_from)
     return table
 
 
@@ -45,7 +46,7 @@ def ship(run: Path, name: str, episodes: int, gate_start_eval: bool) -> None:
                   PAPER_CONVERGED.get(name.removesuffix("_gate")))
     model = load_sb3_policy(target)
     for start in ("paper", "gate") if gate_start_eval else ("paper",):
-        table = _evaluate(model, episodes, start, target, trained_from)
+        table = _evaluate(model, episodes, start, target, run, trained_from)
         suffix = "_gate" if start == "gate" else ""
         (POLICIES / f"{name}_eval{suffix}.json").write_text(json.dumps(table, indent=2) + "\n")
         print(start, json.dumps({k: table[k] for k in ("mean_reward", "crash_rate",

@@ -6,7 +6,7 @@ import pytest
 
 from snncompile.errors import SnnCompileError
 from snncompile.evaluate import fly_episodes, load_sb3_policy, summarize, torch_controller
-from snncompile.report import read_training_csv
+from snncompile.report import read_training_csv, run_summary
 from snncompile.train import PPOSettings, train
 
 TINY = PPOSettings(n_envs=4, n_steps=64, batch_size=128, n_epochs=1)
@@ -79,3 +79,17 @@ def test_interrupting_training_leaves_a_usable_checkpoint(tmp_path, sig):
     state = json.loads((out / "train_state.json").read_text())
     assert state["num_timesteps"] > 0
     assert load_sb3_policy(out / "last.zip").num_timesteps == state["num_timesteps"]
+
+
+def test_run_summary_by_hand(tmp_path):
+    # 10 rollouts of 1M steps: rewards 0..9; 2M window = the row and the one before it.
+    rows = ["time/total_timesteps,rollout/ep_rew_mean"]
+    rows += [f"{(i + 1) * 1_000_000},{float(i)}" for i in range(10)]
+    (tmp_path / "progress.csv").write_text("\n".join(rows) + "\n")
+    summary = run_summary(tmp_path / "progress.csv", threshold=5.0, at_steps=(4e6, 2e7))
+    assert summary["best"] == 9.0 and summary["best_at"] == 10e6
+    assert summary["converged"] == 9.0  # last 10 % of 10M steps: the last row only
+    assert summary["window_mean_at"] == {"4M": 2.5, "20M": None}
+    assert summary["window_mean_reaches_threshold_at"] == 7e6  # (5 + 6) / 2 >= 5 first at 7M
+    assert run_summary(tmp_path / "progress.csv", threshold=99)[
+        "window_mean_reaches_threshold_at"] is None
