@@ -1,12 +1,12 @@
 """Summarize training runs by the measures quoted in the notes, as JSON, with a comparison plot.
 
     python examples/training_runs.py examples/training/ann examples/training/ann_seed*  \\
-        --png examples/training/ann_box_seeds.png --title "ANN from the paper's box"
+        --png examples/training/ann_runs.png --title "ANN from the paper's box"
 
 For each run folder (progress.csv + train_state.json): policy, start mode and the
 figures from snncompile.report.run_summary (best rollout, converged = mean of the last 10 % of
-steps, 2M-step mean at 20M, 30M and 50M steps, first step where the 2M-step mean reaches the paper's
-Fig. 3 value for that policy: ANN 36.4, SNN C=10 31.5).
+steps, 2M-step mean at 20M, 30M and 50M steps, first step where the 2M-step mean reaches the
+paper's Fig. 3 value for that policy: ANN 36.4, SNN C=10 31.5; none for other cycle counts).
 """
 
 from __future__ import annotations
@@ -34,9 +34,7 @@ def summarize_run(folder: Path) -> dict:
     if not state_path.is_file():
         raise SystemExit(f"{folder}: no train_state.json (not a `snncompile train` folder)")
     run = json.loads(state_path.read_text())["run"]
-    threshold = paper_value(run)
-    summary = run_summary(folder / "progress.csv", threshold if threshold is not None else
-                          float("inf"), at_steps=AT_STEPS)
+    summary = run_summary(folder / "progress.csv", paper_value(run), at_steps=AT_STEPS)
     return {"run": folder.name, **run, **summary}
 
 

@@ -26,19 +26,27 @@ def read_training_csv(path: str | Path) -> tuple[list[float], list[float]]:
 def plot_training(csv_path: str | Path, png_path: str | Path, title: str,
                   paper_value: float | None = None) -> Path:
     """Training curve PNG (mean episode reward vs steps), with the paper's value if given."""
+    steps, rewards = read_training_csv(csv_path)
+    return _plot_curves({"rollout/ep_rew_mean": (steps, rewards)}, png_path, title,
+                        "mean episode reward", paper_value)
+
+
+def _plot_curves(curves: dict[str, tuple[list, list]], png_path: str | Path, title: str,
+                 ylabel: str, paper_value: float | None) -> Path:
+    """One PNG of reward curves (label -> (steps, values)), with the paper's value if given."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    steps, rewards = read_training_csv(csv_path)
     fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot([s / 1e6 for s in steps], rewards, label="rollout/ep_rew_mean")
+    for label, (steps, values) in curves.items():
+        ax.plot([s / 1e6 for s in steps], values, label=label)
     if paper_value is not None:
         ax.axhline(paper_value, color="gray", ls="--", label=f"paper at 20M: {paper_value}")
-    ax.set(xlabel="environment steps (millions)", ylabel="mean episode reward", title=title)
+    ax.set(xlabel="environment steps (millions)", ylabel=ylabel, title=title)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8 if len(curves) > 1 else None)
     fig.tight_layout()
     fig.savefig(png_path, dpi=100)
     plt.close(fig)
@@ -57,20 +65,21 @@ def _window_means(steps: list[float], rewards: list[float], window: float) -> li
     return means
 
 
-def run_summary(csv_path: str | Path, threshold: float, at_steps: tuple = (2e7,),
+def run_summary(csv_path: str | Path, threshold: float | None, at_steps: tuple = (2e7,),
                 window: float = WINDOW_STEPS) -> dict:
     """One training run by the measures the paper and this project quote.
 
     best (single rollout), converged (mean of the last 10 % of the steps, the paper's measure),
     the mean over `window` steps ending at each of `at_steps`, and the first step where that
-    windowed mean reaches `threshold` (None if never)."""
+    windowed mean reaches `threshold` (None if never, or if no threshold is given)."""
     steps, rewards = read_training_csv(csv_path)
     if not steps:
         raise ValueError(f"{csv_path}: no rollout/ep_rew_mean rows")
     means = _window_means(steps, rewards, window)
     best = max(range(len(rewards)), key=rewards.__getitem__)
     tail = [r for s, r in zip(steps, rewards) if s > 0.9 * steps[-1]]
-    reached = next((s for s, m in zip(steps, means) if m >= threshold), None)
+    reached = None if threshold is None else next(
+        (s for s, m in zip(steps, means) if m >= threshold), None)
     windowed = {f"{a / 1e6:g}M": _mean_at(steps, means, a) for a in at_steps}
     return {"steps": steps[-1], "best": rewards[best], "best_at": steps[best],
             "converged": sum(tail) / len(tail), "window_mean_at": windowed,
@@ -87,22 +96,9 @@ def _mean_at(steps: list[float], means: list[float], at: float) -> float | None:
 def plot_runs(runs: dict[str, str | Path], png_path: str | Path, title: str,
               paper_value: float | None = None, window: float = WINDOW_STEPS) -> Path:
     """Windowed mean reward of several runs (name -> progress.csv) on one axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
+    curves = {}
     for name, csv_path in runs.items():
         steps, rewards = read_training_csv(csv_path)
-        ax.plot([s / 1e6 for s in steps], _window_means(steps, rewards, window), label=name)
-    if paper_value is not None:
-        ax.axhline(paper_value, color="gray", ls="--", label=f"paper at 20M: {paper_value}")
-    ax.set(xlabel="environment steps (millions)",
-           ylabel=f"mean episode reward ({window / 1e6:g}M-step mean)", title=title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(png_path, dpi=100)
-    plt.close(fig)
-    return Path(png_path)
+        curves[name] = (steps, _window_means(steps, rewards, window))
+    return _plot_curves(curves, png_path, title,
+                        f"mean episode reward ({window / 1e6:g}M-step mean)", paper_value)
