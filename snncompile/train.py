@@ -25,6 +25,7 @@ from snncompile.policies.spiking import SpikingActorCriticPolicy
 from snncompile.quad.vecenv import QuadVecEnv
 
 CHECKPOINT_EVERY = 1_000_000
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,8 @@ def make_model(kind: str, cycles: int, env, seed: int, settings: PPOSettings,
 
 
 class TrainingMonitor(BaseCallback):
-    """Progress bar, CSV row per rollout, best.zip by rollout mean reward, periodic last.zip."""
+    """Progress bar, CSV row per rollout, best.zip by rollout mean reward, periodic last.zip;
+    stops training at the next env step once stop_requested is set (by a signal)."""
 
     def __init__(self, out: Path, total: int, best_reward: float, next_checkpoint: int,
                  run: dict):
@@ -73,6 +75,7 @@ class TrainingMonitor(BaseCallback):
         self.out, self.total, self.run = out, total, run
         self.best_reward, self.next_checkpoint = best_reward, next_checkpoint
         self.bar = None
+        self.stop_requested = False
         self._t0 = self._steps0 = 0
 
     def _on_training_start(self) -> None:
@@ -81,7 +84,7 @@ class TrainingMonitor(BaseCallback):
                         unit_scale=True, dynamic_ncols=True)
 
     def _on_step(self) -> bool:
-        return True
+        return not self.stop_requested
 
     def _on_rollout_end(self) -> None:
         self.bar.update(self.num_timesteps - self.bar.n)
@@ -92,7 +95,7 @@ class TrainingMonitor(BaseCallback):
         self.logger.record("time/env_steps_per_s", rate)
         if rewards and mean > self.best_reward:
             self.best_reward = mean
-            self.model.save(self.out / "best.zip")
+            _save_atomically(self.model, self.out / "best.zip")
         if self.num_timesteps >= self.next_checkpoint:
             save_checkpoint(self.model, self.out, self.best_reward, self.run)
             self.next_checkpoint += CHECKPOINT_EVERY
@@ -104,8 +107,7 @@ class TrainingMonitor(BaseCallback):
 def save_checkpoint(model: PPO, out: Path, best_reward: float, run: dict) -> None:
     """last.zip plus the JSON --resume reads (steps, best reward, and the run's policy, cycles
     and start mode); written to temporary names first, then renamed."""
-    model.save(out / "last.tmp.zip")
-    (out / "last.tmp.zip").replace(out / "last.zip")
+    _save_atomically(model, out / "last.zip")
     state = {"num_timesteps": int(model.num_timesteps), "best_reward": best_reward, "run": run}
     (out / "train_state.tmp.json").write_text(json.dumps(state))
     (out / "train_state.tmp.json").replace(out / "train_state.json")
@@ -128,15 +130,15 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     done = model.num_timesteps
     next_ckpt = (done // CHECKPOINT_EVERY + 1) * CHECKPOINT_EVERY
     monitor = TrainingMonitor(out, timesteps, best, next_ckpt, run)
-    signal.signal(signal.SIGTERM, _interrupt)  # `kill` (and nohup'd runs) checkpoint like Ctrl-C
-    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # background jobs ignore SIGINT
-        signal.signal(signal.SIGINT, _interrupt)
+    previous = {sig: signal.signal(sig, _stop_handler(monitor)) for sig in STOP_SIGNALS}
     try:
         if timesteps > done:
             model.learn(timesteps - done, callback=monitor, reset_num_timesteps=not resume)
     except KeyboardInterrupt:
-        print("interrupted: saving a checkpoint")
+        print("interrupted again: saving a checkpoint now")
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         save_checkpoint(model, out, monitor.best_reward, run)
     return model
 
@@ -150,8 +152,24 @@ def _check_same_run(path: Path, saved: dict | None, requested: dict) -> None:
                                   f"with the same (got {key}={requested.get(key)!r})")
 
 
-def _interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+def _stop_handler(monitor: TrainingMonitor):
+    """Ctrl-C or `kill` (nohup'd runs too): stop at the next env step, then checkpoint. Raising
+    at once could land inside a torch save and turn into another error; a second signal does
+    raise KeyboardInterrupt, for a run that will not wait."""
+    def handle(signum, frame) -> None:
+        if monitor.stop_requested:
+            raise KeyboardInterrupt(signal.Signals(signum).name)
+        monitor.stop_requested = True
+        print(f"\n{signal.Signals(signum).name}: stopping after this step, then saving a "
+              "checkpoint", flush=True)
+    return handle
+
+
+def _save_atomically(model: PPO, path: Path) -> None:
+    """model.save to a temporary name, then rename: a reader never sees half a zip."""
+    tmp = path.with_name(path.stem + ".tmp.zip")
+    model.save(tmp)
+    tmp.replace(path)
 
 
 def _keep_earlier_log(out: Path, num_timesteps: int) -> None:
