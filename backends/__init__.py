@@ -11,9 +11,9 @@ import importlib
 from snncompile.errors import SnnCompileError
 
 CONTROLLERS = {
-    "numpy": "backends.numpy_ref:make_controller",  # float64 reference
-    "numpy-f32": "backends.numpy_ref:make_float32_controller",
-    "numpy-int": "backends.numpy_ref:make_int_controller",  # integer graphs, bit-exact
+    "numpy": "snncompile.backends.numpy_ref:make_controller",  # float64 reference
+    "numpy-f32": "snncompile.backends.numpy_ref:make_float32_controller",
+    "numpy-int": "snncompile.backends.numpy_ref:make_int_controller",  # integer graphs, bit-exact
 }
 
 

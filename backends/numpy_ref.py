@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from snncompile import fixedpoint as fx
-from snncompile import ops
-from snncompile.ir import STATEFUL_OPS, Graph
+from snncompile.integer import fixedpoint as fx
+from snncompile.ir import ops
+from snncompile.ir.graph import STATEFUL_OPS, Graph
 
 
 @dataclass

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from backends import numpy_ref
-from snncompile import serialize
-from snncompile.evaluate import fly_episodes
+from snncompile.backends import numpy_ref
+from snncompile.ir import serialize
+from snncompile.flight.evaluate import fly_episodes
 from snncompile.lower import lower_sb3_zip
 
 POLICIES = Path(__file__).parent / "policies"

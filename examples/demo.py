@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from snncompile.evaluate import (EpisodeStats, fly_episodes, load_sb3_policy, summarize,
+from snncompile.flight.evaluate import (EpisodeStats, fly_episodes, load_sb3_policy, summarize,
                                  torch_controller)
 
 HOVER_ACTION = -0.544  # facts file: hover needs U = 0.228, a = 2 U - 1
@@ -39,7 +39,7 @@ def hover_baseline(seed: int = 0) -> None:
 
 def shipped_policies() -> None:
     """Torch policy vs its compiled graph on the numpy reference, same episodes."""
-    from backends import numpy_ref
+    from snncompile.backends import numpy_ref
     from snncompile.lower import lower_sb3_zip
 
     for path in sorted(POLICIES.glob("*.zip")):

@@ -13,9 +13,9 @@ import argparse
 import json
 from pathlib import Path
 
-from backends import numpy_ref
-from snncompile import quant_report, targets
-from snncompile.evaluate import fly_episodes, summarize
+from snncompile.backends import numpy_ref
+from snncompile.integer import report as quant_report, targets
+from snncompile.flight.evaluate import fly_episodes, summarize
 from snncompile.lower import lower_sb3_zip
 
 TARGETS = {"loihi2": {}, "cortex-m7": {}, "loihi1": {"reset": "zero"}}

@@ -15,8 +15,8 @@ import json
 import shutil
 from pathlib import Path
 
-from snncompile.evaluate import fly_episodes, load_sb3_policy, summarize, torch_controller
-from snncompile.report import PAPER_CONVERGED, plot_training, read_training_csv
+from snncompile.flight.evaluate import fly_episodes, load_sb3_policy, summarize, torch_controller
+from snncompile.training.curves import PAPER_CONVERGED, plot_training, read_training_csv
 
 POLICIES = Path(__file__).parent / "policies"
 

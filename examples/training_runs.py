@@ -15,7 +15,7 @@ import argparse
 import json
 from pathlib import Path
 
-from snncompile.report import PAPER_CONVERGED, plot_runs, run_summary
+from snncompile.training.curves import PAPER_CONVERGED, plot_runs, run_summary
 
 AT_STEPS = (2e7, 3e7, 5e7)
 

@@ -14,12 +14,12 @@ def _print_json(data) -> None:
 
 
 def _cmd_bench(args: argparse.Namespace) -> None:
-    from snncompile import bench
+    from snncompile.flight import bench_env as bench
 
     if args.what == "env":
         result = bench.bench_env(num_envs=args.num_envs, seconds=args.seconds)
     else:
-        from snncompile import bench_train
+        from snncompile.training import bench as bench_train
 
         result = bench_train.bench_train(iterations=args.iterations, repeats=args.repeats)
     if args.json:
@@ -42,15 +42,267 @@ def _add_bench(sub) -> None:
                    help="interleaved runs per policy, best kept (train)")
     p.set_defaults(func=_cmd_bench)
 
+def _cmd_train(args: argparse.Namespace) -> None:
+    from snncompile.training.train import train
+
+    train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed, resume=args.resume,
+          implementation=args.impl, start=args.start)
+
+
+def _add_train(sub) -> None:
+    p = sub.add_parser("train", help="PPO training with the paper's settings")
+    p.add_argument("--policy", choices=["snn", "ann"], required=True)
+    p.add_argument("--cycles", type=int, default=10, help="SNN cycles per control step")
+    p.add_argument("--timesteps", type=float, required=True, help="total env steps, e.g. 2e7")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--resume", action="store_true", help="continue from OUT/last.zip")
+    p.add_argument("--impl", choices=["fused", "snntorch"], default="fused")
+    p.add_argument("--start", choices=["paper", "gate"], default="paper",
+                   help="episode start mode (paper: the paper's wide box)")
+    p.set_defaults(func=lambda a: _cmd_train(_as_int_steps(a)))
+
+
+def _as_int_steps(args: argparse.Namespace) -> argparse.Namespace:
+    args.timesteps = int(args.timesteps)
+    return args
+
+
+def _controller(args: argparse.Namespace):
+    """Torch policy (SB3 zip) or a compiled graph on a backend."""
+    from snncompile.flight.evaluate import load_sb3_policy, torch_controller
+
+    if args.policy.endswith(".zip") and args.backend in (None, "torch"):
+        if not args.deterministic:
+            import torch
+
+            torch.manual_seed(args.seed)
+        return torch_controller(load_sb3_policy(args.policy), args.deterministic), "torch"
+    if not args.deterministic:
+        raise SnnCompileError("--stochastic needs the torch policy (graphs output mean actions)")
+    from snncompile import backends
+
+    graph, name = _load_graph(args.policy), args.backend or "numpy"
+    sizes = (graph.op(graph.input_node()).size, graph.op(graph.output_node()).size)
+    if sizes != (20, 4):
+        raise SnnCompileError(f"{args.policy}: graph maps {sizes[0]} inputs to {sizes[1]} "
+                              f"outputs ({graph.output_node()!r}); flying needs 20 -> 4")
+    return backends.controller_factory(name)(graph), name
+
+
+def _load_graph(path: str):
+    """A .snn graph, or the actor of a policy zip lowered on the fly (imports torch)."""
+    if path.endswith(".zip"):
+        from snncompile.lower import lower_sb3_zip
+
+        return lower_sb3_zip(path)
+    from snncompile.ir import serialize
+
+    return serialize.load(path)
+
+
+def _cmd_eval(args: argparse.Namespace) -> None:
+    from snncompile.flight.evaluate import fly_episodes, summarize
+
+    controller, backend = _controller(args)
+    stats, _ = fly_episodes(controller, args.episodes, seed=args.seed, randomize=args.dr,
+                            start=args.start)
+    table = summarize(stats)
+    table.update(policy=str(args.policy), backend=backend, seed=args.seed,
+                 deterministic=args.deterministic, domain_randomization=args.dr, start=args.start)
+    if args.json:
+        print(json.dumps(table, indent=2))
+    else:
+        _print_table(table)
+
+
+def _print_table(table: dict) -> None:
+    keys = ("episodes", "mean_reward", "std_reward", "max_reward", "mean_length", "mean_speed",
+            "max_speed", "mean_gates")
+    print(f"{'':>12} {'all':>10} {'crashed':>10} {'successful':>10}")
+    for key in keys:
+        row = [table.get(key), table["crashed"].get(key), table["successful"].get(key)]
+        print(f"{key:>12} " + " ".join(f"{v:>10.2f}" if v is not None else f"{'-':>10}"
+                                         for v in row))
+    print(f"{'crash rate':>12} {table['crash_rate']:>9.1f}%")
+
+
+def _add_eval(sub) -> None:
+    p = sub.add_parser("eval", help="fly a policy N episodes, Table 1 metrics")
+    p.add_argument("policy", help="SB3 .zip from `snncompile train`, or a compiled .snn graph")
+    p.add_argument("--backend", default=None,
+                   help="torch (zip only, default for zips) or a backend for graphs (numpy...)")
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--deterministic", dest="deterministic", action="store_true", default=True)
+    group.add_argument("--stochastic", dest="deterministic", action="store_false")
+    p.add_argument("--dr", action="store_true", help="domain randomization on")
+    p.add_argument("--start", choices=["paper", "gate"], default="paper")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_eval)
+
+
+def _parse_approx(items: list[str]) -> dict:
+    allowed = {}
+    for item in items or []:
+        key, _, value = item.partition("=")
+        if key != "reset" or not value:
+            raise SnnCompileError(f"--allow-approx {item!r}: expected reset=<mode>")
+        allowed[key] = value
+    return allowed
+
+
+def _compile_integer(graph, args, out) -> None:
+    from snncompile.backends import numpy_ref
+    from snncompile.integer import report as quant_report, targets
+    from snncompile.ir import serialize
+
+    obs = quant_report.calibration_observations(numpy_ref.make_controller(graph),
+                                                args.calibrate_episodes)
+    int_graph, report = quant_report.compile_integer(
+        graph, targets.get_profile(args.target), obs, _parse_approx(args.allow_approx),
+        numpy_ref.run)
+    serialize.save(int_graph, out)
+    report_path = out.with_name(out.stem + ".report.json")
+    report_path.write_text(json.dumps(report, indent=2) + "\n")
+    print(json.dumps(report, indent=2) if args.json else quant_report.format_report(report))
+
+
+def _cmd_compile(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from snncompile.ir import serialize
+    from snncompile.integer import targets
+    from snncompile.lower import lower_sb3_zip
+
+    out = Path(args.output)
+    graph = lower_sb3_zip(args.policy)
+    if args.target not in ("float", "cortex-m7-float"):
+        if targets.get_profile(args.target).integer:
+            _compile_integer(graph, args, out)
+            return
+    serialize.save(graph, out)
+    written = [str(out)]
+    if args.critic:
+        critic_out = out.with_name(out.stem + "_critic" + out.suffix)
+        serialize.save(lower_sb3_zip(args.policy, "critic"), critic_out)
+        written.append(str(critic_out))
+    print("wrote " + ", ".join(written))
+
+
+def _add_compile(sub) -> None:
+    p = sub.add_parser("compile",
+                       help="lower a policy zip to a graph file (no code from the zip runs)")
+    p.add_argument("policy", help="SB3 .zip from `snncompile train`")
+    p.add_argument("-o", "--output", required=True, help="graph file to write (.snn)")
+    p.add_argument("--target", default="float",
+                   help="float, cortex-m7-float, or an integer target: loihi1, loihi2, cortex-m7")
+    p.add_argument("--calibrate-episodes", type=int, default=50,
+                   help="integer targets: episodes flown to calibrate current ranges")
+    p.add_argument("--allow-approx", action="append", metavar="reset=zero",
+                   help="approximate semantics the target lacks (e.g. Loihi 1's reset)")
+    p.add_argument("--json", action="store_true", help="print the quantization report as JSON")
+    p.add_argument("--critic", action="store_true", help="also write the value network (_critic)")
+    p.set_defaults(func=_cmd_compile)
+
+
+def _cmd_show(args: argparse.Namespace) -> None:
+    print(_load_graph(args.file).text())
+
+
+def _add_show(sub) -> None:
+    p = sub.add_parser("show", help="print a graph, one node per line")
+    p.add_argument("file", help=".snn graph (or a policy .zip, lowered on the fly)")
+    p.set_defaults(func=_cmd_show)
+
+
+def _cmd_check(args: argparse.Namespace) -> None:
+    from snncompile import backends
+    from snncompile.backends import numpy_ref
+    from snncompile.flight import compare as check
+    from snncompile.flight.evaluate import load_sb3_policy
+
+    graph, model = _load_graph(args.file), load_sb3_policy(args.against)
+    obs = check.recorded_observations(model, args.observations, args.seed)
+    dtype = {"numpy": "float64", "numpy-f32": "float32"}[args.backend]
+    report = {"file": args.file, "against": args.against, "backend": args.backend,
+              "open_loop": check.open_loop(
+                  graph, model, lambda g, o: numpy_ref.run(g, o, dtype, membranes=True), obs)}
+    if args.episodes:
+        controller = backends.controller_factory(args.backend)(graph)
+        report["closed_loop"] = check.closed_loop(model, controller, args.episodes, args.seed)
+    print(json.dumps(report, indent=2) if args.json else _check_summary(report))
+
+
+def _check_summary(report: dict) -> str:
+    ol = report["open_loop"]
+    lines = [f"actions: max diff {ol['max_action_diff']:.3g}, "
+             f"{100 * ol['actions_within_1e-5']:.3f} % within 1e-5"]
+    if "spikes" in ol:
+        sp = ol["spikes"]
+        lines.append(f"spikes: agreement per layer {sp['per_layer_agreement']}, "
+                     f"{sp['observations_with_flips']} observations with flips, "
+                     f"{sp['first_flips_near_threshold']} of them explained (near threshold)")
+    if "closed_loop" in report:
+        cl = report["closed_loop"]
+        lines.append(f"closed loop: crash rate diff {cl['crash_rate_diff_points']:+.2f} points, "
+                     f"mean reward rel diff {100 * cl['mean_reward_rel_diff']:.2f} %")
+    return "\n".join(lines)
+
+
+def _add_check(sub) -> None:
+    p = sub.add_parser("check", help="compare a graph on a backend with the torch policy")
+    p.add_argument("file", help=".snn graph")
+    p.add_argument("--against", required=True, help="the SB3 policy zip it came from")
+    p.add_argument("--backend", choices=["numpy", "numpy-f32"], default="numpy")
+    p.add_argument("--observations", type=int, default=10000)
+    p.add_argument("--episodes", type=int, default=0, help="closed-loop episodes (0: skip)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_check)
+
+
+def _cmd_nir(args: argparse.Namespace) -> None:
+    from snncompile.ir import nir_io, serialize
+
+    if args.action == "export":
+        nir_io.export_nir(_load_graph(args.file), args.output)
+    else:
+        graph = nir_io.import_nir(args.file, cycles=args.cycles, reset=args.reset,
+                                  reset_timing=args.reset_timing)
+        serialize.save(graph, args.output)
+    print(f"wrote {args.output}")
+
+
+def _add_nir(sub) -> None:
+    p = sub.add_parser("nir", help="NIR export / import (lossless for snncompile graphs)")
+    p.add_argument("action", choices=["export", "import"])
+    p.add_argument("file", help="graph to export, or NIR file to import")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--cycles", type=int, default=None, help="import: cycles per control step")
+    p.add_argument("--reset", choices=["zero", "subtract", "none"], default="zero",
+                   help="import without snncompile metadata: reset mode to assume")
+    p.add_argument("--reset-timing", choices=["delayed", "immediate"], default="delayed")
+    p.set_defaults(func=_cmd_nir)
+
+
+def _add_all(sub) -> None:
+    """Register every subcommand on the argparse sub-parser collection."""
+    _add_bench(sub)
+    _add_train(sub)
+    _add_eval(sub)
+    _add_compile(sub)
+    _add_show(sub)
+    _add_check(sub)
+    _add_nir(sub)
+
 
 def build_parser() -> argparse.ArgumentParser:
     """All subcommands; each module adds its own."""
     parser = argparse.ArgumentParser(prog="snncompile", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    _add_bench(sub)
-    from snncompile import cli_commands
-
-    cli_commands.add_all(sub)
+    _add_all(sub)
     return parser
 
 

@@ -67,7 +67,7 @@ def test_eval_refuses_a_critic_graph(policy_zips, tmp_path, capsys):  # noqa: F8
 
 
 def test_bench_train_keeps_the_best_of_interleaved_runs(monkeypatch):
-    from snncompile import bench_train
+    from snncompile.training import bench as bench_train
 
     runs = iter([40.0, 2.0, 8.0, 44.0, 1.5, 9.0])  # ann, snntorch, fused; twice, round-robin
     monkeypatch.setattr(bench_train, "_in_subprocess", lambda *args: next(runs))

@@ -11,13 +11,13 @@ import snntorch
 import torch
 from torch import nn
 
-from backends import numpy_ref
-from snncompile.check import torch_actions
+from snncompile.backends import numpy_ref
+from snncompile.flight.compare import torch_actions
 from snncompile.cli import main
 from snncompile.errors import SnnCompileError
 from snncompile.lower import lower_sb3_zip, lower_sequential
-from snncompile.quad.vecenv import QuadVecEnv
-from snncompile.train import PPOSettings, make_model
+from snncompile.flight.quad.vecenv import QuadVecEnv
+from snncompile.training.train import PPOSettings, make_model
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def policy_zips(tmp_path_factory):
 
 @pytest.mark.parametrize("kind", ["snn", "ann"])
 def test_lowered_policy_matches_the_torch_actions(policy_zips, kind):
-    from snncompile.evaluate import load_sb3_policy
+    from snncompile.flight.evaluate import load_sb3_policy
 
     graph = lower_sb3_zip(policy_zips[kind])
     obs = np.random.default_rng(0).standard_normal((500, 20)).astype(np.float32)
@@ -46,7 +46,7 @@ def test_lowered_policy_matches_the_torch_actions(policy_zips, kind):
 
 
 def test_critic_lowers_to_the_value_network(policy_zips):
-    from snncompile.evaluate import load_sb3_policy
+    from snncompile.flight.evaluate import load_sb3_policy
 
     graph = lower_sb3_zip(policy_zips["snn"], "critic")
     model = load_sb3_policy(policy_zips["snn"])

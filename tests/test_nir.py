@@ -5,10 +5,10 @@ import pytest
 
 nir = pytest.importorskip("nir", reason="needs the nir package")
 
-from backends import numpy_ref  # noqa: E402
-from snncompile import ops  # noqa: E402
+from snncompile.backends import numpy_ref  # noqa: E402
+from snncompile.ir import ops  # noqa: E402
 from snncompile.errors import SnnCompileError  # noqa: E402
-from snncompile.nir_io import NirAssumptionWarning, export_nir, import_nir  # noqa: E402
+from snncompile.ir.nir_io import NirAssumptionWarning, export_nir, import_nir  # noqa: E402
 from tests.test_ir import small_snn  # noqa: E402
 
 
@@ -65,7 +65,7 @@ def test_nir_import_errors_name_the_file_and_node(tmp_path):
 
 
 def test_relu_graphs_do_not_export(tmp_path):
-    from snncompile.ir import Graph
+    from snncompile.ir.graph import Graph
 
     graph = Graph()
     graph.add("x", ops.Input(2))

@@ -6,10 +6,10 @@ import snntorch
 import torch
 from torch import nn
 
-from backends import numpy_ref
-from snncompile import ops
-from snncompile.check import spike_agreement
-from snncompile.ir import Graph
+from snncompile.backends import numpy_ref
+from snncompile.ir import ops
+from snncompile.flight.compare import spike_agreement
+from snncompile.ir.graph import Graph
 from snncompile.lower import lower_sequential
 from tests.test_ir import small_snn
 

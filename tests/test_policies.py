@@ -5,10 +5,10 @@ import pytest
 import snntorch
 import torch
 
-from snncompile.policies import fused_lif, native
-from snncompile.policies.spiking import SpikingActorCritic, SpikingConfig
-from snncompile.quad.vecenv import QuadVecEnv
-from snncompile.train import PPOSettings, make_model
+from snncompile.training.policies import fused_lif, native
+from snncompile.training.policies.spiking import SpikingActorCritic, SpikingConfig
+from snncompile.flight.quad.vecenv import QuadVecEnv
+from snncompile.training.train import PPOSettings, make_model
 
 
 def _random_net(cycles=10, seed=0, scale=0.6):

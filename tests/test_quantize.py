@@ -6,13 +6,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from backends import numpy_ref
-from snncompile import ops, serialize
-from snncompile.drc import DesignRuleError, check_design_rules
-from snncompile.fixedpoint import encode_mant_exp
-from snncompile.ir import Graph
-from snncompile.quantize import QuantizationError, quantize
-from snncompile.targets import CORTEX_M7, LOIHI1, LOIHI2, get_profile
+from snncompile.backends import numpy_ref
+from snncompile.ir import ops, serialize
+from snncompile.integer.design_rules import DesignRuleError, check_design_rules
+from snncompile.integer.fixedpoint import encode_mant_exp
+from snncompile.ir.graph import Graph
+from snncompile.integer.quantize import QuantizationError, quantize
+from snncompile.integer.targets import CORTEX_M7, LOIHI1, LOIHI2, get_profile
 from tests.test_ir import small_snn
 
 
@@ -162,7 +162,7 @@ def test_design_rules_pass_for_the_real_targets():
 
 
 def test_relu_graphs_have_no_integer_form():
-    from snncompile.ir import Graph as G
+    from snncompile.ir.graph import Graph as G
 
     graph = G({"cycles": 1})
     graph.add("obs", ops.Input(2))

@@ -5,9 +5,9 @@ import json
 import pytest
 
 from snncompile.errors import SnnCompileError
-from snncompile.evaluate import fly_episodes, load_sb3_policy, summarize, torch_controller
-from snncompile.report import read_training_csv, run_summary
-from snncompile.train import PPOSettings, train
+from snncompile.flight.evaluate import fly_episodes, load_sb3_policy, summarize, torch_controller
+from snncompile.training.curves import read_training_csv, run_summary
+from snncompile.training.train import PPOSettings, train
 
 TINY = PPOSettings(n_envs=4, n_steps=64, batch_size=128, n_epochs=1)
 
@@ -66,7 +66,7 @@ def test_interrupting_training_leaves_a_usable_checkpoint(tmp_path, sig):
     import time
 
     out = tmp_path / "run"
-    code = ("from snncompile.train import PPOSettings, train; "
+    code = ("from snncompile.training.train import PPOSettings, train; "
             "train('ann', 1, 10**9, %r, settings=PPOSettings(n_envs=4, n_steps=64, "
             "batch_size=128, n_epochs=1))" % str(out))
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL,

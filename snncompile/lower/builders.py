@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from snncompile import ops
-from snncompile.ir import FORMAT_VERSION, Graph
-from snncompile.verify import verify
+from snncompile.ir import ops
+from snncompile.ir.graph import FORMAT_VERSION, Graph
+from snncompile.ir.lint import verify
 
 CONTROL_PERIOD_S = 0.01  # the env's dt: one control step (facts file, 100 Hz)
 

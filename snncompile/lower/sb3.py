@@ -17,7 +17,7 @@ import torch
 
 from snncompile.errors import SnnCompileError
 from snncompile.lower.builders import policy_attrs, relu_mlp, spiking_mlp
-from snncompile.quad.dynamics import ACTION_SIZE, OBS_SIZE
+from snncompile.flight.quad.dynamics import ACTION_SIZE, OBS_SIZE
 
 NETWORKS = {"actor": ("actor", "policy_net", "action_net", "action"),
             "critic": ("critic", "value_net", "value_net", "value")}

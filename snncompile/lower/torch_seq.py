@@ -12,11 +12,11 @@ import snntorch
 import torch
 from torch import nn
 
-from snncompile import ops
+from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
-from snncompile.ir import Graph
+from snncompile.ir.graph import Graph
 from snncompile.lower.builders import policy_attrs
-from snncompile.verify import verify
+from snncompile.ir.lint import verify
 
 RESET_NAMES = {"subtract": "subtract", "zero": "zero", "none": "none"}
 

@@ -1,6 +1,6 @@
 """The graph IR: a thin wrapper over networkx.DiGraph (the only module that imports networkx).
 
-Nodes are named; each holds one op (snncompile.ops). Every op has at most one input, so a node's
+Nodes are named; each holds one op (snncompile.ir.ops). Every op has at most one input, so a node's
 input is its single predecessor. Graph-level attributes (cycles per control step, action mapping,
 sizes, source) live in `attrs`. Passes never mutate a graph: they build a new one.
 """
@@ -11,7 +11,7 @@ import json
 
 import networkx as nx
 
-from snncompile import ops
+from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
 
 FORMAT_VERSION = 1

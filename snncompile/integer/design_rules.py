@@ -10,10 +10,10 @@ import math
 
 import numpy as np
 
-from snncompile import ops
+from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
-from snncompile.ir import Graph
-from snncompile.targets import TargetProfile
+from snncompile.ir.graph import Graph
+from snncompile.integer.targets import TargetProfile
 
 
 class DesignRuleError(SnnCompileError):

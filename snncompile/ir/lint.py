@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import math
 
-from snncompile import ops
-from snncompile.ir import STATEFUL_OPS, Graph, GraphError
+from snncompile.ir import ops
+from snncompile.ir.graph import STATEFUL_OPS, Graph, GraphError
 
 
 def verify(graph: Graph) -> Graph:

@@ -34,7 +34,7 @@ import torch.nn.functional as F
 from numba import njit, prange
 from numba.cpython.unsafe.numbers import trailing_zeros
 
-from snncompile.policies import native
+from snncompile.training.policies import native
 
 ATAN_ALPHA = 2.0  # snntorch.surrogate.atan default
 WIDTH = 64  # neurons per layer the kernels are compiled for

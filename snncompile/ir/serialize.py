@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from snncompile import ops
+from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
-from snncompile.ir import FORMAT_VERSION, Graph
-from snncompile.verify import verify
+from snncompile.ir.graph import FORMAT_VERSION, Graph
+from snncompile.ir.lint import verify
 
 MAGIC = "snncompile-graph"
 

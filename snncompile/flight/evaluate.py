@@ -14,8 +14,8 @@ from typing import Callable
 import numpy as np
 
 from snncompile.errors import SnnCompileError
-from snncompile.quad import dynamics as dyn
-from snncompile.quad.core import EpisodeStats, QuadBatch
+from snncompile.flight.quad import dynamics as dyn
+from snncompile.flight.quad.core import EpisodeStats, QuadBatch
 
 Controller = Callable[[np.ndarray], np.ndarray]
 CRASH_REASONS = ("ground", "out_of_box", "missed_gate", "rate_limit")
@@ -77,7 +77,7 @@ def load_sb3_policy(path: str | Path):
     """PPO model from an SB3 zip made by `snncompile train`, with one-line errors.
 
     Trusted files only: SB3 unpickles parts of the zip (compile reads zips safely instead)."""
-    from stable_baselines3 import PPO
+    from snncompile.training.policies import load_ppo
 
     path = Path(path)
     if not path.is_file():
@@ -85,7 +85,7 @@ def load_sb3_policy(path: str | Path):
     if not zipfile.is_zipfile(path):
         raise SnnCompileError(f"{path}: not a stable-baselines3 zip (corrupt or wrong file)")
     try:
-        model = PPO.load(path, device="cpu")
+        model = load_ppo(path)
     except Exception as err:  # SB3 raises many types for broken zips
         raise SnnCompileError(f"{path}: cannot load policy ({type(err).__name__}: {err})") from None
     _check_spaces(path, model)

@@ -20,9 +20,10 @@ from stable_baselines3.common.logger import configure
 from tqdm import tqdm
 
 from snncompile.errors import SnnCompileError
-from snncompile.policies.ann import AnnActorCriticPolicy
-from snncompile.policies.spiking import SpikingActorCriticPolicy
-from snncompile.quad.vecenv import QuadVecEnv
+from snncompile.training.policies import load_ppo
+from snncompile.training.policies.ann import AnnActorCriticPolicy
+from snncompile.training.policies.spiking import SpikingActorCriticPolicy
+from snncompile.flight.quad.vecenv import QuadVecEnv
 
 CHECKPOINT_EVERY = 1_000_000
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -194,6 +195,6 @@ def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path
         raise SnnCompileError(f"--resume: no checkpoint {last}")
     state = json.loads((out / "train_state.json").read_text())
     _check_same_run(out / "train_state.json", state.get("run"), run)
-    model = PPO.load(last, env=env, device="cpu")  # our own checkpoint: trusted
+    model = load_ppo(last, env=env)  # our own checkpoint: trusted
     model.num_timesteps = state["num_timesteps"]
     return model, state["best_reward"]

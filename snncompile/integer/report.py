@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from snncompile.drc import check_design_rules
-from snncompile.evaluate import fly_episodes
-from snncompile.quantize import quantize
-from snncompile.targets import TargetProfile
+from snncompile.integer.design_rules import check_design_rules
+from snncompile.flight.evaluate import fly_episodes
+from snncompile.integer.quantize import quantize
+from snncompile.integer.targets import TargetProfile
 
 
 def calibration_observations(float_controller, episodes: int, count: int = 5000,

@@ -21,12 +21,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from snncompile import fixedpoint as fx
-from snncompile import ops
+from snncompile.integer import fixedpoint as fx
+from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
-from snncompile.ir import Graph
-from snncompile.targets import TargetProfile
-from snncompile.verify import verify
+from snncompile.ir.graph import Graph
+from snncompile.integer.targets import TargetProfile
+from snncompile.ir.lint import verify
 
 
 class QuantizationError(SnnCompileError):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from snncompile.policies.spiking import SpikingActorCritic
+from snncompile.training.policies.spiking import SpikingActorCritic
 
 
 @torch.no_grad()

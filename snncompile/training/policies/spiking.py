@@ -20,7 +20,7 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
-from snncompile.policies.fused_lif import LAYERS, WIDTH, FusedSpikingStack
+from snncompile.training.policies.fused_lif import LAYERS, WIDTH, FusedSpikingStack
 
 IMPLEMENTATIONS = ("snntorch", "fused")
 

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from snncompile import ops
+from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
-from snncompile.ir import Graph
-from snncompile.verify import verify
+from snncompile.ir.graph import Graph
+from snncompile.ir.lint import verify
 
 NIR_DT = 1e-4  # snnTorch's export time step
 META_KEY = "snncompile"

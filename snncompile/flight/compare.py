@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from snncompile import ops
+from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
-from snncompile.evaluate import fly_episodes, summarize, torch_controller
-from snncompile.policies.trace import record_layers
+from snncompile.flight.evaluate import fly_episodes, summarize, torch_controller
+from snncompile.training.policies.trace import record_layers
 
 NEAR_THRESHOLD = 1e-5  # a flip is explained when the reference membrane is this close to thr
 ACTION_TOLERANCE = 1e-5

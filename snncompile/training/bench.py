@@ -14,8 +14,8 @@ import subprocess
 import sys
 import time
 
-from snncompile.quad.vecenv import QuadVecEnv
-from snncompile.train import PPOSettings, make_model
+from snncompile.flight.quad.vecenv import QuadVecEnv
+from snncompile.training.train import PPOSettings, make_model
 
 CASES = {"ann_steps_per_s": ("ann", "fused"), "snn_snntorch_steps_per_s": ("snn", "snntorch"),
          "snn_fused_steps_per_s": ("snn", "fused")}
@@ -44,7 +44,7 @@ def _in_subprocess(kind: str, cycles: int, implementation: str, iterations: int)
 def bench_train(iterations: int = 2, cycles: int = 10, repeats: int = 2) -> dict:
     """JSON-ready dict of env-steps/s for the three policies (best of `repeats` interleaved runs)
     and their ratios."""
-    from snncompile.policies.fused_lif import kernel_name
+    from snncompile.training.policies.fused_lif import kernel_name
 
     samples = {key: [] for key in CASES}
     for _ in range(repeats):

@@ -1,1 +1,0 @@
-"""Actor-critic policies for SB3: the paper's spiking networks and the ANN baseline."""

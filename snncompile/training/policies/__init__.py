@@ -1,0 +1,23 @@
+"""Actor-critic policies for SB3: the paper's spiking networks and the ANN baseline."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+
+def load_ppo(path: str | Path, env=None):
+    """PPO.load with the policy class resolved by snncompile, not by the module path pickled in
+    the zip (the policies moved from snncompile.policies to snncompile.training.policies).
+
+    Trusted files only: SB3 unpickles the rest of the zip."""
+    from stable_baselines3 import PPO
+
+    with zipfile.ZipFile(path) as zf:
+        kwargs = json.loads(zf.read("data")).get("policy_kwargs", {})
+    if "cycles" in kwargs:
+        from snncompile.training.policies.spiking import SpikingActorCriticPolicy as policy
+    else:
+        from snncompile.training.policies.ann import AnnActorCriticPolicy as policy
+    return PPO.load(path, env=env, device="cpu", custom_objects={"policy_class": policy})
