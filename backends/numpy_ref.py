@@ -1,63 +1,52 @@
 """The reference interpreter: the executable definition of every op's semantics.
 
-A loop over the graph's nodes plus a table of one small function per op type. Batched over
-observations; float64 or float32. Returns outputs, a trace (spikes per LIF node and cycle,
-membranes on request) and activity counters. Nodes whose value cannot change between cycles
-(nothing stateful upstream, e.g. layer 1 of a held observation) are computed once per step.
+It follows the graph's schedule (snncompile.ir.schedule): held nodes once, the cycle group C
+times, readouts accumulated at the end of every cycle, the step group once. Each node is one
+call into a table of small functions keyed by op type; the integer ones only dispatch to
+snncompile.ir.fixedpoint. Batched over observations; float64 or float32.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
-from snncompile.integer import fixedpoint as fx
+from snncompile.backends.result import Activity, Result, check_record
+from snncompile.errors import SnnCompileError
+from snncompile.ir import fixedpoint as fx
 from snncompile.ir import ops
-from snncompile.ir.graph import STATEFUL_OPS, Graph
+from snncompile.ir.graph import Graph
+from snncompile.ir.schedule import schedule
 
 
-@dataclass
-class Activity:
-    """What one node did during a run (totals over the batch and all cycles)."""
-
-    evaluations: int = 0  # times the node ran (per observation: cycles or 1)
-    neuron_updates: int = 0
-    spikes: int = 0
-    synaptic_events: int = 0  # spike-driven weight reads (Dense fed by spikes)
-    macs: int = 0  # multiply-accumulates of a Dense fed by real values
-    saturations: int = 0  # integer values clamped (membranes, quantized inputs)
-    wraps: int = 0  # integer currents that wrapped around
-
-
-@dataclass
-class Result:
-    """Outputs (B, out), spikes[node] (C, B, N) uint8, membranes[node] (C, B, N), activity."""
-
-    outputs: np.ndarray
-    spikes: dict = field(default_factory=dict)
-    membranes: dict = field(default_factory=dict)
-    activity: dict = field(default_factory=dict)
-
-
-def _dense(op: ops.Dense, x, state, act: Activity, spiking_input: bool):
+def _count_synapses(op, x, act: Activity, spiking_input: bool) -> None:
     if spiking_input:
         act.synaptic_events += int(x.sum()) * op.weight.shape[0]
     else:
         act.macs += x.shape[0] * op.weight.size
-    return x @ state["weight_t"] + state["bias"]
 
 
-def _relu(op, x, state, act, spiking_input):
-    return np.maximum(x, 0)
+def _dense(op: ops.Dense, xs, state, act: Activity, spiking_input: bool):
+    _count_synapses(op, xs[0], act, spiking_input)
+    return xs[0] @ state["weight_t"] + state["bias"]
 
 
-def _identity(op, x, state, act, spiking_input):
-    return x
+def _relu(op, xs, state, act, spiking_input):
+    return np.maximum(xs[0], 0)
 
 
-def _lif(op: ops.LIF, x, state, act: Activity, spiking_input):
-    v, prev = state["v"], state["s"]
+def _identity(op, xs, state, act, spiking_input):
+    return xs[0]
+
+
+def _float_sum(xs):
+    total = xs[0]
+    for x in xs[1:]:
+        total = total + x
+    return total
+
+
+def _lif(op: ops.LIF, xs, state, act: Activity, spiking_input):
+    x, v, prev = _float_sum(xs), state["v"], state["s"]
     beta, thr = state["beta"], state["thr"]
     if op.reset_timing == "delayed":
         v = _DELAYED_RESET[op.reset](beta, v, x, prev, thr)
@@ -66,6 +55,10 @@ def _lif(op: ops.LIF, x, state, act: Activity, spiking_input):
     s = (v > thr).astype(v.dtype)
     if op.reset_timing == "immediate":
         v = _IMMEDIATE_RESET[op.reset](v, s, thr)
+    return _fire(state, act, v, s)
+
+
+def _fire(state, act: Activity, v, s):
     state["v"], state["s"] = v, s
     act.neuron_updates += v.size
     act.spikes += int(s.sum())
@@ -84,147 +77,209 @@ _IMMEDIATE_RESET = {
 }
 
 
-def _readout(op, x, state, act, spiking_input):
+def _cuba_lif(op: ops.CubaLIF, xs, state, act: Activity, spiking_input):
+    i = state["alpha"] * state["i"] + _float_sum(xs)
+    v = _DELAYED_RESET[op.reset](state["beta"], state["v"], i, state["s"], state["thr"])
+    state["i"] = i
+    return _fire(state, act, v, (v > state["thr"]).astype(v.dtype))
+
+
+def _readout(op, xs, state, act, spiking_input):
     return state["sum"] / state["cycles"]
 
 
-def _host_dense(op: ops.HostDense, x, state, act, spiking_input):
-    act.macs += x.shape[0] * op.weight.size
-    return fx.dense_float32(x, op.weight, op.bias)
+def _host_dense(op: ops.HostDense, xs, state, act, spiking_input):
+    act.macs += xs[0].shape[0] * op.weight.size
+    return fx.dense_float32(xs[0], op.weight, op.bias)
 
 
-def _quantize(op: ops.Quantize, x, state, act, spiking_input):
-    q, saturated = fx.quantize(x, op.scale, op.bits)
+def _quantize(op: ops.Quantize, xs, state, act, spiking_input):
+    q, saturated = fx.inject(xs[0], op.scale, op.bits, op.mant_bits, op.exp_bits)
     act.saturations += saturated
-    if op.exp_bits:
-        mant, exp = fx.encode_mant_exp(q, op.mant_bits, op.exp_bits)
-        q = mant << exp
     return q
 
 
-def _int_dense(op: ops.IntDense, x, state, act, spiking_input):
-    if spiking_input:
-        act.synaptic_events += int(x.sum()) * op.weight.shape[0]
-    else:
-        act.macs += x.shape[0] * op.weight.size
-    raw = fx.shift(x @ state["weight_t"], op.shift) + op.bias
-    act.wraps += fx.wrap_count(raw, op.current_bits)
-    return fx.wrap(raw, op.current_bits)
+def _int_dense(op: ops.IntDense, xs, state, act, spiking_input):
+    _count_synapses(op, xs[0], act, spiking_input)
+    y, wrapped = fx.int_dense(xs[0], state["weight_t"], op.bias, op.shift, op.current_bits)
+    act.wraps += wrapped
+    return y
 
 
-def _int_lif(op: ops.IntLIF, x, state, act, spiking_input):
-    v, s, saturated = fx.lif_step(state["v"], state["s"], x, op.decay, op.threshold, op.reset,
-                                  op.v_bits)
-    state["v"], state["s"] = v, s
-    act.neuron_updates += v.size
-    act.spikes += int(s.sum())
+def _int_lif(op: ops.IntLIF, xs, state, act, spiking_input):
+    v, s, saturated = fx.lif_step(state["v"], state["s"], fx.sum_inputs(xs), op.decay,
+                                  op.threshold, op.reset, op.v_bits)
     act.saturations += saturated
-    return s
+    return _fire(state, act, v, s)
 
 
-def _int_readout(op, x, state, act, spiking_input):
+def _int_cuba_lif(op: ops.IntCubaLIF, xs, state, act, spiking_input):
+    u, v, s, saturated, wrapped = fx.cuba_lif_step(
+        state["u"], state["v"], state["s"], fx.sum_inputs(xs), op.decay_current, op.decay,
+        op.threshold, op.reset, op.current_bits, op.v_bits)
+    state["u"] = u
+    act.saturations += saturated
+    act.wraps += wrapped
+    return _fire(state, act, v, s)
+
+
+def _int_readout(op, xs, state, act, spiking_input):
     return state["sum"]
 
 
-def _dequantize(op: ops.Dequantize, x, state, act, spiking_input):
-    return x * op.scale
+def _dequantize(op: ops.Dequantize, xs, state, act, spiking_input):
+    return fx.dequantize(xs[0], op.scale)
 
 
-EVAL = {ops.Dense: _dense, ops.ReLU: _relu, ops.LIF: _lif, ops.RateReadout: _readout,
-        ops.Output: _identity, ops.HostDense: _host_dense, ops.Quantize: _quantize,
-        ops.IntDense: _int_dense, ops.IntLIF: _int_lif, ops.IntRateReadout: _int_readout,
+EVAL = {ops.Input: _identity, ops.Dense: _dense, ops.ReLU: _relu, ops.LIF: _lif,
+        ops.CubaLIF: _cuba_lif, ops.RateReadout: _readout, ops.Output: _identity,
+        ops.HostDense: _host_dense, ops.Quantize: _quantize, ops.IntDense: _int_dense,
+        ops.IntLIF: _int_lif, ops.IntCubaLIF: _int_cuba_lif, ops.IntRateReadout: _int_readout,
         ops.Dequantize: _dequantize}
 
 
+def _float_params(op, dtype) -> dict:
+    names = {"beta": "beta", "alpha": "alpha", "thr": "threshold"}
+    return {k: dtype(getattr(op, f)) for k, f in names.items() if hasattr(op, f)}
+
+
+PREPARE = {  # arrays an op reads at every evaluation, converted once per run
+    ops.Dense: lambda op, dtype: {"weight_t": op.weight.T.astype(dtype),
+                                  "bias": op.bias.astype(dtype)},
+    ops.IntDense: lambda op, dtype: {"weight_t": op.weight.T.astype(np.int64)},
+}
+
+
 def _init_state(op, batch: int, dtype, cycles: int) -> dict:
-    if isinstance(op, ops.Dense):
-        return {"weight_t": op.weight.T.astype(dtype), "bias": op.bias.astype(dtype)}
-    if isinstance(op, ops.IntDense):
-        return {"weight_t": op.weight.T.astype(np.int64)}
-    if isinstance(op, (ops.LIF, ops.IntLIF)):
-        kind = np.int64 if isinstance(op, ops.IntLIF) else dtype
-        zeros = np.zeros((batch, op.size), dtype=kind)
-        state = {"v": zeros, "s": zeros.copy()}
-        if isinstance(op, ops.LIF):
-            state.update(beta=dtype(op.beta), thr=dtype(op.threshold))
-        return state
-    if isinstance(op, ops.RateReadout):
-        return {"sum": np.zeros((batch, op.size), dtype=dtype), "cycles": dtype(cycles)}
-    if isinstance(op, ops.IntRateReadout):
-        return {"sum": np.zeros((batch, op.size), dtype=np.int64)}
-    return {}
+    """Zeros for the op's state variables, plus the constants and cached arrays it reads."""
+    kind = np.int64 if op.traits.integer else dtype
+    state = {name: np.zeros((batch, op.size), dtype=kind) for name in op.traits.state}
+    prepare = PREPARE.get(type(op))
+    if prepare is not None:
+        state.update(prepare(op, dtype))
+    if not op.traits.integer:
+        state.update(_float_params(op, dtype), cycles=dtype(cycles))
+    return state
+
+
+class _Step:
+    """The mutable state of one run: node values, delay lines, op states, the result."""
+
+    def __init__(self, graph: Graph, obs: np.ndarray, dtype):
+        batch = obs.shape[0]
+        self.state = {n: _init_state(graph.op(n), batch, dtype, graph.cycles)
+                      for n in graph.nodes()}
+        self.values = {graph.input_node(): obs}
+        self.history: dict[str, list] = {}
+        self.zeros = {}
+        self.result = Result(outputs=np.empty(0),
+                          activity={n: Activity() for n in graph.nodes()})
+        self.batch, self.dtype = batch, dtype
+
+    def delayed(self, graph: Graph, source: str, delay: int):
+        """The value `source` had `delay` cycles ago (zeros before the step's first cycle)."""
+        past = self.history.get(source, [])
+        if len(past) >= delay:
+            return past[-delay]
+        if source not in self.zeros:
+            op = graph.op(source)
+            self.zeros[source] = np.zeros((self.batch, op.size),
+                                          np.int64 if op.traits.integer else self.dtype)
+        return self.zeros[source]
 
 
 class Interpreter:
-    """Runs one graph; the plan (which nodes run per cycle, which once) is made once."""
+    """Runs one graph; the schedule is made once."""
 
     def __init__(self, graph: Graph, dtype=np.float64):
         self.graph, self.dtype = graph, np.dtype(dtype).type
-        self.input = graph.input_node()
-        self.output = graph.output_node()
-        cycle_nodes = graph.per_cycle_nodes()
-        stateful = {n for n in graph.nodes() if isinstance(graph.op(n), STATEFUL_OPS)}
-        self.held = [n for n in cycle_nodes if n != self.input and n not in stateful
-                     and not self._after(n, stateful)]
-        self.looped = [n for n in cycle_nodes if n != self.input and n not in self.held]
-        self.once = graph.per_step_nodes()
-        self.readouts = [n for n in self.once
-                         if isinstance(graph.op(n), (ops.RateReadout, ops.IntRateReadout))]
-        self.spiking = {n for n in graph.nodes() if isinstance(graph.op(n), STATEFUL_OPS)}
+        self.plan = schedule(graph)
+        spiking = set(graph.nodes_where(lambda op: op.traits.emits == "spikes"))
+        self.edges = {n: graph.input_edges(n) for n in graph.nodes()}
+        self.spike_fed = {n: any(e.source in spiking for e in es) for n, es in self.edges.items()}
+        self.traced = [n for n in self.plan.cycle if n in spiking]
+        self.keep = {}  # cycles of history each delayed source must keep
+        for e in self.plan.delayed:
+            self.keep[e.source] = max(e.delay, self.keep.get(e.source, 0))
 
-    def _after(self, name: str, stateful: set) -> bool:
-        src = self.graph.source(name)
-        while src is not None:
-            if src in stateful:
-                return True
-            src = self.graph.source(src)
-        return False
-
-    def run(self, obs: np.ndarray, membranes: bool = False) -> Result:
+    def run(self, obs: np.ndarray, record=("spikes",)) -> Result:
         """Outputs and trace for a batch of observations (B, obs_size)."""
-        obs = np.asarray(obs, dtype=self.dtype)
-        g, cycles = self.graph, self.graph.cycles
-        state = {n: _init_state(g.op(n), obs.shape[0], self.dtype, cycles) for n in g.nodes()}
-        result = Result(outputs=np.empty(0), activity={n: Activity() for n in g.nodes()})
-        values = {self.input: obs}
-        self._eval_all(self.held, values, state, result)
-        record = {n: [] for n in self.looped if n in self.spiking}
-        mem_record = {n: [] for n in record} if membranes else {}
-        for _ in range(cycles if self.looped else 1):
-            self._eval_all(self.looped, values, state, result)
-            for n in record:
-                record[n].append(values[n].astype(np.uint8))
-                if membranes:
-                    mem_record[n].append(state[n]["v"].copy())
-            for r in self.readouts:
-                state[r]["sum"] = state[r]["sum"] + values[g.source(r)]
-        self._eval_all(self.once, values, state, result)
-        result.outputs = values[self.output]
-        result.spikes = {n: np.stack(v) for n, v in record.items()}
-        result.membranes = {n: np.stack(v) for n, v in mem_record.items()}
+        record = check_record(record)
+        run = _Step(self.graph, np.asarray(obs, dtype=self.dtype), self.dtype)
+        self._eval_all(self.plan.held, run)
+        trace = {n: ([], []) for n in self.traced}
+        for _ in range(self.plan.loop_count):
+            self._eval_all(self.plan.cycle, run)
+            for n, (spikes, membranes) in trace.items():
+                spikes.append(run.values[n].astype(np.uint8))
+                membranes.append(run.state[n]["v"].copy())
+            self._end_cycle(run)
+        self._eval_all(self.plan.step, run)
+        result = run.result
+        result.outputs = run.values[self.graph.output_node()]
+        if "spikes" in record:
+            result.spikes = {n: np.stack(s) for n, (s, _) in trace.items()}
+        if "membranes" in record:
+            result.membranes = {n: np.stack(m) for n, (_, m) in trace.items()}
         return result
 
-    def _eval_all(self, names, values, state, result) -> None:
+    def _end_cycle(self, run: _Step) -> None:
+        """Delay lines take this cycle's values; readouts accumulate their input."""
+        for n, keep in self.keep.items():
+            past = run.history.setdefault(n, [])
+            past.append(run.values[n])
+            del past[:-keep]
+        for r in self.plan.readouts:
+            spikes = run.values[self.graph.source(r)]
+            run.state[r]["sum"] = fx.accumulate_counts(run.state[r]["sum"], spikes) \
+                if self.graph.op(r).traits.integer else run.state[r]["sum"] + spikes
+
+    def _eval_all(self, names, run: _Step) -> None:
         for name in names:
-            op, src = self.graph.op(name), self.graph.source(name)
-            act = result.activity[name]
+            op, act = self.graph.op(name), run.result.activity[name]
+            xs = [run.delayed(self.graph, e.source, e.delay) if e.delay else run.values[e.source]
+                  for e in self.edges[name]]
             try:
-                values[name] = EVAL[type(op)](op, values[src], state[name], act,
-                                              src in self.spiking)
+                run.values[name] = EVAL[type(op)](op, xs, run.state[name], act,
+                                                  self.spike_fed[name])
             except Exception as err:
                 raise RuntimeError(f"while executing {self.graph.line(name)}: {err}") from err
             act.evaluations += 1
 
 
-def run(graph: Graph, obs: np.ndarray, dtype=np.float64, membranes: bool = False) -> Result:
-    """One-shot convenience: Interpreter(graph, dtype).run(obs)."""
-    return Interpreter(graph, dtype).run(obs, membranes)
+def run(graph: Graph, obs: np.ndarray, dtype=np.float64, membranes: bool = False,
+        record=None) -> Result:
+    """One-shot convenience: Interpreter(graph, dtype).run(obs); membranes=True adds them to
+    the record."""
+    record = ("spikes", "membranes") if membranes else ("spikes",) if record is None else record
+    return Interpreter(graph, dtype).run(obs, record)
+
+
+def run_float64(graph: Graph, obs: np.ndarray, record=()) -> Result:
+    """The registry's `numpy` runner (float64 reference)."""
+    return Interpreter(graph, np.float64).run(obs, record)
+
+
+def run_float32(graph: Graph, obs: np.ndarray, record=()) -> Result:
+    """The registry's `numpy-f32` runner (the torch policies' precision)."""
+    return Interpreter(graph, np.float32).run(obs, record)
+
+
+def run_integer(graph: Graph, obs: np.ndarray, record=()) -> Result:
+    """The registry's `numpy-int` runner: integer graphs, bit-exact fixedpoint semantics."""
+    _require_integer(graph)
+    return Interpreter(graph, np.float64).run(obs, record)
+
+
+def _require_integer(graph: Graph) -> None:
+    if not graph.nodes_where(lambda op: op.traits.integer):
+        raise SnnCompileError("backend numpy-int needs an integer graph: compile with --target")
 
 
 def make_controller(graph: Graph, dtype=np.float64):
     """Closed-loop controller: observations (N, obs) -> actions (N, out)."""
     interpreter = Interpreter(graph, dtype)
-    return lambda obs: interpreter.run(obs).outputs
+    return lambda obs: interpreter.run(obs, record=()).outputs
 
 
 def make_float32_controller(graph: Graph):
@@ -234,8 +289,5 @@ def make_float32_controller(graph: Graph):
 
 def make_int_controller(graph: Graph):
     """Closed-loop controller for an integer graph (bit-exact fixedpoint semantics)."""
-    if not any(isinstance(graph.op(n), ops.INT_OPS) for n in graph.nodes()):
-        from snncompile.errors import SnnCompileError
-
-        raise SnnCompileError("backend numpy-int needs an integer graph: compile with --target")
+    _require_integer(graph)
     return make_controller(graph, np.float64)

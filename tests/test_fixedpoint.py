@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from snncompile.integer import fixedpoint as fx
+from snncompile.ir import fixedpoint as fx
 
 ints = st.integers(min_value=-(2**40), max_value=2**40)
 bits = st.integers(min_value=2, max_value=32)

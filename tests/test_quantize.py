@@ -9,7 +9,7 @@ import pytest
 from snncompile.backends import numpy_ref
 from snncompile.ir import ops, serialize
 from snncompile.integer.design_rules import DesignRuleError, check_design_rules
-from snncompile.integer.fixedpoint import encode_mant_exp
+from snncompile.ir.fixedpoint import encode_mant_exp
 from snncompile.ir.graph import Graph
 from snncompile.integer.quantize import QuantizationError, quantize
 from snncompile.integer.targets import CORTEX_M7, LOIHI1, LOIHI2, get_profile

@@ -1,7 +1,8 @@
 """quantize(graph, profile, calibration) -> a new integer graph (the float graph is untouched).
 
-Per layer, for a spiking chain Input -> Dense -> LIF -> (Dense -> LIF)* -> RateReadout -> Dense
--> Output:
+A walk over the float graph in node order with one builder per float op type; what a Dense
+becomes follows from its input's traits (held values: the layer-1 current; spikes: synapses
+into a neuron layer; a readout: the output head). Per layer:
 - layer 1: the float observation's current W1 x + b1 stays float (HostDense: computed on the host
   or embedded core for Loihi, on the FPU for the MCU), then is quantized to the profile's
   injected-current encoding (Loihi: bias mantissa << exponent) with a power-of-two scale chosen
@@ -9,6 +10,9 @@ Per layer, for a spiking chain Input -> Dense -> LIF -> (Dense -> LIF)* -> RateR
 - hidden layers: int8 weights with a per-layer power-of-two scale (Loihi) or per-output-channel
   scales (MCU); the membrane, bias and threshold of the layer live in the same integer units
   (weight units << the profile's input shift); beta -> 12-bit decay;
+- further inputs of a neuron layer (e.g. a delayed recurrent Dense) land in the same membrane
+  units: their weights get the power-of-two shift that fits them;
+- CubaLIF: alpha -> the current's 12-bit decay; the synaptic current wraps like Loihi's u;
 - readout: spike counts times integer output weights, accumulated in integers, scaled to
   floats once at the end (Dequantize).
 Semantics the target cannot express fail with a message, or are approximated when allowed
@@ -21,12 +25,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from snncompile.integer import fixedpoint as fx
-from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
-from snncompile.ir.graph import Graph
 from snncompile.integer.targets import TargetProfile
+from snncompile.ir import fixedpoint as fx
+from snncompile.ir import ops
+from snncompile.ir.graph import Graph
 from snncompile.ir.lint import verify
+from snncompile.ir.schedule import schedule
 
 
 class QuantizationError(SnnCompileError):
@@ -44,24 +49,6 @@ class LayerReport:
 
 def _fail(name: str, message: str):
     raise QuantizationError(f"node {name!r}: {message}")
-
-
-def _chain(graph: Graph) -> list[str]:
-    order = graph.nodes()
-    kinds = [type(graph.op(n)).__name__ for n in order]
-    body = kinds[1:-4]
-    ok = (kinds[0] == "Input" and kinds[-4:] == ["LIF", "RateReadout", "Dense", "Output"]
-          and len(body) % 2 == 1 and all(k == ("Dense" if i % 2 == 0 else "LIF")
-                                         for i, k in enumerate(body + ["LIF"])))
-    if not ok:
-        bad = next((n for n, k in zip(order, kinds) if k not in ("Input", "Dense", "LIF",
-                                                                 "RateReadout", "Output")), None)
-        where = f"node {bad!r} ({graph.op(bad).__class__.__name__}) has no integer form; " \
-            if bad else ""
-        raise QuantizationError(f"{where}integer targets take spiking chains Input -> (Dense -> "
-                                "LIF)+ -> RateReadout -> Dense -> Output; use target "
-                                "cortex-m7-float or float for this graph")
-    return order
 
 
 def _weight_scale(name: str, weight: np.ndarray, profile: TargetProfile) -> np.ndarray:
@@ -103,17 +90,19 @@ def _threshold_limit(profile: TargetProfile) -> int:
 
 
 def _first_scale(name: str, peak: float, threshold: float, cycles: int,
-                 profile: TargetProfile) -> float:
+                 profile: TargetProfile, gain: float = 1.0) -> float:
     """Power-of-two membrane scale of layer 1 from the calibrated current peak: the current must
     fit the injection encoding, the threshold its encoding, and a membrane integrating the peak
-    for all C cycles (beta ~ 1, at most one threshold removed per cycle) the v range."""
+    for all C cycles (beta ~ 1, at most one threshold removed per cycle) the v range. `gain`:
+    how much a neuron's own synaptic current amplifies its input (1 for LIF; for CubaLIF the
+    sum of alpha^k over the C cycles)."""
     inject_limit, _ = _injected_limit(profile)
     if not np.isfinite(peak) or peak <= 0:
         _fail(name, f"calibration current peak {peak} gives no usable range")
     v_limit = (1 << (profile.v_bits - 1)) - 1
     k = min(np.floor(np.log2(inject_limit / peak)),
             np.floor(np.log2(_threshold_limit(profile) / threshold)),
-            np.floor(np.log2(v_limit / (cycles * (peak + threshold)))))
+            np.floor(np.log2(v_limit / (cycles * (gain * peak + threshold)))))
     if 2.0 ** k * threshold < (1 << profile.threshold_shift):
         _fail(name, f"current peak {peak:.4g} and threshold {threshold} do not fit the "
                     f"{profile.name} encodings together (scale 2^{int(k)})")
@@ -148,73 +137,155 @@ def _reset_mode(name: str, op: ops.LIF, profile: TargetProfile, allow: dict, not
                 f" pass --allow-approx reset={profile.reset_modes[0]} to approximate it")
 
 
+def _fitting_shift(name: str, weight: np.ndarray, scale: np.ndarray, profile) -> int:
+    """Smallest shift k with round(W * scale / 2^k) inside the weight range: a further input
+    of a neuron layer lands in that layer's membrane units."""
+    limit = (1 << (profile.weight_bits - 1)) - 1
+    peak = float((np.abs(weight) * scale[:, None]).max())
+    if peak == 0:
+        _fail(name, "a layer whose weights are all zero has no scale; remove it or give it "
+                    "weights")
+    return int(np.ceil(np.log2(peak / limit)))
+
+
+def _cuba_gain(op, cycles: int) -> float:
+    alpha = getattr(op, "alpha", 0.0)
+    return float(sum(alpha ** k for k in range(cycles)))
+
+
 class _Builder:
-    """Walks the float chain and emits the integer graph plus per-layer figures."""
+    """Walks the float graph and emits the integer graph plus per-layer figures."""
 
     def __init__(self, graph: Graph, profile: TargetProfile, calibration: np.ndarray, allow):
         self.src, self.profile, self.allow = graph, profile, dict(allow or {})
         self.calibration = np.asarray(calibration, dtype=np.float64)
+        self.plan = schedule(graph)
         attrs = dict(graph.attrs, target=profile.name, first_layer_on=profile.first_layer_on)
         self.out, self.reports, self.notes = Graph(attrs), [], []
-        self.scale = None  # membrane units per float unit of the layer being built
+        self.scale = {}  # neuron node -> membrane units per float unit, per neuron
+        self.renamed = {}  # float node -> the integer node standing for its output
+        self.loops = []  # delayed inputs from nodes not built yet: (source, target, delay)
 
     def report(self, name: str, kind: str, **figures) -> None:
         self.reports.append(LayerReport(name, kind, figures))
 
-    def first_layer(self, fc: str, prev: str) -> str:
-        op = self.src.op(fc)
+    def emit(self, name: str, op, node: str | None = None) -> str:
+        """Add `op` as `node` (default `name`), wired like the float node `name`."""
+        node = node or name
+        inputs = [(self.renamed.get(e.source, e.source), e.delay)
+                  for e in self.src.input_edges(name)]
+        self.out.add(node, op, [(s, d) for s, d in inputs if s in self.out])
+        self.loops += [(s, node, d) for s, d in inputs if s not in self.out]
+        self.renamed[name] = node
+        return node
+
+    def close_loops(self) -> None:
+        """Delayed inputs from nodes built later (recurrence), in their port order."""
+        for source, target, delay in self.loops:
+            self.out.connect(source, target, delay)
+
+    def neuron_of(self, dense: str) -> str:
+        """The neuron layer a synaptic Dense feeds (exactly one)."""
+        found = [n for n in self.src.consumers(dense) if self.src.op(n).traits.neurons]
+        if len(found) != 1 or len(self.src.consumers(dense)) != 1:
+            _fail(dense, "integer targets need each Dense to feed exactly one neuron layer "
+                         f"(it feeds {self.src.consumers(dense)})")
+        return found[0]
+
+    def dense(self, fc: str, op) -> None:
+        source = self.src.op(self.src.input_edges(fc)[0].source)
+        if source.traits.readout:
+            return self.readout_head(fc, op)
+        neuron = self.neuron_of(fc)
+        port = self.src.inputs(neuron).index(fc)
+        if fc in self.plan.held:
+            return self.first_layer(fc, op, neuron)
+        if source.traits.emits != "spikes":
+            _fail(fc, "integer targets take Dense layers fed by the observation, by spikes or by "
+                      "a rate readout")
+        return self.synapses(fc, op, neuron, port)
+
+    def first_layer(self, fc: str, op, neuron: str) -> None:
+        if self.src.inputs(neuron)[0] != fc:
+            _fail(fc, "the layer-1 current must be its neuron layer's first input")
         currents = self.calibration @ op.weight.T.astype(np.float64) + op.bias
         peak = float(np.abs(currents).max())
-        threshold = self.src.op(self.src.consumers(fc)[0]).threshold
-        scale = _first_scale(fc, peak, threshold, self.src.cycles, self.profile)
-        self.scale = np.full(op.size, scale)
+        cell = self.src.op(neuron)
+        scale = _first_scale(fc, peak, cell.threshold, self.src.cycles, self.profile,
+                             _cuba_gain(cell, self.src.cycles))
+        self.scale[neuron] = np.full(op.size, scale)
         limit, bits = _injected_limit(self.profile)
-        self.out.add(fc, ops.HostDense(op.weight.astype(np.float32), op.bias.astype(np.float32)),
-                     prev)
+        self.emit(fc, ops.HostDense(op.weight.astype(np.float32), op.bias.astype(np.float32)))
         exp_bits = self.profile.bias_exp_bits
-        inject = ops.Quantize(self.scale.copy(), bits, self.profile.bias_mant_bits if exp_bits
-                              else 0, exp_bits)
+        inject = ops.Quantize(self.scale[neuron].copy(), bits, self.profile.bias_mant_bits
+                              if exp_bits else 0, exp_bits)
         self.report(fc, "input current", computed_on=self.profile.first_layer_on,
                     scale_exponent=int(np.log2(scale)), calibration_peak=peak,
                     range_use=peak * scale / limit)
-        return self.out.add(f"{fc}_inject", inject, fc)
+        self.out.add(f"{fc}_inject", inject, fc)
+        self.renamed[fc] = f"{fc}_inject"
 
-    def hidden_dense(self, fc: str, prev: str) -> str:
-        op, p = self.src.op(fc), self.profile
-        w_scale = _weight_scale(fc, op.weight, p)
+    def synapses(self, fc: str, op, neuron: str, port: int) -> None:
+        p = self.profile
+        if port == 0:  # the feed-forward input sets the layer's membrane units
+            w_scale = _weight_scale(fc, op.weight, p)
+            self.scale[neuron] = w_scale * (1 << p.input_shift)
+            amount = p.input_shift
+        elif neuron not in self.scale:
+            _fail(fc, f"the first input of {neuron!r} must be built before its other inputs")
+        else:
+            amount = _fitting_shift(fc, op.weight, self.scale[neuron], p)
+            w_scale = self.scale[neuron] / 2.0 ** amount
+        scale = self.scale[neuron]
         w_int, clipped = _int_weights(fc, op.weight, w_scale, p)
-        self.scale = w_scale * (1 << p.input_shift)
-        bias = _bias(op.bias * self.scale, p)
-        self.out.add(fc, ops.IntDense(w_int, bias, p.input_shift, p.current_bits), prev)
+        bias = _bias(op.bias * scale, p)
+        self.emit(fc, ops.IntDense(w_int, bias, amount, p.current_bits))
         self.report(fc, "synapses", **_weight_figures(w_scale, w_int, clipped, p),
-                    bias_max_error=float(np.abs(bias / self.scale - op.bias).max()))
-        return fc
+                    bias_max_error=float(np.abs(bias / scale - op.bias).max()))
 
-    def lif(self, name: str, prev: str) -> str:
-        op = self.src.op(name)
-        if op.reset_timing != "delayed":
+    def neurons(self, name: str, op) -> None:
+        if getattr(op, "reset_timing", "delayed") != "delayed":
             _fail(name, "integer LIFs implement the delayed reset only (snnTorch's default)")
+        if name not in self.scale:
+            _fail(name, "integer targets take neuron layers fed by a Dense")
         reset = _reset_mode(name, op, self.profile, self.allow, self.notes)
-        thr = _threshold(name, op.threshold, self.scale, self.profile)
+        thr = _threshold(name, op.threshold, self.scale[name], self.profile)
         d = fx.decay_constant(op.beta)
-        self.out.add(name, ops.IntLIF(thr, d, reset, self.profile.v_bits), prev)
-        self.report(name, "neurons", threshold_int=[int(thr.min()), int(thr.max())],
-                    threshold_rel_error=float(np.abs(thr / self.scale - op.threshold).max()
-                                              / op.threshold),
-                    decay=d, beta=op.beta, beta_effective=fx.effective_beta(d),
-                    beta_error=abs(fx.effective_beta(d) - op.beta), reset=reset)
-        return name
+        figures = dict(threshold_int=[int(thr.min()), int(thr.max())],
+                       threshold_rel_error=float(np.abs(thr / self.scale[name] - op.threshold).max()
+                                                 / op.threshold),
+                       decay=d, beta=op.beta, beta_effective=fx.effective_beta(d),
+                       beta_error=abs(fx.effective_beta(d) - op.beta), reset=reset)
+        if hasattr(op, "alpha"):
+            du = fx.decay_constant(op.alpha)
+            self.emit(name, ops.IntCubaLIF(thr, du, d, reset, self.profile.current_bits,
+                                           self.profile.v_bits))
+            figures.update(decay_current=du, alpha=op.alpha, alpha_effective=fx.effective_beta(du))
+        else:
+            self.emit(name, ops.IntLIF(thr, d, reset, self.profile.v_bits))
+        self.report(name, "neurons", **figures)
 
-    def readout_head(self, rate: str, head: str, prev: str) -> str:
-        op, p, cycles = self.src.op(head), self.profile, self.src.cycles
-        self.out.add(rate, ops.IntRateReadout(self.src.op(rate).size), prev)
+    def readout_head(self, head: str, op) -> None:
+        p, cycles = self.profile, self.src.cycles
         w_scale = _weight_scale(head, op.weight, p)
         w_int, clipped = _int_weights(head, op.weight, w_scale, p)
         bias = fx.round_to_int(op.bias * w_scale * cycles)
-        self.out.add(head, ops.IntDense(w_int, bias, 0, 32), rate)
+        self.emit(head, ops.IntDense(w_int, bias, 0, 32))
         self.report(head, "readout", **_weight_figures(w_scale, w_int, clipped, p),
                     bias_max_error=float(np.abs(bias / (w_scale * cycles) - op.bias).max()))
-        return self.out.add(f"{head}_scale", ops.Dequantize(1.0 / (w_scale * cycles)), head)
+        self.out.add(f"{head}_scale", ops.Dequantize(1.0 / (w_scale * cycles)), head)
+        self.renamed[head] = f"{head}_scale"
+
+    def readout(self, name: str, op) -> None:
+        self.emit(name, ops.IntRateReadout(op.size))
+
+    def copy(self, name: str, op) -> None:
+        self.emit(name, type(op)(op.size))
+
+
+BUILDERS = {ops.Input: _Builder.copy, ops.Dense: _Builder.dense, ops.LIF: _Builder.neurons,
+            ops.CubaLIF: _Builder.neurons, ops.RateReadout: _Builder.readout,
+            ops.Output: _Builder.copy}
 
 
 def _weight_figures(scale: np.ndarray, w_int: np.ndarray, clipped: int, profile) -> dict:
@@ -231,13 +302,14 @@ def quantize(graph: Graph, profile: TargetProfile, calibration: np.ndarray,
     """(integer graph, per-layer LayerReports, approximation notes); graph is not modified."""
     if not profile.integer:
         raise QuantizationError(f"target {profile.name} is a float target: nothing to quantize")
-    order = _chain(verify(graph))
-    b = _Builder(graph, profile, calibration, allow_approx)
-    prev = b.out.add(order[0], ops.Input(graph.op(order[0]).size))
-    prev = b.first_layer(order[1], prev)
-    prev = b.lif(order[2], prev)
-    for fc, lif in zip(order[3:-4:2], order[4:-3:2]):
-        prev = b.lif(lif, b.hidden_dense(fc, prev))
-    prev = b.readout_head(order[-3], order[-2], prev)
-    b.out.add(order[-1], ops.Output(graph.op(order[-1]).size), prev)
-    return verify(b.out), b.reports, b.notes
+    for name in verify(graph).nodes():
+        if type(graph.op(name)) not in BUILDERS:
+            raise QuantizationError(f"node {name!r} ({type(graph.op(name)).__name__}) has no "
+                                    "integer form; integer targets take spiking graphs (Dense, "
+                                    "LIF, CubaLIF, RateReadout); use target cortex-m7-float or "
+                                    "float")
+    builder = _Builder(graph, profile, calibration, allow_approx)
+    for name in graph.nodes():
+        BUILDERS[type(graph.op(name))](builder, name, graph.op(name))
+    builder.close_loops()
+    return verify(builder.out), builder.reports, builder.notes

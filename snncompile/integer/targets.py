@@ -40,7 +40,6 @@ class TargetProfile:
     per_channel_weights: bool = False
     current_bits: int = 24  # synaptic current u (wraps)
     v_bits: int = 24  # membrane (saturates)
-    decay_bits: int = 12
     input_shift: int = 6  # Loihi: u += input << 6 [Lava]
     threshold_shift: int = 6  # Loihi: thr = mant << 6, so thresholds are multiples of 64 [Lava]
     threshold_mant_bits: int = 17  # unsigned threshold mantissa [Davies18]

@@ -1,64 +1,192 @@
 """IR operations: one frozen dataclass per op, its discrete update stated in the docstring.
 
-A graph runs once per control step. Nodes upstream of a RateReadout run once per cycle, C times
-(the observation is held); the readout and everything after it run once per step. Arrays are
-numpy; scalars are plain Python values. Float and integer semantics are different op types, so
-no consumer branches on a flag.
+A graph runs once per control step of C cycles. Each op class declares its traits (class
+attribute `traits`): how often it runs (see Traits.timing), whether it keeps state between
+cycles and with which widths, what it consumes and emits, and how many inputs it takes. The
+schedule, the lint, the text form, serialization and every backend read these traits; only the
+dispatch tables that map an op type to its implementation name op types.
+
+Every op validates its own fields in __post_init__ (OpError names the field and the value).
+Float and integer semantics are different op types, so no consumer branches on a flag; the
+integer functions themselves live in snncompile.ir.fixedpoint.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 
+from snncompile.errors import SnnCompileError
+from snncompile.ir.fixedpoint import DECAY_UNIT
+
 RESET_MODES = ("subtract", "zero", "none")
 RESET_TIMINGS = ("delayed", "immediate")
+INT_RESET_MODES = ("subtract", "zero")
 
 
-class _SizedByWeight:
-    """Ops whose output size is the number of rows of their weight matrix."""
+class OpError(SnnCompileError, ValueError):
+    """An op built with an invalid field; the message names the op, the field and the value."""
+
+
+@dataclass(frozen=True)
+class Traits:
+    """What every consumer needs to know about an op type.
+
+    timing: "held"     the value is the same at every cycle of a step (the observation);
+            "inherit"  stateless: runs with its inputs (once if they are held, every cycle if
+                       they change per cycle, once per step after a readout);
+            "cycle"    stateful: runs every cycle;
+            "readout"  accumulates its input every cycle, its value exists once per step.
+    state:  names of the state variables kept across cycles (reset at each control step).
+    consumes / emits: "values" or "spikes"; "any" consumes either (a Dense counts synaptic
+            events when fed by spikes, multiply-accumulates when fed by values).
+    inputs: "none", "one", or "many" (neuron ops sum all their inputs: I = sum_k x_k in the
+            order of the node's input list).
+    integer: the op belongs to integer graphs (semantics in fixedpoint).
+    neurons: the op is a layer of neurons (placed onto cores by the placement pass).
+    role:   "input" / "output" for the graph's entry and exit nodes.
+    """
+
+    timing: str
+    consumes: str = "values"
+    emits: str = "values"
+    inputs: str = "one"
+    state: tuple = ()
+    integer: bool = False
+    neurons: bool = False
+    role: str = ""  # "input" or "output": the graph's single entry and exit
+
+
+    @property
+    def stateful(self) -> bool:
+        return bool(self.state)
+
+    @property
+    def readout(self) -> bool:
+        return self.timing == "readout"
+
+
+def _fail(op, message: str):
+    raise OpError(f"{type(op).__name__}: {message}")
+
+
+def _check_choice(op, name: str, choices) -> None:
+    if getattr(op, name) not in choices:
+        _fail(op, f"{name} must be one of {tuple(choices)}, got {getattr(op, name)!r}")
+
+
+def _check_positive_int(op, name: str, upper: int = 64) -> None:
+    value = getattr(op, name)
+    if not isinstance(value, (int, np.integer)) or not 1 <= value <= upper:
+        _fail(op, f"{name} must be an integer in [1, {upper}], got {value!r}")
+
+
+def _check_unit_interval(op, name: str) -> None:
+    value = getattr(op, name)
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and 0.0 <= value <= 1.0):
+        _fail(op, f"{name} {value!r} outside [0, 1]")
+
+
+def _check_decay(op, name: str) -> None:
+    value = getattr(op, name)
+    if not isinstance(value, (int, np.integer)) or not 0 <= value <= DECAY_UNIT:
+        _fail(op, f"{name} {value!r} outside the 12-bit range [0, {DECAY_UNIT}]")
+
+
+def _check_matrix(op, rows_name: str = "bias") -> None:
+    w, b = op.weight, getattr(op, rows_name)
+    if not isinstance(w, np.ndarray) or w.ndim != 2:
+        _fail(op, f"weight must be a 2-D array (out, in), got shape {np.shape(w)}")
+    if not isinstance(b, np.ndarray) or b.shape != (w.shape[0],):
+        _fail(op, f"{rows_name} shape {np.shape(b)} does not match {w.shape[0]} outputs")
+
+
+def _check_vector(op, name: str) -> None:
+    v = getattr(op, name)
+    if not isinstance(v, np.ndarray) or v.ndim != 1 or v.size == 0:
+        _fail(op, f"{name} must be a non-empty 1-D array, got shape {np.shape(v)}")
+
+
+def _check_size(op) -> None:
+    if not isinstance(op.size, (int, np.integer)) or op.size < 1:
+        _fail(op, f"size must be a positive integer, got {op.size!r}")
+
+
+class _Matrix:
+    """Ops computing W x + b: output size = rows of W, input size = columns."""
 
     @property
     def size(self) -> int:
         return int(self.weight.shape[0])
 
+    @property
+    def input_size(self) -> int:
+        return int(self.weight.shape[1])
 
-class _SizedByVector:
-    """Ops whose output size is the length of their per-neuron parameter vector."""
+
+class _Vector:
+    """Elementwise ops sized by a per-neuron parameter vector."""
     vector_field = ""
 
     @property
     def size(self) -> int:
         return int(getattr(self, self.vector_field).shape[0])
 
+    @property
+    def input_size(self) -> int:
+        return self.size
+
+
+class _Sized:
+    """Elementwise ops with an explicit size."""
+
+    @property
+    def input_size(self) -> int:
+        return int(self.size)
+
 
 @dataclass(frozen=True, eq=False)
-class Input:
+class Input(_Sized):
     """x[t] = observation, the same at every cycle of a control step (held input)."""
 
     size: int
+    traits = Traits(timing="held", inputs="none", role="input")
+
+    def __post_init__(self):
+        _check_size(self)
 
 
 @dataclass(frozen=True, eq=False)
-class Dense(_SizedByWeight):
+class Dense(_Matrix):
     """y = W x + b, with W of shape (out, in) and b of shape (out,)."""
 
     weight: np.ndarray
     bias: np.ndarray
+    traits = Traits(timing="inherit", consumes="any")
+
+    def __post_init__(self):
+        _check_matrix(self)
 
 
 @dataclass(frozen=True, eq=False)
-class ReLU:
+class ReLU(_Sized):
     """y = max(x, 0)."""
 
     size: int
+    traits = Traits(timing="inherit")
+
+    def __post_init__(self):
+        _check_size(self)
 
 
 @dataclass(frozen=True, eq=False)
-class LIF:
+class LIF(_Sized):
     """Leaky integrate-and-fire, per neuron, in execution order (snnTorch Leaky convention):
 
+    I[t] = sum of the node's inputs, in input order (e.g. feed-forward + delayed recurrent:
+           the recurrent LIF is this op with a second input Dense fed over a delay edge)
     r[t] = s[t-1]                        (reset_timing "delayed": the previous cycle's spike)
     v[t] = beta v[t-1] + I[t] - r[t] thr  (reset "subtract")
     v[t] = (1 - r[t]) beta v[t-1] + I[t]  (reset "zero")
@@ -74,43 +202,94 @@ class LIF:
     threshold: float
     reset: str = "subtract"
     reset_timing: str = "delayed"
+    traits = Traits(timing="cycle", emits="spikes", inputs="many", state=("v", "s"),
+                    neurons=True)
 
     def __post_init__(self):
-        if self.reset not in RESET_MODES:
-            raise ValueError(f"LIF reset must be one of {RESET_MODES}, got {self.reset!r}")
-        if self.reset_timing not in RESET_TIMINGS:
-            raise ValueError(f"LIF reset_timing must be one of {RESET_TIMINGS}, "
-                             f"got {self.reset_timing!r}")
+        _check_size(self)
+        _check_choice(self, "reset", RESET_MODES)
+        _check_choice(self, "reset_timing", RESET_TIMINGS)
+        _check_unit_interval(self, "beta")
+        _check_threshold(self)
+
+
+def _check_threshold(op) -> None:
+    if not (isinstance(op.threshold, (int, float)) and math.isfinite(op.threshold)
+            and op.threshold > 0):
+        _fail(op, f"threshold {op.threshold!r} must be positive and finite")
 
 
 @dataclass(frozen=True, eq=False)
-class RateReadout:
+class CubaLIF(_Sized):
+    """Current-based LIF (Loihi's neuron, NIR CubaLIF, snnTorch Synaptic), delayed reset:
+
+    I[t] = sum of the node's inputs, in input order
+    r[t] = s[t-1]
+    i[t] = alpha i[t-1] + I[t]             (synaptic current)
+    v[t] = beta v[t-1] + i[t] - r[t] thr   (reset "subtract")
+    v[t] = (1 - r[t]) beta v[t-1] + i[t]   (reset "zero": the membrane restarts from 0, as
+                                            NIR's v <- v_reset = 0 and Loihi do)
+    v[t] = beta v[t-1] + i[t]              (reset "none")
+    s[t] = 1 if v[t] > thr else 0          (strict)
+    i[-1] = v[-1] = s[-1] = 0 at the start of every control step.
+    """
+
+    size: int
+    alpha: float
+    beta: float
+    threshold: float
+    reset: str = "subtract"
+    traits = Traits(timing="cycle", emits="spikes", inputs="many", state=("i", "v", "s"),
+                    neurons=True)
+
+    def __post_init__(self):
+        _check_size(self)
+        _check_choice(self, "reset", RESET_MODES)
+        _check_unit_interval(self, "alpha")
+        _check_unit_interval(self, "beta")
+        _check_threshold(self)
+
+
+@dataclass(frozen=True, eq=False)
+class RateReadout(_Sized):
     """y = (1 / C) sum over the C cycles of s[t]: the firing rate, once per control step."""
 
     size: int
+    traits = Traits(timing="readout", consumes="spikes", state=("sum",))
+
+    def __post_init__(self):
+        _check_size(self)
 
 
 @dataclass(frozen=True, eq=False)
-class Output:
+class Output(_Sized):
     """The graph's result: y = x (named by the node, e.g. "action" or "value")."""
 
     size: int
+    traits = Traits(timing="inherit", role="output")
+
+    def __post_init__(self):
+        _check_size(self)
 
 
-# ---- integer ops (semantics of every integer function: snncompile.fixedpoint) ----
+# ---- integer ops (semantics of every integer function: snncompile.ir.fixedpoint) ----
 
 
 @dataclass(frozen=True, eq=False)
-class HostDense(_SizedByWeight):
+class HostDense(_Matrix):
     """y = b + sum_j W[:, j] x[j] in float32, summed in index order j = 0, 1, ... with no fused
     multiply-add: the float observation's layer-1 current as a host or MCU FPU computes it."""
 
     weight: np.ndarray
     bias: np.ndarray
+    traits = Traits(timing="inherit", integer=True)
+
+    def __post_init__(self):
+        _check_matrix(self)
 
 
 @dataclass(frozen=True, eq=False)
-class Quantize(_SizedByVector):
+class Quantize(_Vector):
     """q = saturate(round_half_away(x * scale), bits), per element (scale is per neuron); with
     exp_bits > 0, q is then rounded to the nearest mant << exp (signed mant_bits mantissa,
     exp in [0, 2^exp_bits)), Loihi's bias encoding for the injected current."""
@@ -120,22 +299,39 @@ class Quantize(_SizedByVector):
     mant_bits: int = 0
     exp_bits: int = 0
     vector_field = "scale"
+    traits = Traits(timing="inherit", integer=True)
+
+    def __post_init__(self):
+        _check_vector(self, "scale")
+        _check_positive_int(self, "bits")
+        if self.exp_bits:
+            _check_positive_int(self, "exp_bits", 5)
+            _check_positive_int(self, "mant_bits", 32)
 
 
 @dataclass(frozen=True, eq=False)
-class IntDense(_SizedByWeight):
-    """y = wrap(((W x) << shift) + b, current_bits) with integer W (out, in) and b (out,)."""
+class IntDense(_Matrix):
+    """y = wrap(shift(W x, shift) + b, current_bits) with integer W (out, in) and b (out,);
+    shift(z, k) = z * 2^k for k >= 0, floor(z / 2^-k) for k < 0."""
 
     weight: np.ndarray
     bias: np.ndarray
     shift: int
     current_bits: int
+    traits = Traits(timing="inherit", consumes="any", integer=True)
+
+    def __post_init__(self):
+        _check_matrix(self)
+        if not isinstance(self.shift, (int, np.integer)) or abs(self.shift) > 31:
+            _fail(self, f"shift must be an integer in [-31, 31], got {self.shift!r}")
+        _check_positive_int(self, "current_bits")
 
 
 @dataclass(frozen=True, eq=False)
-class IntLIF(_SizedByVector):
+class IntLIF(_Vector):
     """Integer LIF, delayed reset (r[t] = s[t-1]), per neuron, in execution order:
 
+    I[t] = sum of the node's inputs (int64: each input is at most 32 bits wide)
     v[t] = saturate(decay(v[t-1], d) + I[t] - r[t] thr, v_bits)      (reset "subtract")
     v[t] = saturate(decay((1 - r[t]) v[t-1], d) + I[t], v_bits)      (reset "zero")
     s[t] = 1 if v[t] > thr else 0                                     (strict)
@@ -146,26 +342,85 @@ class IntLIF(_SizedByVector):
     reset: str
     v_bits: int
     vector_field = "threshold"
+    traits = Traits(timing="cycle", emits="spikes", inputs="many", state=("v", "s"),
+                    integer=True, neurons=True)
+
+    def __post_init__(self):
+        _check_int_neuron(self)
+        _check_decay(self, "decay")
+
+
+def _check_int_neuron(op) -> None:
+    _check_vector(op, "threshold")
+    _check_choice(op, "reset", INT_RESET_MODES)
+    _check_positive_int(op, "v_bits")
+    if (np.asarray(op.threshold) <= 0).any():
+        _fail(op, "thresholds must be positive integers")
 
 
 @dataclass(frozen=True, eq=False)
-class IntRateReadout:
+class IntCubaLIF(_Vector):
+    """Integer current-based LIF (Loihi's CUBA compartment), delayed reset r[t] = s[t-1]:
+
+    I[t] = sum of the node's inputs (int64)
+    u[t] = wrap(decay(u[t-1], du) + I[t], current_bits)              (u wraps, as on Loihi)
+    v[t] = saturate(decay(v[t-1], dv) + u[t] - r[t] thr, v_bits)     (reset "subtract")
+    v[t] = saturate(decay((1 - r[t]) v[t-1], dv) + u[t], v_bits)     (reset "zero")
+    s[t] = 1 if v[t] > thr else 0                                     (strict)
+    decay as in IntLIF; thr per neuron."""
+
+    threshold: np.ndarray
+    decay_current: int
+    decay: int
+    reset: str
+    current_bits: int
+    v_bits: int
+    vector_field = "threshold"
+    traits = Traits(timing="cycle", emits="spikes", inputs="many", state=("u", "v", "s"),
+                    integer=True, neurons=True)
+
+    def __post_init__(self):
+        _check_int_neuron(self)
+        _check_decay(self, "decay")
+        _check_decay(self, "decay_current")
+        _check_positive_int(self, "current_bits")
+
+
+@dataclass(frozen=True, eq=False)
+class IntRateReadout(_Sized):
     """n = sum over the C cycles of s[t]: integer spike counts, once per control step."""
 
     size: int
+    traits = Traits(timing="readout", consumes="spikes", state=("sum",), integer=True)
+
+    def __post_init__(self):
+        _check_size(self)
 
 
 @dataclass(frozen=True, eq=False)
-class Dequantize(_SizedByVector):
+class Dequantize(_Vector):
     """y = x * scale (float64, per element): integer accumulators back to real values."""
 
     scale: np.ndarray
     vector_field = "scale"
+    traits = Traits(timing="inherit", integer=True)
+
+    def __post_init__(self):
+        _check_vector(self, "scale")
 
 
-FLOAT_OPS = (Input, Dense, ReLU, LIF, RateReadout, Output)
-INT_OPS = (HostDense, Quantize, IntDense, IntLIF, IntRateReadout, Dequantize)
-OP_TYPES = {cls.__name__: cls for cls in FLOAT_OPS + INT_OPS}
+OP_CLASSES = (Input, Dense, ReLU, LIF, CubaLIF, RateReadout, Output, HostDense, Quantize,
+              IntDense, IntLIF, IntCubaLIF, IntRateReadout, Dequantize)
+OP_TYPES = {cls.__name__: cls for cls in OP_CLASSES}
+
+
+def state_widths(op) -> dict[str, int | None]:
+    """Bits of each state variable (None: float). Spikes are 1 bit; spike-count sums need
+    ceil(log2(C + 1)) bits and are given 32; integer u and v have their declared widths."""
+    widths = {"s": 1, "sum": 32 if op.traits.integer else None}
+    if op.traits.integer:
+        widths.update(u=getattr(op, "current_bits", None), v=getattr(op, "v_bits", None))
+    return {name: widths.get(name) for name in op.traits.state}
 
 
 def _brief(value):
@@ -204,8 +459,8 @@ def describe(op) -> str:
     """Short one-line description used by the text form and in error messages."""
     name = type(op).__name__
     extra = {k: v for k, v in scalar_fields(op).items() if k != "size"}
-    if isinstance(op, (Dense, HostDense, IntDense)):
-        head = [f"{op.weight.shape[1]}->{op.weight.shape[0]}"]
+    if isinstance(op, _Matrix):
+        head = [f"{op.input_size}->{op.size}"]
     else:
         head = [f"n={op_size(op)}"]
         extra.update({k: _brief(v) for k, v in array_fields(op).items()})

@@ -1,7 +1,7 @@
 """The .snn file format: a zip holding graph.json (structure, scalars) and one .npy per array.
 
-Versioned (ir.FORMAT_VERSION), generic over the ops' dataclass fields, never pickled (arrays are
-read with allow_pickle=False). Saving writes a temporary file and renames it, so a crash never
+Versioned (graph.FORMAT_VERSION; version 1, one source per node, is still read), generic over
+the ops' dataclass fields, never pickled (arrays are read with allow_pickle=False). Saving writes a temporary file and renames it, so a crash never
 leaves a half-written file; loading validates everything before it returns a graph.
 """
 
@@ -15,12 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
+from snncompile.ir import ops
 from snncompile.ir.graph import FORMAT_VERSION, Graph
 from snncompile.ir.lint import verify
 
 MAGIC = "snncompile-graph"
+READABLE_VERSIONS = (1, FORMAT_VERSION)
 
 
 def graph_to_json(graph: Graph) -> dict:
@@ -30,7 +31,8 @@ def graph_to_json(graph: Graph) -> dict:
         op = graph.op(name)
         arrays = {k: {"entry": f"arrays/{name}.{k}.npy", "shape": list(v.shape),
                       "dtype": str(v.dtype)} for k, v in ops.array_fields(op).items()}
-        nodes.append({"name": name, "op": type(op).__name__, "source": graph.source(name),
+        inputs = [{"node": e.source, "delay": e.delay} for e in graph.input_edges(name)]
+        nodes.append({"name": name, "op": type(op).__name__, "inputs": inputs,
                       "fields": ops.scalar_fields(op), "arrays": arrays})
     return {"format": MAGIC, "version": FORMAT_VERSION, "attrs": graph.attrs, "nodes": nodes}
 
@@ -70,13 +72,23 @@ def _from_zip(zf: zipfile.ZipFile) -> Graph:
     doc = json.loads(zf.read("graph.json"))
     if doc.get("format") != MAGIC:
         raise SnnCompileError("not an snncompile graph file")
-    if doc.get("version") != FORMAT_VERSION:
-        raise SnnCompileError(f"format version {doc.get('version')} is not supported "
-                              f"(this snncompile reads version {FORMAT_VERSION})")
+    version = doc.get("version")
+    if version not in READABLE_VERSIONS:
+        raise SnnCompileError(f"format version {version} is not supported "
+                              f"(this snncompile reads versions {READABLE_VERSIONS})")
     graph = Graph(doc["attrs"])
+    for node in doc["nodes"]:  # every node first: a delayed input may come from a later node
+        graph.add(node["name"], _build_op(zf, node))
     for node in doc["nodes"]:
-        graph.add(node["name"], _build_op(zf, node), node["source"])
+        for source, delay in _node_inputs(node, version):
+            graph.connect(source, node["name"], delay)
     return verify(graph)
+
+
+def _node_inputs(node: dict, version: int) -> list[tuple[str, int]]:
+    if version == 1:
+        return [] if node["source"] is None else [(node["source"], 0)]
+    return [(str(item["node"]), int(item["delay"])) for item in node["inputs"]]
 
 
 def _build_op(zf: zipfile.ZipFile, node: dict):
@@ -86,6 +98,8 @@ def _build_op(zf: zipfile.ZipFile, node: dict):
     arrays = {k: _read_array(zf, node["name"], k, spec) for k, spec in node["arrays"].items()}
     try:
         return cls(**node["fields"], **arrays)
+    except ops.OpError as err:
+        raise SnnCompileError(f"node {node['name']!r}: {err}") from None
     except TypeError as err:
         raise SnnCompileError(f"node {node['name']!r}: fields do not match {cls.__name__} "
                               f"({err})") from None

@@ -1,10 +1,16 @@
 """THE integer semantics: every integer backend (numpy-int, the Loihi simulator, the C runtime)
-computes exactly these functions. numpy int64 arrays in, int64 arrays out.
+computes exactly these functions, one for one. numpy int64 arrays in, int64 arrays out.
+
+Widths of every intermediate are stated per function. All intermediates fit in int64 for the
+widths the ops allow (weights <= 32 bits, currents and membranes <= 32 bits, fan-in < 2^24), so
+numpy never overflows; a C runtime mirrors each function on int64_t, and does the wrap on
+uint64_t (modulo 2^64, then modulo 2^bits), so no step has signed-overflow undefined behaviour.
 
 Overflow policy, per variable:
-- synaptic current (IntDense accumulation and the injected layer-1 current): wraps at
-  `current_bits` two's complement, as Loihi's u does (Davies et al. 2018; Lava PyLifModelBitAcc);
+- synaptic current (IntDense output, IntCubaLIF's u): wraps modulo 2^current_bits into
+  [-2^(bits-1), 2^(bits-1)), as Loihi's u does (Davies et al. 2018; Lava PyLifModelBitAcc);
 - membrane v: saturates at +-(2^(v_bits-1) - 1), as Loihi's v does;
+- injected layer-1 current (Quantize): saturates at its encoding's range;
 - spike counts of the rate readout: never overflow (at most C per neuron);
 - weights, biases and thresholds: chosen at compile time to fit; quantize() reports clipping.
 
@@ -21,7 +27,7 @@ DECAY_UNIT = 1 << DECAY_BITS
 
 
 def wrap(x: np.ndarray, bits: int) -> np.ndarray:
-    """Two's-complement wrap of integers to `bits` bits."""
+    """x modulo 2^bits, as a two's-complement value in [-2^(bits-1), 2^(bits-1))."""
     half = 1 << (bits - 1)
     return ((np.asarray(x, dtype=np.int64) + half) & ((1 << bits) - 1)) - half
 
@@ -45,7 +51,8 @@ def wrap_count(x: np.ndarray, bits: int) -> int:
 
 
 def decay(v: np.ndarray, d: int) -> np.ndarray:
-    """Loihi decay: sign(v) * ((|v| * (4096 - d)) >> 12), truncation toward zero."""
+    """Loihi decay: sign(v) * ((|v| * (4096 - d)) >> 12), truncation toward zero.
+    |v| < 2^32 and 4096 - d <= 2^12, so the product needs at most 44 bits."""
     v = np.asarray(v, dtype=np.int64)
     return np.sign(v) * ((np.abs(v) * (DECAY_UNIT - int(d))) >> DECAY_BITS)
 
@@ -63,9 +70,10 @@ def effective_beta(d: int) -> float:
 
 
 def shift(x: np.ndarray, amount: int) -> np.ndarray:
-    """x * 2^amount for amount >= 0; arithmetic right shift (floor) for amount < 0."""
+    """x * 2^amount for amount >= 0; arithmetic right shift (floor) for amount < 0.
+    In C: a multiply by (int64_t)1 << amount (no left shift of a negative value)."""
     x = np.asarray(x, dtype=np.int64)
-    return x << amount if amount >= 0 else x >> -amount
+    return x * (1 << amount) if amount >= 0 else x >> -amount
 
 
 def round_to_int(x: np.ndarray) -> np.ndarray:
@@ -75,7 +83,8 @@ def round_to_int(x: np.ndarray) -> np.ndarray:
 
 
 def quantize(x: np.ndarray, scale: float, bits: int) -> tuple[np.ndarray, int]:
-    """(round(x * scale) saturated to `bits`, number of saturated values)."""
+    """(round(x * scale) saturated to `bits`, number of saturated values); x * scale in
+    float64."""
     q = round_to_int(np.asarray(x, dtype=np.float64) * scale)
     return saturate(q, bits), saturation_count(q, bits)
 
@@ -94,20 +103,67 @@ def encode_mant_exp(value: np.ndarray, mant_bits: int, exp_bits: int):
     return mant, exp
 
 
-def lif_step(v, prev_spikes, current, d: int, threshold: int, reset: str, v_bits: int):
+def inject(x: np.ndarray, scale: np.ndarray, bits: int, mant_bits: int, exp_bits: int):
+    """The Quantize op: the float layer-1 current as an integer injected current.
+
+    q = saturate(round(x * scale), bits); with exp_bits > 0, q -> mant << exp (Loihi's bias
+    encoding, mant signed mant_bits, exp < 2^exp_bits). Returns (q, saturated count)."""
+    q, saturated = quantize(x, scale, bits)
+    if exp_bits:
+        mant, exp = encode_mant_exp(q, mant_bits, exp_bits)
+        q = mant << exp
+    return q, saturated
+
+
+def int_dense(x: np.ndarray, weight_t: np.ndarray, bias: np.ndarray, amount: int,
+              current_bits: int):
+    """The IntDense op: y = wrap(shift(W x, amount) + b, current_bits), weight_t = W^T (in, out).
+
+    x: spikes (0/1) or counts <= C, or 32-bit values; W x accumulates in int64 (fan-in < 2^24,
+    |w| < 2^8 or 2^32 for 32-bit weights with 1-bit inputs); returns (y, wrapped count)."""
+    raw = shift(x @ weight_t, amount) + bias
+    return wrap(raw, current_bits), wrap_count(raw, current_bits)
+
+
+def sum_inputs(inputs: list[np.ndarray]) -> np.ndarray:
+    """A neuron's input current: sum of its inputs in list order, int64 (each < 2^32)."""
+    total = np.asarray(inputs[0], dtype=np.int64)
+    for x in inputs[1:]:
+        total = total + x
+    return total
+
+
+def lif_step(v, prev_spikes, current, d: int, threshold, reset: str, v_bits: int):
     """One cycle of the integer LIF with delayed reset (the s[t-1] of the float LIF):
 
     v = saturate(decay(v, d) + current - r thr)  (subtract)   r = s[t-1]
     v = saturate(decay((1 - r) v, d) + current)   (zero)
-    s = v > thr (strict).  Returns (v, s, number of saturated membranes)."""
+    s = v > thr (strict). The unsaturated sum needs v_bits + 2 bits. Returns (v, s, number of
+    saturated membranes)."""
     if reset == "subtract":
         raw = decay(v, d) + current - prev_spikes * threshold
-    elif reset == "zero":
+    else:  # "zero"
         raw = decay(v * (1 - prev_spikes), d) + current
-    else:
-        raw = decay(v, d) + current
     v_new = saturate(raw, v_bits)
     return v_new, (v_new > threshold).astype(np.int64), saturation_count(raw, v_bits)
+
+
+def cuba_lif_step(u, v, prev_spikes, current, du: int, dv: int, threshold, reset: str,
+                  current_bits: int, v_bits: int):
+    """One cycle of the integer current-based LIF (Loihi CUBA), delayed reset r = s[t-1]:
+
+    u = wrap(decay(u, du) + current, current_bits)
+    v, s = lif_step(v, r, u, dv, ...)   (v saturates at v_bits)
+    Returns (u, v, s, saturated membranes, wrapped currents)."""
+    raw_u = decay(u, du) + current
+    u_new = wrap(raw_u, current_bits)
+    v_new, s, saturated = lif_step(v, prev_spikes, u_new, dv, threshold, reset, v_bits)
+    return u_new, v_new, s, saturated, wrap_count(raw_u, current_bits)
+
+
+def accumulate_counts(counts: np.ndarray, spikes: np.ndarray) -> np.ndarray:
+    """The IntRateReadout's per-cycle update: n += s (int64; n <= C never overflows)."""
+    return np.asarray(counts, dtype=np.int64) + spikes
 
 
 def dense_float32(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
@@ -119,3 +175,8 @@ def dense_float32(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.nda
     for j in range(w.shape[1]):
         acc += x[:, j:j + 1] * w[:, j]
     return acc
+
+
+def dequantize(x: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """The Dequantize op: y = x * scale in float64."""
+    return x * scale
