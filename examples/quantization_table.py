@@ -15,7 +15,7 @@ from pathlib import Path
 
 from snncompile.backends import numpy_ref
 from snncompile.integer import report as quant_report, targets
-from snncompile.flight.evaluate import fly_episodes, summarize
+from snncompile.flight.evaluate import calibration_observations, fly_episodes, summarize
 from snncompile.lower import lower_sb3_zip
 
 TARGETS = {"loihi2": {}, "cortex-m7": {}, "loihi1": {"reset": "zero"}}
@@ -29,7 +29,7 @@ def main(policy: Path, episodes: int, calibrate: int) -> dict:
     """Fly float and every integer target; returns and writes the comparison."""
     graph = lower_sb3_zip(policy)
     float_ctl = numpy_ref.make_controller(graph)
-    obs = quant_report.calibration_observations(float_ctl, calibrate)
+    obs = calibration_observations(float_ctl, calibrate)
     result = {"policy": policy.name, "episodes": episodes,
               "float": _row(summarize(fly_episodes(float_ctl, episodes)[0]))}
     for name, allow in TARGETS.items():

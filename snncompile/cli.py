@@ -153,38 +153,44 @@ def _parse_approx(items: list[str]) -> dict:
     return allowed
 
 
-def _compile_integer(graph, args, out) -> None:
+def _compile_integer(graph, profile, args, out) -> None:
     from snncompile.backends import numpy_ref
-    from snncompile.integer import report as quant_report, targets
+    from snncompile.flight.evaluate import calibration_observations
+    from snncompile.integer import report as quant_report
     from snncompile.ir import serialize
 
-    obs = quant_report.calibration_observations(numpy_ref.make_controller(graph),
-                                                args.calibrate_episodes)
+    obs = calibration_observations(numpy_ref.make_controller(graph), args.calibrate_episodes)
     int_graph, report = quant_report.compile_integer(
-        graph, targets.get_profile(args.target), obs, _parse_approx(args.allow_approx),
-        numpy_ref.run)
+        graph, profile, obs, _parse_approx(args.allow_approx), numpy_ref.run)
     serialize.save(int_graph, out)
     report_path = out.with_name(out.stem + ".report.json")
     report_path.write_text(json.dumps(report, indent=2) + "\n")
     print(json.dumps(report, indent=2) if args.json else quant_report.format_report(report))
+    print(f"wrote {out}, {report_path}")
 
 
 def _cmd_compile(args: argparse.Namespace) -> None:
     from pathlib import Path
 
-    from snncompile.ir import serialize
     from snncompile.integer import targets
-    from snncompile.lower import lower_sb3_zip
+    from snncompile.integer.placement import place
+    from snncompile.ir import serialize
 
-    out = Path(args.output)
-    graph = lower_sb3_zip(args.policy)
-    if args.target not in ("float", "cortex-m7-float"):
-        if targets.get_profile(args.target).integer:
-            _compile_integer(graph, args, out)
-            return
-    serialize.save(graph, out)
+    out, graph = Path(args.output), _load_graph(args.policy)
+    if graph.nodes_where(lambda op: op.traits.integer):
+        raise SnnCompileError(f"{args.policy}: already an integer graph (target "
+                              f"{graph.attrs.get('target')}); compile the float graph")
+    profile = None if args.target == "float" else targets.get_profile(args.target)
+    if profile is not None and profile.integer:
+        _compile_integer(graph, profile, args, out)
+        return
+    serialize.save(graph if profile is None else place(graph, profile), out)
     written = [str(out)]
     if args.critic:
+        if not args.policy.endswith(".zip"):
+            raise SnnCompileError("--critic needs a policy zip (a graph holds one network)")
+        from snncompile.lower import lower_sb3_zip
+
         critic_out = out.with_name(out.stem + "_critic" + out.suffix)
         serialize.save(lower_sb3_zip(args.policy, "critic"), critic_out)
         written.append(str(critic_out))
@@ -192,9 +198,9 @@ def _cmd_compile(args: argparse.Namespace) -> None:
 
 
 def _add_compile(sub) -> None:
-    p = sub.add_parser("compile",
-                       help="lower a policy zip to a graph file (no code from the zip runs)")
-    p.add_argument("policy", help="SB3 .zip from `snncompile train`")
+    p = sub.add_parser("compile", help="lower a policy zip (no code from the zip runs) or a "
+                                       "float graph, quantize and place it for a target")
+    p.add_argument("policy", help="SB3 .zip from `snncompile train`, or a float .snn graph")
     p.add_argument("-o", "--output", required=True, help="graph file to write (.snn)")
     p.add_argument("--target", default="float",
                    help="float, cortex-m7-float, or an integer target: loihi1, loihi2, cortex-m7")

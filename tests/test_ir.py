@@ -11,6 +11,7 @@ from snncompile.errors import SnnCompileError
 from snncompile.ir.graph import Graph, GraphError
 from snncompile.lower.builders import policy_attrs, spiking_mlp
 from snncompile.ir.lint import verify
+from snncompile.ir.schedule import schedule
 
 
 def small_snn(seed=0, cycles=5, n_in=6, hidden=8, n_out=3, reset="subtract", timing="delayed"):
@@ -33,26 +34,28 @@ def test_text_form_is_one_line_per_node_and_stable():
     assert len(lines) == len(graph) and graph.text() == small_snn().text()
 
 
-def test_per_cycle_and_per_step_split():
-    graph = small_snn()
-    assert graph.per_cycle_nodes() == ["obs", "fc1", "lif1", "fc2", "lif2"]
-    assert graph.per_step_nodes() == ["rate", "head", "action"]
+def test_schedule_holds_layer_1_loops_the_neurons_and_reads_out_once():
+    plan = schedule(small_snn())
+    assert plan.held == ("fc1",) and plan.cycle == ("lif1", "fc2", "lif2")
+    assert plan.step == ("rate", "head", "action") and plan.readouts == ("rate",)
+    assert plan.delayed == () and plan.loop_count == 5
 
 
 def test_verify_rejects_a_shape_mismatch_naming_the_node():
     graph = small_snn()
     bad = graph.map_ops(lambda n, op: ops.Dense(op.weight[:, :-1], op.bias) if n == "fc2" else op)
-    with pytest.raises(GraphError, match=r"fc2 = Dense\(7->8\) <- lif1: weight shape"):
+    with pytest.raises(GraphError, match=r"fc2 = Dense\(7->8\) <- lif1: input 'lif1' has "
+                                         r"size 8, the op takes 7"):
         verify(bad)
 
 
 def test_verify_rejects_bad_lif_parameters_and_structure():
-    with pytest.raises(GraphError, match="beta 1.5"):
-        verify(small_snn().map_ops(lambda n, op: ops.LIF(8, 1.5, 1.0) if n == "lif1" else op))
+    with pytest.raises(ops.OpError, match="LIF: beta 1.5 outside"):
+        ops.LIF(8, 1.5, 1.0)
     two_inputs = Graph()
     two_inputs.add("a", ops.Input(2))
     two_inputs.add("b", ops.Input(2))
-    with pytest.raises(GraphError, match="exactly one Input"):
+    with pytest.raises(GraphError, match="exactly one input node"):
         verify(two_inputs)
     with pytest.raises(ValueError, match="reset must be one of"):
         ops.LIF(4, 0.9, 1.0, reset="soft")
@@ -63,8 +66,8 @@ def test_verify_rejects_a_zero_delay_cycle():
     graph.add("x", ops.Input(2))
     graph.add("a", ops.ReLU(2), "x")
     graph.add("b", ops.ReLU(2), "a")
-    graph._g.add_edge("b", "a")  # a loop with no delay element in it
-    with pytest.raises(GraphError, match="cycle"):
+    graph.connect("b", "a")  # a loop with no delay element in it
+    with pytest.raises(GraphError, match="cycle with no delay edge: a -> b -> a"):
         verify(graph)
 
 

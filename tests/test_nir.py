@@ -107,4 +107,4 @@ def test_snntorch_exported_file_imports_when_snntorchs_exporter_works(tmp_path):
                     f"{type(err).__name__}: {str(err)[:120]}")
     with pytest.warns(NirAssumptionWarning):
         graph = import_nir(tmp_path / "snntorch.nir", cycles=4, reset="subtract")
-    assert len(graph.nodes_of(ops.LIF)) == 2
+    assert len(graph.neuron_nodes()) == 2

@@ -78,7 +78,7 @@ def test_reference_matches_snntorch_on_random_networks(reset):
     graph = lower_sequential(model, obs_size=20, cycles=10)
     ref = numpy_ref.run(graph, x.numpy(), membranes=True)
     spikes, _, out = _snntorch_run(model, x, 10)
-    lif_nodes = graph.nodes_of(ops.LIF)
+    lif_nodes = graph.neuron_nodes()
     report = spike_agreement([ref.spikes[n] for n in lif_nodes],
                              [ref.membranes[n] for n in lif_nodes], spikes, 1.0)
     assert 0.1 < np.mean([s.mean() for s in spikes]) < 0.9

@@ -8,7 +8,9 @@ import pytest
 
 from snncompile.backends import numpy_ref
 from snncompile.ir import ops, serialize
+from snncompile.errors import SnnCompileError
 from snncompile.integer.design_rules import DesignRuleError, check_design_rules
+from snncompile.integer.placement import place
 from snncompile.ir.fixedpoint import encode_mant_exp
 from snncompile.ir.graph import Graph
 from snncompile.integer.quantize import QuantizationError, quantize
@@ -142,23 +144,31 @@ def test_zero_range_layer_and_out_of_range_threshold_fail_clearly():
 
 
 @pytest.mark.parametrize("limits,message", [
-    (dict(neurons_per_core=4, cores_per_chip=3), "needs 4 cores, tight has 3"),
-    (dict(input_axons_per_core=6), "node 'fc2': fan-in 8 exceeds 6 input axons"),
-    (dict(synapse_memory_bits=8 * 32), "node 'fc2': 64 bytes of weights exceed"),
+    (dict(neurons_per_core=4, cores_per_chip=3), "node 'lif1': the graph needs 4 cores, tight "
+                                                 "has 3"),
+    (dict(input_axons_per_core=6), "node 'lif2': fan-in 8 axons \\(from 'fc2'\\) exceeds 6 "
+                                   "input axons per core of tight"),
+    (dict(synapse_memory_bits=8 * 4), "node 'lif2': one neuron's 8 bytes of synapses exceed the "
+                                      "4-byte synapse memory of a tight core"),
+    (dict(output_axons_per_core=1, neurons_per_core=4), "node 'lif1': fan-out to 8 cores exceeds "
+                                                        "1 output axons per core of tight"),
     (dict(threshold_mant_bits=3), "node 'lif1': threshold .* does not fit the 3-bit mantissa"),
 ])
 def test_every_profile_limit_is_enforced_with_a_named_error(limits, message):
     graph = small_snn()
     int_graph, _, _ = quantize(graph, LOIHI2, _calibration(graph))
-    with pytest.raises(DesignRuleError, match=message):
-        check_design_rules(int_graph, replace(LOIHI2, name="tight", **limits))
+    tight = replace(LOIHI2, name="tight", **limits)
+    with pytest.raises(SnnCompileError, match=message):
+        check_design_rules(place(int_graph, tight), tight)
 
 
-def test_design_rules_pass_for_the_real_targets():
+def test_design_rules_pass_for_the_real_targets_and_read_the_placement():
     graph = small_snn()
     for profile in (LOIHI2, CORTEX_M7):
         int_graph, _, _ = quantize(graph, profile, _calibration(graph))
-        assert all(c >= 1 for c in check_design_rules(int_graph, profile).values())
+        assert check_design_rules(place(int_graph, profile), profile) == {"lif1": 1, "lif2": 1}
+        with pytest.raises(DesignRuleError, match="run place"):
+            check_design_rules(int_graph, profile)
 
 
 def test_relu_graphs_have_no_integer_form():

@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
 from snncompile.flight.evaluate import fly_episodes, summarize, torch_controller
 from snncompile.training.policies.trace import record_layers
@@ -74,7 +73,7 @@ def open_loop(graph, model, run_backend, obs: np.ndarray) -> dict:
     diff = np.abs(result.outputs - torch_actions(model, obs)).max(axis=1)
     report = {"observations": int(obs.shape[0]), "max_action_diff": float(diff.max()),
               "actions_within_1e-5": float((diff <= ACTION_TOLERANCE).mean())}
-    lif_nodes = graph.nodes_of(ops.LIF)
+    lif_nodes = graph.neuron_nodes()
     if lif_nodes:
         spikes, _ = record_layers(model.policy.mlp_extractor, obs)
         threshold = float(graph.op(lif_nodes[0]).threshold)

@@ -106,3 +106,10 @@ def torch_controller(model, deterministic: bool = True) -> Controller:
         return model.predict(obs, deterministic=deterministic)[0]
 
     return act
+
+
+def calibration_observations(float_controller, episodes: int, count: int = 5000,
+                             seed: int = 10_000) -> np.ndarray:
+    """Observations from flying the float graph (nominal parameters, seeds apart from eval's)."""
+    _, obs = fly_episodes(float_controller, episodes, seed=seed, record_obs=count)
+    return obs

@@ -1,23 +1,16 @@
 """The quantization report: static per-layer figures plus what calibration flight showed.
 
 The run functions (float and integer interpreters) are passed in, so this module depends on no
-backend."""
+backend; the calibration observations come from flight (flight.evaluate)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from snncompile.integer.design_rules import check_design_rules
-from snncompile.flight.evaluate import fly_episodes
+from snncompile.integer.placement import place
 from snncompile.integer.quantize import quantize
 from snncompile.integer.targets import TargetProfile
-
-
-def calibration_observations(float_controller, episodes: int, count: int = 5000,
-                             seed: int = 10_000) -> np.ndarray:
-    """Observations from flying the float graph (nominal parameters, seeds apart from eval's)."""
-    _, obs = fly_episodes(float_controller, episodes, seed=seed, record_obs=count)
-    return obs
 
 
 def compile_integer(graph, profile: TargetProfile, obs: np.ndarray, allow_approx: dict, run):
@@ -25,9 +18,11 @@ def compile_integer(graph, profile: TargetProfile, obs: np.ndarray, allow_approx
 
     Returns (integer graph, report dict)."""
     int_graph, layers, notes = quantize(graph, profile, obs, allow_approx)
+    int_graph = place(int_graph, profile)
     cores = check_design_rules(int_graph, profile)
     report = build_report(profile.name, layers, notes, cores, lambda o: run(graph, o),
                           lambda o: run(int_graph, o), obs)
+    report["placement"] = int_graph.attrs["placement"]
     return int_graph, report
 
 
@@ -58,6 +53,13 @@ def format_report(report: dict) -> str:
         figures = ", ".join(f"{k}={_short(v)}" for k, v in layer.items()
                             if k not in ("node", "kind") and v is not None)
         lines.append(f"  {layer['node']:>11} ({layer['kind']}): {figures}")
+    placement = report.get("placement")
+    if placement:
+        lines.append(f"  placement on {placement['target']}: {len(placement['cores'])} "
+                     "core segment(s)")
+        lines += [f"    core {c['core']:>3}: {c['node']}[{c['neurons'][0]}:{c['neurons'][1]}] "
+                  f"in-axons {c['input_axons']}, out-axons {c['output_axons']}, synapses "
+                  f"{c['synapse_bytes']} B" for c in placement["cores"]]
     return "\n".join(lines)
 
 

@@ -1,11 +1,15 @@
 """NIR export and import (nir.write / nir.read), lossless for snncompile's own graphs.
 
-NIR's LIF is continuous-time (tau dv/dt = v_leak - v + r I) with reset to v_reset and no field
-for dt, reset mode, reset timing, cycles or the rate readout. Export writes parameters in
-snnTorch's convention (dt = 1e-4, tau = dt / (1 - beta), r = 1 / (1 - beta), per-neuron
-arrays) so plain NIR readers accept the file, and carries the exact semantics as a JSON string
-in each node's and the graph's metadata. Import prefers that metadata; a file without it (e.g.
-from snnTorch) is read in snnTorch's import convention and a warning names every assumption.
+NIR's neurons are continuous-time (LIF: tau dv/dt = v_leak - v + r I; CubaLIF adds
+tau_syn dI/dt = -I + w_in S) with reset to v_reset and no field for dt, reset mode, reset
+timing, cycles, the rate readout or edge delays. Export writes parameters in snnTorch's
+convention (dt = 1e-4, tau = dt / (1 - beta), r = 1 / (1 - beta), tau_syn = dt / (1 - alpha),
+w_in = 1 / (1 - alpha), per-neuron arrays) so plain NIR readers accept the file, and carries the
+exact semantics (op, fields, inputs with their delays) as a JSON string in each node's and the
+graph's metadata. Import prefers that metadata; a file without it (e.g. from snnTorch) is read
+in snnTorch's import convention and a warning names every assumption. A recurrent loop (e.g.
+snnTorch's RLeaky: lif -> w_rec -> lif) gets its one-step delay on the edge from the neuron into
+the loop's Dense, as snnTorch computes it (the recurrent term reads the previous spikes).
 """
 
 from __future__ import annotations
@@ -16,50 +20,75 @@ from pathlib import Path
 
 import numpy as np
 
-from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
+from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 from snncompile.ir.lint import verify
 
 NIR_DT = 1e-4  # snnTorch's export time step
 META_KEY = "snncompile"
+TINY = 1e-12  # 1 - beta (or 1 - alpha) written for a leak of exactly 1 (an integrator)
 
 
 class NirAssumptionWarning(UserWarning):
     """Semantics that a NIR file did not state and the importer had to assume."""
 
 
-def _meta(op, name: str) -> dict:
+def _meta(graph: Graph, name: str) -> dict:
+    op = graph.op(name)
+    inputs = [{"node": e.source, "delay": e.delay} for e in graph.input_edges(name)]
     return {"metadata": {META_KEY: json.dumps({"name": name, "op": type(op).__name__,
-                                                **ops.scalar_fields(op)})}}
+                                                "inputs": inputs, **ops.scalar_fields(op)})}}
 
 
-def _lif_to_nir(op: ops.LIF, name: str):
+def _tau(leak: float) -> float:
+    return NIR_DT / max(1.0 - leak, TINY)
+
+
+def _lif_to_nir(op: ops.LIF, meta: dict):
     import nir
 
     n = op.size
     if op.beta >= 1.0:
-        return nir.IF(r=np.ones(n), v_threshold=np.full(n, op.threshold), **_meta(op, name))
-    tau, r = NIR_DT / (1.0 - op.beta), 1.0 / (1.0 - op.beta)
-    return nir.LIF(tau=np.full(n, tau), r=np.full(n, r), v_leak=np.zeros(n),
-                   v_threshold=np.full(n, op.threshold), v_reset=np.zeros(n), **_meta(op, name))
+        return nir.IF(r=np.ones(n), v_threshold=np.full(n, op.threshold), **meta)
+    return nir.LIF(tau=np.full(n, _tau(op.beta)), r=np.full(n, _tau(op.beta) / NIR_DT),
+                   v_leak=np.zeros(n), v_threshold=np.full(n, op.threshold),
+                   v_reset=np.zeros(n), **meta)
 
 
-def _to_nir(op, name: str):
+def _cuba_to_nir(op: ops.CubaLIF, meta: dict):
     import nir
 
-    if isinstance(op, ops.Input):
-        return nir.Input(input_type={"input": np.array([op.size])}, **_meta(op, name))
-    if isinstance(op, ops.Output):
-        return nir.Output(output_type={"output": np.array([op.size])}, **_meta(op, name))
-    if isinstance(op, ops.Dense):
-        return nir.Affine(weight=op.weight, bias=op.bias, **_meta(op, name))
-    if isinstance(op, ops.LIF):
-        return _lif_to_nir(op, name)
-    if isinstance(op, ops.RateReadout):  # plain readers see an identity scale of the spikes
-        return nir.Scale(scale=np.ones(op.size), **_meta(op, name))
-    raise SnnCompileError(f"node {name!r} ({type(op).__name__}) has no NIR primitive; "
-                          "NIR export supports Input, Dense, LIF, RateReadout, Output")
+    n = op.size
+    tau_syn, tau_mem = _tau(op.alpha), _tau(op.beta)
+    return nir.CubaLIF(tau_syn=np.full(n, tau_syn), tau_mem=np.full(n, tau_mem),
+                       r=np.full(n, tau_mem / NIR_DT), v_leak=np.zeros(n),
+                       v_threshold=np.full(n, op.threshold), v_reset=np.zeros(n),
+                       w_in=np.full(n, tau_syn / NIR_DT), **meta)
+
+
+def _nir_exporters():
+    import nir
+
+    return {
+        ops.Input: lambda op, m: nir.Input(input_type={"input": np.array([op.size])}, **m),
+        ops.Output: lambda op, m: nir.Output(output_type={"output": np.array([op.size])}, **m),
+        ops.Dense: lambda op, m: nir.Affine(weight=op.weight, bias=op.bias, **m),
+        ops.LIF: _lif_to_nir,
+        ops.CubaLIF: _cuba_to_nir,
+        # plain readers see an identity scale of the spikes
+        ops.RateReadout: lambda op, m: nir.Scale(scale=np.ones(op.size), **m),
+    }
+
+
+def _to_nir(graph: Graph, name: str, exporters: dict):
+    op = graph.op(name)
+    export = exporters.get(type(op))
+    if export is None:
+        known = ", ".join(cls.__name__ for cls in exporters)
+        raise SnnCompileError(f"node {name!r} ({type(op).__name__}) has no NIR primitive; "
+                              f"NIR export supports {known}")
+    return export(op, _meta(graph, name))
 
 
 def export_nir(graph: Graph, path: str | Path) -> Path:
@@ -67,9 +96,12 @@ def export_nir(graph: Graph, path: str | Path) -> Path:
     import nir
 
     verify(graph)
-    nodes = {name: _to_nir(graph.op(name), name) for name in graph.nodes()}
-    meta = {META_KEY: json.dumps({"attrs": graph.attrs, "dt": NIR_DT}, sort_keys=True)}
-    nir_graph = nir.NIRGraph(nodes=nodes, edges=graph.edges(), metadata=meta)
+    exporters = _nir_exporters()
+    nodes = {name: _to_nir(graph, name, exporters) for name in graph.nodes()}
+    meta = {META_KEY: json.dumps({"attrs": graph.attrs, "dt": NIR_DT, "order": graph.nodes()},
+                                 sort_keys=True)}
+    edges = [(e.source, e.target) for e in graph.edges()]
+    nir_graph = nir.NIRGraph(nodes=nodes, edges=edges, metadata=meta)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     nir.write(tmp, nir_graph)
@@ -82,26 +114,6 @@ def _node_meta(node) -> dict | None:
     return json.loads(raw) if raw is not None else None
 
 
-def _chain(nir_graph, path: Path) -> list[str]:
-    """Node names from the single input to the output; only chains are supported."""
-    successors: dict[str, list[str]] = {}
-    for src, dst in nir_graph.edges:
-        successors.setdefault(src, []).append(dst)
-    import nir
-
-    starts = [n for n, node in nir_graph.nodes.items() if isinstance(node, nir.Input)]
-    if len(starts) != 1:
-        raise SnnCompileError(f"{path}: need exactly one NIR Input node, found {starts}")
-    order = [starts[0]]
-    while successors.get(order[-1]):
-        nxt = successors[order[-1]]
-        if len(nxt) != 1 or nxt[0] in order:
-            raise SnnCompileError(f"{path}: node {order[-1]!r} fans out or loops ({nxt}); "
-                                  "only chains of nodes are supported")
-        order.append(nxt[0])
-    return order
-
-
 class _Importer:
     """Turns NIR nodes into IR ops, remembering which semantics it had to assume."""
 
@@ -109,30 +121,38 @@ class _Importer:
         self.path, self.dt, self.reset, self.reset_timing = path, dt, reset, reset_timing
         self.assumed: set[str] = set()
 
-    def op(self, name: str, node, in_size: int):
+    def op(self, name: str, node):
+        meta = _node_meta(node)
+        if meta is not None:
+            return self._from_meta(name, node, meta)
+        convert = self._converters().get(type(node))
+        if convert is None:
+            known = ", ".join(cls.__name__ for cls in self._converters())
+            raise SnnCompileError(f"{self.path}: node {name!r} ({type(node).__name__}) is not "
+                                  f"supported; supported: {known}")
+        return convert(name, node)
+
+    def _from_meta(self, name: str, node, meta: dict):
+        cls = ops.OP_TYPES.get(meta["op"])
+        if cls is None:
+            raise SnnCompileError(f"{self.path}: node {name!r}: unknown op {meta['op']!r}")
+        fields = {k: v for k, v in meta.items() if k not in ("name", "op", "inputs")}
+        if cls is ops.Dense:
+            return ops.Dense(np.asarray(node.weight), np.asarray(node.bias))
+        return cls(**fields)
+
+    def _converters(self) -> dict:
         import nir
 
-        meta = _node_meta(node)
-        if isinstance(node, (nir.LIF, nir.IF)):
-            return self._lif(name, node, meta)
-        if meta is not None and meta["op"] == "RateReadout":
-            return ops.RateReadout(int(meta["size"]))
-        converters = {nir.Input: lambda: ops.Input(int(np.prod(node.input_type["input"]))),
-                      nir.Output: lambda: ops.Output(in_size),
-                      nir.Affine: lambda: ops.Dense(np.asarray(node.weight),
-                                                    np.asarray(node.bias)),
-                      nir.Linear: lambda: ops.Dense(np.asarray(node.weight), np.zeros(
-                          node.weight.shape[0], dtype=np.asarray(node.weight).dtype))}
-        convert = converters.get(type(node))
-        if convert is None:
-            raise SnnCompileError(f"{self.path}: node {name!r} ({type(node).__name__}) is not "
-                                  "supported; supported: Input, Affine, Linear, LIF, IF, Output")
-        return convert()
+        return {nir.Input: lambda n, node: ops.Input(int(np.prod(node.input_type["input"]))),
+                nir.Output: lambda n, node: ops.Output(int(np.prod(node.output_type["output"]))),
+                nir.Affine: lambda n, node: ops.Dense(np.asarray(node.weight),
+                                                      np.asarray(node.bias)),
+                nir.Linear: lambda n, node: ops.Dense(np.asarray(node.weight), np.zeros(
+                    node.weight.shape[0], dtype=np.asarray(node.weight).dtype)),
+                nir.LIF: self._lif, nir.IF: self._lif, nir.CubaLIF: self._cuba}
 
-    def _lif(self, name: str, node, meta: dict | None) -> ops.LIF:
-        if meta is not None:
-            return ops.LIF(int(meta["size"]), float(meta["beta"]), float(meta["threshold"]),
-                           meta["reset"], meta["reset_timing"])
+    def _lif(self, name: str, node) -> ops.LIF:
         threshold = _uniform(self.path, name, "v_threshold", node.v_threshold)
         beta = 1.0
         if hasattr(node, "tau"):  # snnTorch convention: tau = dt / (1 - beta), r = 1/(1 - beta)
@@ -140,6 +160,22 @@ class _Importer:
         self.assumed.add(f"reset={self.reset!r}, reset_timing={self.reset_timing!r}")
         return ops.LIF(int(np.size(node.v_threshold)), beta, threshold, self.reset,
                        self.reset_timing)
+
+    def _cuba(self, name: str, node) -> ops.CubaLIF:
+        if self.reset_timing != "delayed":
+            raise SnnCompileError(f"{self.path}: node {name!r} (CubaLIF): only the delayed "
+                                  "reset is supported")
+        tau_syn = _uniform(self.path, name, "tau_syn", node.tau_syn)
+        w_in = _uniform(self.path, name, "w_in", node.w_in)
+        if not np.isclose(w_in, tau_syn / self.dt):
+            raise SnnCompileError(f"{self.path}: node {name!r} (CubaLIF): w_in {w_in} is not "
+                                  f"tau_syn / dt = {tau_syn / self.dt} (snnTorch's convention)")
+        alpha = 1.0 - self.dt / tau_syn
+        beta = 1.0 - self.dt / _uniform(self.path, name, "tau_mem", node.tau_mem)
+        self.assumed.add(f"reset={self.reset!r}, reset_timing='delayed'")
+        return ops.CubaLIF(int(np.size(node.v_threshold)), alpha, beta,
+                           _uniform(self.path, name, "v_threshold", node.v_threshold),
+                           self.reset)
 
 
 def _uniform(path: Path, name: str, field: str, values) -> float:
@@ -155,56 +191,98 @@ def import_nir(path: str | Path, cycles: int | None = None, reset: str = "zero",
     """Read a NIR file into a verified graph.
 
     Files written by export_nir come back exactly. Otherwise snnTorch's import convention is
-    assumed (dt = 1e-4, reset to zero, delayed reset, a rate readout after the last LIF, C = 1
-    unless `cycles` is given) and a NirAssumptionWarning lists what was assumed."""
-    import nir
-
+    assumed (dt = 1e-4, reset to zero, delayed reset, a rate readout after the last neuron
+    layer, a one-step delay closing each recurrent loop, C = 1 unless `cycles` is given) and a
+    NirAssumptionWarning lists what was assumed."""
     path = Path(path)
-    if not path.is_file():
-        raise SnnCompileError(f"{path}: no such NIR file")
-    try:
-        nir_graph = nir.read(path)
-    except Exception as err:  # h5py and nir raise many types on bad files
-        raise SnnCompileError(f"{path}: not a readable NIR file ({type(err).__name__}: {err})") \
-            from None
+    nir_graph = _read(path)
     graph_meta = json.loads((nir_graph.metadata or {}).get(META_KEY, "null") or "null")
     importer = _Importer(path, graph_meta["dt"] if graph_meta else NIR_DT, reset, reset_timing)
     graph = _build(nir_graph, path, importer, graph_meta, cycles)
     if importer.assumed or graph_meta is None:
         warnings.warn(f"{path}: no snncompile metadata; assumed dt={importer.dt}, "
                       f"{', '.join(sorted(importer.assumed)) or 'no LIF'}, a rate readout after "
-                      f"the last LIF and cycles={graph.cycles}", NirAssumptionWarning,
-                      stacklevel=2)
+                      f"the last neuron layer, one-step delays closing recurrent loops and "
+                      f"cycles={graph.cycles}", NirAssumptionWarning, stacklevel=2)
     return verify(graph)
 
 
+def _read(path: Path):
+    import nir
+
+    if not path.is_file():
+        raise SnnCompileError(f"{path}: no such NIR file")
+    try:
+        return nir.read(path)
+    except Exception as err:  # h5py and nir raise many types on bad files
+        raise SnnCompileError(f"{path}: not a readable NIR file ({type(err).__name__}: {err})") \
+            from None
+
+
 def _build(nir_graph, path: Path, importer: _Importer, graph_meta, cycles) -> Graph:
-    names = _chain(nir_graph, path)
-    lowered, size = [], 0
-    for name in names:
-        node = nir_graph.nodes[name]
-        op = importer.op(name, node, size)
-        meta = _node_meta(node)
-        lowered.append((meta["name"] if meta else name, op))
-        size = ops.op_size(op)
     if graph_meta is None:
-        lowered = _with_readout(lowered)
         attrs = {"cycles": int(cycles or 1), "source": {"kind": "nir", "file": path.name}}
     else:
-        attrs = dict(graph_meta["attrs"])
-        if cycles is not None:
-            attrs["cycles"] = int(cycles)
-    graph = Graph(attrs)
-    prev = None
-    for name, op in lowered:
-        prev = graph.add(name, op, prev)
-    return graph
+        attrs = dict(graph_meta["attrs"], **({"cycles": int(cycles)} if cycles else {}))
+    graph, names = Graph(attrs), {}
+    order = (graph_meta or {}).get("order") or list(nir_graph.nodes)
+    if sorted(order) != sorted(nir_graph.nodes):
+        order = list(nir_graph.nodes)  # renamed nodes: the stored order no longer applies
+    for nir_name in order:
+        node = nir_graph.nodes[nir_name]
+        meta = _node_meta(node)
+        names[nir_name] = meta["name"] if meta else nir_name
+        graph.add(names[nir_name], importer.op(nir_name, node))
+    for target, inputs in _inputs(nir_graph, names).items():
+        for source, delay in inputs:
+            graph.connect(source, target, delay)
+    return graph if graph_meta is not None else _with_readout(graph)
 
 
-def _with_readout(lowered: list) -> list:
-    lifs = [i for i, (_, op) in enumerate(lowered) if isinstance(op, ops.LIF)]
-    if not lifs:
-        return lowered
-    last = lifs[-1]
-    return lowered[:last + 1] + [("rate", ops.RateReadout(ops.op_size(lowered[last][1])))] + \
-        lowered[last + 1:]
+def _inputs(nir_graph, names: dict) -> dict[str, list]:
+    """Per node, its inputs with delays: from our metadata, else from the edges with one-step
+    delays closing recurrent loops."""
+    metas = {names[n]: _node_meta(node) for n, node in nir_graph.nodes.items()}
+    if all(m is not None and "inputs" in m for m in metas.values()):
+        return {t: [(i["node"], int(i["delay"])) for i in m["inputs"]] for t, m in metas.items()}
+    edges = [(names[u], names[v]) for u, v in nir_graph.edges]
+    back = _back_edges(nir_graph, names, edges)
+    found: dict[str, list] = {}
+    for u, v in edges:
+        found.setdefault(v, []).append((u, 1 if (u, v) in back else 0))
+    return found
+
+
+def _back_edges(nir_graph, names: dict, edges: list) -> set:
+    """Edges from a neuron layer to a non-neuron node on a common loop: the loop's one-step
+    delay (a neuron feeding a neuron directly has no weights to delay)."""
+    import networkx as nx
+    import nir
+
+    neuron_types = (nir.LIF, nir.IF, nir.CubaLIF)
+    neurons = {names[n] for n, node in nir_graph.nodes.items() if isinstance(node, neuron_types)}
+    loop_of = {}
+    for k, group in enumerate(nx.strongly_connected_components(nx.DiGraph(edges))):
+        loop_of.update({n: k for n in group} if len(group) > 1 else {})
+    return {(u, v) for u, v in edges if u in neurons and v not in neurons
+            and u in loop_of and loop_of.get(v) == loop_of[u]}
+
+
+def _with_readout(graph: Graph) -> Graph:
+    """snnTorch's convention: the last neuron layer's spikes are rate-decoded before the
+    layers that follow it (its own recurrent loop excepted)."""
+    neurons = graph.neuron_nodes()
+    if not neurons:
+        return graph
+    last = neurons[-1]
+    loop = next((set(g) for g in graph.strongly_connected() if last in g), {last})
+    rewired = Graph(graph.attrs)
+    for name in graph.nodes():
+        rewired.add(name, graph.op(name))
+        if name == last:
+            rewired.add("rate", ops.RateReadout(graph.op(last).size))
+    rewired.connect(last, "rate")
+    for edge in graph.edges():
+        source = "rate" if edge.source == last and edge.target not in loop else edge.source
+        rewired.connect(source, edge.target, edge.delay)
+    return rewired

@@ -1,0 +1,155 @@
+"""place(graph, profile) -> a new graph whose attrs["placement"] maps neurons onto cores.
+
+Neuromorphic targets (profile.core_per_layer): each layer of neurons gets cores of its own,
+split into equal slices so that every core stays within the profile's limits:
+- neurons per core;
+- synapse memory: a neuron's synapses (the weight columns of its spike-fed inputs) live on its
+  core, fan-in x weight_bits per neuron;
+- input axons: every core of a layer receives all of its presynaptic neurons (fan-in), which
+  splitting cannot reduce: a layer whose fan-in exceeds the limit is refused;
+- output axons: a neuron sends one axon to each core of each layer it feeds (fan-out in cores;
+  a readout counts as one destination), so slices shrink until neurons x fan-out fits.
+The layer-1 current computed on the host arrives as an injected bias, not through axons.
+MCU targets: one CPU runs every layer; all synapses share its weight memory.
+Errors name the node and the limit (PlacementError).
+"""
+
+from __future__ import annotations
+
+import math
+
+from snncompile.errors import SnnCompileError
+from snncompile.integer.targets import TargetProfile
+from snncompile.ir.graph import Graph
+from snncompile.ir.lint import verify
+
+MAX_ROUNDS = 64  # fixed-point rounds for layers that feed themselves (recurrence)
+
+
+class PlacementError(SnnCompileError):
+    """A layer that cannot be placed within the profile's per-core limits."""
+
+
+def _fail(name: str, message: str):
+    raise PlacementError(f"node {name!r}: {message}")
+
+
+def _synaptic_inputs(graph: Graph, neuron: str) -> list[str]:
+    """The neuron layer's input Dense nodes fed by spikes (their columns live on its cores)."""
+    def spike_fed(dense: str) -> bool:
+        return any(graph.op(s).traits.emits == "spikes" for s in graph.inputs(dense))
+
+    return [d for d in graph.inputs(neuron) if spike_fed(d)]
+
+
+def _fan_in(graph: Graph, neuron: str) -> int:
+    return sum(graph.op(d).input_size for d in _synaptic_inputs(graph, neuron))
+
+
+def _destinations(graph: Graph, neuron: str) -> list[str]:
+    """Neuron layers fed by this layer's spikes through a Dense, and readouts (host)."""
+    found = []
+    for consumer in graph.consumers(neuron):
+        traits = graph.op(consumer).traits
+        if traits.readout:
+            found.append(consumer)
+        found += [n for n in graph.consumers(consumer) if graph.op(n).traits.neurons]
+    return found
+
+
+def _fan_out_cores(graph: Graph, neuron: str, cores: dict) -> int:
+    return sum(cores.get(d, 1) for d in _destinations(graph, neuron))
+
+
+def _per_core(graph: Graph, neuron: str, fan_out: int, p: TargetProfile) -> int:
+    """Most neurons of this layer one core can hold."""
+    synapse_bits = _fan_in(graph, neuron) * p.weight_bits
+    by_memory = p.synapse_memory_bits // synapse_bits if synapse_bits else p.neurons_per_core
+    by_axons = p.output_axons_per_core // max(fan_out, 1)
+    if by_memory < 1:
+        _fail(neuron, f"one neuron's {synapse_bits // 8} bytes of synapses exceed the "
+                      f"{p.synapse_memory_bits // 8}-byte synapse memory of a {p.name} core")
+    if by_axons < 1:
+        _fail(neuron, f"fan-out to {fan_out} cores exceeds {p.output_axons_per_core} output "
+                      f"axons per core of {p.name}")
+    return min(p.neurons_per_core, by_memory, by_axons)
+
+
+def _core_counts(graph: Graph, p: TargetProfile) -> dict[str, int]:
+    layers = graph.neuron_nodes()
+    cores = {n: 1 for n in layers}
+    for _ in range(MAX_ROUNDS):  # consumers' counts feed producers' fan-out: iterate to a fix
+        new = {n: math.ceil(graph.op(n).size / _per_core(graph, n, _fan_out_cores(graph, n, cores),
+                                                          p)) for n in layers}
+        if new == cores:
+            return cores
+        cores = new
+    _fail(layers[-1], f"no stable placement after {MAX_ROUNDS} rounds")
+
+
+def _segments(graph: Graph, neuron: str, count: int, first_core: int, cores: dict, p) -> list:
+    size = graph.op(neuron).size
+    width = math.ceil(size / count)
+    fan_in, fan_out = _fan_in(graph, neuron), _fan_out_cores(graph, neuron, cores)
+    out = []
+    for k, lo in enumerate(range(0, size, width)):
+        hi = min(lo + width, size)
+        out.append({"core": first_core + k, "node": neuron, "neurons": [lo, hi],
+                    "input_axons": fan_in, "output_axons": (hi - lo) * fan_out,
+                    "synapse_bytes": (hi - lo) * fan_in * p.weight_bits // 8})
+    return out
+
+
+def _check_fan_in(graph: Graph, p: TargetProfile) -> None:
+    for neuron in graph.neuron_nodes():
+        fan_in = _fan_in(graph, neuron)
+        if fan_in > p.input_axons_per_core:
+            sources = ", ".join(repr(d) for d in _synaptic_inputs(graph, neuron))
+            _fail(neuron, f"fan-in {fan_in} axons (from {sources}) exceeds "
+                          f"{p.input_axons_per_core} input axons per core of {p.name}")
+
+
+def _neuromorphic(graph: Graph, p: TargetProfile) -> list:
+    _check_fan_in(graph, p)
+    cores = _core_counts(graph, p)
+    total = sum(cores.values())
+    if total > p.cores_per_chip:
+        biggest = max(cores, key=cores.get)
+        _fail(biggest, f"the graph needs {total} cores, {p.name} has {p.cores_per_chip} "
+                       f"({biggest!r} alone needs {cores[biggest]})")
+    segments, next_core = [], 0
+    for neuron in graph.neuron_nodes():
+        segments += _segments(graph, neuron, cores[neuron], next_core, cores, p)
+        next_core += cores[neuron]
+    return segments
+
+
+def _single_cpu(graph: Graph, p: TargetProfile) -> list:
+    """Every layer on core 0; every weight array (layer 1 and head included) in its memory."""
+    segments = [seg for n in graph.neuron_nodes() for seg in _segments(graph, n, 1, 0, {}, p)]
+    weighted = graph.nodes_where(lambda op: hasattr(op, "weight"))
+    total = sum(graph.op(n).weight.nbytes for n in weighted)
+    if weighted and total * 8 > p.synapse_memory_bits:
+        _fail(weighted[-1], f"{total} bytes of weights exceed the {p.synapse_memory_bits // 8} "
+                            f"bytes of weight memory of {p.name}")
+    return segments
+
+
+def place(graph: Graph, profile: TargetProfile) -> Graph:
+    """The graph with its placement on `profile` in attrs["placement"] (a new graph)."""
+    verify(graph)
+    segments = _neuromorphic(graph, profile) if profile.core_per_layer else \
+        _single_cpu(graph, profile)
+    attrs = dict(graph.attrs, placement={"target": profile.name, "cores": segments})
+    return verify(graph.map_ops(lambda name, op: op, attrs))
+
+
+def cores_per_layer(graph: Graph) -> dict[str, int]:
+    """Cores used by each neuron layer, read from the graph's placement."""
+    placement = graph.attrs.get("placement")
+    if not placement:
+        raise PlacementError("graph has no placement: run place(graph, profile) first")
+    counts: dict[str, int] = {}
+    for seg in placement["cores"]:
+        counts[seg["node"]] = counts.get(seg["node"], 0) + 1
+    return counts
