@@ -1,7 +1,11 @@
-"""Backend registry: name -> "module:function" building a closed-loop controller from a graph.
+"""Backend registry: each backend registers a controller factory and a runner.
 
-Imported lazily so that a backend's own dependencies load only when it is used; an unknown
-name fails loudly with the list of known ones.
+- controller factory: graph -> controller (observations (N, obs) -> actions (N, out)), for
+  closed-loop flight;
+- runner: run(graph, obs, record=("spikes", "membranes")) -> backends.result.Result, the
+  uniform entry point of the conformance suite (tests/conformance) and of checks.
+Entries are "module:function" strings imported lazily, so that a backend's own dependencies
+load only when it is used; an unknown name fails loudly with the list of known ones.
 """
 
 from __future__ import annotations
@@ -10,16 +14,34 @@ import importlib
 
 from snncompile.errors import SnnCompileError
 
-CONTROLLERS = {
-    "numpy": "snncompile.backends.numpy_ref:make_controller",  # float64 reference
-    "numpy-f32": "snncompile.backends.numpy_ref:make_float32_controller",
-    "numpy-int": "snncompile.backends.numpy_ref:make_int_controller",  # integer graphs, bit-exact
+_REF = "snncompile.backends.numpy_ref"
+BACKENDS = {
+    # name: (controller factory, runner, what it executes)
+    "numpy": (f"{_REF}:make_controller", f"{_REF}:run_float64", "any graph, float64"),
+    "numpy-f32": (f"{_REF}:make_float32_controller", f"{_REF}:run_float32",
+                  "any graph, float32 (the torch policies' precision)"),
+    "numpy-int": (f"{_REF}:make_int_controller", f"{_REF}:run_integer",
+                  "integer graphs only, bit-exact fixedpoint semantics"),
 }
+
+
+def _resolve(name: str, index: int):
+    if name not in BACKENDS:
+        raise SnnCompileError(f"unknown backend {name!r}; known backends: {', '.join(BACKENDS)}")
+    module, function = BACKENDS[name][index].split(":")
+    return getattr(importlib.import_module(module), function)
 
 
 def controller_factory(name: str):
     """The function graph -> controller registered under `name`."""
-    if name not in CONTROLLERS:
-        raise SnnCompileError(f"unknown backend {name!r}; known backends: {', '.join(CONTROLLERS)}")
-    module, function = CONTROLLERS[name].split(":")
-    return getattr(importlib.import_module(module), function)
+    return _resolve(name, 0)
+
+
+def runner(name: str):
+    """The function run(graph, obs, record=()) -> Result registered under `name`."""
+    return _resolve(name, 1)
+
+
+def run(name: str, graph, obs, record=()):
+    """Run `graph` on backend `name` for a batch of observations; record spikes/membranes."""
+    return runner(name)(graph, obs, record)

@@ -1,8 +1,10 @@
-"""Lower a plain torch / snnTorch nn.Sequential of Linear, Leaky and ReLU to the graph IR.
+"""Lower a plain torch / snnTorch nn.Sequential of Linear, ReLU, Leaky, Synaptic and RLeaky.
 
 Execution assumed (the paper's): the observation is held for `cycles` cycles, the layers up to
-the last Leaky run every cycle, the last Leaky's spikes are rate-decoded (a RateReadout is
-inserted after it), and the remaining layers run once per control step.
+the last spiking layer run every cycle, the last spiking layer's spikes are rate-decoded (a
+RateReadout is inserted after it), and the remaining layers run once per control step.
+RLeaky (all-to-all) becomes a LIF with a second input: its recurrent Linear, reading the LIF's
+spikes over a one-step delay edge (snnTorch: mem = beta mem + x + W spk[t-1] + b).
 """
 
 from __future__ import annotations
@@ -12,16 +14,16 @@ import snntorch
 import torch
 from torch import nn
 
-from snncompile.ir import ops
 from snncompile.errors import SnnCompileError
+from snncompile.ir import ops
 from snncompile.ir.graph import Graph
-from snncompile.lower.builders import policy_attrs
 from snncompile.ir.lint import verify
+from snncompile.lower.builders import policy_attrs
 
 RESET_NAMES = {"subtract": "subtract", "zero": "zero", "none": "none"}
 
 
-def _linear(path: str, module: nn.Linear, in_size: int):
+def _linear_op(module: nn.Linear) -> ops.Dense:
     weight = module.weight.detach().cpu().numpy().astype("float32", copy=True)
     bias = (module.bias.detach().cpu().numpy().astype("float32", copy=True)
             if module.bias is not None else np.zeros(module.out_features, dtype=np.float32))
@@ -32,40 +34,85 @@ def _scalar(path: str, module, name: str) -> float:
     value = getattr(module, name)
     value = value.detach() if isinstance(value, torch.Tensor) else torch.tensor(value)
     if value.numel() != 1:
-        raise SnnCompileError(f"module {path} (Leaky): per-neuron {name} is not supported")
-    return float(value.clamp(0, 1)) if name == "beta" else float(value)
+        raise SnnCompileError(f"module {path} ({type(module).__name__}): per-neuron {name} is "
+                              "not supported")
+    return float(value.clamp(0, 1)) if name in ("beta", "alpha") else float(value)
 
 
-def _leaky(path: str, module: snntorch.Leaky, in_size: int):
+def _check_spiking(path: str, module) -> None:
+    kind = type(module).__name__
     for flag in ("inhibition", "state_quant"):
         if getattr(module, flag, False):
-            raise SnnCompileError(f"module {path} (Leaky): {flag} is not supported")
+            raise SnnCompileError(f"module {path} ({kind}): {flag} is not supported")
     if float(getattr(module, "graded_spikes_factor", 1.0)) != 1.0:
-        raise SnnCompileError(f"module {path} (Leaky): graded_spikes_factor must be 1")
+        raise SnnCompileError(f"module {path} ({kind}): graded_spikes_factor must be 1")
     if not module.reset_delay:
         # snnTorch's reset_delay=False also keeps the delayed reset and compensates for it,
         # which differs from a plain immediate reset when v stays above threshold after a spike.
-        raise SnnCompileError(f"module {path} (Leaky): reset_delay=False is not supported; "
+        raise SnnCompileError(f"module {path} ({kind}): reset_delay=False is not supported; "
                               "use the default reset_delay=True")
-    return ops.LIF(in_size, _scalar(path, module, "beta"), _scalar(path, module, "threshold"),
+
+
+def _leaky_op(path: str, module, size: int) -> ops.LIF:
+    _check_spiking(path, module)
+    return ops.LIF(size, _scalar(path, module, "beta"), _scalar(path, module, "threshold"),
                    RESET_NAMES[module.reset_mechanism], "delayed")
 
 
-def _relu(path: str, module: nn.ReLU, in_size: int):
-    return ops.ReLU(in_size)
+class _Lowering:
+    """Adds the nodes of one Sequential to a graph, module by module."""
+
+    def __init__(self, graph: Graph, name: str):
+        self.graph, self.name = graph, name
+
+    def linear(self, index: int, module: nn.Linear, prev: str) -> str:
+        return self.graph.add(f"fc{index}", _linear_op(module), prev)
+
+    def relu(self, index: int, module: nn.ReLU, prev: str) -> str:
+        return self.graph.add(f"relu{index}", ops.ReLU(self.graph.op(prev).size), prev)
+
+    def leaky(self, index: int, module: snntorch.Leaky, prev: str) -> str:
+        path = f"{self.name}.{index}"
+        return self.graph.add(f"lif{index}", _leaky_op(path, module, self.graph.op(prev).size),
+                              prev)
+
+    def synaptic(self, index: int, module: snntorch.Synaptic, prev: str) -> str:
+        path = f"{self.name}.{index}"
+        _check_spiking(path, module)
+        if module.reset_mechanism == "zero":
+            # snnTorch's Synaptic zero reset clears the membrane AFTER adding the step's
+            # current (v = (1 - r)(beta v + i)); NIR, Loihi and CubaLIF restart from 0 before it.
+            raise SnnCompileError(f"module {path} (Synaptic): reset_mechanism='zero' is not "
+                                  "supported (snnTorch drops the step's current too); use "
+                                  "'subtract' or 'none'")
+        op = ops.CubaLIF(self.graph.op(prev).size, _scalar(path, module, "alpha"),
+                         _scalar(path, module, "beta"), _scalar(path, module, "threshold"),
+                         RESET_NAMES[module.reset_mechanism])
+        return self.graph.add(f"lif{index}", op, prev)
+
+    def rleaky(self, index: int, module: snntorch.RLeaky, prev: str) -> str:
+        path = f"{self.name}.{index}"
+        if not module.all_to_all or not isinstance(getattr(module, "recurrent", None), nn.Linear):
+            raise SnnCompileError(f"module {path} (RLeaky): only all_to_all=True with "
+                                  "linear_features is supported")
+        lif = self.graph.add(f"lif{index}", _leaky_op(path, module, self.graph.op(prev).size),
+                             prev)
+        rec = self.graph.add(f"rec{index}", _linear_op(module.recurrent), [(lif, 1)])
+        self.graph.connect(rec, lif)
+        return lif
 
 
-LOWERINGS = {nn.Linear: ("fc", _linear), snntorch.Leaky: ("lif", _leaky), nn.ReLU: ("relu", _relu)}
+LOWERINGS = {nn.Linear: _Lowering.linear, nn.ReLU: _Lowering.relu,
+             snntorch.Leaky: _Lowering.leaky, snntorch.Synaptic: _Lowering.synaptic,
+             snntorch.RLeaky: _Lowering.rleaky}
 
 
-def _lower_module(path: str, module, in_size: int):
-    entry = LOWERINGS.get(type(module))
-    if entry is None:
-        supported = ", ".join(cls.__name__ for cls in LOWERINGS)
-        raise SnnCompileError(f"module {path} ({type(module).__name__}) is not supported; "
-                              f"supported modules: {supported}")
-    prefix, fn = entry
-    return prefix, fn(path, module, in_size)
+def _check_supported(model: nn.Sequential, name: str) -> None:
+    for index, module in enumerate(model):
+        if type(module) not in LOWERINGS:
+            supported = ", ".join(cls.__name__ for cls in LOWERINGS)
+            raise SnnCompileError(f"module {name}.{index} ({type(module).__name__}) is not "
+                                  f"supported; supported modules: {supported}")
 
 
 def lower_sequential(model: nn.Sequential, obs_size: int, cycles: int = 1,
@@ -73,18 +120,30 @@ def lower_sequential(model: nn.Sequential, obs_size: int, cycles: int = 1,
     """Graph of `model` run with the observation held for `cycles` cycles (see module doc)."""
     if not isinstance(model, nn.Sequential):
         raise SnnCompileError(f"{name} ({type(model).__name__}) must be an nn.Sequential")
-    lowered, size = [], obs_size
+    _check_supported(model, name)
+    body = Graph()
+    lowering, prev = _Lowering(body, name), body.add("obs", ops.Input(obs_size))
+    outputs = []
     for index, module in enumerate(model):
-        prefix, op = _lower_module(f"{name}.{index}", module, size)
-        lowered.append((f"{prefix}{index}", op))
-        size = ops.op_size(op)
-    last_lif = max((i for i, (_, op) in enumerate(lowered) if isinstance(op, ops.LIF)), default=-1)
-    if last_lif >= 0:
-        lowered.insert(last_lif + 1, ("rate", ops.RateReadout(ops.op_size(lowered[last_lif][1]))))
-    source = {"kind": "snn" if last_lif >= 0 else "ann", "network": output, "file": name}
-    graph = Graph(policy_attrs(cycles if last_lif >= 0 else 1, obs_size, size, source))
-    prev = graph.add("obs", ops.Input(obs_size))
-    for node_name, op in lowered:
-        prev = graph.add(node_name, op, prev)
-    graph.add(output, ops.Output(size), prev)
-    return verify(graph)
+        prev = LOWERINGS[type(module)](lowering, index, module, prev)
+        outputs.append(prev)
+    spiking = [n for n in outputs if body.op(n).traits.emits == "spikes"]
+    source = {"kind": "snn" if spiking else "ann", "network": output, "file": name}
+    size = body.op(prev).size
+    attrs = policy_attrs(cycles if spiking else 1, obs_size, size, source)
+    return verify(_finish(body, attrs, spiking[-1] if spiking else None, prev, output))
+
+
+def _finish(body: Graph, attrs: dict, last_spiking: str | None, last: str, output: str) -> Graph:
+    """Copy of body with a RateReadout after the last spiking layer and the Output node."""
+    graph = Graph(attrs)
+    for name in body.nodes():
+        graph.add(name, body.op(name))
+        if name == last_spiking:
+            graph.add("rate", ops.RateReadout(body.op(name).size), name)
+    for edge in body.edges():
+        moved = edge.source == last_spiking and body.op(edge.target).traits.timing == "inherit" \
+            and not edge.delay
+        graph.connect("rate" if moved else edge.source, edge.target, edge.delay)
+    graph.add(output, ops.Output(body.op(last).size), "rate" if last == last_spiking else last)
+    return graph

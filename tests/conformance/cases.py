@@ -1,0 +1,160 @@
+"""Conformance cases: tiny graphs with hand-computed golden outputs, spikes and membranes.
+
+Every value below was computed by hand from the op docstrings (snncompile.ir.ops); float cases
+use values exact in binary, so float32 and float64 backends must match them exactly. Each case
+holds one observation; `spikes` and `membranes` list one value per cycle of the named node's
+first neuron.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from snncompile.ir import ops
+from snncompile.ir.graph import Graph
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    build: object  # () -> Graph
+    obs: tuple
+    outputs: tuple
+    spikes: dict = field(default_factory=dict)
+    membranes: dict = field(default_factory=dict)
+    integer: bool = False
+
+
+def _one(value) -> np.ndarray:
+    return np.array([value], dtype=np.float64)
+
+
+def _float_neuron(neuron, cycles: int, recurrent=None, delay: int = 1) -> Graph:
+    """x -> fc (w = 1) -> neuron [+ rec over a delay edge] -> rate -> y."""
+    graph = Graph({"cycles": cycles})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.Dense(np.ones((1, 1)), np.zeros(1)), "x")
+    graph.add("lif", neuron, "fc")
+    if recurrent is not None:
+        graph.add("rec", ops.Dense(np.array([[recurrent[0]]]), _one(recurrent[1])),
+                  [("lif", delay)])
+        graph.connect("rec", "lif")
+    graph.add("rate", ops.RateReadout(1), "lif")
+    graph.add("y", ops.Output(1), "rate")
+    return graph
+
+
+def _int_head(graph: Graph, source: str, cycles: int) -> None:
+    graph.add("rate", ops.IntRateReadout(1), source)
+    graph.add("head", ops.IntDense(np.ones((1, 1), np.int8), np.zeros(1, np.int64), 0, 32),
+              "rate")
+    graph.add("scale", ops.Dequantize(_one(1 / cycles)), "head")
+    graph.add("y", ops.Output(1), "scale")
+
+
+def _int_neuron(neuron, cycles: int, scale: float = 64.0, bits: int = 24,
+                recurrent=None) -> Graph:
+    """x -> HostDense (w = 1) -> Quantize -> neuron [+ rec] -> counts -> head -> y."""
+    graph = Graph({"cycles": cycles})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.HostDense(np.ones((1, 1), np.float32), np.zeros(1, np.float32)), "x")
+    graph.add("q", ops.Quantize(_one(scale), bits), "fc")
+    graph.add("lif", neuron, "q")
+    if recurrent is not None:
+        graph.add("rec", ops.IntDense(np.array([[recurrent[0]]], np.int8),
+                                      np.array([recurrent[1]], np.int64), 0, 24), [("lif", 1)])
+        graph.connect("rec", "lif")
+    _int_head(graph, "lif", cycles)
+    return graph
+
+
+def _dense_relu() -> Graph:
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(2))
+    graph.add("fc", ops.Dense(np.array([[1.0, -2.0], [0.5, 0.5]]), np.array([0.25, -1.0])), "x")
+    graph.add("relu", ops.ReLU(2), "fc")
+    graph.add("y", ops.Output(2), "relu")
+    return graph
+
+
+def _int_wrap() -> Graph:
+    """Layer 1 spikes every other cycle; its synapses (100 << 1 = 200) wrap at 8 bits to -56."""
+    graph = Graph({"cycles": 4})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.HostDense(np.ones((1, 1), np.float32), np.zeros(1, np.float32)), "x")
+    graph.add("q", ops.Quantize(_one(64.0), 24), "fc")
+    graph.add("lif1", ops.IntLIF(np.array([32]), 4096, "subtract", 24), "q")
+    graph.add("fc2", ops.IntDense(np.array([[100]], np.int8), np.zeros(1, np.int64), 1, 8),
+              "lif1")
+    graph.add("lif", ops.IntLIF(np.array([1000]), 0, "zero", 24), "fc2")
+    _int_head(graph, "lif", 4)
+    return graph
+
+
+BETA_HALF = dict(beta=0.5, threshold=1.0)
+FLOAT_CASES = [
+    Case("dense_relu", _dense_relu, (1.0, 0.5), (0.25, 0.0)),
+    Case("lif_subtract_delayed", lambda: _float_neuron(ops.LIF(1, reset="subtract", **BETA_HALF),
+                                                       6), (0.75,), (2 / 6,),
+         {"lif": [0, 1, 0, 0, 1, 0]},
+         {"lif": [0.75, 1.125, 0.3125, 0.90625, 1.203125, 0.3515625]}),
+    Case("lif_zero_delayed", lambda: _float_neuron(ops.LIF(1, reset="zero", **BETA_HALF), 6),
+         (0.75,), (3 / 6,), {"lif": [0, 1, 0, 1, 0, 1]},
+         {"lif": [0.75, 1.125, 0.75, 1.125, 0.75, 1.125]}),
+    Case("lif_none", lambda: _float_neuron(ops.LIF(1, reset="none", **BETA_HALF), 6), (0.75,),
+         (5 / 6,), {"lif": [0, 1, 1, 1, 1, 1]},
+         {"lif": [0.75, 1.125, 1.3125, 1.40625, 1.453125, 1.4765625]}),
+    Case("lif_subtract_immediate", lambda: _float_neuron(
+        ops.LIF(1, reset="subtract", reset_timing="immediate", **BETA_HALF), 6), (0.75,),
+        (3 / 6,), {"lif": [0, 1, 0, 1, 0, 1]},
+        {"lif": [0.75, 0.125, 0.8125, 0.15625, 0.828125, 0.1640625]}),
+    Case("lif_zero_immediate", lambda: _float_neuron(
+        ops.LIF(1, reset="zero", reset_timing="immediate", **BETA_HALF), 6), (0.75,), (3 / 6,),
+        {"lif": [0, 1, 0, 1, 0, 1]}, {"lif": [0.75, 0.0, 0.75, 0.0, 0.75, 0.0]}),
+    Case("cuba_lif_subtract", lambda: _float_neuron(ops.CubaLIF(1, 0.5, 0.5, 1.0, "subtract"), 5),
+         (0.5,), (2 / 5,), {"lif": [0, 0, 1, 0, 1]},
+         {"lif": [0.5, 1.0, 1.375, 0.625, 1.28125]}),
+    Case("cuba_lif_zero", lambda: _float_neuron(ops.CubaLIF(1, 0.5, 0.5, 1.0, "zero"), 5),
+         (0.5,), (2 / 5,), {"lif": [0, 0, 1, 0, 1]},
+         {"lif": [0.5, 1.0, 1.375, 0.9375, 1.4375]}),
+    Case("recurrent_lif_delay_1", lambda: _float_neuron(
+        ops.LIF(1, reset="subtract", **BETA_HALF), 6, recurrent=(-0.5, 0.25)), (0.75,),
+        (3 / 6,), {"lif": [0, 1, 0, 1, 0, 1]},
+        {"lif": [1.0, 1.5, 0.25, 1.125, 0.0625, 1.03125]}),
+    Case("recurrent_lif_delay_2", lambda: _float_neuron(
+        ops.LIF(1, reset="subtract", **BETA_HALF), 6, recurrent=(-0.5, 0.25), delay=2),
+        (0.75,), (2 / 6,), {"lif": [0, 1, 0, 0, 1, 0]},
+        {"lif": [1.0, 1.5, 0.75, 0.875, 1.4375, 0.71875]}),
+]
+
+INT_CASES = [
+    Case("int_lif_subtract", lambda: _int_neuron(ops.IntLIF(np.array([64]), 2048, "subtract",
+                                                            24), 6),
+         (0.75,), (2 / 6,), {"lif": [0, 1, 0, 0, 1, 0]}, {"lif": [48, 72, 20, 58, 77, 22]}, True),
+    Case("int_lif_zero", lambda: _int_neuron(ops.IntLIF(np.array([64]), 2048, "zero", 24), 6),
+         (0.75,), (3 / 6,), {"lif": [0, 1, 0, 1, 0, 1]}, {"lif": [48, 72, 48, 72, 48, 72]}, True),
+    Case("int_decay_truncates_toward_zero", lambda: _int_neuron(
+        ops.IntLIF(np.array([64]), 2048, "subtract", 24), 6), (-0.75,), (0.0,),
+        {"lif": [0] * 6}, {"lif": [-48, -72, -84, -90, -93, -94]}, True),
+    Case("int_membrane_saturates", lambda: _int_neuron(
+        ops.IntLIF(np.array([1000]), 0, "subtract", 8), 3, scale=100.0), (1.0,), (0.0,),
+        {"lif": [0, 0, 0]}, {"lif": [100, 127, 127]}, True),
+    Case("int_injection_saturates", lambda: _int_neuron(
+        ops.IntLIF(np.array([1000]), 0, "subtract", 24), 3, scale=200.0, bits=8), (1.0,),
+        (0.0,), {"lif": [0, 0, 0]}, {"lif": [127, 254, 381]}, True),
+    Case("int_current_wraps", _int_wrap, (1.0,), (0.0,), {"lif1": [1, 0, 1, 0], "lif": [0] * 4},
+         {"lif1": [64, 32, 64, 32], "lif": [-56, -56, -112, -112]}, True),
+    Case("int_cuba_lif", lambda: _int_neuron(
+        ops.IntCubaLIF(np.array([128]), 2048, 2048, "subtract", 24, 24), 6), (0.75,), (2 / 6,),
+        {"lif": [0, 0, 1, 0, 0, 1]}, {"lif": [48, 96, 132, 28, 107, 147]}, True),
+    Case("int_cuba_current_wraps", lambda: _int_neuron(
+        ops.IntCubaLIF(np.array([10 ** 6]), 0, 0, "subtract", 8, 24), 4, scale=100.0),
+        (1.0,), (0.0,), {"lif": [0] * 4}, {"lif": [100, 44, 88, -24]}, True),
+    Case("int_recurrent_lif", lambda: _int_neuron(
+        ops.IntLIF(np.array([64]), 2048, "subtract", 24), 6, recurrent=(-32, 16)), (0.75,),
+        (3 / 6,), {"lif": [0, 1, 0, 1, 0, 1]}, {"lif": [64, 96, 16, 72, 4, 66]}, True),
+]
+
+CASES = FLOAT_CASES + INT_CASES
