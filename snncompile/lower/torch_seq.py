@@ -59,6 +59,15 @@ def _leaky_op(path: str, module, size: int) -> ops.LIF:
                    RESET_NAMES[module.reset_mechanism], "delayed")
 
 
+def _refuse_late_zero_reset(path: str, module) -> None:
+    """snnTorch's Synaptic and RLeaky zero reset clear the membrane AFTER adding the step's
+    input (v = (1 - r)(beta v + I)); Leaky, NIR, Loihi and our ops restart from 0 before it."""
+    if module.reset_mechanism == "zero":
+        raise SnnCompileError(f"module {path} ({type(module).__name__}): reset_mechanism='zero' "
+                              "is not supported (snnTorch drops the step's input too); use "
+                              "'subtract' or 'none'")
+
+
 class _Lowering:
     """Adds the nodes of one Sequential to a graph, module by module."""
 
@@ -79,12 +88,7 @@ class _Lowering:
     def synaptic(self, index: int, module: snntorch.Synaptic, prev: str) -> str:
         path = f"{self.name}.{index}"
         _check_spiking(path, module)
-        if module.reset_mechanism == "zero":
-            # snnTorch's Synaptic zero reset clears the membrane AFTER adding the step's
-            # current (v = (1 - r)(beta v + i)); NIR, Loihi and CubaLIF restart from 0 before it.
-            raise SnnCompileError(f"module {path} (Synaptic): reset_mechanism='zero' is not "
-                                  "supported (snnTorch drops the step's current too); use "
-                                  "'subtract' or 'none'")
+        _refuse_late_zero_reset(path, module)
         op = ops.CubaLIF(self.graph.op(prev).size, _scalar(path, module, "alpha"),
                          _scalar(path, module, "beta"), _scalar(path, module, "threshold"),
                          RESET_NAMES[module.reset_mechanism])
@@ -95,6 +99,7 @@ class _Lowering:
         if not module.all_to_all or not isinstance(getattr(module, "recurrent", None), nn.Linear):
             raise SnnCompileError(f"module {path} (RLeaky): only all_to_all=True with "
                                   "linear_features is supported")
+        _refuse_late_zero_reset(path, module)
         lif = self.graph.add(f"lif{index}", _leaky_op(path, module, self.graph.op(prev).size),
                              prev)
         rec = self.graph.add(f"rec{index}", _linear_op(module.recurrent), [(lif, 1)])
