@@ -3,7 +3,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test lint bench clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv .venv
@@ -15,7 +15,12 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(PY) examples/demo.py
 
-test: $(STAMP)
+# The dependency rule (import contracts in pyproject.toml) and ruff run before the tests.
+lint: $(STAMP)
+	.venv/bin/lint-imports
+	.venv/bin/ruff check .
+
+test: lint
 	$(PY) -m pytest tests
 
 bench: $(STAMP)

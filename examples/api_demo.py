@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from snncompile.backends import numpy_ref
-from snncompile.ir import serialize
 from snncompile.flight.evaluate import fly_episodes
+from snncompile.ir import serialize
 from snncompile.lower import lower_sb3_zip
 
 POLICIES = Path(__file__).parent / "policies"

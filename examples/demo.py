@@ -11,8 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from snncompile.flight.evaluate import (EpisodeStats, fly_episodes, load_sb3_policy, summarize,
-                                 torch_controller)
+from snncompile.flight.evaluate import (
+    EpisodeStats,
+    fly_episodes,
+    load_sb3_policy,
+    summarize,
+    torch_controller,
+)
 
 HOVER_ACTION = -0.544  # facts file: hover needs U = 0.228, a = 2 U - 1
 POLICIES = Path(__file__).parent / "policies"

@@ -14,8 +14,9 @@ import json
 from pathlib import Path
 
 from snncompile.backends import numpy_ref
-from snncompile.integer import report as quant_report, targets
 from snncompile.flight.evaluate import calibration_observations, fly_episodes, summarize
+from snncompile.integer import report as quant_report
+from snncompile.integer import targets
 from snncompile.lower import lower_sb3_zip
 
 TARGETS = {"loihi2": {}, "cortex-m7": {}, "loihi1": {"reset": "zero"}}

@@ -6,12 +6,12 @@ import zipfile
 import numpy as np
 import pytest
 
-from snncompile.ir import ops, serialize
 from snncompile.errors import SnnCompileError
+from snncompile.ir import ops, serialize
 from snncompile.ir.graph import Graph, GraphError
-from snncompile.lower.builders import policy_attrs, spiking_mlp
 from snncompile.ir.lint import verify
 from snncompile.ir.schedule import schedule
+from snncompile.lower.builders import policy_attrs, spiking_mlp
 
 
 def small_snn(seed=0, cycles=5, n_in=6, hidden=8, n_out=3, reset="subtract", timing="delayed"):

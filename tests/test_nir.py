@@ -6,8 +6,8 @@ import pytest
 nir = pytest.importorskip("nir", reason="needs the nir package")
 
 from snncompile.backends import numpy_ref  # noqa: E402
-from snncompile.ir import ops  # noqa: E402
 from snncompile.errors import SnnCompileError  # noqa: E402
+from snncompile.ir import ops  # noqa: E402
 from snncompile.ir.nir_io import NirAssumptionWarning, export_nir, import_nir  # noqa: E402
 from tests.test_ir import small_snn  # noqa: E402
 
@@ -94,17 +94,26 @@ def test_our_exporter_handles_the_linear_leaky_network(tmp_path):
     assert np.array_equal(numpy_ref.run(graph, obs).outputs, numpy_ref.run(back, obs).outputs)
 
 
-def test_snntorch_exported_file_imports_when_snntorchs_exporter_works(tmp_path):
+def test_snntorch_exported_file_imports(tmp_path):
     pytest.importorskip("nirtorch", reason="snnTorch's NIR exporter needs the nirtorch package")
+    import snntorch
     import torch
     from snntorch.export_nir import export_to_nir
 
-    try:  # snnTorch 1.0 + nirtorch 2.6 fail here with a type-inference error (noted in README)
-        exported = export_to_nir(_leaky_net(), torch.randn(1, 6))
-        nir.write(tmp_path / "snntorch.nir", exported)
-    except Exception as err:
-        pytest.skip(f"snnTorch's own export_to_nir fails with the installed versions: "
-                    f"{type(err).__name__}: {str(err)[:120]}")
+    net = _leaky_net()  # snnTorch's exporter wants init_hidden modules, per-neuron parameters
+    def leaky():
+        return snntorch.Leaky(beta=torch.full((8,), 0.9), threshold=torch.ones(8),
+                              init_hidden=True)
+
+    exportable = torch.nn.Sequential(net[0], leaky(), net[2], leaky())
+    nir.write(tmp_path / "snntorch.nir", export_to_nir(exportable, torch.randn(1, 6),
+                                                      ignore_dims=[0]))
     with pytest.warns(NirAssumptionWarning):
         graph = import_nir(tmp_path / "snntorch.nir", cycles=4, reset="subtract")
     assert len(graph.neuron_nodes()) == 2
+    from snncompile.lower import lower_sequential
+
+    ours = lower_sequential(net, obs_size=6, cycles=4)
+    obs = np.random.default_rng(1).standard_normal((50, 6))
+    np.testing.assert_allclose(numpy_ref.run(graph, obs).outputs,
+                               numpy_ref.run(ours, obs).outputs, atol=1e-6)

@@ -7,8 +7,8 @@ import torch
 from torch import nn
 
 from snncompile.backends import numpy_ref
-from snncompile.ir import ops
 from snncompile.flight.compare import spike_agreement
+from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 from snncompile.lower import lower_sequential
 from tests.test_ir import small_snn

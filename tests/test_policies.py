@@ -5,9 +5,9 @@ import pytest
 import snntorch
 import torch
 
+from snncompile.quad.vecenv import QuadVecEnv
 from snncompile.training.policies import fused_lif, native
 from snncompile.training.policies.spiking import SpikingActorCritic, SpikingConfig
-from snncompile.flight.quad.vecenv import QuadVecEnv
 from snncompile.training.train import PPOSettings, make_model
 
 

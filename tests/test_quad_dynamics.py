@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from snncompile.flight.quad import dynamics as dyn
-from snncompile.flight.quad.params import GRAVITY, NOMINAL
+from snncompile.quad import dynamics as dyn
+from snncompile.quad.params import GRAVITY, NOMINAL
 
 P = NOMINAL.to_vector()
 HOVER_W = math.sqrt(GRAVITY / (4 * NOMINAL.k_w))

@@ -6,9 +6,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-import snncompile.flight.quad as quad
-from snncompile.flight.quad.env import QuadGatesEnv
-from snncompile.flight.quad.vecenv import QuadVecEnv
+import snncompile.quad as quad
+from snncompile.quad.env import QuadGatesEnv
+from snncompile.quad.vecenv import QuadVecEnv
 
 
 def test_gymnasium_check_env_on_the_registered_env():

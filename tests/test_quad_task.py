@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from snncompile.flight.quad import dynamics as dyn
-from snncompile.flight.quad.core import QuadBatch
-from snncompile.flight.quad.params import K_L, NOMINAL
-from snncompile.flight.quad.track import FIGURE_EIGHT, physical_gate_count
+from snncompile.quad import dynamics as dyn
+from snncompile.quad.core import QuadBatch
+from snncompile.quad.params import K_L, NOMINAL
+from snncompile.quad.track import FIGURE_EIGHT, physical_gate_count
 from tests.test_quad_dynamics import HOVER_W, hover_command
 
 

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from snncompile.backends import numpy_ref
-from snncompile.ir import ops, serialize
 from snncompile.errors import SnnCompileError
 from snncompile.integer.design_rules import DesignRuleError, check_design_rules
 from snncompile.integer.placement import place
-from snncompile.ir.fixedpoint import encode_mant_exp
-from snncompile.ir.graph import Graph
 from snncompile.integer.quantize import QuantizationError, quantize
 from snncompile.integer.targets import CORTEX_M7, LOIHI1, LOIHI2, get_profile
+from snncompile.ir import ops, serialize
+from snncompile.ir.fixedpoint import encode_mant_exp
+from snncompile.ir.graph import Graph
 from tests.test_ir import small_snn
 
 

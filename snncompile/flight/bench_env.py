@@ -6,8 +6,8 @@ import time
 
 import numpy as np
 
-from snncompile.flight.quad.env import QuadGatesEnv
-from snncompile.flight.quad.vecenv import QuadVecEnv
+from snncompile.quad.env import QuadGatesEnv
+from snncompile.quad.vecenv import QuadVecEnv
 
 HOVER_ACTION = -0.544  # facts file: hover needs U = 0.228
 

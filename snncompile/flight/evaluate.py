@@ -14,8 +14,8 @@ from typing import Callable
 import numpy as np
 
 from snncompile.errors import SnnCompileError
-from snncompile.flight.quad import dynamics as dyn
-from snncompile.flight.quad.core import EpisodeStats, QuadBatch
+from snncompile.quad import dynamics as dyn
+from snncompile.quad.core import EpisodeStats, QuadBatch
 
 Controller = Callable[[np.ndarray], np.ndarray]
 CRASH_REASONS = ("ground", "out_of_box", "missed_gate", "rate_limit")

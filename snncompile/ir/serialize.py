@@ -1,8 +1,9 @@
 """The .snn file format: a zip holding graph.json (structure, scalars) and one .npy per array.
 
 Versioned (graph.FORMAT_VERSION; version 1, one source per node, is still read), generic over
-the ops' dataclass fields, never pickled (arrays are read with allow_pickle=False). Saving writes a temporary file and renames it, so a crash never
-leaves a half-written file; loading validates everything before it returns a graph.
+the ops' dataclass fields, never pickled (arrays are read with allow_pickle=False). Saving
+writes a temporary file and renames it, so a crash never leaves a half-written file; loading
+validates everything before it returns a graph.
 """
 
 from __future__ import annotations

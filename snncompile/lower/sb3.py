@@ -17,7 +17,6 @@ import torch
 
 from snncompile.errors import SnnCompileError
 from snncompile.lower.builders import policy_attrs, relu_mlp, spiking_mlp
-from snncompile.flight.quad.dynamics import ACTION_SIZE, OBS_SIZE
 
 NETWORKS = {"actor": ("actor", "policy_net", "action_net", "action"),
             "critic": ("critic", "value_net", "value_net", "value")}
@@ -42,11 +41,17 @@ def read_sb3_zip(path: Path) -> tuple[dict, dict]:
     return data, {k: v.detach().numpy().copy() for k, v in state.items()}
 
 
-def _check_spaces(path: Path, data: dict) -> None:
-    for key, expected in (("observation_space", OBS_SIZE), ("action_space", ACTION_SIZE)):
+def _space_sizes(path: Path, data: dict) -> tuple[int, int]:
+    """(observation size, action size) from the zip's plain JSON space shapes (flat spaces)."""
+    sizes = []
+    for key in ("observation_space", "action_space"):
         shape = data.get(key, {}).get("_shape")
-        if shape != [expected]:
-            raise SnnCompileError(f"{path}: {key} has shape {shape}, the env needs [{expected}]")
+        if not (isinstance(shape, list) and len(shape) == 1 and isinstance(shape[0], int)
+                and shape[0] > 0):
+            raise SnnCompileError(f"{path}: {key} has shape {shape}; policies take flat "
+                                  "observation and action vectors")
+        sizes.append(shape[0])
+    return sizes[0], sizes[1]
 
 
 def _weights(path: Path, state: dict, key: str):
@@ -54,6 +59,12 @@ def _weights(path: Path, state: dict, key: str):
         return state[f"{key}.weight"], state[f"{key}.bias"]
     except KeyError:
         raise SnnCompileError(f"{path}: policy weights lack {key}.weight/bias") from None
+
+
+def _check_inputs(path: Path, layers: list, obs_size: int) -> None:
+    if layers[0][0].shape[1] != obs_size:
+        raise SnnCompileError(f"{path}: observation_space has shape [{obs_size}] but the first "
+                              f"layer takes {layers[0][0].shape[1]} inputs")
 
 
 def policy_kind(path: Path, data: dict) -> str:
@@ -72,18 +83,23 @@ def lower_sb3_zip(path: str | Path, network: str = "actor"):
     """Graph of the actor (action means) or the critic (value) of a policy zip."""
     path = Path(path)
     data, state = read_sb3_zip(path)
-    _check_spaces(path, data)
+    obs_size, act_size = _space_sizes(path, data)
     kind, kwargs = policy_kind(path, data), data["policy_kwargs"]
     snn_key, ann_key, head_key, output = NETWORKS[network]
     n_layers = len(kwargs["hidden"])
     source = {"kind": kind, "network": network, "file": path.name,
               "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
     head = _weights(path, state, head_key)
+    if network == "actor" and head[0].shape[0] != act_size:
+        raise SnnCompileError(f"{path}: action_space has shape [{act_size}] but the action head "
+                              f"has {head[0].shape[0]} outputs")
     if kind == "snn":
         layers = [_weights(path, state, f"mlp_extractor.{snn_key}.{i}") for i in range(n_layers)]
+        _check_inputs(path, layers, obs_size)
         lif = {"beta": float(kwargs["beta"]), "threshold": float(kwargs["threshold"]),
                "reset": "subtract", "reset_timing": "delayed"}
-        attrs = policy_attrs(kwargs["cycles"], OBS_SIZE, head[0].shape[0], source)
+        attrs = policy_attrs(kwargs["cycles"], obs_size, head[0].shape[0], source)
         return spiking_mlp(layers, head, lif, attrs, output)
     layers = [_weights(path, state, f"mlp_extractor.{ann_key}.{2 * i}") for i in range(n_layers)]
-    return relu_mlp(layers, head, policy_attrs(1, OBS_SIZE, head[0].shape[0], source), output)
+    _check_inputs(path, layers, obs_size)
+    return relu_mlp(layers, head, policy_attrs(1, obs_size, head[0].shape[0], source), output)

@@ -14,7 +14,7 @@ import subprocess
 import sys
 import time
 
-from snncompile.flight.quad.vecenv import QuadVecEnv
+from snncompile.quad.vecenv import QuadVecEnv
 from snncompile.training.train import PPOSettings, make_model
 
 CASES = {"ann_steps_per_s": ("ann", "fused"), "snn_snntorch_steps_per_s": ("snn", "snntorch"),

@@ -20,10 +20,10 @@ from stable_baselines3.common.logger import configure
 from tqdm import tqdm
 
 from snncompile.errors import SnnCompileError
+from snncompile.quad.vecenv import QuadVecEnv
 from snncompile.training.policies import load_ppo
 from snncompile.training.policies.ann import AnnActorCriticPolicy
 from snncompile.training.policies.spiking import SpikingActorCriticPolicy
-from snncompile.flight.quad.vecenv import QuadVecEnv
 
 CHECKPOINT_EVERY = 1_000_000
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)

@@ -13,9 +13,9 @@ import time
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from snncompile.flight.quad import dynamics as dyn
-from snncompile.flight.quad.core import QuadBatch
-from snncompile.flight.quad.env import TERMINAL_REASONS, action_space, observation_space
+from snncompile.quad import dynamics as dyn
+from snncompile.quad.core import QuadBatch
+from snncompile.quad.env import TERMINAL_REASONS, action_space, observation_space
 
 
 class QuadVecEnv(VecEnv):

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from snncompile.flight.quad import dynamics as dyn
-from snncompile.flight.quad import reset as rst
-from snncompile.flight.quad.params import NOMINAL, QuadParams
-from snncompile.flight.quad.track import FIGURE_EIGHT
+from snncompile.quad import dynamics as dyn
+from snncompile.quad import reset as rst
+from snncompile.quad.params import NOMINAL, QuadParams
+from snncompile.quad.track import FIGURE_EIGHT
 
 
 @dataclass(frozen=True)

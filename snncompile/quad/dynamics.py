@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numba import njit
 
-from snncompile.flight.quad.params import (
+from snncompile.quad.params import (
     GRAVITY,
     K_L,
     K_P,
@@ -31,7 +31,7 @@ from snncompile.flight.quad.params import (
     W_MAX,
     W_MIN,
 )
-from snncompile.flight.quad.track import GATE_HALF_SIZE
+from snncompile.quad.track import GATE_HALF_SIZE
 
 STATE_SIZE = 16
 OBS_SIZE = 20

@@ -13,8 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
-from snncompile.flight.quad import dynamics as dyn
-from snncompile.flight.quad.params import K_L, N_PARAMS, RANDOMIZATION_RANGE
+from snncompile.quad import dynamics as dyn
+from snncompile.quad.params import K_L, N_PARAMS, RANDOMIZATION_RANGE
 
 _PI = math.pi
 # Paper Sec. 2.6 initial-state box: x, y, z, v (3), roll, pitch, yaw, rates (3), motors (4,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from snncompile.flight.quad import dynamics as dyn
-from snncompile.flight.quad.core import QuadBatch
+from snncompile.quad import dynamics as dyn
+from snncompile.quad.core import QuadBatch
 
 TERMINAL_REASONS = (dyn.GROUND, dyn.OUT_OF_BOX, dyn.MISSED_GATE, dyn.RATE_LIMIT_HIT)
 
