@@ -214,7 +214,13 @@ def _add_compile(sub) -> None:
 
 
 def _cmd_show(args: argparse.Namespace) -> None:
-    print(_load_graph(args.file).text())
+    from snncompile.ir.schedule import schedule
+
+    graph = _load_graph(args.file)
+    plan = schedule(graph)
+    print(graph.text())
+    print(f"# schedule: held {', '.join(plan.held) or '-'}; every cycle (x{plan.loop_count}) "
+          f"{', '.join(plan.cycle) or '-'}; once per step {', '.join(plan.step) or '-'}")
 
 
 def _add_show(sub) -> None:

@@ -76,3 +76,47 @@ def test_bench_train_keeps_the_best_of_interleaved_runs(monkeypatch):
     assert (result["ann_steps_per_s"], result["snn_snntorch_steps_per_s"],
             result["snn_fused_steps_per_s"]) == (44.0, 2.0, 9.0)
     assert result["fused_over_snntorch"] == 4.5 and result["ann_over_fused"] == 44.0 / 9.0
+
+
+def _wide_float_graph(path, hidden: int):
+    """A 20 -> hidden -> 64 -> 4 spiking float graph with seeded random weights, saved."""
+    import numpy as np
+
+    from snncompile.ir import serialize
+    from snncompile.lower.builders import policy_attrs, spiking_mlp
+
+    rng = np.random.default_rng(0)
+    sizes = [20, hidden, 64]
+    layers = [(rng.normal(0, 1 / np.sqrt(a), (b, a)), rng.normal(0.2, 0.1, b))
+              for a, b in zip(sizes, sizes[1:])]
+    head = (rng.normal(0, 0.1, (4, 64)), np.zeros(4))
+    lif = dict(beta=0.95, threshold=1.0, reset="subtract", reset_timing="delayed")
+    attrs = policy_attrs(5, 20, 4, {"kind": "snn", "network": "actor", "file": "wide"})
+    return serialize.save(spiking_mlp(layers, head, lif, attrs, "action"), path)
+
+
+def test_show_prints_the_placement_of_a_2048_neuron_layer_on_loihi1(tmp_path, capsys):
+    wide = _wide_float_graph(tmp_path / "wide.snn", 2048)
+    out = tmp_path / "wide_loihi1.snn"
+    assert main(["compile", str(wide), "--target", "loihi1", "--allow-approx", "reset=zero",
+                 "--calibrate-episodes", "1", "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["show", str(out)]) == 0
+    shown = capsys.readouterr().out.splitlines()
+    assert "# placement on loihi1: 3 core(s)" in shown
+    assert any(line.startswith("core   0: lif1[0:1024]  in-axons 0, out-axons 1024")
+               for line in shown)
+    assert any(line.startswith("core   1: lif1[1024:2048]") for line in shown)
+    assert any(line.startswith("core   2: lif2[0:64]  in-axons 2048") for line in shown)
+    assert any(line.startswith("# schedule: held fc1, fc1_inject") for line in shown)
+
+
+def test_a_layer_beyond_the_axon_limits_is_a_one_line_error(tmp_path, capsys):
+    wide = _wide_float_graph(tmp_path / "wide.snn", 5000)
+    out = tmp_path / "wide_loihi1.snn"
+    assert main(["compile", str(wide), "--target", "loihi1", "--allow-approx", "reset=zero",
+                 "--calibrate-episodes", "1", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["snncompile: error: node 'lif2': fan-in 5000 axons (from 'fc2') exceeds 4096 "
+                   "input axons per core of loihi1"]
+    assert not out.exists() and not out.with_name("wide_loihi1.report.json").exists()
