@@ -22,6 +22,8 @@ BACKENDS = {
                   "any graph, float32 (the torch policies' precision)"),
     "numpy-int": (f"{_REF}:make_int_controller", f"{_REF}:run_integer",
                   "integer graphs only, bit-exact fixedpoint semantics"),
+    "loihi": ("snncompile.backends.loihi:make_controller", "snncompile.backends.loihi:run",
+              "integer graphs on a simulated Loihi chip: cores, mesh, events, energy"),
 }
 
 

@@ -28,12 +28,14 @@ class Activity:
 
 @dataclass
 class Result:
-    """Outputs (B, out), spikes[node] (C, B, N) uint8, membranes[node] (C, B, N), activity."""
+    """Outputs (B, out), spikes[node] (C, B, N) uint8, membranes[node] (C, B, N), activity;
+    hardware: a chip backend's per-core counters and timing (empty for the reference)."""
 
     outputs: np.ndarray
     spikes: dict = field(default_factory=dict)
     membranes: dict = field(default_factory=dict)
     activity: dict = field(default_factory=dict)
+    hardware: dict = field(default_factory=dict)
 
 
 def check_record(record) -> tuple[str, ...]:

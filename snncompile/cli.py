@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+import numpy as np
+
 from snncompile.errors import SnnCompileError
 
 
@@ -87,7 +89,15 @@ def _controller(args: argparse.Namespace):
     if sizes != (20, 4):
         raise SnnCompileError(f"{args.policy}: graph maps {sizes[0]} inputs to {sizes[1]} "
                               f"outputs ({graph.output_node()!r}); flying needs 20 -> 4")
-    return backends.controller_factory(name)(graph), name
+    chip_options = {"timing": args.timing, "window": args.window}
+    if name != "loihi":
+        given = [f"--{k}" for k, v in chip_options.items() if v is not None]
+        given += ["--energy-table"] if args.energy_table else []
+        if given:
+            raise SnnCompileError(f"{', '.join(given)} applies to --backend loihi only")
+        return backends.controller_factory(name)(graph), name
+    options = {k: v for k, v in chip_options.items() if v is not None}
+    return backends.controller_factory(name)(graph, **options), name
 
 
 def _load_graph(path: str):
@@ -101,19 +111,95 @@ def _load_graph(path: str):
     return serialize.load(path)
 
 
-def _cmd_eval(args: argparse.Namespace) -> None:
+def _fly(args: argparse.Namespace, controller, backend: str) -> dict:
     from snncompile.flight.evaluate import fly_episodes, summarize
 
-    controller, backend = _controller(args)
     stats, _ = fly_episodes(controller, args.episodes, seed=args.seed, randomize=args.dr,
-                            start=args.start)
+                            start=args.start, progress=not args.json)
     table = summarize(stats)
     table.update(policy=str(args.policy), backend=backend, seed=args.seed,
                  deterministic=args.deterministic, domain_randomization=args.dr, start=args.start)
+    if hasattr(controller, "report"):
+        table["hardware"] = controller.report(args.energy_table)
+    return table
+
+
+def _cmd_eval(args: argparse.Namespace) -> None:
+    controller, backend = _controller(args)
+    table = _fly(args, controller, backend)
     if args.json:
         print(json.dumps(table, indent=2))
     else:
         _print_table(table)
+        if "hardware" in table:
+            print(_hardware_summary(table["hardware"]))
+
+
+def _hardware_summary(hw: dict) -> str:
+    e = hw["energy"]
+    return (f"{hw['target']} ({hw['timing']} timing, {hw['cores_used']} cores, "
+            f"{hw['timesteps_per_inference']} timesteps): per inference "
+            f"{hw['energy_per_inference_j'] * 1e9:.2f} nJ ({e['table']}"
+            f"{', estimate' if e['estimate'] else ''}), "
+            f"{hw['latency_per_inference_s'] * 1e6:.2f} us, "
+            f"{hw['synops_per_inference']:.0f} synops, {hw['spikes_per_inference']:.0f} spikes, "
+            f"{hw['hops_per_inference']:.0f} hops; shortcut (synops x 23.6 pJ) "
+            f"{e['shortcut_energy_j'] * 1e9:.2f} nJ")
+
+
+class _Lockstep:
+    """Flies the loihi actions and checks each step against numpy-int, bit for bit."""
+
+    def __init__(self, chip, reference):
+        self.chip, self.reference = chip, reference
+        self.steps, self.mismatched = 0, 0
+        self.report = chip.report
+
+    def set_active(self, mask) -> None:
+        self.chip.set_active(mask)
+        self.mask = mask
+
+    def __call__(self, obs):
+        actions = self.chip(obs)
+        rows = self.mask if hasattr(self, "mask") else slice(None)
+        expected = self.reference(obs[rows])
+        self.steps += expected.shape[0]
+        self.mismatched += int((actions[rows].view(np.uint64) !=
+                                expected.view(np.uint64)).any(axis=1).sum())
+        return actions
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from snncompile import backends
+
+    args.backend = "loihi"
+    controller, _ = _controller(args)
+    if args.verify:
+        graph = _load_graph(args.policy)
+        controller = _Lockstep(controller, backends.controller_factory("numpy-int")(graph))
+    table = _fly(args, controller, "loihi")
+    hw = table.pop("hardware")
+    summary = {k: hw[k] for k in ("energy_per_inference_j", "latency_per_inference_s",
+                                  "synops_per_inference", "spikes_per_inference",
+                                  "neuron_updates_per_inference", "cores_used",
+                                  "hops_per_inference")}
+    summary.update(flight=table, hardware=hw)
+    failed = False
+    if args.verify:
+        failed = controller.mismatched > 0
+        summary["verify"] = {"against": "numpy-int", "steps": controller.steps,
+                             "mismatched_steps": controller.mismatched,
+                             "verdict": "FAIL" if failed else "PASS"}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_table(table)
+        print(_hardware_summary(hw))
+        if args.verify:
+            v = summary["verify"]
+            print(f"{v['verdict']}: {v['steps'] - v['mismatched_steps']} of {v['steps']} "
+                  "drone-steps bit-identical to numpy-int")
+    return 1 if failed else 0
 
 
 def _print_table(table: dict) -> None:
@@ -140,7 +226,34 @@ def _add_eval(sub) -> None:
     p.add_argument("--dr", action="store_true", help="domain randomization on")
     p.add_argument("--start", choices=["paper", "gate"], default="paper")
     p.add_argument("--json", action="store_true")
+    _add_chip_options(p)
     p.set_defaults(func=_cmd_eval)
+
+
+def _add_chip_options(p) -> None:
+    p.add_argument("--timing", choices=["aligned", "hardware"], default=None,
+                   help="loihi: aligned (default, bit-exact to numpy-int) or hardware (a spike "
+                        "takes one timestep per layer)")
+    p.add_argument("--window", choices=["extend", "truncate"], default=None,
+                   help="loihi hardware timing: C + depth - 1 timesteps (extend, default) or C")
+    p.add_argument("--energy-table", choices=["davies2018", "sanafe", "loihi2-estimate"],
+                   default=None, help="loihi: per-event energy table (default: by target)")
+
+
+def _add_simulate(sub) -> None:
+    p = sub.add_parser("simulate", help="fly an integer graph on the simulated Loihi chip: "
+                                        "flight, counters, energy and latency per inference")
+    p.add_argument("policy", help="integer .snn graph compiled for loihi1 or loihi2")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--dr", action="store_true", help="domain randomization on")
+    p.add_argument("--start", choices=["paper", "gate"], default="paper")
+    p.add_argument("--verify", action="store_true",
+                   help="check every step's actions against numpy-int, bit for bit (exit 1 on "
+                        "a mismatch)")
+    p.add_argument("--json", action="store_true")
+    _add_chip_options(p)
+    p.set_defaults(func=_cmd_simulate, deterministic=True)
 
 
 def _parse_approx(items: list[str]) -> dict:
@@ -308,6 +421,7 @@ def _add_all(sub) -> None:
     _add_show(sub)
     _add_check(sub)
     _add_nir(sub)
+    _add_simulate(sub)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -322,14 +436,14 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; user errors print one line and exit with status 2."""
     args = build_parser().parse_args(argv)
     try:
-        args.func(args)
+        code = args.func(args)
     except SnnCompileError as err:
         print(f"snncompile: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("snncompile: interrupted", file=sys.stderr)
         return 130
-    return 0
+    return int(code or 0)
 
 
 if __name__ == "__main__":

@@ -22,12 +22,15 @@ CRASH_REASONS = ("ground", "out_of_box", "missed_gate", "rate_limit")
 
 
 def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize: bool = False,
-                 start: str = "paper",
-                 record_obs: int = 0) -> tuple[list[EpisodeStats], np.ndarray]:
+                 start: str = "paper", record_obs: int = 0,
+                 progress: bool = False) -> tuple[list[EpisodeStats], np.ndarray]:
     """Fly `episodes` episodes at once (drone i seeded with seed + i, one episode each).
 
     Returns the per-episode statistics and, if record_obs > 0, up to that many observations seen
-    in flight (for calibration and conformance checks)."""
+    in flight (for calibration and conformance checks). A controller with a `set_active(mask)`
+    method is told, before each step, which drones are still flying (chip counters count only
+    those). progress=True shows a bar of finished episodes."""
+    bar = _progress_bar(episodes) if progress else None
     core = QuadBatch(episodes, randomize_params=randomize, start=start)
     core.seed([seed + i for i in range(episodes)])
     obs = core.reset_all()
@@ -38,15 +41,27 @@ def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize
         if n_recorded < record_obs:
             recorded.append(obs[active].copy())
             n_recorded += recorded[-1].shape[0]
+        if hasattr(controller, "set_active"):
+            controller.set_active(active.copy())
         actions = np.asarray(controller(obs.copy()), dtype=np.float64)
         reasons = core.step(actions)
         for k in np.flatnonzero(active & (reasons != dyn.RUNNING)):
             results[k] = core.episode_stats(k)
             active[k] = False
+            if bar is not None:
+                bar.update(1)
         core.states[~active, 3:12] = 0.0  # parked drones: keep them numerically quiet
         core.states[~active, 0:3] = (0.0, 0.0, -1.0)
+    if bar is not None:
+        bar.close()
     seen = np.concatenate(recorded)[:record_obs] if recorded else np.zeros((0, dyn.OBS_SIZE))
     return results, seen
+
+
+def _progress_bar(episodes: int):
+    from tqdm import tqdm
+
+    return tqdm(total=episodes, unit="episode", desc="flying", leave=False)
 
 
 def _group(stats: list[EpisodeStats]) -> dict:

@@ -52,6 +52,8 @@ class TargetProfile:
     output_axons_per_core: int = 4096
     synapse_memory_bits: int = 128 * 1024 * 8
     cores_per_chip: int = 128
+    cores_per_tile: int = 4  # Loihi 1: 32 tiles of 4 cores [SANAFE]
+    mesh_tiles_x: int = 8  # tiles per mesh row (an 8 x 4 tile mesh assumed for 32 tiles)
     core_per_layer: bool = True  # neuromorphic: layers on their own cores; MCU: one CPU for all
     first_layer_on: str = "host"  # where W1 x + b1 of the float observation is computed
     sources: tuple = ()

@@ -8,4 +8,6 @@ cannot run a kind of graph by design, adding a line here with the reason.
 EXCLUDED = {
     ("numpy-int", "float"): "numpy-int executes integer graphs only; it refuses float graphs by "
                             "design (use numpy or numpy-f32)",
+    ("loihi", "float"): "the chip runs integer graphs; float graphs are refused (compile with "
+                        "--target loihi1 or loihi2)",
 }

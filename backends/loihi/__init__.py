@@ -1,0 +1,101 @@
+"""The Loihi-style multi-core simulator backend: chip model (chip.py), event-counting execution
+(sim.py), and the registry entry points: run, make_controller, and the per-inference report
+(energy and latency from snncompile.integer.energy)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from snncompile.backends.loihi.sim import Simulator
+from snncompile.errors import SnnCompileError
+from snncompile.integer import energy
+from snncompile.integer.targets import get_profile
+
+CHIP_TARGETS = ("loihi1", "loihi2")
+
+
+def profile_of(graph, target: str | None = None):
+    """The chip profile: `target`, else the graph's own target, else loihi2."""
+    name = target or graph.attrs.get("target")
+    name = name if name in CHIP_TARGETS else "loihi2"
+    if target and target not in CHIP_TARGETS:
+        raise SnnCompileError(f"the loihi backend simulates {CHIP_TARGETS}, not {target!r}")
+    return get_profile(name)
+
+
+def run(graph, obs, record=()):
+    """The registry's `loihi` runner: aligned timing, bit-exact to numpy-int."""
+    return Simulator(graph, profile_of(graph)).run(obs, record)
+
+
+class LoihiController:
+    """Closed-loop controller that accumulates the chip's counters over every inference."""
+
+    def __init__(self, graph, timing: str = "aligned", window: str = "extend",
+                 target: str | None = None):
+        self.sim = Simulator(graph, profile_of(graph, target), timing, window)
+        self.inferences, self.total, self.per_core = 0, {}, None
+        self.control_period_s = float(graph.attrs.get("control_period_s", 0.01))
+        self.active = None
+
+    def set_active(self, mask: np.ndarray) -> None:
+        """Drones still flying: only they run (and count); parked drones get zero actions.
+        Integer graphs are exactly batch-independent, so this changes no flying drone's bits."""
+        self.active = mask
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if self.active is None or self.active.all():
+            return self._infer(obs)
+        actions = np.zeros((obs.shape[0], self.sim.graph.op(self.sim.graph.output_node()).size))
+        if self.active.any():
+            actions[self.active] = self._infer(obs[self.active])
+        return actions
+
+    def _infer(self, obs: np.ndarray) -> np.ndarray:
+        result = self.sim.run(obs, record=())
+        hw = result.hardware
+        self.inferences += hw["batch"]
+        for key, value in hw["total"].items():
+            self.total[key] = self.total.get(key, 0) + value
+        if self.per_core is None:
+            self.per_core = [dict(c) for c in hw["per_core"]]
+        else:
+            for mine, new in zip(self.per_core, hw["per_core"]):
+                for key, value in new.items():
+                    mine[key] += value
+        return result.outputs
+
+    def report(self, table: str | None = None) -> dict:
+        """Counters and energy / latency per inference (one control step)."""
+        return inference_report(self.sim, self.total, self.per_core or [], self.inferences,
+                                self.control_period_s, table)
+
+
+def inference_report(sim: Simulator, total: dict, per_core: list, inferences: int,
+                     control_period_s: float, table: str | None = None) -> dict:
+    """Per-inference counters (NeuroBench names where they exist) and the energy model."""
+    n = max(inferences, 1)
+    per_inference = {k: v / n for k, v in total.items()}
+    chosen = energy.get_table(table or energy.DEFAULT_TABLE[sim.chip.profile.name])
+    cost = energy.inference_cost(per_inference, [{k: v / n for k, v in c.items()}
+                                                 for c in per_core],
+                                 sim.timesteps, chosen, control_period_s)
+    return {"target": sim.chip.profile.name, "timing": sim.timing, "window": sim.window,
+            "inferences": inferences, "cores_used": len(sim.chip.cores),
+            "tiles_used": sim.chip.tiles, "timesteps_per_inference": sim.timesteps,
+            "synops_per_inference": per_inference.get("synaptic_ops", 0.0),
+            "spikes_per_inference": per_inference.get("spikes", 0.0),
+            "neuron_updates_per_inference": per_inference.get("neuron_updates_active", 0.0)
+            + per_inference.get("neuron_updates_idle", 0.0),
+            "hops_per_inference": per_inference.get("hops_ew", 0.0)
+            + per_inference.get("hops_ns", 0.0),
+            "counters_per_inference": per_inference,
+            "energy_per_inference_j": cost["energy_per_inference_j"],
+            "latency_per_inference_s": cost["latency_per_inference_s"] + cost["host"]["time_s"],
+            "energy": cost}
+
+
+def make_controller(graph, timing: str = "aligned", window: str = "extend",
+                    target: str | None = None):
+    """The registry's `loihi` controller factory."""
+    return LoihiController(graph, timing, window, target)

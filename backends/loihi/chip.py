@@ -1,0 +1,96 @@
+"""The chip a placed integer graph runs on: cores, tiles on a 2-D mesh, axon routing tables.
+
+Built once from the graph's placement (snncompile.integer.placement). Core k sits in tile
+k // cores_per_tile; tile j at mesh column j % mesh_tiles_x, row j // mesh_tiles_x. A spike of a
+neuron on core s is one message to every core of every layer it feeds (its output axons); the
+message travels |dx| east-west and |dy| north-south tile hops (dimension-order routing), or stays
+in its tile. Routes are precomputed per (source core, synapse node) at build time, so the
+per-timestep work is table lookups.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from snncompile.errors import SnnCompileError
+from snncompile.integer.placement import place
+from snncompile.integer.targets import TargetProfile
+from snncompile.ir.graph import Graph
+
+
+@dataclass(frozen=True)
+class Core:
+    """One neuromorphic core: a slice [lo, hi) of one neuron layer, at a mesh position."""
+
+    index: int
+    node: str
+    lo: int
+    hi: int
+    tile: int
+    x: int
+    y: int
+
+
+@dataclass(frozen=True)
+class Route:
+    """Where the spikes of one source core go for one synapse node: its destination cores and,
+    summed over them, the messages per spike, hops per spike and in-tile deliveries per spike."""
+
+    source: int
+    synapses: str
+    destinations: tuple[int, ...]
+    hops_ew: int
+    hops_ns: int
+    in_tile: int
+
+
+class Chip:
+    """Cores of a placed graph and the routing tables between them."""
+
+    def __init__(self, graph: Graph, profile: TargetProfile):
+        placement = graph.attrs.get("placement") or {}
+        if placement.get("target") != profile.name:
+            graph = place(graph, profile)
+        if not profile.core_per_layer:
+            raise SnnCompileError(f"target {profile.name} is not a neuromorphic chip; the "
+                                  "loihi backend takes loihi1 or loihi2 graphs")
+        self.profile = profile
+        self.cores = [self._core(seg, profile) for seg in graph.attrs["placement"]["cores"]]
+        self.layer_cores = {}
+        for core in self.cores:
+            self.layer_cores.setdefault(core.node, []).append(core)
+        self.routes = self._routes(graph)
+        self.tiles = len({c.tile for c in self.cores})
+
+    @staticmethod
+    def _core(seg: dict, p: TargetProfile) -> Core:
+        tile = seg["core"] // p.cores_per_tile
+        return Core(seg["core"], seg["node"], seg["neurons"][0], seg["neurons"][1], tile,
+                    tile % p.mesh_tiles_x, tile // p.mesh_tiles_x)
+
+    def _routes(self, graph: Graph) -> dict[str, list[Route]]:
+        """Per neuron layer, the routes of each of its cores, for every on-chip synapse node
+        it feeds (a Dense whose consumer is a neuron layer)."""
+        routes: dict[str, list[Route]] = {}
+        for layer in self.layer_cores:
+            for synapses in graph.consumers(layer):
+                targets = [n for n in graph.consumers(synapses) if graph.op(n).traits.neurons]
+                if not targets:
+                    continue  # e.g. the readout: counted as host messages
+                dest = [c for t in targets for c in self.layer_cores[t]]
+                routes.setdefault(layer, []).extend(
+                    self._route(src, synapses, dest) for src in self.layer_cores[layer])
+        return routes
+
+    @staticmethod
+    def _route(src: Core, synapses: str, dest: list[Core]) -> Route:
+        return Route(src.index, synapses, tuple(d.index for d in dest),
+                     sum(abs(d.x - src.x) for d in dest), sum(abs(d.y - src.y) for d in dest),
+                     sum(d.tile == src.tile for d in dest))
+
+    def summary(self) -> dict:
+        """Cores and tiles used, and each core's position and slice."""
+        return {"target": self.profile.name, "cores_used": len(self.cores),
+                "tiles_used": self.tiles,
+                "cores": [{"core": c.index, "node": c.node, "neurons": [c.lo, c.hi],
+                           "tile": c.tile, "x": c.x, "y": c.y} for c in self.cores]}

@@ -1,0 +1,277 @@
+"""Loihi-style multi-core simulation of a placed integer graph, counting every event.
+
+Per control step: the host (or Loihi 2's embedded x86) computes the layer-1 current and writes
+it to the first layer's cores as a bias (host messages); then C timesteps: each core updates its
+compartments (snncompile.ir.fixedpoint semantics), each spike becomes one message per
+destination core (routed over the mesh by backends.loihi.chip), each delivered spike adds its
+weight row to the destination core's synaptic input (synaptic ops = delivered spikes x the
+core's neurons), and a barrier ends the timestep. The host then reads the last layer's spike
+counters (host messages) and computes the head.
+
+Timing modes:
+- "aligned": within a timestep the layers run in the reference's order, so a spike reaches the
+  next layer in the same timestep and actions are bit-identical to numpy-int;
+- "hardware": a message takes one timestep, as on Loihi: every spike edge gets (at least) a
+  one-timestep delay. window="extend" runs C + depth - 1 timesteps and the readout counts the
+  last C (same cycle count, extra latency); window="truncate" runs C timesteps and the deeper
+  layers see fewer cycles of input.
+The arithmetic of a core is vectorized over the batch and the core's neurons (delivered spikes
+times weight rows, as an integer matrix product of the spike vector): bit-exact, while every
+event is counted from the delivered spikes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from snncompile.backends.loihi.chip import Chip
+from snncompile.backends.result import Activity, Result, check_record
+from snncompile.errors import SnnCompileError
+from snncompile.integer.energy import COUNTERS
+from snncompile.ir import fixedpoint as fx
+from snncompile.ir import ops
+from snncompile.ir.graph import Graph
+from snncompile.ir.schedule import schedule
+
+TIMINGS = ("aligned", "hardware")
+WINDOWS = ("extend", "truncate")
+
+
+def _with_hardware_delays(graph: Graph) -> Graph:
+    """Every edge from a neuron layer into on-chip synapses waits at least one timestep."""
+    timed = Graph(graph.attrs)
+    for name in graph.nodes():
+        timed.add(name, graph.op(name))
+    for e in graph.edges():
+        timed.connect(e.source, e.target, max(e.delay, 1) if _on_chip_spike_edge(graph, e)
+                      else e.delay)
+    return timed
+
+
+def _on_chip_spike_edge(graph: Graph, edge) -> bool:
+    """Spikes of a neuron layer travelling to synapses that feed a neuron layer."""
+    return graph.op(edge.source).traits.neurons and any(
+        graph.op(c).traits.neurons for c in graph.consumers(edge.target))
+
+
+def _depth(graph: Graph) -> int:
+    """Neuron layers on the longest feed-forward path (delay-0 edges)."""
+    depth = {}
+    for name in graph.nodes():
+        here = int(graph.op(name).traits.neurons)
+        depth[name] = here + max((depth[e.source] for e in graph.input_edges(name)
+                                  if not e.delay and e.source in depth), default=0)
+    return max(depth.values(), default=0)
+
+
+def _host_dense(op, xs, state):
+    return fx.dense_float32(xs[0], op.weight, op.bias)
+
+
+def _quantize(op, xs, state):
+    return fx.inject(xs[0], op.scale, op.bits, op.mant_bits, op.exp_bits)[0]
+
+
+def _head(op, xs, state):
+    return fx.int_dense(xs[0], state["weight_t"], op.bias, op.shift, op.current_bits)[0]
+
+
+HOST_OPS = {ops.Input: lambda op, xs, state: xs[0], ops.HostDense: _host_dense,
+            ops.Quantize: _quantize, ops.IntDense: _head,
+            ops.IntRateReadout: lambda op, xs, state: state["sum"],
+            ops.Dequantize: lambda op, xs, state: fx.dequantize(xs[0], op.scale),
+            ops.Output: lambda op, xs, state: xs[0]}
+
+
+class Simulator:
+    """One placed integer graph on a chip; run() flies a batch of observations through it."""
+
+    def __init__(self, graph: Graph, profile, timing: str = "aligned", window: str = "extend"):
+        if timing not in TIMINGS or window not in WINDOWS:
+            raise SnnCompileError(f"timing must be one of {TIMINGS} and window one of {WINDOWS}, "
+                                  f"got {timing!r}, {window!r}")
+        _require_chip_graph(graph)
+        self.chip = Chip(graph, profile)
+        self.cycles = graph.cycles
+        self.graph = _with_hardware_delays(graph) if timing == "hardware" else graph
+        extra = _depth(graph) - 1 if timing == "hardware" and window == "extend" else 0
+        self.timesteps = self.cycles + extra
+        self.readout_from = extra  # the readout counts timesteps readout_from .. timesteps - 1
+        self.plan = schedule(self.graph)
+        self.timing, self.window = timing, window
+        self.edges = {n: self.graph.input_edges(n) for n in self.graph.nodes()}
+        self.keep = {}
+        for e in self.plan.delayed:
+            self.keep[e.source] = max(e.delay, self.keep.get(e.source, 0))
+
+    def run(self, obs: np.ndarray, record=("spikes",)) -> Result:
+        """Outputs, trace, per-node activity and per-core hardware counters for a batch."""
+        record = check_record(record)
+        step = _Step(self, np.asarray(obs, dtype=np.float64))
+        for name in self.plan.held:
+            step.values[name] = self._host(name, step)
+        step.host_messages(self.plan.held)
+        for t in range(self.timesteps):
+            for name in self.plan.cycle:
+                step.values[name] = self._on_chip(name, step)
+            step.end_timestep(t >= self.readout_from)
+        for name in self.plan.step:
+            step.values[name] = self._host(name, step)
+        return step.result(record)
+
+    def _inputs(self, name: str, step) -> list:
+        return [step.delayed(e.source, e.delay) if e.delay else step.values[e.source]
+                for e in self.edges[name]]
+
+    def _host(self, name: str, step) -> np.ndarray:
+        op = self.graph.op(name)
+        return HOST_OPS[type(op)](op, self._inputs(name, step), step.state[name])
+
+    def _on_chip(self, name: str, step) -> np.ndarray:
+        op = self.graph.op(name)
+        chip_op = CHIP_OPS.get(type(op))
+        if chip_op is None:
+            raise SnnCompileError(f"{self.graph.line(name)}: has no on-chip form")
+        return chip_op(self, name, op, self._inputs(name, step), step)
+
+
+def _synapses(sim: Simulator, name: str, op: ops.IntDense, xs, step) -> np.ndarray:
+    """Delivered spikes x weight rows, per destination core; counts synaptic ops there."""
+    spikes = xs[0]
+    target = next(n for n in sim.graph.consumers(name) if sim.graph.op(n).traits.neurons)
+    out = np.zeros((spikes.shape[0], op.size), dtype=np.int64)
+    delivered = int(spikes.sum())
+    weight_t = step.state[name]["weight_t"]
+    for core in sim.chip.layer_cores[target]:
+        sl = slice(core.lo, core.hi)
+        out[:, sl], wrapped = fx.int_dense(spikes, weight_t[:, sl], op.bias[sl], op.shift,
+                                           op.current_bits)
+        step.count(core.index, synaptic_ops=delivered * (core.hi - core.lo))
+        step.activity[name].wraps += wrapped
+    step.activity[name].synaptic_events += delivered * op.size
+    return out
+
+
+def _neurons(sim: Simulator, name: str, op, xs, step) -> np.ndarray:
+    """Compartment updates core by core; spikes become messages along the routes."""
+    current, state = fx.sum_inputs(xs), step.state[name]
+    s_new = np.zeros_like(state["s"])
+    for core in sim.chip.layer_cores[name]:
+        sl = slice(core.lo, core.hi)
+        busy = (current[:, sl] != 0) | (state["v"][:, sl] != 0)
+        if "u" in state:
+            busy |= state["u"][:, sl] != 0
+        NEURON_STEP[type(op)](op, state, current, sl, s_new, step.activity[name])
+        spikes = int(s_new[:, sl].sum())
+        active = int(busy.sum())
+        step.count(core.index, neuron_updates_active=active,
+                   neuron_updates_idle=busy.size - active, spikes=spikes)
+        for route in step.routes_of(name, core.index):
+            step.count(core.index, messages=spikes * len(route.destinations),
+                       messages_in_tile=spikes * route.in_tile, hops_ew=spikes * route.hops_ew,
+                       hops_ns=spikes * route.hops_ns)
+    state["s"] = s_new
+    act = step.activity[name]
+    act.neuron_updates += s_new.size
+    act.spikes += int(s_new.sum())
+    return s_new
+
+
+def _lif_slice(op: ops.IntLIF, state, current, sl, s_new, act) -> None:
+    v, s, saturated = fx.lif_step(state["v"][:, sl], state["s"][:, sl], current[:, sl], op.decay,
+                                  op.threshold[sl], op.reset, op.v_bits)
+    state["v"][:, sl], s_new[:, sl] = v, s
+    act.saturations += saturated
+
+
+def _cuba_slice(op: ops.IntCubaLIF, state, current, sl, s_new, act) -> None:
+    u, v, s, saturated, wrapped = fx.cuba_lif_step(
+        state["u"][:, sl], state["v"][:, sl], state["s"][:, sl], current[:, sl],
+        op.decay_current, op.decay, op.threshold[sl], op.reset, op.current_bits, op.v_bits)
+    state["u"][:, sl], state["v"][:, sl], s_new[:, sl] = u, v, s
+    act.saturations += saturated
+    act.wraps += wrapped
+
+
+CHIP_OPS = {ops.IntDense: _synapses, ops.IntLIF: _neurons, ops.IntCubaLIF: _neurons}
+NEURON_STEP = {ops.IntLIF: _lif_slice, ops.IntCubaLIF: _cuba_slice}
+
+
+def _require_chip_graph(graph: Graph) -> None:
+    floats = graph.nodes_where(lambda op: not op.traits.integer and op.traits.role == "")
+    if floats:
+        raise SnnCompileError(f"the loihi backend runs integer graphs (compile with --target "
+                              f"loihi1 or loihi2); node {floats[0]!r} is a float op")
+
+
+class _Step:
+    """The mutable state of one run: values, delay lines, op states, counters."""
+
+    def __init__(self, sim: Simulator, obs: np.ndarray):
+        self.sim, batch = sim, obs.shape[0]
+        g = sim.graph
+        self.values = {g.input_node(): obs}
+        self.state = {n: {v: np.zeros((batch, g.op(n).size), np.int64)
+                          for v in g.op(n).traits.state} for n in g.nodes()}
+        for n in g.nodes_where(lambda op: hasattr(op, "weight") and op.traits.consumes == "any"):
+            self.state[n]["weight_t"] = g.op(n).weight.T.astype(np.int64)
+        self.history: dict[str, list] = {}
+        self.activity = {n: Activity() for n in g.nodes()}
+        self.per_core = [dict.fromkeys(COUNTERS, 0) for _ in sim.chip.cores]
+        self.trace = {n: ([], []) for n in sim.plan.cycle if g.op(n).traits.neurons}
+        self.routes = {(r.source, layer): [] for layer, rs in sim.chip.routes.items() for r in rs}
+        for layer, rs in sim.chip.routes.items():
+            for r in rs:
+                self.routes[(r.source, layer)].append(r)
+        self.batch = batch
+
+    def routes_of(self, layer: str, core: int) -> list:
+        return self.routes.get((core, layer), [])
+
+    def count(self, core: int, **counts) -> None:
+        entry = self.per_core[core]
+        for key, value in counts.items():
+            entry[key] += value
+
+    def delayed(self, source: str, delay: int) -> np.ndarray:
+        past = self.history.get(source, [])
+        if len(past) >= delay:
+            return past[-delay]
+        return np.zeros((self.batch, self.sim.graph.op(source).size), np.int64)
+
+    def host_messages(self, held: tuple) -> None:
+        """Bias writes of the injected layer-1 current, once per control step per drone."""
+        g = self.sim.graph
+        injected = [n for n in held if any(g.op(c).traits.neurons for c in g.consumers(n))]
+        self.host = self.batch * sum(g.op(n).size for n in injected)
+
+    def end_timestep(self, counted: bool) -> None:
+        sim, g = self.sim, self.sim.graph
+        for core in range(len(self.per_core)):
+            self.count(core, barrier_syncs=self.batch)
+        for n, (spikes, membranes) in self.trace.items():
+            spikes.append(self.values[n].astype(np.uint8))
+            membranes.append(self.state[n]["v"].copy())
+        for n, keep in sim.keep.items():
+            past = self.history.setdefault(n, [])
+            past.append(self.values[n])
+            del past[:-keep]
+        if counted:
+            for r in sim.plan.readouts:
+                self.state[r]["sum"] = fx.accumulate_counts(self.state[r]["sum"],
+                                                            self.values[g.source(r)])
+
+    def result(self, record) -> Result:
+        g = self.sim.graph
+        readout_reads = self.batch * sum(g.op(r).size for r in self.sim.plan.readouts)
+        out = Result(outputs=self.values[g.output_node()], activity=self.activity)
+        if "spikes" in record:
+            out.spikes = {n: np.stack(s) for n, (s, _) in self.trace.items()}
+        if "membranes" in record:
+            out.membranes = {n: np.stack(m) for n, (_, m) in self.trace.items()}
+        total = {k: sum(core[k] for core in self.per_core) for k in COUNTERS}
+        total["host_messages"] = self.host + readout_reads
+        out.hardware = {"per_core": self.per_core, "total": total, "batch": self.batch,
+                        "timesteps": self.sim.timesteps, "timing": self.sim.timing,
+                        "window": self.sim.window, "chip": self.sim.chip.summary()}
+        return out
