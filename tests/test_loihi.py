@@ -1,0 +1,139 @@
+"""The Loihi-style simulator: bit-exact with numpy-int (shipped policy, random graphs), hand
+counts of events and hops, the energy model as a dot product, hardware timing, mapping errors."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from snncompile.backends import numpy_ref
+from snncompile.backends.loihi import inference_report
+from snncompile.backends.loihi.sim import Simulator
+from snncompile.errors import SnnCompileError
+from snncompile.integer import energy
+from snncompile.integer.quantize import quantize
+from snncompile.integer.targets import LOIHI1, LOIHI2
+from snncompile.ir import serialize
+from snncompile.lower.builders import policy_attrs, spiking_mlp
+from tests.conformance.cases import _int_wrap
+
+GOLDEN = Path(__file__).parent / "golden"
+
+
+@pytest.mark.parametrize("target", ["loihi1", "loihi2"])
+def test_aligned_timing_is_bit_identical_to_numpy_int_on_the_shipped_policy(target):
+    graph = serialize.load(GOLDEN / f"snn_c10_{target}.v1.snn")
+    with np.load(GOLDEN / "shipped_actions.npz") as data:
+        obs, expected = data["snn_c10/obs"], data[f"snn_c10/{target}"]
+    ours = Simulator(graph, LOIHI1 if target == "loihi1" else LOIHI2).run(obs)
+    assert ours.outputs.tobytes() == expected.tobytes()
+
+
+def _random_snn(seed: int, cuba: bool, recurrent: bool):
+    """A seeded random float graph: 5 -> 12 -> 10 -> 3, CubaLIF or LIF, optional recurrence."""
+    from snncompile.ir import ops
+    from snncompile.ir.graph import Graph
+
+    rng = np.random.default_rng(seed)
+    sizes = [5, 12, 10]
+    graph = Graph(policy_attrs(8, 5, 3, {"kind": "snn", "network": "actor", "file": "r"}))
+    prev = graph.add("obs", ops.Input(5))
+    for i, (a, b) in enumerate(zip(sizes, sizes[1:]), start=1):
+        prev = graph.add(f"fc{i}", ops.Dense(rng.normal(0, 0.8, (b, a)), rng.normal(0.3, 0.2, b)),
+                         prev)
+        neuron = ops.CubaLIF(b, 0.7, 0.9, 1.0) if cuba else ops.LIF(b, 0.9, 1.0)
+        prev = graph.add(f"lif{i}", neuron, prev)
+    if recurrent:
+        graph.add("rec2", ops.Dense(rng.normal(0, 0.3, (10, 10)), np.zeros(10)), [("lif2", 1)])
+        graph.connect("rec2", "lif2")
+    graph.add("rate", ops.RateReadout(10), "lif2")
+    graph.add("head", ops.Dense(rng.normal(0, 0.5, (3, 10)), np.zeros(3)), "rate")
+    graph.add("action", ops.Output(3), "head")
+    return graph
+
+
+def _first_divergence(ref, ours) -> str:
+    for node, spikes in ref.spikes.items():
+        diff = np.argwhere(spikes != ours.spikes[node])
+        if diff.size:
+            t, b, n = diff[0]
+            return f"first divergence: {node}, timestep {t}, observation {b}, neuron {n}"
+    return "outputs differ with identical spikes"
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_differential_against_numpy_int_on_random_integer_graphs(seed):
+    float_graph = _random_snn(seed, cuba=seed % 2 == 1, recurrent=seed % 3 == 0)
+    obs = np.random.default_rng(100 + seed).normal(0, 1.5, (200, 5))
+    profile = replace(LOIHI2, neurons_per_core=4)  # every layer split over several cores
+    int_graph = quantize(float_graph, profile, obs)[0]
+    ref = numpy_ref.run(int_graph, obs, membranes=True)
+    ours = Simulator(int_graph, profile).run(obs, record=("spikes", "membranes"))
+    assert len(Simulator(int_graph, profile).chip.cores) == 6
+    assert ours.outputs.tobytes() == ref.outputs.tobytes(), _first_divergence(ref, ours)
+    for node in ref.membranes:
+        assert np.array_equal(ours.membranes[node], ref.membranes[node]), node
+
+
+TWO_CORES = replace(LOIHI2, name="loihi2", cores_per_tile=1, mesh_tiles_x=2)
+
+
+def test_counters_and_hops_equal_hand_counts_on_two_cores():
+    """lif1 (core 0, tile (0,0)) spikes at t = 0 and 2; each spike is one message to lif
+    (core 1, tile (1,0)): one east-west hop, one synaptic op (one neuron there)."""
+    result = Simulator(_int_wrap(), TWO_CORES).run(np.array([[1.0]]))
+    core0, core1 = result.hardware["per_core"]
+    assert core0["spikes"] == 2 and core0["messages"] == 2 and core0["hops_ew"] == 2
+    assert core0["hops_ns"] == 0 and core0["messages_in_tile"] == 0
+    assert core1["synaptic_ops"] == 2 and core1["spikes"] == 0
+    assert core0["neuron_updates_active"] == 4  # the injected current never stops
+    assert core1["neuron_updates_active"] == 4  # -56 from t = 0 on: never idle again
+    assert core0["barrier_syncs"] == core1["barrier_syncs"] == 4
+    assert result.hardware["total"]["host_messages"] == 2  # one bias write, one count read
+
+
+def test_energy_is_the_dot_product_of_counts_and_table():
+    counts = {"synaptic_ops": 10, "neuron_updates_active": 3, "neuron_updates_idle": 2,
+              "messages_in_tile": 4, "hops_ew": 5, "hops_ns": 1, "barrier_syncs": 2}
+    cost = energy.inference_cost(counts, [counts], 2, energy.DAVIES2018, 0.01)
+    by_hand = (10 * 23.6 + 3 * 81 + 2 * 52 + 4 * 1.7 + 5 * 3.0 + 1 * 4.0) * 1e-12
+    assert cost["energy_per_inference_j"] == pytest.approx(by_hand)
+    busy = 10 * 3.5 + 3 * 8.4 + 2 * 5.3 + 4 * 2.1 + 5 * 4.1 + 1 * 6.5
+    assert cost["time_per_timestep_s"] == pytest.approx((busy / 2 + 465) * 1e-9)
+    assert cost["shortcut_energy_j"] == pytest.approx(10 * 23.6e-12)
+
+
+def test_report_per_inference_divides_by_inferences():
+    sim = Simulator(_int_wrap(), TWO_CORES)
+    result = sim.run(np.ones((3, 1)))
+    report = inference_report(sim, result.hardware["total"], result.hardware["per_core"], 3,
+                              0.01, "sanafe")
+    assert report["synops_per_inference"] == 2 and report["spikes_per_inference"] == 2
+    assert report["hops_per_inference"] == 2 and report["cores_used"] == 2
+    assert report["energy"]["table"] == "sanafe"
+
+
+def test_hardware_timing_delays_each_layer_hop_by_one_timestep():
+    sim = Simulator(_int_wrap(), TWO_CORES, timing="hardware")
+    assert sim.timesteps == 5  # C + depth - 1
+    result = sim.run(np.array([[1.0]]), record=("spikes", "membranes"))
+    assert result.spikes["lif1"][:, 0, 0].tolist() == [1, 0, 1, 0, 1]
+    assert result.membranes["lif"][:, 0, 0].tolist() == [0, -56, -56, -112, -112]
+    truncated = Simulator(_int_wrap(), TWO_CORES, timing="hardware", window="truncate")
+    assert truncated.timesteps == 4
+
+
+def test_float_graphs_and_over_large_networks_get_named_errors():
+    with pytest.raises(SnnCompileError, match="runs integer graphs"):
+        Simulator(_random_snn(0, False, False), LOIHI2)
+    rng = np.random.default_rng(0)
+    layers = [(rng.normal(0, 0.3, (140_000, 5)), np.zeros(140_000))]
+    big = spiking_mlp(layers, (rng.normal(0, 0.01, (2, 140_000)), np.zeros(2)),
+                      dict(beta=0.9, threshold=1.0, reset="zero", reset_timing="delayed"),
+                      policy_attrs(2, 5, 2, {"kind": "snn", "network": "actor", "file": "b"}),
+                      "action")
+    int_graph = quantize(big, LOIHI1, rng.normal(0, 1, (50, 5)))[0]
+    with pytest.raises(SnnCompileError, match="node 'lif1': the graph needs 137 cores, loihi1 "
+                                              "has 128"):
+        Simulator(int_graph, LOIHI1)
