@@ -159,7 +159,9 @@ def test_ann_baseline_architecture():
 
 
 def test_without_a_c_compiler_the_fused_stack_falls_back_to_numba(monkeypatch, tmp_path):
-    monkeypatch.setattr(native.shutil, "which", lambda name: None)
+    from snncompile import cbuild
+
+    monkeypatch.setattr(cbuild.shutil, "which", lambda name: None)
     native._library.cache_clear()
     try:
         assert not native.available()

@@ -22,8 +22,11 @@ event is counted from the delivered spikes.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
+from snncompile.backends.loihi import sim_native
 from snncompile.backends.loihi.chip import Chip
 from snncompile.backends.result import Activity, Result, check_record
 from snncompile.errors import SnnCompileError
@@ -103,10 +106,21 @@ class Simulator:
         self.keep = {}
         for e in self.plan.delayed:
             self.keep[e.source] = max(e.delay, self.keep.get(e.source, 0))
+        self.weight_t = {n: self.graph.op(n).weight.T.astype(np.int64) for n in
+                         self.graph.nodes_where(lambda op: op.traits.consumes == "any")}
+        self.routes_by = {}
+        for layer, routes in self.chip.routes.items():
+            for r in routes:
+                self.routes_by.setdefault((r.source, layer), []).append(r)
+        self.kernel, self.kernel_reason = _choose_kernel(self)
 
     def run(self, obs: np.ndarray, record=("spikes",)) -> Result:
-        """Outputs, trace, per-node activity and per-core hardware counters for a batch."""
+        """Outputs, trace, per-node activity and per-core hardware counters for a batch. With
+        nothing to record, the C kernel runs the cycles (when available and the graph fits
+        it; `kernel_reason` says why not); the Python model otherwise."""
         record = check_record(record)
+        if not record and self.kernel is not None:
+            return self._run_native(np.asarray(obs, dtype=np.float64))
         step = _Step(self, np.asarray(obs, dtype=np.float64))
         for name in self.plan.held:
             step.values[name] = self._host(name, step)
@@ -118,6 +132,27 @@ class Simulator:
         for name in self.plan.step:
             step.values[name] = self._host(name, step)
         return step.result(record)
+
+    def _run_native(self, obs: np.ndarray) -> Result:
+        step = _Step(self, obs)
+        for name in self.plan.held:
+            step.values[name] = self._host(name, step)
+        step.host_messages(self.plan.held)
+        counts, counters = sim_native.run(self.kernel, self, [step.values[n] for n in
+                                                             self.kernel.held_nodes],
+                                          obs.shape[0])
+        offset = 0
+        for r in self.plan.readouts:
+            size = self.graph.op(r).size
+            step.values[r] = counts[:, offset:offset + size]
+            offset += size
+        for name in self.plan.step:
+            if name not in self.plan.readouts:
+                step.values[name] = self._host(name, step)
+        for core, row in zip(step.per_core, counters):
+            core.update(zip(sim_native.KERNEL_COUNTERS, row.tolist()))
+        step.per_core_activity(self.chip)
+        return step.result(())
 
     def _inputs(self, name: str, step) -> list:
         return [step.delayed(e.source, e.delay) if e.delay else step.values[e.source]
@@ -197,6 +232,18 @@ CHIP_OPS = {ops.IntDense: _synapses, ops.IntLIF: _neurons, ops.IntCubaLIF: _neur
 NEURON_STEP = {ops.IntLIF: _lif_slice, ops.IntCubaLIF: _cuba_slice}
 
 
+def _choose_kernel(sim: Simulator):
+    """(packed tables, None) for the C kernel, or (None, why the Python model runs)."""
+    wanted = os.environ.get("SNNCOMPILE_CHIP_KERNEL", "c")
+    if wanted == "python":
+        return None, "SNNCOMPILE_CHIP_KERNEL=python"
+    lib = sim_native.library()
+    if isinstance(lib, str):
+        return None, lib
+    packed = sim_native.pack(sim)
+    return (None, packed) if isinstance(packed, str) else (packed, None)
+
+
 def _require_chip_graph(graph: Graph) -> None:
     floats = graph.nodes_where(lambda op: not op.traits.integer and op.traits.role == "")
     if floats:
@@ -213,20 +260,16 @@ class _Step:
         self.values = {g.input_node(): obs}
         self.state = {n: {v: np.zeros((batch, g.op(n).size), np.int64)
                           for v in g.op(n).traits.state} for n in g.nodes()}
-        for n in g.nodes_where(lambda op: hasattr(op, "weight") and op.traits.consumes == "any"):
-            self.state[n]["weight_t"] = g.op(n).weight.T.astype(np.int64)
+        for n, weight_t in sim.weight_t.items():
+            self.state[n]["weight_t"] = weight_t
         self.history: dict[str, list] = {}
         self.activity = {n: Activity() for n in g.nodes()}
         self.per_core = [dict.fromkeys(COUNTERS, 0) for _ in sim.chip.cores]
         self.trace = {n: ([], []) for n in sim.plan.cycle if g.op(n).traits.neurons}
-        self.routes = {(r.source, layer): [] for layer, rs in sim.chip.routes.items() for r in rs}
-        for layer, rs in sim.chip.routes.items():
-            for r in rs:
-                self.routes[(r.source, layer)].append(r)
         self.batch = batch
 
     def routes_of(self, layer: str, core: int) -> list:
-        return self.routes.get((core, layer), [])
+        return self.sim.routes_by.get((core, layer), [])
 
     def count(self, core: int, **counts) -> None:
         entry = self.per_core[core]
@@ -244,6 +287,13 @@ class _Step:
         g = self.sim.graph
         injected = [n for n in held if any(g.op(c).traits.neurons for c in g.consumers(n))]
         self.host = self.batch * sum(g.op(n).size for n in injected)
+
+    def per_core_activity(self, chip: Chip) -> None:
+        """Per-layer spikes and neuron updates from the kernel's per-core counters."""
+        for core, counts in zip(chip.cores, self.per_core):
+            act = self.activity[core.node]
+            act.spikes += counts["spikes"]
+            act.neuron_updates += counts["neuron_updates_active"] + counts["neuron_updates_idle"]
 
     def end_timestep(self, counted: bool) -> None:
         sim, g = self.sim, self.sim.graph
@@ -273,5 +323,5 @@ class _Step:
         total["host_messages"] = self.host + readout_reads
         out.hardware = {"per_core": self.per_core, "total": total, "batch": self.batch,
                         "timesteps": self.sim.timesteps, "timing": self.sim.timing,
-                        "window": self.sim.window, "chip": self.sim.chip.summary()}
+                        "window": self.sim.window}
         return out

@@ -91,14 +91,12 @@ def quantize(x: np.ndarray, scale: float, bits: int) -> tuple[np.ndarray, int]:
 
 def encode_mant_exp(value: np.ndarray, mant_bits: int, exp_bits: int):
     """Loihi-style value = mant << exp with a signed mant_bits mantissa and exp in
-    [0, 2^exp_bits - 1]; the smallest exponent that fits each value. Returns (mant, exp)."""
+    [0, 2^exp_bits - 1]; the smallest exponent that fits each value. Returns (mant, exp).
+    exp = how many of limit << 0, limit << 1, ... lie below |value| (capped at the top)."""
     value = np.asarray(value, dtype=np.int64)
     limit = (1 << (mant_bits - 1)) - 1
-    exp = np.zeros_like(value)
-    for e in range(1 << exp_bits):
-        too_big = np.abs(value) > (limit << e)
-        exp = np.where(too_big, e + 1, exp)
-    exp = np.minimum(exp, (1 << exp_bits) - 1)
+    bounds = np.array([limit << e for e in range(1 << exp_bits)], dtype=np.int64)
+    exp = np.minimum(np.searchsorted(bounds, np.abs(value), side="left"), (1 << exp_bits) - 1)
     mant = np.clip(round_to_int(value / (1 << exp).astype(np.float64)), -limit, limit)
     return mant, exp
 

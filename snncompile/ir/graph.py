@@ -45,6 +45,7 @@ class Graph:
     def __init__(self, attrs: dict | None = None):
         self._g = nx.MultiDiGraph()
         self.attrs = dict(attrs or {})
+        self._order = None  # cached topological order; add() and connect() reset it
 
     def add(self, name: str, op, inputs=None) -> str:
         """Add node `name` computing `op`; inputs: None, a node name, or a list of names or
@@ -57,6 +58,7 @@ class Graph:
             if source not in self._g:
                 raise GraphError(f"node {name!r}: unknown input node {source!r}")
         self._g.add_node(name, op=op, order=len(self._g))
+        self._order = None
         for source, delay in pending:
             self.connect(source, name, delay)
         return name
@@ -69,6 +71,7 @@ class Graph:
                 raise GraphError(f"edge {source!r} -> {target!r}: unknown node {name!r}")
         port = len(self.inputs(target))
         self._g.add_edge(source, target, key=port, delay=int(delay))
+        self._order = None
 
     def op(self, name: str):
         """The op of node `name`."""
@@ -98,9 +101,12 @@ class Graph:
     def nodes(self) -> list[str]:
         """Node names in a stable topological order of the delay-0 edges (ties broken by
         insertion order)."""
+        if self._order is not None:
+            return list(self._order)
         try:
-            return list(nx.lexicographical_topological_sort(
+            self._order = tuple(nx.lexicographical_topological_sort(
                 self._same_cycle_view(), key=lambda n: self._g.nodes[n]["order"]))
+            return list(self._order)
         except nx.NetworkXUnfeasible:
             raise GraphError(f"graph has a cycle with no delay edge: {self._cycle_names()}; "
                              "break the loop with a delay edge (connect(..., delay=1))") from None

@@ -12,17 +12,14 @@ Rows are split over a small thread pool (ctypes releases the GIL during a call).
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import platform
-import shutil
 import subprocess
-import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+
+from snncompile.cbuild import build_library, compiler
 
 SOURCES = Path(__file__).parent / "csrc"
 # The forward must round like the reference: no contraction into fused multiply-adds.
@@ -35,61 +32,22 @@ _FLOAT_P = ctypes.c_void_p
 _SCALARS = [ctypes.c_int, ctypes.c_int, ctypes.c_float, ctypes.c_float]
 
 
-def _compiler() -> str | None:
-    return shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-
-
-def _cpu_signature() -> str:
-    try:
-        flags = [ln for ln in Path("/proc/cpuinfo").read_text().splitlines()
-                 if ln.startswith("flags")]
-        return flags[0] if flags else platform.processor()
-    except OSError:
-        return platform.processor()
-
-
-def _cache_dir() -> Path:
-    base = os.environ.get("SNNCOMPILE_CACHE") or os.environ.get("XDG_CACHE_HOME") \
-        or Path.home() / ".cache"
-    return Path(base) / "snncompile"
-
-
-def _build(compiler: str) -> Path:
+def _build() -> Path:
     """Compile the kernels (if this machine has not yet) and return the library's path."""
-    files = sorted(SOURCES.glob("*.[ch]"))
-    key = hashlib.sha256()
-    for f in files:
-        key.update(f.name.encode() + f.read_bytes())
-    key.update(repr((compiler, COMMON_FLAGS, FLAGS, _cpu_signature())).encode())
-    target = _cache_dir() / f"liblif-{key.hexdigest()[:16]}.so"
-    if target.exists():
-        return target
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-        objects = []
-        for name, flags in FLAGS.items():
-            obj = Path(tmp) / (name + ".o")
-            subprocess.run([compiler, *COMMON_FLAGS, *flags, "-c", str(SOURCES / name), "-o",
-                            str(obj)], check=True, capture_output=True, text=True)
-            objects.append(str(obj))
-        built = Path(tmp) / target.name
-        subprocess.run([compiler, "-shared", *objects, "-o", str(built)], check=True,
-                       capture_output=True, text=True)
-        os.replace(built, target)  # atomic: a half-written library is never loaded
-    return target
+    return build_library("lif", {SOURCES / name: flags for name, flags in FLAGS.items()},
+                         COMMON_FLAGS, headers=sorted(SOURCES.glob("*.h")))
 
 
 @lru_cache(maxsize=1)
 def _library():
     """The loaded library, or the one-line reason it is not available."""
-    compiler = _compiler()
-    if compiler is None:
+    if compiler() is None:
         return "no C compiler (set CC or install gcc)"
     try:
-        lib = ctypes.CDLL(str(_build(compiler)))
+        lib = ctypes.CDLL(str(_build()))
     except subprocess.CalledProcessError as err:
         first = (err.stderr or "").strip().splitlines()
-        return f"{compiler} failed: {first[0] if first else err}"
+        return f"{compiler()} failed: {first[0] if first else err}"
     except OSError as err:
         return f"cannot build or load the C kernels: {err}"
     lib.lif_forward.argtypes = _SCALARS + [_FLOAT_P] * 7
