@@ -20,6 +20,10 @@ def _cmd_bench(args: argparse.Namespace) -> None:
 
     if args.what == "env":
         result = bench.bench_env(num_envs=args.num_envs, seconds=args.seconds)
+    elif args.what == "sim":
+        from snncompile.backends.loihi.bench import bench_sim
+
+        result = bench_sim(repeats=args.repeats, large=not args.no_large)
     else:
         from snncompile.training import bench as bench_train
 
@@ -28,20 +32,22 @@ def _cmd_bench(args: argparse.Namespace) -> None:
         _print_json(result)
     else:
         for key, value in result.items():
-            if key != "samples":
+            if key not in ("samples", "shipped", "large_network"):
                 print(f"{key:>28}: {value:,.1f}" if isinstance(value, float) else
                       f"{key:>28}: {value}")
 
 
 def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks with JSON output")
-    p.add_argument("what", choices=["env", "train"])
+    p.add_argument("what", choices=["env", "train", "sim"])
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--num-envs", type=int, default=100)
     p.add_argument("--seconds", type=float, default=3.0)
     p.add_argument("--iterations", type=int, default=2, help="PPO iterations per policy (train)")
     p.add_argument("--repeats", type=int, default=2,
-                   help="interleaved runs per policy, best kept (train)")
+                   help="interleaved runs per case, best kept (train, sim)")
+    p.add_argument("--no-large", action="store_true",
+                   help="sim: skip the large synthetic network")
     p.set_defaults(func=_cmd_bench)
 
 def _cmd_train(args: argparse.Namespace) -> None:
