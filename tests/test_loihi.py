@@ -1,6 +1,7 @@
 """The Loihi-style simulator: bit-exact with numpy-int (shipped policy, random graphs), hand
 counts of events and hops, the energy model as a dot product, hardware timing, mapping errors."""
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -137,3 +138,55 @@ def test_float_graphs_and_over_large_networks_get_named_errors():
     with pytest.raises(SnnCompileError, match="node 'lif1': the graph needs 137 cores, loihi1 "
                                               "has 128"):
         Simulator(int_graph, LOIHI1)
+
+
+@pytest.mark.parametrize("timing", ["aligned", "hardware"])
+@pytest.mark.parametrize("seed", range(4))
+def test_the_c_kernel_equals_the_python_chip_model(monkeypatch, seed, timing):
+    """Same outputs and every per-core counter, kernel vs the readable model."""
+    from snncompile.backends.loihi import sim_native
+
+    if isinstance(sim_native.library(), str):
+        pytest.skip(f"chip kernel unavailable: {sim_native.library()} (needs gcc)")
+    float_graph = _random_snn(seed, cuba=seed % 2 == 1, recurrent=seed < 2)
+    obs = np.random.default_rng(seed).normal(0, 1.5, (70, 5))
+    profile = replace(LOIHI2, neurons_per_core=3, cores_per_tile=2, mesh_tiles_x=2)
+    int_graph = quantize(float_graph, profile, obs)[0]
+    fast = Simulator(int_graph, profile, timing)
+    assert fast.kernel is not None, fast.kernel_reason
+    monkeypatch.setenv("SNNCOMPILE_CHIP_KERNEL", "python")
+    model = Simulator(int_graph, profile, timing)
+    assert model.kernel is None
+    a, b = fast.run(obs, record=()), model.run(obs, record=())
+    assert a.outputs.tobytes() == b.outputs.tobytes()
+    assert a.hardware["per_core"] == b.hardware["per_core"]
+    assert a.hardware["total"] == b.hardware["total"] and a.hardware["total"]["hops_ew"] > 0
+
+
+def test_simulate_verifies_against_numpy_int_and_reports_per_inference(capsys):
+    from snncompile.cli import main
+
+    graph = str(GOLDEN / "snn_c10_loihi2.v1.snn")
+    assert main(["simulate", graph, "--episodes", "3", "--verify", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["verify"]["verdict"] == "PASS" and report["verify"]["steps"] > 100
+    for key in ("energy_per_inference_j", "latency_per_inference_s", "synops_per_inference",
+                "spikes_per_inference", "neuron_updates_per_inference", "cores_used",
+                "hops_per_inference"):
+        assert report[key] >= 0, key
+    assert report["cores_used"] == 3 and report["flight"]["episodes"] == 3
+    assert report["hardware"]["energy"]["estimate"] is True  # Loihi 2 figures are estimates
+
+
+def test_chip_options_and_float_graphs_are_one_line_errors(tmp_path, capsys):
+    from snncompile.cli import main
+    from snncompile.lower import lower_sb3_zip
+
+    shipped = GOLDEN.parent.parent / "examples" / "policies" / "snn_c10.zip"
+    float_graph = serialize.save(lower_sb3_zip(shipped), tmp_path / "f.snn")
+    assert main(["eval", str(float_graph), "--timing", "hardware", "--episodes", "1"]) == 2
+    assert main(["simulate", str(float_graph), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0] == "snncompile: error: --timing applies to --backend loihi only"
+    assert err[1] == "snncompile: error: the loihi backend runs integer graphs (compile with " \
+        "--target loihi1 or loihi2); node 'fc1' is a float op" and len(err) == 2

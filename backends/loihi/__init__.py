@@ -76,10 +76,13 @@ def inference_report(sim: Simulator, total: dict, per_core: list, inferences: in
     """Per-inference counters (NeuroBench names where they exist) and the energy model."""
     n = max(inferences, 1)
     per_inference = {k: v / n for k, v in total.items()}
-    chosen = energy.get_table(table or energy.DEFAULT_TABLE[sim.chip.profile.name])
-    cost = energy.inference_cost(per_inference, [{k: v / n for k, v in c.items()}
-                                                 for c in per_core],
-                                 sim.timesteps, chosen, control_period_s)
+    cores = [{k: v / n for k, v in c.items()} for c in per_core]
+    target = sim.chip.profile.name
+    names = dict.fromkeys([table or energy.DEFAULT_TABLE[target], *energy.TABLES_FOR[target]])
+    costs = {name: energy.inference_cost(per_inference, cores, sim.timesteps,
+                                         energy.get_table(name), control_period_s)
+             for name in names}
+    cost = next(iter(costs.values()))
     return {"target": sim.chip.profile.name, "timing": sim.timing, "window": sim.window,
             "inferences": inferences, "cores_used": len(sim.chip.cores),
             "tiles_used": sim.chip.tiles, "timesteps_per_inference": sim.timesteps,
@@ -92,7 +95,7 @@ def inference_report(sim: Simulator, total: dict, per_core: list, inferences: in
             "counters_per_inference": per_inference,
             "energy_per_inference_j": cost["energy_per_inference_j"],
             "latency_per_inference_s": cost["latency_per_inference_s"] + cost["host"]["time_s"],
-            "energy": cost}
+            "energy": cost, "energy_by_table": costs}
 
 
 def make_controller(graph, timing: str = "aligned", window: str = "extend",

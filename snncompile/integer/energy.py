@@ -74,6 +74,7 @@ LOIHI2_ESTIMATE = EnergyTable("loihi2-estimate", "estimate: the Loihi 1 figures 
 
 TABLES = {t.name: t for t in (DAVIES2018, SANAFE, LOIHI2_ESTIMATE)}
 DEFAULT_TABLE = {"loihi1": "davies2018", "loihi2": "loihi2-estimate"}
+TABLES_FOR = {"loihi1": ("davies2018", "sanafe"), "loihi2": ("loihi2-estimate",)}
 
 # Host <-> chip transfers: no published per-message figure; a plainly labelled estimate of a
 # 32-bit word over the chip's parallel I/O at 10 pJ/bit and 10 ns per word.
