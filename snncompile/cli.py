@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-
-import numpy as np
+import warnings
 
 from snncompile.errors import SnnCompileError
 
@@ -80,12 +79,14 @@ def _controller(args: argparse.Namespace):
     """Torch policy (SB3 zip) or a compiled graph on a backend."""
     from snncompile.flight.evaluate import load_sb3_policy, torch_controller
 
-    if args.policy.endswith(".zip") and args.backend in (None, "torch"):
+    if args.backend in (None, "torch") and _file_kind(args.policy) == "policy":
         if not args.deterministic:
             import torch
 
             torch.manual_seed(args.seed)
         return torch_controller(load_sb3_policy(args.policy), args.deterministic), "torch"
+    if args.backend == "torch":
+        raise SnnCompileError(f"{args.policy}: --backend torch needs a policy zip")
     if not args.deterministic:
         raise SnnCompileError("--stochastic needs the torch policy (graphs output mean actions)")
     from snncompile import backends
@@ -106,15 +107,79 @@ def _controller(args: argparse.Namespace):
     return backends.controller_factory(name)(graph, **options), name
 
 
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+EXTENSIONS = {".snn": "graph", ".zip": "policy", ".nir": "nir"}
+
+
+def _file_kind(path: str) -> str:
+    """"graph", "policy" or "nir", by content (by extension when the content says nothing)."""
+    import zipfile
+    from pathlib import Path
+
+    file = Path(path)
+    if file.is_dir():
+        raise SnnCompileError(f"{file}: is a directory, not a file")
+    if not file.is_file():
+        label = {"graph": "graph ", "policy": "policy ", "nir": "NIR "}.get(
+            EXTENSIONS.get(file.suffix.lower()), "")
+        raise SnnCompileError(f"{file}: no such {label}file")
+    with open(file, "rb") as handle:
+        if handle.read(8) == HDF5_SIGNATURE:
+            return "nir"
+    try:
+        with zipfile.ZipFile(file) as zf:
+            names = set(zf.namelist())
+        if "graph.json" in names:
+            return "graph"
+        if {"data", "policy.pth"} <= names:
+            return "policy"
+    except (zipfile.BadZipFile, OSError):
+        pass
+    return EXTENSIONS.get(file.suffix.lower(), "unknown")
+
+
 def _load_graph(path: str):
     """A .snn graph, or the actor of a policy zip lowered on the fly (imports torch)."""
-    if path.endswith(".zip"):
+    kind = _file_kind(path)
+    if kind == "policy":
         from snncompile.lower import lower_sb3_zip
 
         return lower_sb3_zip(path)
+    if kind == "nir":
+        raise SnnCompileError(f"{path}: is a NIR file; import it first: snncompile nir import "
+                              f"{path} -o GRAPH.snn")
+    if kind == "unknown":
+        raise SnnCompileError(f"{path}: neither an snncompile graph (.snn), a policy zip nor a "
+                              "NIR file")
     from snncompile.ir import serialize
 
     return serialize.load(path)
+
+
+def _output(path: str, *inputs: str):
+    """The output path, refused before any work when it cannot be written as asked."""
+    from pathlib import Path
+
+    out = Path(path)
+    if out.is_dir():
+        raise SnnCompileError(f"-o {out}: is a directory; give a file name")
+    if not out.parent.is_dir():
+        raise SnnCompileError(f"-o {out}: folder {out.parent} does not exist")
+    for given in inputs:
+        if Path(given).resolve() == out.resolve():
+            raise SnnCompileError(f"-o {out}: would overwrite the input {given}")
+    return out
+
+
+def _positive(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
 
 
 def _fly(args: argparse.Namespace, controller, backend: str) -> dict:
@@ -166,6 +231,8 @@ class _Lockstep:
         self.mask = mask
 
     def __call__(self, obs):
+        import numpy as np
+
         actions = self.chip(obs)
         rows = self.mask if hasattr(self, "mask") else slice(None)
         expected = self.reference(obs[rows])
@@ -224,7 +291,7 @@ def _add_eval(sub) -> None:
     p.add_argument("policy", help="SB3 .zip from `snncompile train`, or a compiled .snn graph")
     p.add_argument("--backend", default=None,
                    help="torch (zip only, default for zips) or a backend for graphs (numpy...)")
-    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--episodes", type=_positive, default=1000)
     p.add_argument("--seed", type=int, default=0)
     group = p.add_mutually_exclusive_group()
     group.add_argument("--deterministic", dest="deterministic", action="store_true", default=True)
@@ -250,7 +317,7 @@ def _add_simulate(sub) -> None:
     p = sub.add_parser("simulate", help="fly an integer graph on the simulated Loihi chip: "
                                         "flight, counters, energy and latency per inference")
     p.add_argument("policy", help="integer .snn graph compiled for loihi1 or loihi2")
-    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--episodes", type=_positive, default=100)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dr", action="store_true", help="domain randomization on")
     p.add_argument("--start", choices=["paper", "gate"], default="paper")
@@ -263,57 +330,98 @@ def _add_simulate(sub) -> None:
 
 
 def _parse_approx(items: list[str]) -> dict:
+    from snncompile.ir.ops import RESET_MODES
+
     allowed = {}
     for item in items or []:
         key, _, value = item.partition("=")
         if key != "reset" or not value:
             raise SnnCompileError(f"--allow-approx {item!r}: expected reset=<mode>")
+        if value not in RESET_MODES:
+            raise SnnCompileError(f"--allow-approx {item!r}: unknown reset mode {value!r}; "
+                                  f"modes: {', '.join(RESET_MODES)}")
         allowed[key] = value
     return allowed
 
 
+def _written(args, paths: list) -> None:
+    """Say what was written: on stdout, or on stderr when stdout carries JSON."""
+    line = "wrote " + ", ".join(str(p) for p in paths)
+    print(line, file=sys.stderr if args.json else sys.stdout)
+
+
+def _check_flyable(path: str, graph) -> None:
+    sizes = (graph.op(graph.input_node()).size, graph.op(graph.output_node()).size)
+    if sizes != (20, 4):
+        raise SnnCompileError(f"{path}: graph maps {sizes[0]} inputs to {sizes[1]} outputs "
+                              f"({graph.output_node()!r}); integer targets calibrate in flight, "
+                              "which needs 20 -> 4")
+
+
 def _compile_integer(graph, profile, args, out) -> None:
+    from snncompile.atomic import write_text
     from snncompile.backends import numpy_ref
     from snncompile.flight.evaluate import calibration_observations
     from snncompile.integer import report as quant_report
     from snncompile.ir import serialize
 
-    obs = calibration_observations(numpy_ref.make_controller(graph), args.calibrate_episodes)
-    int_graph, report = quant_report.compile_integer(
-        graph, profile, obs, _parse_approx(args.allow_approx), numpy_ref.run)
+    report_path = _output(str(out.with_name(out.stem + ".report.json")), args.policy)
+    approx = _parse_approx(args.allow_approx)
+    _check_flyable(args.policy, graph)
+    obs = calibration_observations(numpy_ref.make_controller(graph),
+                                   args.calibrate_episodes or 50)
+    int_graph, report = quant_report.compile_integer(graph, profile, obs, approx, numpy_ref.run)
     serialize.save(int_graph, out)
-    report_path = out.with_name(out.stem + ".report.json")
-    report_path.write_text(json.dumps(report, indent=2) + "\n")
+    try:  # the graph and its report are a pair: both or neither
+        write_text(report_path, json.dumps(report, indent=2) + "\n")
+    except OSError as err:
+        out.unlink(missing_ok=True)
+        raise SnnCompileError(f"{report_path}: cannot write the report ({err}); nothing "
+                              "written") from None
     print(json.dumps(report, indent=2) if args.json else quant_report.format_report(report))
-    print(f"wrote {out}, {report_path}")
+    _written(args, [out, report_path])
+
+
+def _float_only_options(args) -> None:
+    given = [flag for flag, value in (("--calibrate-episodes", args.calibrate_episodes),
+                                      ("--allow-approx", args.allow_approx)) if value]
+    if given:
+        raise SnnCompileError(f"{', '.join(given)} applies to integer targets (loihi1, loihi2, "
+                              f"cortex-m7), not {args.target}")
 
 
 def _cmd_compile(args: argparse.Namespace) -> None:
-    from pathlib import Path
-
     from snncompile.integer import targets
     from snncompile.integer.placement import place
     from snncompile.ir import serialize
 
-    out, graph = Path(args.output), _load_graph(args.policy)
+    out = _output(args.output, args.policy)
+    profile = None if args.target == "float" else targets.get_profile(args.target)
+    integer = profile is not None and profile.integer
+    if args.critic and (integer or _file_kind(args.policy) != "policy"):
+        raise SnnCompileError("--critic needs a policy zip and a float target (the critic is "
+                              "not flown, so it is not quantized)")
+    critic_out = _output(str(out.with_name(out.stem + "_critic" + out.suffix)), args.policy) \
+        if args.critic else None
+    graph = _load_graph(args.policy)
     if graph.nodes_where(lambda op: op.traits.integer):
         raise SnnCompileError(f"{args.policy}: already an integer graph (target "
                               f"{graph.attrs.get('target')}); compile the float graph")
-    profile = None if args.target == "float" else targets.get_profile(args.target)
-    if profile is not None and profile.integer:
-        _compile_integer(graph, profile, args, out)
-        return
+    if integer:
+        return _compile_integer(graph, profile, args, out)
+    _float_only_options(args)
+    attrs = {k: v for k, v in graph.attrs.items() if k != "placement"}  # no stale placement
+    graph = graph.map_ops(lambda name, op: op, attrs)
     serialize.save(graph if profile is None else place(graph, profile), out)
-    written = [str(out)]
-    if args.critic:
-        if not args.policy.endswith(".zip"):
-            raise SnnCompileError("--critic needs a policy zip (a graph holds one network)")
+    written = [out]
+    if critic_out is not None:
         from snncompile.lower import lower_sb3_zip
 
-        critic_out = out.with_name(out.stem + "_critic" + out.suffix)
         serialize.save(lower_sb3_zip(args.policy, "critic"), critic_out)
-        written.append(str(critic_out))
-    print("wrote " + ", ".join(written))
+        written.append(critic_out)
+    if args.json:
+        print(json.dumps({"wrote": [str(p) for p in written]}, indent=2))
+    _written(args, written)
 
 
 def _add_compile(sub) -> None:
@@ -323,8 +431,8 @@ def _add_compile(sub) -> None:
     p.add_argument("-o", "--output", required=True, help="graph file to write (.snn)")
     p.add_argument("--target", default="float",
                    help="float, cortex-m7-float, or an integer target: loihi1, loihi2, cortex-m7")
-    p.add_argument("--calibrate-episodes", type=int, default=50,
-                   help="integer targets: episodes flown to calibrate current ranges")
+    p.add_argument("--calibrate-episodes", type=_positive, default=None,
+                   help="integer targets: episodes flown to calibrate current ranges (50)")
     p.add_argument("--allow-approx", action="append", metavar="reset=zero",
                    help="approximate semantics the target lacks (e.g. Loihi 1's reset)")
     p.add_argument("--json", action="store_true", help="print the quantization report as JSON")
@@ -355,6 +463,7 @@ def _cmd_check(args: argparse.Namespace) -> None:
     from snncompile.flight.evaluate import load_sb3_policy
 
     graph, model = _load_graph(args.file), load_sb3_policy(args.against)
+    _check_same_policy(args, graph)
     obs = check.recorded_observations(model, args.observations, args.seed)
     dtype = {"numpy": "float64", "numpy-f32": "float32"}[args.backend]
     report = {"file": args.file, "against": args.against, "backend": args.backend,
@@ -364,6 +473,23 @@ def _cmd_check(args: argparse.Namespace) -> None:
         controller = backends.controller_factory(args.backend)(graph)
         report["closed_loop"] = check.closed_loop(model, controller, args.episodes, args.seed)
     print(json.dumps(report, indent=2) if args.json else _check_summary(report))
+
+
+def _check_same_policy(args, graph) -> None:
+    """check compares a float graph with the very policy it was lowered from."""
+    import hashlib
+    from pathlib import Path
+
+    if graph.nodes_where(lambda op: op.traits.integer):
+        raise SnnCompileError(f"{args.file}: an integer graph; check compares float graphs with "
+                              "their torch policy (for integer graphs: the compile report, or "
+                              "`simulate --verify` against numpy-int)")
+    source = graph.attrs.get("source", {})
+    digest = hashlib.sha256(Path(args.against).read_bytes()).hexdigest()
+    if source.get("sha256") and source["sha256"] != digest:
+        raise SnnCompileError(f"{args.file} was compiled from {source.get('file')} (sha256 "
+                              f"{source['sha256'][:12]}), not from {args.against} (sha256 "
+                              f"{digest[:12]})")
 
 
 def _check_summary(report: dict) -> str:
@@ -387,7 +513,7 @@ def _add_check(sub) -> None:
     p.add_argument("file", help=".snn graph")
     p.add_argument("--against", required=True, help="the SB3 policy zip it came from")
     p.add_argument("--backend", choices=["numpy", "numpy-f32"], default="numpy")
-    p.add_argument("--observations", type=int, default=10000)
+    p.add_argument("--observations", type=_positive, default=10000)
     p.add_argument("--episodes", type=int, default=0, help="closed-loop episodes (0: skip)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true")
@@ -397,13 +523,16 @@ def _add_check(sub) -> None:
 def _cmd_nir(args: argparse.Namespace) -> None:
     from snncompile.ir import nir_io, serialize
 
+    out = _output(args.output, args.file)
     if args.action == "export":
-        nir_io.export_nir(_load_graph(args.file), args.output)
+        if args.cycles or args.reset or args.reset_timing:
+            raise SnnCompileError("--cycles, --reset and --reset-timing apply to nir import")
+        nir_io.export_nir(_load_graph(args.file), out)
     else:
         graph = nir_io.import_nir(args.file, cycles=args.cycles, reset=args.reset,
                                   reset_timing=args.reset_timing)
-        serialize.save(graph, args.output)
-    print(f"wrote {args.output}")
+        serialize.save(graph, out)
+    print(f"wrote {out}")
 
 
 def _add_nir(sub) -> None:
@@ -411,10 +540,12 @@ def _add_nir(sub) -> None:
     p.add_argument("action", choices=["export", "import"])
     p.add_argument("file", help="graph to export, or NIR file to import")
     p.add_argument("-o", "--output", required=True)
-    p.add_argument("--cycles", type=int, default=None, help="import: cycles per control step")
-    p.add_argument("--reset", choices=["zero", "subtract", "none"], default="zero",
-                   help="import without snncompile metadata: reset mode to assume")
-    p.add_argument("--reset-timing", choices=["delayed", "immediate"], default="delayed")
+    p.add_argument("--cycles", type=_positive, default=None,
+                   help="import: cycles per control step")
+    p.add_argument("--reset", choices=["zero", "subtract", "none"], default=None,
+                   help="import without snncompile metadata: reset mode to assume (zero)")
+    p.add_argument("--reset-timing", choices=["delayed", "immediate"], default=None,
+                   help="import without snncompile metadata: reset timing (delayed)")
     p.set_defaults(func=_cmd_nir)
 
 
@@ -438,11 +569,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"snncompile: warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; user errors print one line and exit with status 2."""
     args = build_parser().parse_args(argv)
     try:
-        code = args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning
+            code = args.func(args)
     except SnnCompileError as err:
         print(f"snncompile: error: {err}", file=sys.stderr)
         return 2

@@ -40,7 +40,7 @@ def test_unknown_backend_is_a_one_line_error(policy_zips, tmp_path, capsys):  # 
     capsys.readouterr()
     assert main(["eval", str(graph), "--backend", "loihi9", "--episodes", "2"]) == 2
     assert capsys.readouterr().err.strip() == ("snncompile: error: unknown backend 'loihi9'; "
-                                               "known backends: numpy, numpy-f32, numpy-int")
+                                               "known backends: numpy, numpy-f32, numpy-int, loihi")
 
 
 def test_check_reports_agreement_and_explains_flips(policy_zips, tmp_path, capsys):  # noqa: F811
@@ -103,7 +103,7 @@ def test_show_prints_the_placement_of_a_2048_neuron_layer_on_loihi1(tmp_path, ca
     capsys.readouterr()
     assert main(["show", str(out)]) == 0
     shown = capsys.readouterr().out.splitlines()
-    assert "# placement on loihi1: 3 core(s)" in shown
+    assert "# placement on loihi1: 3 layer slice(s) on 3 core(s)" in shown
     assert any(line.startswith("core   0: lif1[0:1024]  in-axons 0, out-axons 1024")
                for line in shown)
     assert any(line.startswith("core   1: lif1[1024:2048]") for line in shown)

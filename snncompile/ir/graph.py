@@ -186,7 +186,9 @@ def placement_lines(graph: Graph) -> list[str]:
     placement = graph.attrs.get("placement")
     if not placement:
         return []
-    lines = [f"# placement on {placement['target']}: {len(placement['cores'])} core(s)"]
+    cores = len({seg["core"] for seg in placement["cores"]})
+    lines = [f"# placement on {placement['target']}: {len(placement['cores'])} layer slice(s) "
+             f"on {cores} core(s)"]
     for core in placement["cores"]:
         lo, hi = core["neurons"]
         lines.append(f"core {core['core']:>3}: {core['node']}[{lo}:{hi}]  "

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from snncompile.atomic import atomic_path
 from snncompile.errors import SnnCompileError
 from snncompile.ir import ops
 from snncompile.ir.graph import Graph
@@ -103,9 +104,8 @@ def export_nir(graph: Graph, path: str | Path) -> Path:
     edges = [(e.source, e.target) for e in graph.edges()]
     nir_graph = nir.NIRGraph(nodes=nodes, edges=edges, metadata=meta)
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    nir.write(tmp, nir_graph)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        nir.write(tmp, nir_graph)
     return path
 
 
@@ -186,18 +186,23 @@ def _uniform(path: Path, name: str, field: str, values) -> float:
     return float(values[0])
 
 
-def import_nir(path: str | Path, cycles: int | None = None, reset: str = "zero",
-               reset_timing: str = "delayed") -> Graph:
+def import_nir(path: str | Path, cycles: int | None = None, reset: str | None = None,
+               reset_timing: str | None = None) -> Graph:
     """Read a NIR file into a verified graph.
 
     Files written by export_nir come back exactly. Otherwise snnTorch's import convention is
     assumed (dt = 1e-4, reset to zero, delayed reset, a rate readout after the last neuron
     layer, a one-step delay closing each recurrent loop, C = 1 unless `cycles` is given) and a
-    NirAssumptionWarning lists what was assumed."""
+    NirAssumptionWarning lists what was assumed. `reset` and `reset_timing` (defaults "zero"
+    and "delayed") apply only to files without that metadata."""
     path = Path(path)
     nir_graph = _read(path)
     graph_meta = json.loads((nir_graph.metadata or {}).get(META_KEY, "null") or "null")
-    importer = _Importer(path, graph_meta["dt"] if graph_meta else NIR_DT, reset, reset_timing)
+    if graph_meta is not None and (reset or reset_timing):
+        raise SnnCompileError(f"{path}: states its own reset semantics (snncompile metadata); "
+                              "reset and reset_timing apply only to files without it")
+    importer = _Importer(path, graph_meta["dt"] if graph_meta else NIR_DT, reset or "zero",
+                         reset_timing or "delayed")
     graph = _build(nir_graph, path, importer, graph_meta, cycles)
     if importer.assumed or graph_meta is None:
         warnings.warn(f"{path}: no snncompile metadata; assumed dt={importer.dt}, "
@@ -210,6 +215,8 @@ def import_nir(path: str | Path, cycles: int | None = None, reset: str = "zero",
 def _read(path: Path):
     import nir
 
+    if path.is_dir():
+        raise SnnCompileError(f"{path}: is a directory, not a NIR file")
     if not path.is_file():
         raise SnnCompileError(f"{path}: no such NIR file")
     try:

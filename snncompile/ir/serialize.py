@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
+from snncompile.atomic import atomic_path
 from snncompile.errors import SnnCompileError
 from snncompile.ir import ops
 from snncompile.ir.graph import FORMAT_VERSION, Graph
@@ -42,27 +43,28 @@ def save(graph: Graph, path: str | Path) -> Path:
     """Write graph to path atomically; returns the path."""
     path = Path(path)
     verify(graph)
-    tmp = path.with_name(path.name + ".tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("graph.json", json.dumps(graph_to_json(graph), indent=1, sort_keys=True))
         for name in graph.nodes():
             for field, array in ops.array_fields(graph.op(name)).items():
                 buf = io.BytesIO()
                 np.save(buf, array, allow_pickle=False)
                 zf.writestr(f"arrays/{name}.{field}.npy", buf.getvalue())
-    os.replace(tmp, path)
     return path
 
 
 def load(path: str | Path) -> Graph:
     """Read and verify a .snn file; any problem raises SnnCompileError naming the file."""
     path = Path(path)
+    if path.is_dir():
+        raise SnnCompileError(f"{path}: is a directory, not a graph file")
     if not path.is_file():
         raise SnnCompileError(f"{path}: no such graph file")
     try:
         with zipfile.ZipFile(path) as zf:
             graph = _from_zip(zf)
-    except (zipfile.BadZipFile, KeyError, ValueError, OSError, json.JSONDecodeError) as err:
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError, json.JSONDecodeError, TypeError,
+            AttributeError, NotImplementedError, EOFError, zlib.error) as err:
         raise SnnCompileError(f"{path}: corrupt graph file ({type(err).__name__}: {err})") from None
     except SnnCompileError as err:
         raise SnnCompileError(f"{path}: {err}") from None

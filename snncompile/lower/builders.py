@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from snncompile.ir import ops
-from snncompile.ir.graph import FORMAT_VERSION, Graph
+from snncompile.ir.graph import Graph
 from snncompile.ir.lint import verify
 
 CONTROL_PERIOD_S = 0.01  # the env's dt: one control step (facts file, 100 Hz)
@@ -14,8 +14,7 @@ CONTROL_PERIOD_S = 0.01  # the env's dt: one control step (facts file, 100 Hz)
 def policy_attrs(cycles: int, obs_size: int, out_size: int, source: dict) -> dict:
     """Graph attributes every lowered policy carries; actors also carry the action mapping."""
     attrs = {"cycles": int(cycles), "obs_size": int(obs_size), "output_size": int(out_size),
-             "control_period_s": CONTROL_PERIOD_S, "format_version": FORMAT_VERSION,
-             "source": source}
+             "control_period_s": CONTROL_PERIOD_S, "source": source}
     if source.get("network") in ("actor", "action"):
         attrs.update(action_clip=[-1.0, 1.0], action_map="U = (clip(a, -1, 1) + 1) / 2")
     return attrs

@@ -1,0 +1,125 @@
+"""Mistakes a user makes get one-line errors (exit 2), and nothing is left half-written."""
+
+import json
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from snncompile.cli import main
+
+POLICIES = Path(__file__).parent.parent / "examples" / "policies"
+SNN = str(POLICIES / "snn_c10.zip")
+GOLDEN_INT = str(Path(__file__).parent / "golden" / "snn_c10_loihi2.v1.snn")
+
+
+def _error(capsys) -> list[str]:
+    return capsys.readouterr().err.strip().splitlines()
+
+
+@pytest.fixture(scope="module")
+def float_graph(tmp_path_factory):
+    path = tmp_path_factory.mktemp("g") / "snn.snn"
+    assert main(["compile", SNN, "-o", str(path)]) == 0
+    return path
+
+
+@pytest.mark.parametrize("output,message", [
+    ("missing/x.snn", "folder {tmp}/missing does not exist"),
+    ("", "is a directory; give a file name"),
+])
+def test_bad_output_paths_are_refused_before_any_work(tmp_path, capsys, output, message):
+    out = str(tmp_path / output) if output else str(tmp_path)
+    assert main(["compile", SNN, "-o", out]) == 2
+    (line,) = _error(capsys)
+    assert line.startswith("snncompile: error: -o ") and message.format(tmp=tmp_path) in line
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_output_equal_to_input_never_replaces_the_policy(tmp_path, capsys):
+    policy = tmp_path / "p.zip"
+    policy.write_bytes(Path(SNN).read_bytes())
+    assert main(["compile", str(policy), "-o", str(policy)]) == 2
+    assert "would overwrite the input" in _error(capsys)[0]
+    assert policy.read_bytes() == Path(SNN).read_bytes()
+
+
+def test_critic_of_a_graph_writes_nothing(float_graph, tmp_path, capsys):
+    out = tmp_path / "c.snn"
+    assert main(["compile", str(float_graph), "--critic", "-o", str(out)]) == 2
+    assert "--critic needs a policy zip" in _error(capsys)[0] and not out.exists()
+
+
+def test_integer_graph_and_report_are_a_pair(float_graph, tmp_path, capsys):
+    out = tmp_path / "i.snn"
+    (tmp_path / "i.report.json").mkdir()
+    assert main(["compile", str(float_graph), "--target", "loihi2", "-o", str(out),
+                 "--calibrate-episodes", "1"]) == 2
+    assert "i.report.json: is a directory" in _error(capsys)[0] and not out.exists()
+
+
+@pytest.mark.parametrize("argv,option", [
+    (["eval", SNN, "--episodes", "0"], "--episodes"),
+    (["eval", SNN, "--episodes", "-5"], "--episodes"),
+    (["compile", SNN, "-o", "x.snn", "--target", "loihi2", "--calibrate-episodes", "0"],
+     "--calibrate-episodes"),
+    (["simulate", GOLDEN_INT, "--episodes", "0"], "--episodes"),
+])
+def test_non_positive_counts_fail_in_argument_parsing(capsys, argv, option):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    assert f"argument {option}: must be a positive integer" in capsys.readouterr().err
+
+
+def test_check_refuses_integer_graphs_and_other_policies(float_graph, capsys):
+    assert main(["check", GOLDEN_INT, "--against", SNN, "--observations", "10"]) == 2
+    assert main(["check", str(float_graph), "--against", str(POLICIES / "snn_c5.zip"),
+                 "--observations", "10"]) == 2
+    first, second = _error(capsys)
+    assert "an integer graph; check compares float graphs" in first
+    assert "was compiled from snn_c10.zip (sha256" in second and "not from" in second
+
+
+def test_files_are_recognized_by_content(float_graph, tmp_path, capsys):
+    nir_file = tmp_path / "g.nir"
+    assert main(["nir", "export", str(float_graph), "-o", str(nir_file)]) == 0
+    renamed = tmp_path / "policy.bin"
+    renamed.write_bytes(Path(SNN).read_bytes())
+    capsys.readouterr()
+    assert main(["show", str(nir_file)]) == 2
+    assert "is a NIR file; import it first: snncompile nir import" in _error(capsys)[0]
+    assert main(["show", str(renamed)]) == 0  # a policy zip without its extension
+
+
+@pytest.mark.parametrize("document", ["[]", "null", '{"format": "snncompile-graph", '
+                                                    '"version": 2, "attrs": {}, "nodes": {}}'])
+def test_malformed_graph_json_is_a_corrupt_file(float_graph, tmp_path, capsys, document):
+    bad = tmp_path / "bad.snn"
+    with zipfile.ZipFile(float_graph) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.namelist():
+            zout.writestr(item, document if item == "graph.json" else zin.read(item))
+    assert main(["show", str(bad)]) == 2
+    (line,) = _error(capsys)
+    assert line.startswith(f"snncompile: error: {bad}: ")
+
+
+def test_options_are_never_silently_ignored(float_graph, tmp_path, capsys):
+    nir_file = tmp_path / "g.nir"
+    main(["nir", "export", str(float_graph), "-o", str(nir_file)])
+    assert main(["nir", "import", str(nir_file), "--reset", "zero", "-o",
+                 str(tmp_path / "b.snn")]) == 2
+    assert main(["compile", SNN, "--target", "loihi1", "--allow-approx", "reset=bogus", "-o",
+                 str(tmp_path / "x.snn")]) == 2
+    assert main(["compile", SNN, "--calibrate-episodes", "3", "-o", str(tmp_path / "y.snn")]) == 2
+    lines = [line for line in _error(capsys) if "error" in line]
+    assert "reset and reset_timing apply only to files without it" in lines[0]
+    assert "unknown reset mode 'bogus'" in lines[1]
+    assert "--calibrate-episodes applies to integer targets" in lines[2]
+
+
+def test_compile_json_is_valid_json(tmp_path, capsys):
+    assert main(["compile", SNN, "--json", "-o", str(tmp_path / "f.snn")]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == {"wrote": [str(tmp_path / "f.snn")]}
+    assert captured.err.startswith("wrote ")
