@@ -190,3 +190,23 @@ def test_chip_options_and_float_graphs_are_one_line_errors(tmp_path, capsys):
     assert err[0] == "snncompile: error: --timing applies to --backend loihi only"
     assert err[1] == "snncompile: error: the loihi backend runs integer graphs (compile with " \
         "--target loihi1 or loihi2); node 'fc1' is a float op" and len(err) == 2
+
+
+def test_comm_aware_mapping_lowers_hops_and_auto_keeps_the_cheaper():
+    from snncompile.integer.placement import place
+
+    graph = serialize.load(GOLDEN / "snn_c10_loihi2.v1.snn")
+    profile = replace(LOIHI2, neurons_per_core=4)  # 48 cores over 12 tiles
+    obs = np.load(GOLDEN / "shipped_actions.npz")["snn_c10/obs"][:50]
+    hops = {}
+    for mapping in ("greedy", "comm-aware"):
+        placed = place(graph, profile, mapping)
+        cores = placed.attrs["placement"]["cores"]
+        assert sorted(c["core"] for c in cores) == list(range(48))
+        assert max(sum(c["tile"] == t for c in cores) for t in range(12)) <= 4
+        total = Simulator(placed, profile).run(obs, record=()).hardware["total"]
+        hops[mapping] = total["hops_ew"] + total["hops_ns"]
+    assert hops["comm-aware"] < 0.8 * hops["greedy"]
+    auto = place(graph, profile).attrs["placement"]
+    assert auto["mapping"] == "comm-aware"
+    assert auto["mesh_cost"]["comm-aware"] < auto["mesh_cost"]["greedy"]

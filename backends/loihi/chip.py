@@ -1,7 +1,7 @@
 """The chip a placed integer graph runs on: cores, tiles on a 2-D mesh, axon routing tables.
 
-Built once from the graph's placement (snncompile.integer.placement). Core k sits in tile
-k // cores_per_tile; tile j at mesh column j % mesh_tiles_x, row j // mesh_tiles_x. A spike of a
+Built once from the graph's placement (snncompile.integer.placement), which gives each core its
+tile and mesh position (greedy or communication-aware mapping). A spike of a
 neuron on core s is one message to every core of every layer it feeds (its output axons); the
 message travels |dx| east-west and |dy| north-south tile hops (dimension-order routing), or stays
 in its tile. Routes are precomputed per (source core, synapse node) at build time, so the
@@ -64,7 +64,10 @@ class Chip:
 
     @staticmethod
     def _core(seg: dict, p: TargetProfile) -> Core:
-        tile = seg["core"] // p.cores_per_tile
+        if "tile" in seg:  # the placement's mesh mapping
+            return Core(seg["core"], seg["node"], seg["neurons"][0], seg["neurons"][1],
+                        seg["tile"], seg["x"], seg["y"])
+        tile = seg["core"] // p.cores_per_tile  # placements of version-2 files before mapping
         return Core(seg["core"], seg["node"], seg["neurons"][0], seg["neurons"][1], tile,
                     tile % p.mesh_tiles_x, tile // p.mesh_tiles_x)
 

@@ -18,12 +18,15 @@ from __future__ import annotations
 
 import math
 
+import networkx as nx
+
 from snncompile.errors import SnnCompileError
 from snncompile.integer.targets import TargetProfile
 from snncompile.ir.graph import Graph
 from snncompile.ir.lint import verify
 
 MAX_ROUNDS = 64  # fixed-point rounds for layers that feed themselves (recurrence)
+MESH_MAPPINGS = ("greedy", "comm-aware", "auto")
 
 
 class PlacementError(SnnCompileError):
@@ -135,13 +138,105 @@ def _single_cpu(graph: Graph, p: TargetProfile) -> list:
     return segments
 
 
-def place(graph: Graph, profile: TargetProfile) -> Graph:
-    """The graph with its placement on `profile` in attrs["placement"] (a new graph)."""
+def _traffic(graph: Graph, segments: list) -> nx.Graph:
+    """Cores joined by the messages they exchange if every neuron spiked once per timestep
+    (each neuron sends one message to every core of every layer it feeds)."""
+    traffic = nx.Graph()
+    traffic.add_nodes_from(range(len(segments)))
+    by_layer: dict[str, list[int]] = {}
+    for k, seg in enumerate(segments):
+        by_layer.setdefault(seg["node"], []).append(k)
+    for k, seg in enumerate(segments):
+        for dest in _destinations(graph, seg["node"]):
+            for j in by_layer.get(dest, []):
+                if j != k:
+                    weight = traffic.get_edge_data(k, j, {"weight": 0})["weight"]
+                    traffic.add_edge(k, j, weight=weight + seg["neurons"][1] - seg["neurons"][0])
+    return traffic
+
+
+def _bisect(traffic: nx.Graph, cores: list, tiles: list, per_tile: int, out: dict) -> None:
+    """Recursive co-bisection: split the mesh region in two along its longer side, split the
+    cores in two (Kernighan-Lin, fewest messages across) in proportion, recurse."""
+    if len(tiles) == 1 or len(cores) <= per_tile:
+        for k, core in enumerate(cores):
+            out[core] = tiles[min(k // per_tile, len(tiles) - 1)]
+        return
+    xs, ys = {t[0] for t in tiles}, {t[1] for t in tiles}
+    axis = 0 if len(xs) >= len(ys) else 1
+    ordered = sorted(tiles, key=lambda t: (t[axis], t[1 - axis]))
+    half = len(ordered) // 2
+    share = round(len(cores) * half / len(ordered))  # cores in proportion to tiles, and fitting
+    first_cores = max(len(cores) - (len(ordered) - half) * per_tile, min(share, half * per_tile))
+    part_a, _ = nx.algorithms.community.kernighan_lin_bisection(
+        traffic.subgraph(cores), weight="weight", seed=0)
+    a = sorted(part_a, key=cores.index)
+    rest = [c for c in cores if c not in set(a)]
+    moved = (a + rest)[:first_cores], (a + rest)[first_cores:]
+    _bisect(traffic, moved[0], ordered[:half], per_tile, out)
+    _bisect(traffic, moved[1], ordered[half:], per_tile, out)
+
+
+def _mesh(n_tiles: int, p: TargetProfile) -> list[tuple[int, int]]:
+    rows = -(-n_tiles // p.mesh_tiles_x)
+    return [(j % p.mesh_tiles_x, j // p.mesh_tiles_x) for j in range(rows * p.mesh_tiles_x)]
+
+
+def map_to_mesh(graph: Graph, segments: list, p: TargetProfile, mapping: str) -> list:
+    """Each core's tile and mesh position. greedy: cores fill tiles in order, tiles in rows;
+    comm-aware: recursive co-bisection of cores (by traffic) and mesh (by position), so that
+    cores that talk most share tiles or sit close."""
+    if mapping not in MESH_MAPPINGS:
+        raise PlacementError(f"unknown mesh mapping {mapping!r}; known: {MESH_MAPPINGS}")
+    n_tiles = -(-len(segments) // p.cores_per_tile)
+    mesh = _mesh(n_tiles, p)
+    if mapping == "greedy":
+        spots = {k: mesh[k // p.cores_per_tile] for k in range(len(segments))}
+    else:
+        spots: dict[int, tuple[int, int]] = {}
+        _bisect(_traffic(graph, segments), list(range(len(segments))), mesh[:max(n_tiles, 1)],
+                p.cores_per_tile, spots)
+    index = {spot: i for i, spot in enumerate(mesh)}
+    return [dict(seg, tile=index[spots[k]], x=spots[k][0], y=spots[k][1])
+            for k, seg in enumerate(segments)]
+
+
+def mesh_cost(graph: Graph, segments: list) -> int:
+    """Static hop cost of a mapping: tile hops per timestep if every neuron spiked once."""
+    traffic = _traffic(graph, segments)
+    return int(sum(d["weight"] * (abs(segments[a]["x"] - segments[b]["x"])
+                                  + abs(segments[a]["y"] - segments[b]["y"]))
+                   for a, b, d in traffic.edges(data=True) if _sends(graph, segments, a, b)))
+
+
+def _sends(graph: Graph, segments: list, a: int, b: int) -> bool:
+    return segments[b]["node"] in _destinations(graph, segments[a]["node"])
+
+
+def _mapped(graph: Graph, segments: list, p: TargetProfile, mapping: str) -> tuple[list, dict]:
+    """(segments with tiles, static hop cost per mapping tried); "auto" keeps the cheaper."""
+    if mapping != "auto":
+        mapped = map_to_mesh(graph, segments, p, mapping)
+        return mapped, {mapping: mesh_cost(graph, mapped)}
+    tried = {m: map_to_mesh(graph, segments, p, m) for m in ("greedy", "comm-aware")}
+    costs = {m: mesh_cost(graph, s) for m, s in tried.items()}
+    return tried[min(costs, key=costs.get)], costs
+
+
+def place(graph: Graph, profile: TargetProfile, mapping: str = "auto") -> Graph:
+    """The graph with its placement on `profile` in attrs["placement"] (a new graph); on
+    neuromorphic targets each core also gets its tile on the mesh: `mapping` greedy,
+    comm-aware, or auto (both tried, the lower static hop cost kept; both costs recorded)."""
     verify(graph)
-    segments = _neuromorphic(graph, profile) if profile.core_per_layer else \
-        _single_cpu(graph, profile)
-    attrs = dict(graph.attrs, placement={"target": profile.name, "cores": segments})
-    return verify(graph.map_ops(lambda name, op: op, attrs))
+    placement = {"target": profile.name}
+    if profile.core_per_layer:
+        segments, costs = _mapped(graph, _neuromorphic(graph, profile), profile, mapping)
+        chosen = min(costs, key=costs.get)
+        placement.update(mapping=chosen, mesh_cost=costs)
+    else:
+        segments = _single_cpu(graph, profile)
+    placement["cores"] = segments
+    return verify(graph.map_ops(lambda name, op: op, dict(graph.attrs, placement=placement)))
 
 
 def cores_per_layer(graph: Graph) -> dict[str, int]:

@@ -56,7 +56,9 @@ def format_report(report: dict) -> str:
     placement = report.get("placement")
     if placement:
         lines.append(f"  placement on {placement['target']}: {len(placement['cores'])} "
-                     "core segment(s)")
+                     "layer slice(s)" + (f", mesh mapping {placement['mapping']} (static hop "
+                                         f"cost {placement['mesh_cost']})"
+                                         if "mesh_cost" in placement else ""))
         lines += [f"    core {c['core']:>3}: {c['node']}[{c['neurons'][0]}:{c['neurons'][1]}] "
                   f"in-axons {c['input_axons']}, out-axons {c['output_axons']}, synapses "
                   f"{c['synapse_bytes']} B" for c in placement["cores"]]

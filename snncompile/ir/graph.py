@@ -189,11 +189,16 @@ def placement_lines(graph: Graph) -> list[str]:
     cores = len({seg["core"] for seg in placement["cores"]})
     lines = [f"# placement on {placement['target']}: {len(placement['cores'])} layer slice(s) "
              f"on {cores} core(s)"]
+    if "mesh_cost" in placement:
+        tried = ", ".join(f"{k} {v}" for k, v in placement["mesh_cost"].items())
+        lines.append(f"# mesh mapping {placement['mapping']} (static hop cost per timestep if "
+                     f"every neuron spiked: {tried})")
     for core in placement["cores"]:
         lo, hi = core["neurons"]
+        where = f"  tile {core['tile']} ({core['x']}, {core['y']})" if "tile" in core else ""
         lines.append(f"core {core['core']:>3}: {core['node']}[{lo}:{hi}]  "
                      f"in-axons {core['input_axons']}, out-axons {core['output_axons']}, "
-                     f"synapses {core['synapse_bytes']} B")
+                     f"synapses {core['synapse_bytes']} B{where}")
     return lines
 
 
