@@ -83,6 +83,14 @@ def inference_report(sim: Simulator, total: dict, per_core: list, inferences: in
                                          energy.get_table(name), control_period_s)
              for name in names}
     cost = next(iter(costs.values()))
+    per_layer: dict[str, dict] = {}
+    for core, counts in zip(sim.chip.cores, cores):
+        layer = per_layer.setdefault(core.node, dict.fromkeys(counts, 0.0))
+        for key, value in counts.items():
+            layer[key] += value
+    neurons = sum(c.hi - c.lo for c in sim.chip.cores)
+    updates = per_inference.get("neuron_updates_active", 0.0) + \
+        per_inference.get("neuron_updates_idle", 0.0)
     return {"target": sim.chip.profile.name, "timing": sim.timing, "window": sim.window,
             "inferences": inferences, "cores_used": len(sim.chip.cores),
             "tiles_used": sim.chip.tiles, "timesteps_per_inference": sim.timesteps,
@@ -92,7 +100,16 @@ def inference_report(sim: Simulator, total: dict, per_core: list, inferences: in
             + per_inference.get("neuron_updates_idle", 0.0),
             "hops_per_inference": per_inference.get("hops_ew", 0.0)
             + per_inference.get("hops_ns", 0.0),
-            "counters_per_inference": per_inference,
+            "counters_per_inference": per_inference, "counters_per_layer": per_layer,
+            "neurobench": {
+                "synaptic_operations_effective_acs": per_inference.get("synaptic_ops", 0.0),
+                "activation_sparsity": 1.0 - per_inference.get("spikes", 0.0)
+                / max(neurons * sim.timesteps, 1),
+                "membrane_updates": updates,
+                "note": "ACs = delivered spikes x fan-out (every weight counted, zeros too); "
+                        "the layer-1 current is computed once per control step on the host, "
+                        "so its MACs are not chip operations (NeuroBench would count them "
+                        "every timestep)"},
             "energy_per_inference_j": cost["energy_per_inference_j"],
             "latency_per_inference_s": cost["latency_per_inference_s"] + cost["host"]["time_s"],
             "energy": cost, "energy_by_table": costs}
