@@ -24,6 +24,8 @@ BACKENDS = {
                   "integer graphs only, bit-exact fixedpoint semantics"),
     "loihi": ("snncompile.backends.loihi:make_controller", "snncompile.backends.loihi:run",
               "integer graphs on a simulated Loihi chip: cores, mesh, events, energy"),
+    "c": ("snncompile.backends.c.host:make_controller", "snncompile.backends.c.host:run",
+          "integer graphs as emitted C99, built with the system compiler, through ctypes"),
 }
 
 

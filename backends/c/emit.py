@@ -1,0 +1,320 @@
+"""emit_c(graph) -> C99 sources of one policy: a header and a source file, byte-stable.
+
+The network is `static const` arrays; all state is static (no malloc, no VLA, no recursion).
+The step follows the graph's schedule: the held group once (the layer-1 current of the held
+observation), the cycle group C times (event-driven: the weight row of every spiking neuron is
+added, the compartments update and list their spikes), the step group once (spike counts times
+the head's weights). Integer semantics come from runtime/snn_fixedpoint.h, which mirrors
+snncompile/ir/fixedpoint.py function for function. Numbers are written exactly (hexadecimal
+floats, integers in the narrowest C type that holds them). Each op type has one emitter; an op
+without one is a named error.
+
+API (prefix `snn_policy` by default): `_reset()`, `_step(obs, action)`, `_step_batch(n, obs,
+action)`, `_selftest()` (embedded observations against the reference's actions; returns the
+number of mismatching actions), and with -DSNN_COUNTERS `_counters(out)`: spikes, synops.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from snncompile.errors import SnnCompileError
+from snncompile.ir import ops
+from snncompile.ir.graph import Graph
+from snncompile.ir.schedule import schedule
+
+RUNTIME_HEADER = "snn_fixedpoint.h"
+RESETS = {"subtract": 0, "zero": 1}
+
+
+def _c_name(node: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in node)
+
+
+def _int_type(values: np.ndarray) -> str:
+    lo, hi = (int(values.min()), int(values.max())) if values.size else (0, 0)
+    for bits in (8, 16, 32):
+        if -(1 << (bits - 1)) <= lo and hi < (1 << (bits - 1)):
+            return f"int{bits}_t"
+    return "int64_t"
+
+
+def _float_literal(value: float, single: bool) -> str:
+    text = float(value).hex()
+    return text + ("f" if single else "") if text not in ("inf", "-inf", "nan") else "0"
+
+
+def _items(ctype: str, flat: np.ndarray) -> list[str]:
+    if ctype == "float":
+        return [_float_literal(v, True) for v in flat.astype(np.float32)]
+    if ctype == "double":
+        return [_float_literal(v, False) for v in flat.astype(np.float64)]
+    return [str(int(v)) for v in flat]
+
+
+def _rows(items: list[str], per_line: int, indent: str) -> str:
+    return f",\n{indent}".join(", ".join(items[k:k + per_line])
+                                for k in range(0, len(items), per_line))
+
+
+def _array(ctype: str, name: str, values: np.ndarray, per_line: int = 8) -> str:
+    """`static const ctype name[...] = {...};` of a 1-D or 2-D array, exactly."""
+    values = np.asarray(values)
+    dims = "".join(f"[{d}]" for d in values.shape)
+    if values.ndim == 1:
+        body = _rows(_items(ctype, values), per_line, "    ")
+        return f"static const {ctype} {name}{dims} = {{\n    {body}\n}};\n"
+    rows = [f"{{{_rows(_items(ctype, row), per_line, '     ')}}}" for row in values]
+    return f"static const {ctype} {name}{dims} = {{\n    " + ",\n    ".join(rows) + "\n};\n"
+
+
+@dataclass
+class _Unit:
+    """The text of the emitted source, section by section."""
+
+    data: list = field(default_factory=list)
+    state: list = field(default_factory=list)
+    reset: list = field(default_factory=list)
+    held: list = field(default_factory=list)
+    cycle: list = field(default_factory=list)
+    end_cycle: list = field(default_factory=list)
+    step: list = field(default_factory=list)
+
+
+class _Emitter:
+    """One pass over the schedule; one method per op type (the dispatch table below)."""
+
+    def __init__(self, graph: Graph, prefix: str):
+        self.g, self.plan, self.prefix = graph, schedule(graph), prefix
+        self.unit = _Unit()
+        self.keep = {}
+        for e in self.plan.delayed:
+            self.keep[e.source] = max(e.delay, self.keep.get(e.source, 0))
+
+    def value(self, node: str) -> str:
+        return f"v_{_c_name(node)}"
+
+    def size(self, node: str) -> int:
+        return self.g.op(node).size
+
+    def declare(self, node: str, ctype: str) -> None:
+        self.unit.state.append(f"static {ctype} {self.value(node)}[{self.size(node)}];\n")
+
+    # ---- held group ----
+    def host_dense(self, node: str, op: ops.HostDense, group: list) -> None:
+        n, src = _c_name(node), self.value(self.g.source(node))
+        self.unit.data += [_array("float", f"w_{n}", op.weight), _array("float", f"b_{n}", op.bias)]
+        self.declare(node, "float")
+        group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
+                     f"        {self.value(node)}[i] = snn_dense_float32({src}, w_{n}[i], b_{n}[i],"
+                     f" {op.input_size});\n")
+
+    def quantize(self, node: str, op: ops.Quantize, group: list) -> None:
+        n, src = _c_name(node), self.value(self.g.source(node))
+        self.unit.data.append(_array("double", f"scale_{n}", op.scale))
+        self.declare(node, "int64_t")
+        group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
+                     f"        {self.value(node)}[i] = snn_inject({src}[i], scale_{n}[i], "
+                     f"{op.bits}, {op.mant_bits}, {op.exp_bits});\n")
+
+    # ---- cycle group ----
+    def spikes_of(self, node: str, delay: int) -> tuple[str, str]:
+        """(list, count) expressions of a neuron layer's spikes `delay` cycles ago."""
+        n = _c_name(node)
+        if not delay:
+            return f"list_{n}", f"count_{n}"
+        slot = f"((t - {delay}) % {self.keep[node]})"
+        return f"hist_{n}[{slot}]", f"(t >= {delay} ? hist_count_{n}[{slot}] : 0)"
+
+    def int_dense(self, node: str, op: ops.IntDense, group: list) -> None:
+        edge = self.g.input_edges(node)[0]
+        if not self.g.op(edge.source).traits.emits == "spikes" and \
+                not self.g.op(edge.source).traits.readout:
+            raise SnnCompileError(f"{self.g.line(node)}: the C emitter takes IntDense fed by "
+                                  "spikes or spike counts")
+        n = _c_name(node)
+        if _int_type(op.weight) != "int8_t":
+            raise SnnCompileError(f"{self.g.line(node)}: the C emitter takes 8-bit weights")
+        self.unit.data += [_array("int8_t", f"wt_{n}", op.weight.T),
+                           _array(_int_type(op.bias), f"b_{n}", op.bias)]
+        self.declare(node, "int64_t")
+        if self.g.op(edge.source).traits.readout:
+            return self._counts_dense(node, op, edge.source, group)
+        spikes, count = self.spikes_of(edge.source, edge.delay)
+        group.append(
+            f"    {{\n        int64_t acc[{op.size}] = {{0}};\n"
+            f"        const int n_spikes = {count};\n"
+            f"        for (int q = 0; q < n_spikes; q++)\n"
+            f"            snn_add_row(acc, wt_{n}[{spikes}[q]], 1, {op.size});\n"
+            f"        SNN_COUNT(snn_synops, (uint64_t)n_spikes * {op.size});\n"
+            f"        for (int i = 0; i < {op.size}; i++)\n"
+            f"            {self.value(node)}[i] = snn_dense_out(acc[i], {op.shift}, b_{n}[i], "
+            f"{op.current_bits});\n    }}\n")
+
+    def _counts_dense(self, node: str, op, source: str, group: list) -> None:
+        n, counts = _c_name(node), self.value(source)
+        group.append(
+            f"    {{\n        int64_t acc[{op.size}] = {{0}};\n"
+            f"        for (int j = 0; j < {op.input_size}; j++)\n"
+            f"            if ({counts}[j]) snn_add_row(acc, wt_{n}[j], {counts}[j], {op.size});\n"
+            f"        for (int i = 0; i < {op.size}; i++)\n"
+            f"            {self.value(node)}[i] = snn_dense_out(acc[i], {op.shift}, b_{n}[i], "
+            f"{op.current_bits});\n    }}\n")
+
+    def neurons(self, node: str, op, group: list) -> None:
+        n, size = _c_name(node), op.size
+        self.unit.data.append(_array(_int_type(op.threshold), f"thr_{n}", op.threshold))
+        index = "int16_t" if size < (1 << 15) else "int32_t"
+        self.unit.state += [f"static int64_t mem_{n}[{size}];\n",
+                            f"static uint8_t spk_{n}[{size}];\n",
+                            f"static {index} list_{n}[{size}];\n", f"static int count_{n};\n",
+                            f"#ifdef SNN_TRACE\nint64_t {self.prefix}_trace_mem_{n}[{self.g.cycles}]"
+                            f"[{size}];\nuint8_t {self.prefix}_trace_spk_{n}[{self.g.cycles}][{size}];"
+                            f"\n#endif\n"]
+        self.unit.reset += [f"    memset(mem_{n}, 0, sizeof mem_{n});\n",
+                            f"    memset(spk_{n}, 0, sizeof spk_{n});\n", f"    count_{n} = 0;\n"]
+        inputs = " + ".join(f"(int64_t){self.value(s)}[i]" for s in self.g.inputs(node))
+        step = self._neuron_call(node, op)
+        index = "int16_t" if size < (1 << 15) else "int32_t"
+        group.append(f"    count_{n} = 0;\n    for (int i = 0; i < {size}; i++) {{\n"
+                     f"        const int64_t current = {inputs};\n"
+                     f"        const int s = {step};\n"
+                     f"        spk_{n}[i] = (uint8_t)s;\n"
+                     f"        list_{n}[count_{n}] = ({index})i;\n"
+                     f"        count_{n} += s;\n"
+                     f"#ifdef SNN_TRACE\n        {self.prefix}_trace_mem_{n}[t][i] = mem_{n}[i];\n"
+                     f"        {self.prefix}_trace_spk_{n}[t][i] = (uint8_t)s;\n#endif\n    }}\n"
+                     f"    SNN_COUNT(snn_spikes, (uint64_t)count_{n});\n")
+        if node in self.keep:
+            self._history(node)
+
+    def _neuron_call(self, node: str, op) -> str:
+        n = _c_name(node)
+        if isinstance(op, ops.IntCubaLIF):
+            self.unit.state.append(f"static int64_t cur_{n}[{op.size}];\n")
+            self.unit.reset.append(f"    memset(cur_{n}, 0, sizeof cur_{n});\n")
+            return (f"snn_cuba_lif_step(&cur_{n}[i], &mem_{n}[i], spk_{n}[i], current, "
+                    f"{op.decay_current}, {op.decay}, thr_{n}[i], {RESETS[op.reset]}, "
+                    f"{op.current_bits}, {op.v_bits})")
+        return (f"snn_lif_step(&mem_{n}[i], spk_{n}[i], current, {op.decay}, thr_{n}[i], "
+                f"{RESETS[op.reset]}, {op.v_bits})")
+
+    def _history(self, node: str) -> None:
+        n, keep, size = _c_name(node), self.keep[node], self.g.op(node).size
+        index = "int16_t" if size < (1 << 15) else "int32_t"
+        self.unit.state += [f"static {index} hist_{n}[{keep}][{size}];\n",
+                            f"static int hist_count_{n}[{keep}];\n"]
+        self.unit.end_cycle.append(
+            f"    memcpy(hist_{n}[t % {keep}], list_{n}, sizeof list_{n});\n"
+            f"    hist_count_{n}[t % {keep}] = count_{n};\n")
+
+    # ---- step group ----
+    def readout(self, node: str, op: ops.IntRateReadout, group: list) -> None:
+        src = _c_name(self.g.source(node))
+        self.declare(node, "int64_t")
+        self.unit.reset.append(f"    memset({self.value(node)}, 0, sizeof {self.value(node)});\n")
+        self.unit.end_cycle.append(f"    for (int q = 0; q < count_{src}; q++) "
+                                   f"{self.value(node)}[list_{src}[q]] += 1;\n")
+
+    def dequantize(self, node: str, op: ops.Dequantize, group: list) -> None:
+        n = _c_name(node)
+        self.unit.data.append(_array("double", f"scale_{n}", op.scale))
+        self.declare(node, "double")
+        group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
+                     f"        {self.value(node)}[i] = (double){self.value(self.g.source(node))}"
+                     f"[i] * scale_{n}[i];\n")
+
+    def output(self, node: str, op: ops.Output, group: list) -> None:
+        group.append(f"    for (int i = 0; i < {op.size}; i++) action[i] = "
+                     f"{self.value(self.g.source(node))}[i];\n")
+
+
+EMITTERS = {ops.HostDense: _Emitter.host_dense, ops.Quantize: _Emitter.quantize,
+            ops.IntDense: _Emitter.int_dense, ops.IntLIF: _Emitter.neurons,
+            ops.IntCubaLIF: _Emitter.neurons, ops.IntRateReadout: _Emitter.readout,
+            ops.Dequantize: _Emitter.dequantize, ops.Output: _Emitter.output}
+
+
+def _check_supported(graph: Graph) -> None:
+    for name in graph.nodes():
+        op = graph.op(name)
+        if op.traits.role != "input" and type(op) not in EMITTERS:
+            known = ", ".join(cls.__name__ for cls in EMITTERS)
+            raise SnnCompileError(f"{graph.line(name)}: the C emitter has no {type(op).__name__}"
+                                  f" (it emits {known}); compile for an integer target")
+
+
+def _emit_groups(em: _Emitter) -> None:
+    for group_name in ("held", "cycle", "step"):
+        group = getattr(em.unit, group_name)
+        for name in getattr(em.plan, group_name):
+            EMITTERS[type(em.g.op(name))](em, name, em.g.op(name), group)
+
+
+def emit_c(graph: Graph, obs: np.ndarray, expected: np.ndarray,
+           prefix: str = "snn_policy") -> dict[str, str]:
+    """{file name: text} for the header and the source, with a self-test of `obs` (float32)
+    against `expected` (the reference's actions, float64)."""
+    _check_supported(graph)
+    em = _Emitter(graph, prefix)
+    em.unit.state.append(f"static const float *{em.value(graph.input_node())};\n")
+    _emit_groups(em)
+    n_obs, n_act = graph.op(graph.input_node()).size, graph.op(graph.output_node()).size
+    header = _header(prefix, n_obs, n_act, graph.cycles)
+    source = _source(em, prefix, np.asarray(obs, np.float32), np.asarray(expected, np.float64))
+    return {f"{prefix}.h": header, f"{prefix}.c": source}
+
+
+def _header(prefix: str, n_obs: int, n_act: int, cycles: int) -> str:
+    guard = prefix.upper() + "_H"
+    return (f"/* Generated by snncompile emit-c: do not edit. */\n#ifndef {guard}\n#define {guard}\n\n"
+            f"#include <stdint.h>\n\n#define SNN_N_OBS {n_obs}\n#define SNN_N_ACT {n_act}\n"
+            f"#define SNN_CYCLES {cycles}\n\n"
+            f"void {prefix}_reset(void);\n"
+            f"void {prefix}_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]);\n"
+            f"void {prefix}_step_batch(int n, const float *obs, double *action);\n"
+            f"int {prefix}_selftest(void);\n"
+            f"#ifdef SNN_COUNTERS\nvoid {prefix}_counters(uint64_t out[2]); /* spikes, synops */\n"
+            f"#endif\n\n#endif\n")
+
+
+def _source(em: _Emitter, prefix: str, obs: np.ndarray, expected: np.ndarray) -> str:
+    u, obs_name = em.unit, em.value(em.g.input_node())
+    parts = [f"/* Generated by snncompile emit-c: do not edit. */\n#include \"{prefix}.h\"\n"
+             f"#include \"{RUNTIME_HEADER}\"\n#include <string.h>\n\n",
+             "#ifdef SNN_COUNTERS\nstatic uint64_t snn_spikes, snn_synops;\n"
+             "#define SNN_COUNT(counter, n) ((counter) += (n))\n#else\n"
+             "#define SNN_COUNT(counter, n) ((void)0)\n#endif\n\n",
+             *u.data, "\n", *u.state, "\n",
+             f"void {prefix}_reset(void) {{\n", *u.reset, "}\n\n",
+             f"void {prefix}_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {{\n",
+             f"    {obs_name} = obs;\n", *u.held, f"    {prefix}_reset();\n",
+             "    for (int t = 0; t < SNN_CYCLES; t++) {\n",
+             *[_indent(block) for block in u.cycle + u.end_cycle],
+             "    }\n", *u.step, "}\n\n",
+             f"void {prefix}_step_batch(int n, const float *obs, double *action) {{\n"
+             f"    for (int k = 0; k < n; k++)\n"
+             f"        {prefix}_step(obs + k * SNN_N_OBS, action + k * SNN_N_ACT);\n}}\n\n",
+             _selftest(prefix, obs, expected)]
+    parts.append(f"#ifdef SNN_COUNTERS\nvoid {prefix}_counters(uint64_t out[2]) {{\n"
+                 "    out[0] = snn_spikes;\n    out[1] = snn_synops;\n}\n#endif\n")
+    return "".join(parts)
+
+
+def _indent(block: str) -> str:
+    return "".join("    " + line + "\n" if line else "\n" for line in block.rstrip("\n").split("\n"))
+
+
+def _selftest(prefix: str, obs: np.ndarray, expected: np.ndarray) -> str:
+    n = obs.shape[0]
+    if n == 0:
+        return f"int {prefix}_selftest(void) {{\n    return 0; /* no embedded cases */\n}}\n\n"
+    return (_array("float", "selftest_obs", obs) + _array("double", "selftest_actions", expected)
+            + f"\nint {prefix}_selftest(void) {{\n    int mismatches = 0;\n"
+            f"    for (int k = 0; k < {n}; k++) {{\n        double action[SNN_N_ACT];\n"
+            f"        {prefix}_step(selftest_obs[k], action);\n"
+            "        for (int i = 0; i < SNN_N_ACT; i++)\n"
+            "            mismatches += memcmp(&action[i], &selftest_actions[k][i], "
+            "sizeof(double)) != 0;\n    }\n    return mismatches;\n}\n\n")

@@ -1,0 +1,133 @@
+"""Host verification: the emitted C built with the system compiler (warnings as errors, no
+FMA contraction), loaded with ctypes, registered as backend `c`.
+
+The library carries SNN_TRACE (spikes and membranes per cycle of every neuron layer, for the
+conformance suite) and SNN_COUNTERS; the MCU build has neither. Libraries are cached by the
+content of the emitted sources."""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import subprocess
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from snncompile.backends.c.emit import RUNTIME_HEADER, emit_c
+from snncompile.backends.result import Activity, Result, check_record
+from snncompile.cbuild import build_library, cache_dir, compiler
+from snncompile.errors import SnnCompileError
+
+RUNTIME = Path(__file__).parent / "runtime"
+HOST_FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror",
+              "-ffp-contract=off", "-fPIC", "-DSNN_TRACE", "-DSNN_COUNTERS", f"-I{RUNTIME}"]
+PREFIX = "snn_policy"
+
+
+def write_sources(files: dict[str, str], folder: Path) -> list[Path]:
+    """Write the emitted files and the runtime header into folder; returns their paths."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, text in {**files, RUNTIME_HEADER: (RUNTIME / RUNTIME_HEADER).read_text()}.items():
+        path = folder / name
+        if not path.exists() or path.read_text() != text:
+            path.write_text(text)
+        paths.append(path)
+    return paths
+
+
+def build(files: dict[str, str], extra_flags: tuple = ()) -> Path:
+    """Compile the emitted sources into a shared library (cached by content)."""
+    if compiler() is None:
+        raise SnnCompileError("backend c needs a C compiler (set CC or install gcc)")
+    key = hashlib.sha256("".join(files[k] for k in sorted(files)).encode()).hexdigest()[:16]
+    folder = cache_dir() / f"emitted-{key}"
+    paths = write_sources(files, folder)
+    source = next(p for p in paths if p.suffix == ".c")
+    try:
+        return build_library(f"policy-{key}", {source: [f"-I{folder}", *extra_flags]},
+                             HOST_FLAGS, headers=[p for p in paths if p.suffix == ".h"])
+    except subprocess.CalledProcessError as err:
+        first = (err.stderr or "").strip().splitlines()
+        raise SnnCompileError(f"the emitted C does not compile: {first[0] if first else err}") \
+            from None
+
+
+class HostPolicy:
+    """One emitted, built and loaded policy."""
+
+    def __init__(self, graph, files: dict[str, str] | None = None):
+        self.graph = graph
+        self.files = files or emit_c(graph, np.zeros((0, graph.op(graph.input_node()).size)),
+                                     np.zeros((0, graph.op(graph.output_node()).size)), PREFIX)
+        self.lib = ctypes.CDLL(str(build(self.files)))
+        self.n_obs = graph.op(graph.input_node()).size
+        self.n_act = graph.op(graph.output_node()).size
+        self.layers = graph.neuron_nodes()
+
+    def step_batch(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.ascontiguousarray(obs, dtype=np.float32).reshape(-1, self.n_obs)
+        out = np.zeros((obs.shape[0], self.n_act), np.float64)
+        self.lib.snn_policy_step_batch(ctypes.c_int(obs.shape[0]), ctypes.c_void_p(obs.ctypes.data),
+                                       ctypes.c_void_p(out.ctypes.data))
+        return out
+
+    def selftest(self) -> int:
+        return int(self.lib.snn_policy_selftest())
+
+    def counters(self) -> tuple[int, int]:
+        out = (ctypes.c_uint64 * 2)()
+        self.lib.snn_policy_counters(out)
+        return int(out[0]), int(out[1])
+
+    def _trace(self, layer: str) -> tuple[np.ndarray, np.ndarray]:
+        name = "".join(ch if ch.isalnum() else "_" for ch in layer)
+        cycles, size = self.graph.cycles, self.graph.op(layer).size
+        mem = (ctypes.c_int64 * (cycles * size)).in_dll(self.lib, f"{PREFIX}_trace_mem_{name}")
+        spk = (ctypes.c_uint8 * (cycles * size)).in_dll(self.lib, f"{PREFIX}_trace_spk_{name}")
+        return (np.ctypeslib.as_array(spk).reshape(cycles, size).copy(),
+                np.ctypeslib.as_array(mem).reshape(cycles, size).copy())
+
+    def run(self, obs: np.ndarray, record=()) -> Result:
+        """Outputs for a batch; with a record, one row at a time to read the traces."""
+        record = check_record(record)
+        if not record:
+            return Result(outputs=self.step_batch(obs))
+        rows, traces = [], {n: ([], []) for n in self.layers}
+        for row in np.asarray(obs):
+            rows.append(self.step_batch(row[None])[0])
+            for n in self.layers:
+                spikes, membranes = self._trace(n)
+                traces[n][0].append(spikes)
+                traces[n][1].append(membranes)
+        result = Result(outputs=np.array(rows), activity={n: Activity() for n in self.layers})
+        if "spikes" in record:
+            result.spikes = {n: np.stack(s, axis=1) for n, (s, _) in traces.items()}
+        if "membranes" in record:
+            result.membranes = {n: np.stack(m, axis=1) for n, (_, m) in traces.items()}
+        return result
+
+
+@lru_cache(maxsize=16)
+def _policy_for(graph_id: int, graph) -> HostPolicy:
+    return HostPolicy(graph)
+
+
+def _require_integer(graph) -> None:
+    if not graph.nodes_where(lambda op: op.traits.integer):
+        raise SnnCompileError("backend c runs integer graphs (compile with --target cortex-m7, "
+                              "loihi1 or loihi2)")
+
+
+def run(graph, obs, record=()):
+    """The registry's `c` runner."""
+    _require_integer(graph)
+    return _policy_for(id(graph), graph).run(obs, record)
+
+
+def make_controller(graph):
+    """The registry's `c` controller factory: the emitted step over the batch of drones."""
+    _require_integer(graph)
+    return HostPolicy(graph).step_batch
