@@ -549,6 +549,63 @@ def _add_nir(sub) -> None:
     p.set_defaults(func=_cmd_nir)
 
 
+def _cmd_emit_c(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from snncompile.backends.c.emit import emit_c
+    from snncompile.backends.c.host import _require_integer, selftest_cases, write_sources
+
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise SnnCompileError(f"-o {out}: is a file; give a folder")
+    if not out.parent.is_dir():
+        raise SnnCompileError(f"-o {out}: folder {out.parent} does not exist")
+    graph = _load_graph(args.file)
+    _require_integer(graph)
+    obs, expected = selftest_cases(graph, args.selftest)
+    files = emit_c(graph, obs, expected, args.prefix)
+    written = write_sources(files, out)
+    print("wrote " + ", ".join(str(p) for p in written))
+
+
+def _add_emit_c(sub) -> None:
+    p = sub.add_parser("emit-c", help="C99 for an integer graph: header, source, runtime header "
+                                      "and an embedded self-test")
+    p.add_argument("file", help="integer .snn graph (compile with --target cortex-m7, ...)")
+    p.add_argument("-o", "--output", required=True, help="folder to write into")
+    p.add_argument("--selftest", type=_positive, default=32,
+                   help="observations embedded with their expected actions (in flight)")
+    p.add_argument("--prefix", default="snn_policy", help="C name prefix of the API")
+    p.set_defaults(func=_cmd_emit_c)
+
+
+def _cmd_mcu(args: argparse.Namespace) -> int:
+    from snncompile.backends.c import mcu
+
+    result = mcu.report(args.folder, args.control_hz)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"{result['verdict']}: self-test {result['selftest_mismatches']} mismatches; "
+              f"flash {result['flash_bytes']} B, RAM {result['ram_bytes']} B; "
+              f"{result['instructions_per_step']:.0f} instructions per control step -> "
+              f"{result['est_latency_s'] * 1e6:.1f} us at 480 MHz (CPI {result['cpi_assumed']}),"
+              f" max {result['max_control_hz']:.0f} Hz, "
+              f"{100 * result['cpu_fraction_at_control_hz']:.2f} % CPU at "
+              f"{result['control_hz']:.0f} Hz")
+    return 0 if result["verdict"] == "PASS" else 1
+
+
+def _add_mcu(sub) -> None:
+    p = sub.add_parser("mcu", help="cross-compile emitted C for the Cortex-M7 (STM32H743), "
+                                   "run its self-test in QEMU, count instructions per step")
+    p.add_argument("folder", help="folder written by emit-c")
+    p.add_argument("--control-hz", type=float, default=100.0,
+                   help="control rate for the CPU-time fraction")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_mcu)
+
+
 def _add_all(sub) -> None:
     """Register every subcommand on the argparse sub-parser collection."""
     _add_bench(sub)
@@ -559,6 +616,8 @@ def _add_all(sub) -> None:
     _add_check(sub)
     _add_nir(sub)
     _add_simulate(sub)
+    _add_emit_c(sub)
+    _add_mcu(sub)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -131,3 +131,21 @@ def make_controller(graph):
     """The registry's `c` controller factory: the emitted step over the batch of drones."""
     _require_integer(graph)
     return HostPolicy(graph).step_batch
+
+
+def selftest_cases(graph, count: int = 32, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(observations as float32, the reference's actions): recorded in flight when the graph
+    flies the quadcopter (20 -> 4), seeded normal observations otherwise."""
+    from snncompile.backends import numpy_ref
+
+    n_obs = graph.op(graph.input_node()).size
+    if (n_obs, graph.op(graph.output_node()).size) == (20, 4):
+        from snncompile.flight.evaluate import fly_episodes
+
+        _, seen = fly_episodes(numpy_ref.make_int_controller(graph), 4, seed=seed,
+                               record_obs=4000)
+        obs = seen[np.linspace(0, len(seen) - 1, count).astype(int)]
+    else:
+        obs = np.random.default_rng(seed).normal(0, 1, (count, n_obs))
+    obs = obs.astype(np.float32)
+    return obs, numpy_ref.run(graph, obs.astype(np.float64), record=()).outputs
