@@ -1,0 +1,173 @@
+"""The C backend: golden emitted files, the runtime against fixedpoint.py (hypothesis), the host
+library against the reference (shipped policies, random graphs, 10,000 in-flight observations),
+a sanitizer build, the CLI, and the self-test on an emulated Cortex-M7 (QEMU)."""
+
+import ctypes
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from snncompile.backends import numpy_ref
+from snncompile.backends.c import mcu
+from snncompile.backends.c.emit import emit_c
+from snncompile.backends.c.host import RUNTIME, HostPolicy, selftest_cases, write_sources
+from snncompile.cbuild import build_library
+from snncompile.cli import main
+from snncompile.errors import SnnCompileError
+from snncompile.ir import fixedpoint as fx
+from snncompile.ir import serialize
+from tests.conformance.cases import INT_CASES
+
+GOLDEN = Path(__file__).parent / "golden"
+pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+                                reason="the C backend needs a C compiler (package gcc)")
+
+
+def _emitted(case_name: str) -> dict:
+    case = next(c for c in INT_CASES if c.name == case_name)
+    graph = case.build()
+    obs = np.array([case.obs], np.float32)
+    return emit_c(graph, obs, numpy_ref.run(graph, obs.astype(np.float64)).outputs)
+
+
+@pytest.mark.parametrize("case", ["int_recurrent_lif", "int_cuba_lif"])
+def test_emitted_files_are_byte_stable_goldens(case):
+    files = _emitted(case)
+    assert files == _emitted(case)
+    for name, text in files.items():
+        golden = GOLDEN / "c" / f"{case}.{name}"
+        assert golden.read_text() == text, f"{golden} differs: rerun emit on purpose only"
+
+
+@pytest.fixture(scope="module")
+def runtime():
+    shim = RUNTIME / "snn_fixedpoint_shim.c"
+    lib = ctypes.CDLL(str(build_library("shim", {shim: [f"-I{RUNTIME}"]},
+                                        ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off",
+                                         "-Wall", "-Wextra", "-pedantic", "-Werror"])))
+    for name in ("wrap", "saturate", "decay", "shift", "round", "inject", "lif_step"):
+        getattr(lib, f"shim_{name}").restype = ctypes.c_int64
+    return lib
+
+
+I40 = st.integers(-(1 << 40), 1 << 40)
+
+
+@settings(max_examples=300, deadline=None)
+@given(x=st.integers(-(1 << 62), (1 << 62) - 1), bits=st.integers(1, 40))
+def test_runtime_wrap_and_saturate_match_fixedpoint(runtime, x, bits):
+    assert runtime.shim_wrap(ctypes.c_int64(x), bits) == int(fx.wrap(np.int64(x), bits))
+    assert runtime.shim_saturate(ctypes.c_int64(x), bits) == int(fx.saturate(np.int64(x), bits))
+
+
+@settings(max_examples=300, deadline=None)
+@given(v=st.integers(-(1 << 32) + 1, (1 << 32) - 1), d=st.integers(0, 4096),
+       x=I40, k=st.integers(-31, 20))
+def test_runtime_decay_and_shift_match_fixedpoint(runtime, v, d, x, k):
+    assert runtime.shim_decay(ctypes.c_int64(v), ctypes.c_int64(d)) == int(fx.decay(v, d))
+    assert runtime.shim_shift(ctypes.c_int64(x), k) == int(fx.shift(np.int64(x), k))
+
+
+@settings(max_examples=300, deadline=None)
+@given(x=st.floats(-1e4, 1e4, width=32), scale=st.floats(1e-3, 1e5), bits=st.integers(8, 32),
+       loihi=st.booleans())
+def test_runtime_injection_matches_fixedpoint(runtime, x, scale, bits, loihi):
+    mant, exp = (13, 3) if loihi else (0, 0)
+    ours = runtime.shim_inject(ctypes.c_float(x), ctypes.c_double(scale), bits, mant, exp)
+    ref, _ = fx.inject(np.array([x], np.float32), np.array([scale]), bits, mant, exp)
+    assert ours == int(ref[0])
+
+
+@settings(max_examples=300, deadline=None)
+@given(v=st.integers(-(1 << 31), 1 << 31), prev=st.integers(0, 1), current=I40,
+       d=st.integers(0, 4096), thr=st.integers(1, 1 << 30), reset=st.integers(0, 1),
+       v_bits=st.integers(8, 32))
+def test_runtime_lif_step_matches_fixedpoint(runtime, v, prev, current, d, thr, reset, v_bits):
+    v_c = ctypes.c_int64(int(fx.saturate(v, v_bits)))
+    spike = runtime.shim_lif_step(ctypes.byref(v_c), prev, ctypes.c_int64(current),
+                                  ctypes.c_int64(d), ctypes.c_int64(thr), reset, v_bits)
+    v_ref, s_ref, _ = fx.lif_step(np.array([int(fx.saturate(v, v_bits))]), np.array([prev]),
+                                  np.array([current]), d, np.array([thr]),
+                                  ("subtract", "zero")[reset], v_bits)
+    assert (v_c.value, spike) == (int(v_ref[0]), int(s_ref[0]))
+
+
+@pytest.mark.parametrize("target", ["cortex-m7", "loihi2", "loihi1"])
+def test_host_library_is_bit_exact_on_the_shipped_policy(target):
+    graph = serialize.load(GOLDEN / f"snn_c10_{target}.v1.snn")
+    with np.load(GOLDEN / "shipped_actions.npz") as data:
+        obs, expected = data["snn_c10/obs"], data[f"snn_c10/{target}"]
+    assert HostPolicy(graph).step_batch(obs).tobytes() == expected.tobytes()
+
+
+def test_host_library_on_10000_in_flight_observations():
+    from snncompile.flight.evaluate import fly_episodes
+
+    graph = serialize.load(GOLDEN / "snn_c10_cortex-m7.v1.snn")
+    _, obs = fly_episodes(numpy_ref.make_int_controller(graph), 20, seed=3, record_obs=10_000)
+    assert obs.shape[0] == 10_000
+    ours = HostPolicy(graph).step_batch(obs)
+    assert ours.tobytes() == numpy_ref.run(graph, obs, record=()).outputs.tobytes()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_host_library_matches_the_reference_on_random_graphs(seed):
+    from snncompile.integer.quantize import quantize
+    from snncompile.integer.targets import CORTEX_M7, LOIHI2
+    from tests.test_loihi import _random_snn
+
+    float_graph = _random_snn(seed, cuba=seed % 2 == 1, recurrent=seed < 2)
+    obs = np.random.default_rng(seed).normal(0, 1.5, (300, 5)).astype(np.float32)
+    graph = quantize(float_graph, (LOIHI2, CORTEX_M7)[seed % 2], obs)[0]
+    ref = numpy_ref.run(graph, obs.astype(np.float64), record=()).outputs
+    assert HostPolicy(graph).step_batch(obs).tobytes() == ref.tobytes()
+
+
+def test_an_op_the_emitter_lacks_is_named():
+    from tests.test_ir import small_snn
+
+    with pytest.raises(SnnCompileError, match="fc1 = Dense.*the C emitter has no Dense"):
+        emit_c(small_snn(), np.zeros((0, 6)), np.zeros((0, 3)))
+
+
+def test_sanitized_self_test_of_the_shipped_policy(tmp_path):
+    graph = serialize.load(GOLDEN / "snn_c10_cortex-m7.v1.snn")
+    obs, expected = selftest_cases(graph, 8)
+    write_sources(emit_c(graph, obs, expected), tmp_path)
+    (tmp_path / "main.c").write_text('#include "snn_policy.h"\n'
+                                     "int main(void) { return snn_policy_selftest(); }\n")
+    cc = shutil.which("cc") or shutil.which("gcc")
+    build = subprocess.run([cc, "-std=c99", "-O1", "-Wall", "-Wextra", "-pedantic", "-Werror",
+                            "-ffp-contract=off", "-fsanitize=undefined,address",
+                            "-fno-sanitize-recover=all", f"-I{tmp_path}", str(tmp_path / "main.c"),
+                            str(tmp_path / "snn_policy.c"), "-lm", "-o", str(tmp_path / "st")],
+                           capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    run = subprocess.run([str(tmp_path / "st")], capture_output=True, text=True)
+    assert run.returncode == 0 and run.stderr == ""
+
+
+def test_emit_c_command_writes_the_sources(tmp_path, capsys):
+    out = tmp_path / "emitted"
+    assert main(["emit-c", str(GOLDEN / "snn_c10_cortex-m7.v1.snn"), "-o", str(out),
+                 "--selftest", "4"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["snn_fixedpoint.h", "snn_policy.c",
+                                                     "snn_policy.h"]
+    assert "wrote " in capsys.readouterr().out
+
+
+@pytest.mark.skipif(bool(mcu.missing_tools()),
+                    reason=f"the Cortex-M7 check needs {mcu.PACKAGES}")
+def test_self_test_passes_on_the_emulated_cortex_m7(tmp_path):
+    graph = serialize.load(GOLDEN / "snn_c10_cortex-m7.v1.snn")
+    write_sources(emit_c(graph, *selftest_cases(graph, 4)), tmp_path)
+    result = mcu.report(tmp_path)
+    assert result["selftest_mismatches"] == 0 and result["verdict"] == "PASS"
+    assert abs(result["instructions_per_tick"] - 40) < 0.01  # QEMU -icount shift=0, 25 MHz
+    assert 0 < result["flash_bytes"] < 2 * 1024 * 1024 and 0 < result["ram_bytes"] < 1 << 20
+    assert result["max_control_hz"] > 100
