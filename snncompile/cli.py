@@ -17,16 +17,18 @@ def _print_json(data) -> None:
 def _cmd_bench(args: argparse.Namespace) -> None:
     from snncompile.flight import bench_env as bench
 
+    _bench_options(args)
     if args.what == "env":
-        result = bench.bench_env(num_envs=args.num_envs, seconds=args.seconds)
+        result = bench.bench_env(num_envs=args.num_envs or 100, seconds=args.seconds or 3.0)
     elif args.what == "sim":
         from snncompile.backends.loihi.bench import bench_sim
 
-        result = bench_sim(repeats=args.repeats, large=not args.no_large)
+        result = bench_sim(repeats=args.repeats or 2, large=not args.no_large)
     else:
         from snncompile.training import bench as bench_train
 
-        result = bench_train.bench_train(iterations=args.iterations, repeats=args.repeats)
+        result = bench_train.bench_train(iterations=args.iterations or 2,
+                                         repeats=args.repeats or 2)
     if args.json:
         _print_json(result)
     else:
@@ -36,15 +38,30 @@ def _cmd_bench(args: argparse.Namespace) -> None:
                       f"{key:>28}: {value}")
 
 
+BENCH_OPTIONS = {"env": ("num_envs", "seconds"), "train": ("iterations", "repeats"),
+                 "sim": ("repeats", "no_large")}
+
+
+def _bench_options(args: argparse.Namespace) -> None:
+    wrong = [f"--{k.replace('_', '-')}" for k in ("num_envs", "seconds", "iterations", "repeats",
+                                                  "no_large")
+             if getattr(args, k) not in (None, False) and k not in BENCH_OPTIONS[args.what]]
+    if wrong:
+        raise SnnCompileError(f"{', '.join(wrong)} does not apply to bench {args.what}")
+    if args.seconds is not None and args.seconds <= 0:
+        raise SnnCompileError(f"--seconds must be positive, got {args.seconds}")
+
+
 def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks with JSON output")
     p.add_argument("what", choices=["env", "train", "sim"])
     p.add_argument("--json", action="store_true", help="print JSON")
-    p.add_argument("--num-envs", type=int, default=100)
-    p.add_argument("--seconds", type=float, default=3.0)
-    p.add_argument("--iterations", type=int, default=2, help="PPO iterations per policy (train)")
-    p.add_argument("--repeats", type=int, default=2,
-                   help="interleaved runs per case, best kept (train, sim)")
+    p.add_argument("--num-envs", type=_positive, default=None, help="env: drones (100)")
+    p.add_argument("--seconds", type=float, default=None, help="env: seconds per case (3)")
+    p.add_argument("--iterations", type=_positive, default=None,
+                   help="train: PPO iterations per policy (2)")
+    p.add_argument("--repeats", type=_positive, default=None,
+                   help="train, sim: interleaved runs per case, best kept (2)")
     p.add_argument("--no-large", action="store_true",
                    help="sim: skip the large synthetic network")
     p.set_defaults(func=_cmd_bench)
@@ -62,7 +79,7 @@ def _add_train(sub) -> None:
     p.add_argument("--cycles", type=int, default=10, help="SNN cycles per control step")
     p.add_argument("--timesteps", type=float, required=True, help="total env steps, e.g. 2e7")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_non_negative, default=0)
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.zip")
     p.add_argument("--impl", choices=["fused", "snntorch"], default="fused")
     p.add_argument("--start", choices=["paper", "gate"], default="paper",
@@ -79,7 +96,14 @@ def _controller(args: argparse.Namespace):
     """Torch policy (SB3 zip) or a compiled graph on a backend."""
     from snncompile.flight.evaluate import load_sb3_policy, torch_controller
 
+    chip_options = {"timing": args.timing, "window": args.window}
+    given = [f"--{k}" for k, v in chip_options.items() if v is not None]
+    given += ["--energy-table"] if args.energy_table else []
+    if args.window is not None and args.timing != "hardware":
+        raise SnnCompileError("--window applies to --timing hardware")
     if args.backend in (None, "torch") and _file_kind(args.policy) == "policy":
+        if given:
+            raise SnnCompileError(f"{', '.join(given)} applies to --backend loihi only")
         if not args.deterministic:
             import torch
 
@@ -96,15 +120,15 @@ def _controller(args: argparse.Namespace):
     if sizes != (20, 4):
         raise SnnCompileError(f"{args.policy}: graph maps {sizes[0]} inputs to {sizes[1]} "
                               f"outputs ({graph.output_node()!r}); flying needs 20 -> 4")
-    chip_options = {"timing": args.timing, "window": args.window}
     if name != "loihi":
-        given = [f"--{k}" for k, v in chip_options.items() if v is not None]
-        given += ["--energy-table"] if args.energy_table else []
         if given:
             raise SnnCompileError(f"{', '.join(given)} applies to --backend loihi only")
         return backends.controller_factory(name)(graph), name
     options = {k: v for k, v in chip_options.items() if v is not None}
-    return backends.controller_factory(name)(graph, **options), name
+    controller = backends.controller_factory(name)(graph, **options)
+    if args.energy_table:  # refused before flying, not after
+        controller.report(args.energy_table)
+    return controller, name
 
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
@@ -169,6 +193,18 @@ def _output(path: str, *inputs: str):
         if Path(given).resolve() == out.resolve():
             raise SnnCompileError(f"-o {out}: would overwrite the input {given}")
     return out
+
+
+def _non_negative(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") \
+            from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
+    return value
 
 
 def _positive(text: str) -> int:
@@ -246,6 +282,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from snncompile import backends
 
     args.backend = "loihi"
+    if args.verify and args.timing == "hardware":
+        raise SnnCompileError("--verify compares aligned timing with numpy-int; hardware timing "
+                              "delays every layer hop, so its actions differ by design")
     controller, _ = _controller(args)
     if args.verify:
         graph = _load_graph(args.policy)
@@ -292,7 +331,7 @@ def _add_eval(sub) -> None:
     p.add_argument("--backend", default=None,
                    help="torch (zip only, default for zips) or a backend for graphs (numpy...)")
     p.add_argument("--episodes", type=_positive, default=1000)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_non_negative, default=0)
     group = p.add_mutually_exclusive_group()
     group.add_argument("--deterministic", dest="deterministic", action="store_true", default=True)
     group.add_argument("--stochastic", dest="deterministic", action="store_false")
@@ -318,7 +357,7 @@ def _add_simulate(sub) -> None:
                                         "flight, counters, energy and latency per inference")
     p.add_argument("policy", help="integer .snn graph compiled for loihi1 or loihi2")
     p.add_argument("--episodes", type=_positive, default=100)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_non_negative, default=0)
     p.add_argument("--dr", action="store_true", help="domain randomization on")
     p.add_argument("--start", choices=["paper", "gate"], default="paper")
     p.add_argument("--verify", action="store_true",
@@ -515,7 +554,7 @@ def _add_check(sub) -> None:
     p.add_argument("--backend", choices=["numpy", "numpy-f32"], default="numpy")
     p.add_argument("--observations", type=_positive, default=10000)
     p.add_argument("--episodes", type=int, default=0, help="closed-loop episodes (0: skip)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_non_negative, default=0)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_check)
 

@@ -109,10 +109,17 @@ def test_report_per_inference_divides_by_inferences():
     sim = Simulator(_int_wrap(), TWO_CORES)
     result = sim.run(np.ones((3, 1)))
     report = inference_report(sim, result.hardware["total"], result.hardware["per_core"], 3,
-                              0.01, "sanafe")
+                              0.01, "loihi2-estimate")
     assert report["synops_per_inference"] == 2 and report["spikes_per_inference"] == 2
     assert report["hops_per_inference"] == 2 and report["cores_used"] == 2
-    assert report["energy"]["table"] == "sanafe"
+    assert report["energy"]["table"] == "loihi2-estimate" and report["energy"]["estimate"]
+    host = report["energy"]["host"]
+    assert report["energy_per_inference_j"] == pytest.approx(
+        report["energy"]["energy_per_inference_j"] + host["energy_j"])
+    with pytest.raises(SnnCompileError, match="energy table sanafe does not describe loihi2"):
+        inference_report(sim, result.hardware["total"], result.hardware["per_core"], 3, 0.01,
+                         "sanafe")
+    assert energy.barrier_ns(1) == 113.0 and energy.barrier_ns(32) == 465.0
 
 
 def test_hardware_timing_delays_each_layer_hop_by_one_timestep():
@@ -188,8 +195,29 @@ def test_chip_options_and_float_graphs_are_one_line_errors(tmp_path, capsys):
     assert main(["simulate", str(float_graph), "--episodes", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[0] == "snncompile: error: --timing applies to --backend loihi only"
-    assert err[1] == "snncompile: error: the loihi backend runs integer graphs (compile with " \
-        "--target loihi1 or loihi2); node 'fc1' is a float op" and len(err) == 2
+    assert err[1] == "snncompile: error: the loihi backend runs integer graphs (compile a " \
+        "spiking graph with --target loihi1 or loihi2); node 'fc1' is a float op"
+    assert len(err) == 2
+
+
+def test_graphs_of_other_targets_and_meaningless_options_are_refused(capsys):
+    from snncompile.cli import main
+
+    m7 = str(GOLDEN / "snn_c10_cortex-m7.v1.snn")
+    l2 = str(GOLDEN / "snn_c10_loihi2.v1.snn")
+    assert main(["simulate", m7, "--episodes", "1"]) == 2
+    assert main(["simulate", l2, "--episodes", "1", "--window", "truncate"]) == 2
+    assert main(["simulate", l2, "--episodes", "1", "--timing", "hardware", "--verify"]) == 2
+    assert main(["simulate", l2, "--episodes", "1", "--energy-table", "sanafe"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "graph compiled for cortex-m7, not a neuromorphic chip" in err[0]
+    assert err[1].endswith("--window applies to --timing hardware")
+    assert "hardware timing delays every layer hop" in err[2]
+    assert "energy table sanafe does not describe loihi2" in err[3]
+    with pytest.raises(SnnCompileError, match="graph compiled for loihi2, simulated as loihi1"):
+        Simulator(serialize.load(l2), LOIHI1)
+    with pytest.raises(SnnCompileError, match=r"observations must be an array \(batch, 20\)"):
+        Simulator(serialize.load(l2), "loihi2").run(np.zeros(20))
 
 
 def test_comm_aware_mapping_lowers_hops_and_auto_keeps_the_cheaper():

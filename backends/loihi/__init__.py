@@ -15,12 +15,17 @@ CHIP_TARGETS = ("loihi1", "loihi2")
 
 
 def profile_of(graph, target: str | None = None):
-    """The chip profile: `target`, else the graph's own target, else loihi2."""
-    name = target or graph.attrs.get("target")
-    name = name if name in CHIP_TARGETS else "loihi2"
-    if target and target not in CHIP_TARGETS:
+    """The chip profile: the graph's own target (which `target`, if given, must match); loihi2
+    for a graph compiled for no target (hand-built integer graphs, the conformance cases)."""
+    own = graph.attrs.get("target")
+    if own is not None and own not in CHIP_TARGETS:
+        raise SnnCompileError(f"graph compiled for {own}, not a neuromorphic chip; the loihi "
+                              f"backend simulates graphs compiled for {' or '.join(CHIP_TARGETS)}")
+    if target is not None and own is not None and target != own:
+        raise SnnCompileError(f"graph compiled for {own}, not {target}: compile it for {target}")
+    if target is not None and target not in CHIP_TARGETS:
         raise SnnCompileError(f"the loihi backend simulates {CHIP_TARGETS}, not {target!r}")
-    return get_profile(name)
+    return get_profile(target or own or "loihi2")
 
 
 def run(graph, obs, record=()):
@@ -78,9 +83,13 @@ def inference_report(sim: Simulator, total: dict, per_core: list, inferences: in
     per_inference = {k: v / n for k, v in total.items()}
     cores = [{k: v / n for k, v in c.items()} for c in per_core]
     target = sim.chip.profile.name
+    if table is not None and table not in energy.TABLES_FOR[target]:
+        raise SnnCompileError(f"energy table {table} does not describe {target}; {target} takes "
+                              f"{', '.join(energy.TABLES_FOR[target])}")
     names = dict.fromkeys([table or energy.DEFAULT_TABLE[target], *energy.TABLES_FOR[target]])
     costs = {name: energy.inference_cost(per_inference, cores, sim.timesteps,
-                                         energy.get_table(name), control_period_s)
+                                         energy.get_table(name), control_period_s,
+                                         sim.chip.tiles)
              for name in names}
     cost = next(iter(costs.values()))
     per_layer: dict[str, dict] = {}
@@ -110,8 +119,10 @@ def inference_report(sim: Simulator, total: dict, per_core: list, inferences: in
                         "the layer-1 current is computed once per control step on the host, "
                         "so its MACs are not chip operations (NeuroBench would count them "
                         "every timestep)"},
-            "energy_per_inference_j": cost["energy_per_inference_j"],
+            "energy_per_inference_j": cost["energy_per_inference_j"] + cost["host"]["energy_j"],
             "latency_per_inference_s": cost["latency_per_inference_s"] + cost["host"]["time_s"],
+            "host_transfers_included": "energy and latency above include the host transfers "
+                                      "(a labelled estimate); `energy` holds the chip alone",
             "energy": cost, "energy_by_table": costs}
 
 

@@ -93,7 +93,15 @@ class Simulator:
         if timing not in TIMINGS or window not in WINDOWS:
             raise SnnCompileError(f"timing must be one of {TIMINGS} and window one of {WINDOWS}, "
                                   f"got {timing!r}, {window!r}")
+        if isinstance(profile, str):
+            from snncompile.integer.targets import get_profile
+
+            profile = get_profile(profile)
         _require_chip_graph(graph)
+        own = graph.attrs.get("target")
+        if own is not None and own != profile.name:
+            raise SnnCompileError(f"graph compiled for {own}, simulated as {profile.name}: "
+                                  f"compile it for {profile.name}")
         self.chip = Chip(graph, profile)
         self.cycles = graph.cycles
         self.graph = _with_hardware_delays(graph) if timing == "hardware" else graph
@@ -119,9 +127,10 @@ class Simulator:
         nothing to record, the C kernel runs the cycles (when available and the graph fits
         it; `kernel_reason` says why not); the Python model otherwise."""
         record = check_record(record)
+        obs = self._checked(obs)
         if not record and self.kernel is not None:
-            return self._run_native(np.asarray(obs, dtype=np.float64))
-        step = _Step(self, np.asarray(obs, dtype=np.float64))
+            return self._run_native(obs)
+        step = _Step(self, obs)
         for name in self.plan.held:
             step.values[name] = self._host(name, step)
         step.host_messages(self.plan.held)
@@ -132,6 +141,17 @@ class Simulator:
         for name in self.plan.step:
             step.values[name] = self._host(name, step)
         return step.result(record)
+
+    def _checked(self, obs) -> np.ndarray:
+        """Observations as a (B, n) float64 array of finite values, or a named error."""
+        obs = np.asarray(obs, dtype=np.float64)
+        n = self.graph.op(self.graph.input_node()).size
+        if obs.ndim != 2 or obs.shape[1] != n:
+            raise SnnCompileError(f"observations must be an array (batch, {n}), got shape "
+                                  f"{obs.shape}")
+        if not np.isfinite(obs).all():
+            raise SnnCompileError("observations hold NaN or infinite values")
+        return obs
 
     def _run_native(self, obs: np.ndarray) -> Result:
         step = _Step(self, obs)
@@ -247,8 +267,8 @@ def _choose_kernel(sim: Simulator):
 def _require_chip_graph(graph: Graph) -> None:
     floats = graph.nodes_where(lambda op: not op.traits.integer and op.traits.role == "")
     if floats:
-        raise SnnCompileError(f"the loihi backend runs integer graphs (compile with --target "
-                              f"loihi1 or loihi2); node {floats[0]!r} is a float op")
+        raise SnnCompileError(f"the loihi backend runs integer graphs (compile a spiking graph "
+                              f"with --target loihi1 or loihi2); node {floats[0]!r} is a float op")
 
 
 class _Step:

@@ -4,7 +4,8 @@ One inference is one control step of C cycles (timesteps on the chip). Tables, w
 - "davies2018": Loihi 1, Davies et al., IEEE Micro 38(1) 2018, Table 2 (pre-silicon, 0.75 V):
   synaptic spike op 23.6 pJ / 3.5 ns; neuron update active 81 pJ / 8.4 ns, inactive 52 pJ /
   5.3 ns; spike within a tile 1.7 pJ / 2.1 ns; tile hop east-west 3.0 pJ / 4.1 ns, north-south
-  4.0 pJ / 6.5 ns; barrier sync over 1-32 tiles 113-465 ns (the upper figure is used).
+  4.0 pJ / 6.5 ns; barrier sync over 1-32 tiles 113-465 ns (interpolated linearly in the
+  tiles used, 465 ns beyond 32: an assumption between the two published figures).
 - "sanafe": Loihi 1 calibrated against silicon, SANA-FE (Boyle et al., IEEE TCAD 2025,
   arch/loihi.yaml): synapse op (dense) 35.5 pJ / 3.8 ns; neuron update = soma access + update
   51.2 + 21.6 pJ / 6.0 + 3.7 ns; spike generation 69.3 pJ / 30 ns; axon out 111 pJ / 5.1 ns per
@@ -96,14 +97,20 @@ def busy_ns(counts: dict, table: EnergyTable) -> float:
                if k != "barrier_syncs")
 
 
+def barrier_ns(tiles: int) -> float:
+    """Barrier time over `tiles` tiles: Davies 2018 Table 2 gives 113 ns (1 tile) to 465 ns
+    (32 tiles); linear in between (assumed), 465 ns beyond."""
+    return 113.0 + (465.0 - 113.0) * (min(max(tiles, 1), 32) - 1) / 31
+
+
 def inference_cost(total: dict, per_core: list[dict], timesteps: int, table: EnergyTable,
-                   control_period_s: float) -> dict:
+                   control_period_s: float, tiles: int = 32) -> dict:
     """Energy and latency of one inference from its counters: `total` (all cores) and
     `per_core` (each core's counts over the inference). Pure: counts x table. Time per
     timestep = the slowest core's mean busy time per timestep + one barrier."""
     by_category = {k: total.get(k, 0) * c.energy_pj * 1e-12 for k, c in table.costs.items()}
     slowest = max((busy_ns(core, table) for core in per_core), default=0.0) / max(timesteps, 1)
-    step_ns = slowest + table.costs["barrier_syncs"].time_ns
+    step_ns = slowest + barrier_ns(tiles)
     host = total.get("host_messages", 0)
     latency = timesteps * step_ns * 1e-9
     energy = sum(by_category.values())
