@@ -137,37 +137,62 @@ class _Emitter:
         n = _c_name(node)
         if _int_type(op.weight) != "int8_t":
             raise SnnCompileError(f"{self.g.line(node)}: the C emitter takes 8-bit weights")
-        self.unit.data += [_array("int8_t", f"wt_{n}", op.weight.T),
-                           _array(_int_type(op.bias), f"b_{n}", op.bias)]
+        self.unit.data.append(_array(_int_type(op.bias), f"b_{n}", op.bias))
         self.declare(node, "int64_t")
         if self.g.op(edge.source).traits.readout:
+            self.unit.data.append(_array("int8_t", f"wt_{n}", op.weight.T))
             return self._counts_dense(node, op, edge.source, group)
+        if np.abs(op.weight.astype(np.int64)).sum(axis=1).max() < (1 << 15):
+            return self._spike_dense16(node, op, edge, group)
+        self.unit.data.append(_array("int8_t", f"wt_{n}", op.weight.T))
         spikes, count = self.spikes_of(edge.source, edge.delay)
         group.append(
-            f"    {{\n        int64_t acc[{op.size}] = {{0}};\n"
+            f"    {{\n        int32_t acc[{op.size}] = {{0}};\n"
             f"        const int n_spikes = {count};\n"
             f"        for (int q = 0; q < n_spikes; q++)\n"
-            f"            snn_add_row(acc, wt_{n}[{spikes}[q]], 1, {op.size});\n"
+            f"            snn_add_spike_row(acc, wt_{n}[{spikes}[q]], {op.size});\n"
             f"        SNN_COUNT(snn_synops, (uint64_t)n_spikes * {op.size});\n"
             f"        for (int i = 0; i < {op.size}; i++)\n"
             f"            {self.value(node)}[i] = snn_dense_out(acc[i], {op.shift}, b_{n}[i], "
             f"{op.current_bits});\n    }}\n")
 
+    def _spike_dense16(self, node: str, op, edge, group: list) -> None:
+        """Spike-fed synapses whose sums fit 16 bits: two lanes per 32-bit add."""
+        n, width = _c_name(node), -(-op.size // 4) * 4
+        padded = np.zeros((op.input_size, width), dtype=np.int64)
+        padded[:, :op.size] = op.weight.T
+        self.unit.data.append(_array("int8_t", f"wt_{n}", padded))
+        spikes, count = self.spikes_of(edge.source, edge.delay)
+        group.append(
+            f"    {{\n        int16_t acc[{width}] = {{0}};\n"
+            f"        const int n_spikes = {count};\n"
+            f"        for (int q = 0; q < n_spikes; q++)\n"
+            f"            snn_add_spike_row16(acc, wt_{n}[{spikes}[q]], {width // 4});\n"
+            f"        SNN_COUNT(snn_synops, (uint64_t)n_spikes * {op.size});\n"
+            f"        for (int i = 0; i < {op.size}; i++)\n"
+            f"            {self.value(node)}[i] = snn_dense_out(acc[snn_lane(i)], {op.shift}, "
+            f"b_{n}[i], {op.current_bits});\n    }}\n")
+
     def _counts_dense(self, node: str, op, source: str, group: list) -> None:
         n, counts = _c_name(node), self.value(source)
         group.append(
-            f"    {{\n        int64_t acc[{op.size}] = {{0}};\n"
+            f"    {{\n        int32_t acc[{op.size}] = {{0}};\n"
             f"        for (int j = 0; j < {op.input_size}; j++)\n"
-            f"            if ({counts}[j]) snn_add_row(acc, wt_{n}[j], {counts}[j], {op.size});\n"
+            f"            if ({counts}[j]) snn_add_count_row(acc, wt_{n}[j], (int32_t){counts}[j],"
+            f" {op.size});\n"
             f"        for (int i = 0; i < {op.size}; i++)\n"
             f"            {self.value(node)}[i] = snn_dense_out(acc[i], {op.shift}, b_{n}[i], "
             f"{op.current_bits});\n    }}\n")
 
     def neurons(self, node: str, op, group: list) -> None:
         n, size = _c_name(node), op.size
+        if op.v_bits > 32 or getattr(op, "current_bits", 32) > 32 or \
+                np.abs(op.threshold).max() >= (1 << 31):
+            raise SnnCompileError(f"{self.g.line(node)}: the C emitter keeps states in 32 bits; "
+                                  "this layer needs wider ones")
         self.unit.data.append(_array(_int_type(op.threshold), f"thr_{n}", op.threshold))
         index = "int16_t" if size < (1 << 15) else "int32_t"
-        self.unit.state += [f"static int64_t mem_{n}[{size}];\n",
+        self.unit.state += [f"static int32_t mem_{n}[{size}];\n",
                             f"static uint8_t spk_{n}[{size}];\n",
                             f"static {index} list_{n}[{size}];\n", f"static int count_{n};\n",
                             self._trace_arrays(n, size)]
@@ -196,12 +221,12 @@ class _Emitter:
     def _neuron_call(self, node: str, op) -> str:
         n = _c_name(node)
         if isinstance(op, ops.IntCubaLIF):
-            self.unit.state.append(f"static int64_t cur_{n}[{op.size}];\n")
+            self.unit.state.append(f"static int32_t cur_{n}[{op.size}];\n")
             self.unit.reset.append(f"    memset(cur_{n}, 0, sizeof cur_{n});\n")
-            return (f"snn_cuba_lif_step(&cur_{n}[i], &mem_{n}[i], spk_{n}[i], current, "
+            return (f"snn_cuba_lif_step32(&cur_{n}[i], &mem_{n}[i], spk_{n}[i], current, "
                     f"{op.decay_current}, {op.decay}, thr_{n}[i], {RESETS[op.reset]}, "
                     f"{op.current_bits}, {op.v_bits})")
-        return (f"snn_lif_step(&mem_{n}[i], spk_{n}[i], current, {op.decay}, thr_{n}[i], "
+        return (f"snn_lif_step32(&mem_{n}[i], spk_{n}[i], current, {op.decay}, thr_{n}[i], "
                 f"{RESETS[op.reset]}, {op.v_bits})")
 
     def _history(self, node: str) -> None:

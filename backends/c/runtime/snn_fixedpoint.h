@@ -8,6 +8,10 @@
 
 #include <math.h>
 #include <stdint.h>
+#include <string.h>
+#if defined(__ARM_FEATURE_SIMD32)
+#include <arm_acle.h>
+#endif
 
 #define SNN_DECAY_BITS 12
 #define SNN_DECAY_UNIT 4096
@@ -89,6 +93,72 @@ static inline int snn_cuba_lif_step(int64_t *u, int64_t *v, int prev_spike, int6
                                     int current_bits, int v_bits) {
     *u = snn_wrap(snn_decay(*u, du) + current, current_bits);
     return snn_lif_step(v, prev_spike, *u, dv, thr, reset, v_bits);
+}
+
+/* 32-bit variants for states of at most 32 bits (every target's v_bits and current_bits):
+ * the same values as the int64 functions above, in the instructions of a 32-bit core (one
+ * 32 x 32 -> 64 multiply for the decay, 32-bit accumulators for 8-bit weight rows). */
+static inline int32_t snn_decay32(int32_t v, int32_t d) {
+    const uint32_t magnitude = (uint32_t)(v < 0 ? -v : v);  /* |v| <= 2^31 - 1 (saturated) */
+    const uint32_t kept = (uint32_t)(((uint64_t)magnitude * (uint32_t)(SNN_DECAY_UNIT - d))
+                                     >> SNN_DECAY_BITS);
+    return v < 0 ? -(int32_t)kept : (int32_t)kept;
+}
+
+static inline int snn_lif_step32(int32_t *v, int prev_spike, int64_t current, int32_t d,
+                                 int32_t thr, int reset, int v_bits) {
+    const int64_t kept = (reset == 1 && prev_spike) ? 0 : snn_decay32(*v, d);
+    const int64_t raw = kept + current - (reset == 0 && prev_spike ? thr : 0);
+    *v = (int32_t)snn_saturate(raw, v_bits);
+    return *v > thr;
+}
+
+static inline int snn_cuba_lif_step32(int32_t *u, int32_t *v, int prev_spike, int64_t current,
+                                      int32_t du, int32_t dv, int32_t thr, int reset,
+                                      int current_bits, int v_bits) {
+    *u = (int32_t)snn_wrap((int64_t)snn_decay32(*u, du) + current, current_bits);
+    return snn_lif_step32(v, prev_spike, *u, dv, thr, reset, v_bits);
+}
+
+/* acc += one 8-bit weight row (a delivered spike), 32-bit lanes: fan-in x 127 < 2^31 */
+static inline void snn_add_spike_row(int32_t *acc, const int8_t *row, int n) {
+    for (int i = 0; i < n; i++) acc[i] += row[i];
+}
+
+/* acc += one 8-bit weight row into 16-bit lanes, for layers whose every output provably fits
+ * 16 bits (sum over the row of |w| < 2^15, checked by the emitter). Lanes are interleaved in
+ * quads, output i of quad k in acc[snn_lane(i)]: on a DSP core (Cortex-M7) each 4 weights are
+ * one word, sign-extended in two SXTB16 and added in two SADD16; elsewhere the same sums in
+ * plain C. Rows are padded to a multiple of 4 with zeros. */
+static inline int snn_lane(int i) {
+    return (i & ~3) | ((i & 1) << 1) | ((i >> 1) & 1);
+}
+
+static inline void snn_add_spike_row16(int16_t *acc, const int8_t *row, int n4) {
+#if defined(__ARM_FEATURE_SIMD32)
+    for (int k = 0; k < n4; k++) {
+        uint32_t w, a, b;
+        memcpy(&w, row + 4 * k, 4);
+        memcpy(&a, acc + 4 * k, 4);
+        memcpy(&b, acc + 4 * k + 2, 4);
+        a = __sadd16(a, __sxtb16(w));            /* bytes 0 and 2 */
+        b = __sadd16(b, __sxtb16((w >> 8) | (w << 24)));  /* bytes 1 and 3 */
+        memcpy(acc + 4 * k, &a, 4);
+        memcpy(acc + 4 * k + 2, &b, 4);
+    }
+#else
+    for (int k = 0; k < n4; k++) {
+        acc[4 * k] = (int16_t)(acc[4 * k] + row[4 * k]);
+        acc[4 * k + 1] = (int16_t)(acc[4 * k + 1] + row[4 * k + 2]);
+        acc[4 * k + 2] = (int16_t)(acc[4 * k + 2] + row[4 * k + 1]);
+        acc[4 * k + 3] = (int16_t)(acc[4 * k + 3] + row[4 * k + 3]);
+    }
+#endif
+}
+
+/* acc += count x row (spike counts of a readout, at most C) */
+static inline void snn_add_count_row(int32_t *acc, const int8_t *row, int32_t count, int n) {
+    for (int i = 0; i < n; i++) acc[i] += count * row[i];
 }
 
 /* fixedpoint.dense_float32 for one output: b + sum_j w[j] x[j], in index order, float32, no

@@ -22,11 +22,11 @@ static const double scale_q[1] = {
 static const int16_t thr_lif[1] = {
     128
 };
-static const int8_t wt_head[1][1] = {
-    {1}
-};
 static const int8_t b_head[1] = {
     0
+};
+static const int8_t wt_head[1][1] = {
+    {1}
 };
 static const double scale_scale[1] = {
     0x1.5555555555555p-3
@@ -35,7 +35,7 @@ static const double scale_scale[1] = {
 static const float *v_x;
 static float v_fc[1];
 static int64_t v_q[1];
-static int64_t mem_lif[1];
+static int32_t mem_lif[1];
 static uint8_t spk_lif[1];
 static int16_t list_lif[1];
 static int count_lif;
@@ -43,7 +43,7 @@ static int count_lif;
 int64_t snn_policy_trace_mem_lif[6][1];
 uint8_t snn_policy_trace_spk_lif[6][1];
 #endif
-static int64_t cur_lif[1];
+static int32_t cur_lif[1];
 static int64_t v_rate[1];
 static int64_t v_head[1];
 static double v_scale[1];
@@ -67,7 +67,7 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
         count_lif = 0;
         for (int i = 0; i < 1; i++) {
             const int64_t current = (int64_t)v_q[i];
-            const int s = snn_cuba_lif_step(&cur_lif[i], &mem_lif[i], spk_lif[i], current, 2048, 2048, thr_lif[i], 0, 24, 24);
+            const int s = snn_cuba_lif_step32(&cur_lif[i], &mem_lif[i], spk_lif[i], current, 2048, 2048, thr_lif[i], 0, 24, 24);
             spk_lif[i] = (uint8_t)s;
             list_lif[count_lif] = (int16_t)i;
             count_lif += s;
@@ -80,9 +80,9 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
         for (int q = 0; q < count_lif; q++) v_rate[list_lif[q]] += 1;
     }
     {
-        int64_t acc[1] = {0};
+        int32_t acc[1] = {0};
         for (int j = 0; j < 1; j++)
-            if (v_rate[j]) snn_add_row(acc, wt_head[j], v_rate[j], 1);
+            if (v_rate[j]) snn_add_count_row(acc, wt_head[j], (int32_t)v_rate[j], 1);
         for (int i = 0; i < 1; i++)
             v_head[i] = snn_dense_out(acc[i], 0, b_head[i], 32);
     }

@@ -19,20 +19,20 @@ static const float b_fc[1] = {
 static const double scale_q[1] = {
     0x1.0000000000000p+6
 };
-static const int8_t wt_rec[1][1] = {
-    {-32}
-};
 static const int8_t b_rec[1] = {
     16
+};
+static const int8_t wt_rec[1][4] = {
+    {-32, 0, 0, 0}
 };
 static const int8_t thr_lif[1] = {
     64
 };
-static const int8_t wt_head[1][1] = {
-    {1}
-};
 static const int8_t b_head[1] = {
     0
+};
+static const int8_t wt_head[1][1] = {
+    {1}
 };
 static const double scale_scale[1] = {
     0x1.5555555555555p-3
@@ -42,7 +42,7 @@ static const float *v_x;
 static float v_fc[1];
 static int64_t v_q[1];
 static int64_t v_rec[1];
-static int64_t mem_lif[1];
+static int32_t mem_lif[1];
 static uint8_t spk_lif[1];
 static int16_t list_lif[1];
 static int count_lif;
@@ -72,18 +72,18 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     snn_policy_reset();
     for (int t = 0; t < SNN_CYCLES; t++) {
         {
-            int64_t acc[1] = {0};
+            int16_t acc[4] = {0};
             const int n_spikes = (t >= 1 ? hist_count_lif[((t - 1) % 1)] : 0);
             for (int q = 0; q < n_spikes; q++)
-                snn_add_row(acc, wt_rec[hist_lif[((t - 1) % 1)][q]], 1, 1);
+                snn_add_spike_row16(acc, wt_rec[hist_lif[((t - 1) % 1)][q]], 1);
             SNN_COUNT(snn_synops, (uint64_t)n_spikes * 1);
             for (int i = 0; i < 1; i++)
-                v_rec[i] = snn_dense_out(acc[i], 0, b_rec[i], 24);
+                v_rec[i] = snn_dense_out(acc[snn_lane(i)], 0, b_rec[i], 24);
         }
         count_lif = 0;
         for (int i = 0; i < 1; i++) {
             const int64_t current = (int64_t)v_q[i] + (int64_t)v_rec[i];
-            const int s = snn_lif_step(&mem_lif[i], spk_lif[i], current, 2048, thr_lif[i], 0, 24);
+            const int s = snn_lif_step32(&mem_lif[i], spk_lif[i], current, 2048, thr_lif[i], 0, 24);
             spk_lif[i] = (uint8_t)s;
             list_lif[count_lif] = (int16_t)i;
             count_lif += s;
@@ -98,9 +98,9 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
         for (int q = 0; q < count_lif; q++) v_rate[list_lif[q]] += 1;
     }
     {
-        int64_t acc[1] = {0};
+        int32_t acc[1] = {0};
         for (int j = 0; j < 1; j++)
-            if (v_rate[j]) snn_add_row(acc, wt_head[j], v_rate[j], 1);
+            if (v_rate[j]) snn_add_count_row(acc, wt_head[j], (int32_t)v_rate[j], 1);
         for (int i = 0; i < 1; i++)
             v_head[i] = snn_dense_out(acc[i], 0, b_head[i], 32);
     }
