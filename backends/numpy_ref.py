@@ -27,6 +27,9 @@ def _count_synapses(op, x, act: Activity, spiking_input: bool) -> None:
 
 def _dense(op: ops.Dense, xs, state, act: Activity, spiking_input: bool):
     _count_synapses(op, xs[0], act, spiking_input)
+    if state.get("sequential"):  # fixed operation order: what the emitted float C computes
+        dense = fx.spike_dense_float32 if spiking_input else fx.dense_float32
+        return dense(xs[0], op.weight, op.bias)
     return xs[0] @ state["weight_t"] + state["bias"]
 
 
@@ -189,10 +192,15 @@ class _Step:
 
 
 class Interpreter:
-    """Runs one graph; the schedule is made once."""
+    """Runs one graph; the schedule is made once. sequential=True (float32 only) computes
+    every Dense in a fixed order without BLAS (fixedpoint.dense_float32 and
+    spike_dense_float32), the oracle of the emitted float C."""
 
-    def __init__(self, graph: Graph, dtype=np.float64):
+    def __init__(self, graph: Graph, dtype=np.float64, sequential: bool = False):
         self.graph, self.dtype = graph, np.dtype(dtype).type
+        if sequential and self.dtype is not np.float32:
+            raise SnnCompileError("the sequential float order is defined for float32")
+        self.sequential = sequential
         self.plan = schedule(graph)
         spiking = set(graph.nodes_where(lambda op: op.traits.emits == "spikes"))
         self.edges = {n: graph.input_edges(n) for n in graph.nodes()}
@@ -206,6 +214,9 @@ class Interpreter:
         """Outputs and trace for a batch of observations (B, obs_size)."""
         record = check_record(record)
         run = _Step(self.graph, np.asarray(obs, dtype=self.dtype), self.dtype)
+        if self.sequential:
+            for state in run.state.values():
+                state["sequential"] = True
         self._eval_all(self.plan.held, run)
         trace = {n: ([], []) for n in self.traced}
         for _ in range(self.plan.loop_count):
@@ -263,6 +274,17 @@ def run_float64(graph: Graph, obs: np.ndarray, record=()) -> Result:
 def run_float32(graph: Graph, obs: np.ndarray, record=()) -> Result:
     """The registry's `numpy-f32` runner (the torch policies' precision)."""
     return Interpreter(graph, np.float32).run(obs, record)
+
+
+def run_float32_sequential(graph: Graph, obs: np.ndarray, record=()) -> Result:
+    """The registry's `numpy-f32-seq` runner: float32 in a fixed operation order."""
+    return Interpreter(graph, np.float32, sequential=True).run(obs, record)
+
+
+def make_float32_sequential_controller(graph: Graph):
+    """Closed-loop controller of the fixed-order float32 reference."""
+    interpreter = Interpreter(graph, np.float32, sequential=True)
+    return lambda obs: interpreter.run(obs, record=()).outputs
 
 
 def run_integer(graph: Graph, obs: np.ndarray, record=()) -> Result:

@@ -592,7 +592,7 @@ def _cmd_emit_c(args: argparse.Namespace) -> None:
     from pathlib import Path
 
     from snncompile.backends.c.emit import emit_c
-    from snncompile.backends.c.host import _require_integer, selftest_cases, write_sources
+    from snncompile.backends.c.host import selftest_cases, write_sources
 
     out = Path(args.output)
     if out.exists() and not out.is_dir():
@@ -600,21 +600,25 @@ def _cmd_emit_c(args: argparse.Namespace) -> None:
     if not out.parent.is_dir():
         raise SnnCompileError(f"-o {out}: folder {out.parent} does not exist")
     graph = _load_graph(args.file)
-    _require_integer(graph)
     obs, expected = selftest_cases(graph, args.selftest)
-    files = emit_c(graph, obs, expected, args.prefix)
+    files = emit_c(graph, obs, expected, args.prefix, args.dense)
     written = write_sources(files, out)
     print("wrote " + ", ".join(str(p) for p in written))
 
 
 def _add_emit_c(sub) -> None:
-    p = sub.add_parser("emit-c", help="C99 for an integer graph: header, source, runtime header "
-                                      "and an embedded self-test")
-    p.add_argument("file", help="integer .snn graph (compile with --target cortex-m7, ...)")
+    p = sub.add_parser("emit-c", help="C99 for a graph: header, source, runtime header and an "
+                                      "embedded self-test (integer graphs bit-exact to "
+                                      "numpy-int, float graphs to numpy-f32-seq)")
+    p.add_argument("file", help=".snn graph (integer, e.g. --target cortex-m7, or float), or "
+                                "a policy zip (its float graph)")
     p.add_argument("-o", "--output", required=True, help="folder to write into")
     p.add_argument("--selftest", type=_positive, default=32,
                    help="observations embedded with their expected actions (in flight)")
     p.add_argument("--prefix", default="snn_policy", help="C name prefix of the API")
+    p.add_argument("--dense", action="store_true",
+                   help="float graphs: spike-fed layers dense over every input, every cycle "
+                        "(the naive port, for comparison)")
     p.set_defaults(func=_cmd_emit_c)
 
 

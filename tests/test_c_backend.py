@@ -129,10 +129,24 @@ def test_host_library_matches_the_reference_on_random_graphs(seed):
 
 
 def test_an_op_the_emitter_lacks_is_named():
-    from tests.test_ir import small_snn
+    from dataclasses import dataclass
 
-    with pytest.raises(SnnCompileError, match="fc1 = Dense.*the C emitter has no Dense"):
-        emit_c(small_snn(), np.zeros((0, 6)), np.zeros((0, 3)))
+    from snncompile.ir import ops
+    from snncompile.ir.graph import Graph
+
+    @dataclass(frozen=True, eq=False)
+    class Tanh(ops._Sized):
+        """y = tanh(x): an op the emitter does not know."""
+
+        size: int
+        traits = ops.Traits(timing="inherit")
+
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(2))
+    graph.add("t", Tanh(2), "x")
+    graph.add("y", ops.Output(2), "t")
+    with pytest.raises(SnnCompileError, match=r"t = Tanh\(n=2\) <- x: the C emitter has no Tanh"):
+        emit_c(graph, np.zeros((0, 2)), np.zeros((0, 2)))
 
 
 def test_sanitized_self_test_of_the_shipped_policy(tmp_path):
@@ -171,3 +185,27 @@ def test_self_test_passes_on_the_emulated_cortex_m7(tmp_path):
     assert abs(result["instructions_per_tick"] - 40) < 0.01  # QEMU -icount shift=0, 25 MHz
     assert 0 < result["flash_bytes"] < 2 * 1024 * 1024 and 0 < result["ram_bytes"] < 1 << 20
     assert result["max_control_hz"] > 100
+
+
+@pytest.mark.parametrize("policy", ["snn_c10", "ann"])
+def test_float_emitter_is_bit_exact_to_the_fixed_order_float32_reference(policy):
+    from snncompile.lower import lower_sb3_zip
+
+    graph = lower_sb3_zip(GOLDEN.parent.parent / "examples" / "policies" / f"{policy}.zip")
+    with np.load(GOLDEN / "shipped_actions.npz") as data:
+        obs = data[f"{policy}/obs"].astype(np.float32)
+    ref = numpy_ref.run_float32_sequential(graph, obs).outputs.astype(np.float64)
+    ours = HostPolicy(graph).step_batch(obs)
+    assert ours.tobytes() == ref.tobytes()
+    blas = numpy_ref.run_float32(graph, obs).outputs  # BLAS order: equal to float rounding
+    assert np.abs(ours - blas).max() < 1e-5
+
+
+def test_naive_dense_port_computes_the_same_actions(tmp_path):
+    from snncompile.lower import lower_sb3_zip
+
+    graph = lower_sb3_zip(GOLDEN.parent.parent / "examples" / "policies" / "snn_c5.zip")
+    obs, expected = selftest_cases(graph, 6)
+    files = emit_c(graph, obs, expected, dense_spikes=True)
+    assert "snn_add_float_row" not in files["snn_policy.c"].split("void snn_policy_reset")[1]
+    assert HostPolicy(graph, files).selftest() == 0

@@ -40,8 +40,8 @@ def test_unknown_backend_is_a_one_line_error(policy_zips, tmp_path, capsys):  # 
     capsys.readouterr()
     assert main(["eval", str(graph), "--backend", "loihi9", "--episodes", "2"]) == 2
     assert capsys.readouterr().err.strip() == ("snncompile: error: unknown backend 'loihi9'; "
-                                               "known backends: numpy, numpy-f32, numpy-int, "
-                                               "loihi, c")
+                                               "known backends: numpy, numpy-f32, "
+                                               "numpy-f32-seq, numpy-int, loihi, c")
 
 
 def test_check_reports_agreement_and_explains_flips(policy_zips, tmp_path, capsys):  # noqa: F811

@@ -86,8 +86,9 @@ class _Unit:
 class _Emitter:
     """One pass over the schedule; one method per op type (the dispatch table below)."""
 
-    def __init__(self, graph: Graph, prefix: str):
+    def __init__(self, graph: Graph, prefix: str, dense_spikes: bool = False):
         self.g, self.plan, self.prefix = graph, schedule(graph), prefix
+        self.dense_spikes = dense_spikes  # the paper-style port: every layer dense, every cycle
         self.unit = _Unit()
         self.keep = {}
         for e in self.plan.delayed:
@@ -213,9 +214,9 @@ class _Emitter:
         if node in self.keep:
             self._history(node)
 
-    def _trace_arrays(self, n: str, size: int) -> str:
+    def _trace_arrays(self, n: str, size: int, ctype: str = "int64_t") -> str:
         c, p = self.g.cycles, self.prefix
-        return (f"#ifdef SNN_TRACE\nint64_t {p}_trace_mem_{n}[{c}][{size}];\n"
+        return (f"#ifdef SNN_TRACE\n{ctype} {p}_trace_mem_{n}[{c}][{size}];\n"
                 f"uint8_t {p}_trace_spk_{n}[{c}][{size}];\n#endif\n")
 
     def _neuron_call(self, node: str, op) -> str:
@@ -238,6 +239,78 @@ class _Emitter:
             f"    memcpy(hist_{n}[t % {keep}], list_{n}, sizeof list_{n});\n"
             f"    hist_count_{n}[t % {keep}] = count_{n};\n")
 
+    # ---- float ops (float32, fixed order, no FMA: numpy-f32-seq) ----
+    def dense(self, node: str, op: ops.Dense, group: list) -> None:
+        source = self.g.input_edges(node)[0]
+        n, src = _c_name(node), self.value(source.source)
+        self.declare(node, "float")
+        self.unit.data.append(_array("float", f"b_{n}", op.bias))
+        if self.g.op(source.source).traits.emits != "spikes" or self.dense_spikes:
+            self.unit.data.append(_array("float", f"w_{n}", op.weight))
+            group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
+                         f"        {self.value(node)}[i] = snn_dense_float32({src}, w_{n}[i], "
+                         f"b_{n}[i], {op.input_size});\n")
+            return
+        self.unit.data.append(_array("float", f"wt_{n}", op.weight.T))
+        spikes, count = self.spikes_of(source.source, source.delay)
+        group.append(
+            f"    {{\n        const int n_spikes = {count};\n"
+            f"        memcpy({self.value(node)}, b_{n}, sizeof b_{n});\n"
+            f"        for (int q = 0; q < n_spikes; q++)\n"
+            f"            snn_add_float_row({self.value(node)}, wt_{n}[{spikes}[q]], {op.size});\n"
+            f"        SNN_COUNT(snn_synops, (uint64_t)n_spikes * {op.size});\n    }}\n")
+
+    def relu(self, node: str, op: ops.ReLU, group: list) -> None:
+        src = self.value(self.g.source(node))
+        self.declare(node, "float")
+        group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
+                     f"        {self.value(node)}[i] = {src}[i] > 0.0f ? {src}[i] : 0.0f;\n")
+
+    def float_neurons(self, node: str, op, group: list) -> None:
+        n, size = _c_name(node), op.size
+        index = "int16_t" if size < (1 << 15) else "int32_t"
+        cuba = isinstance(op, ops.CubaLIF)
+        self.unit.state += [f"static float mem_{n}[{size}];\n",
+                            f"static uint8_t spk_{n}[{size}];\n",
+                            f"static {index} list_{n}[{size}];\n", f"static int count_{n};\n",
+                            *([f"static float cur_{n}[{size}];\n"] if cuba else []),
+                            self._trace_arrays(n, size, "float")]
+        self.unit.reset += [f"    memset(mem_{n}, 0, sizeof mem_{n});\n",
+                            f"    memset(spk_{n}, 0, sizeof spk_{n});\n", f"    count_{n} = 0;\n",
+                            *([f"    memset(cur_{n}, 0, sizeof cur_{n});\n"] if cuba else [])]
+        inputs = " + ".join(f"{self.value(s)}[i]" for s in self.g.inputs(node))
+        group.append(f"    count_{n} = 0;\n    for (int i = 0; i < {size}; i++) {{\n"
+                     f"        const float current = {inputs};\n"
+                     f"        const int s = {self._float_neuron_call(n, op)};\n"
+                     f"        spk_{n}[i] = (uint8_t)s;\n"
+                     f"        {self.value(node)}[i] = (float)s;\n"
+                     f"        list_{n}[count_{n}] = ({index})i;\n        count_{n} += s;\n"
+                     f"#ifdef SNN_TRACE\n        {self.prefix}_trace_mem_{n}[t][i] = mem_{n}[i];\n"
+                     f"        {self.prefix}_trace_spk_{n}[t][i] = (uint8_t)s;\n#endif\n    }}\n"
+                     f"    SNN_COUNT(snn_spikes, (uint64_t)count_{n});\n")
+        self.declare(node, "float")
+        if node in self.keep:
+            self._history(node)
+
+    def _float_neuron_call(self, n: str, op) -> str:
+        thr, beta = _float_literal(op.threshold, True), _float_literal(op.beta, True)
+        if isinstance(op, ops.CubaLIF):
+            return (f"snn_cuba_lif_float(&cur_{n}[i], &mem_{n}[i], spk_{n}[i], current, "
+                    f"{_float_literal(op.alpha, True)}, {beta}, {thr}, {FLOAT_RESETS[op.reset]})")
+        timing = 0 if op.reset_timing == "delayed" else 1
+        return (f"snn_lif_float(&mem_{n}[i], spk_{n}[i], current, {beta}, {thr}, "
+                f"{FLOAT_RESETS[op.reset]}, {timing})")
+
+    def float_readout(self, node: str, op: ops.RateReadout, group: list) -> None:
+        src, n = _c_name(self.g.source(node)), _c_name(node)
+        self.declare(node, "float")
+        self.unit.state.append(f"static float sum_{n}[{op.size}];\n")
+        self.unit.reset.append(f"    memset(sum_{n}, 0, sizeof sum_{n});\n")
+        self.unit.end_cycle.append(f"    for (int i = 0; i < {op.size}; i++) sum_{n}[i] = "
+                                   f"sum_{n}[i] + (float)spk_{src}[i];\n")
+        group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
+                     f"        {self.value(node)}[i] = sum_{n}[i] / {float(self.g.cycles)!r}f;\n")
+
     # ---- step group ----
     def readout(self, node: str, op: ops.IntRateReadout, group: list) -> None:
         src = _c_name(self.g.source(node))
@@ -259,7 +332,10 @@ class _Emitter:
                      f"{self.value(self.g.source(node))}[i];\n")
 
 
-EMITTERS = {ops.HostDense: _Emitter.host_dense, ops.Quantize: _Emitter.quantize,
+FLOAT_RESETS = {"subtract": 0, "zero": 1, "none": 2}
+EMITTERS = {ops.Dense: _Emitter.dense, ops.ReLU: _Emitter.relu, ops.LIF: _Emitter.float_neurons,
+            ops.CubaLIF: _Emitter.float_neurons, ops.RateReadout: _Emitter.float_readout,
+            ops.HostDense: _Emitter.host_dense, ops.Quantize: _Emitter.quantize,
             ops.IntDense: _Emitter.int_dense, ops.IntLIF: _Emitter.neurons,
             ops.IntCubaLIF: _Emitter.neurons, ops.IntRateReadout: _Emitter.readout,
             ops.Dequantize: _Emitter.dequantize, ops.Output: _Emitter.output}
@@ -281,12 +357,13 @@ def _emit_groups(em: _Emitter) -> None:
             EMITTERS[type(em.g.op(name))](em, name, em.g.op(name), group)
 
 
-def emit_c(graph: Graph, obs: np.ndarray, expected: np.ndarray,
-           prefix: str = "snn_policy") -> dict[str, str]:
+def emit_c(graph: Graph, obs: np.ndarray, expected: np.ndarray, prefix: str = "snn_policy",
+           dense_spikes: bool = False) -> dict[str, str]:
     """{file name: text} for the header and the source, with a self-test of `obs` (float32)
-    against `expected` (the reference's actions, float64)."""
+    against `expected` (the reference's actions, float64). dense_spikes: float spike-fed
+    layers as dense loops over every input, every cycle (the naive port, for comparison)."""
     _check_supported(graph)
-    em = _Emitter(graph, prefix)
+    em = _Emitter(graph, prefix, dense_spikes)
     em.unit.state.append(f"static const float *{em.value(graph.input_node())};\n")
     _emit_groups(em)
     n_obs, n_act = graph.op(graph.input_node()).size, graph.op(graph.output_node()).size

@@ -85,7 +85,8 @@ class HostPolicy:
     def _trace(self, layer: str) -> tuple[np.ndarray, np.ndarray]:
         name = "".join(ch if ch.isalnum() else "_" for ch in layer)
         cycles, size = self.graph.cycles, self.graph.op(layer).size
-        mem = (ctypes.c_int64 * (cycles * size)).in_dll(self.lib, f"{PREFIX}_trace_mem_{name}")
+        ctype = ctypes.c_int64 if self.graph.op(layer).traits.integer else ctypes.c_float
+        mem = (ctype * (cycles * size)).in_dll(self.lib, f"{PREFIX}_trace_mem_{name}")
         spk = (ctypes.c_uint8 * (cycles * size)).in_dll(self.lib, f"{PREFIX}_trace_spk_{name}")
         return (np.ctypeslib.as_array(spk).reshape(cycles, size).copy(),
                 np.ctypeslib.as_array(mem).reshape(cycles, size).copy())
@@ -115,37 +116,36 @@ def _policy_for(graph_id: int, graph) -> HostPolicy:
     return HostPolicy(graph)
 
 
-def _require_integer(graph) -> None:
-    if not graph.nodes_where(lambda op: op.traits.integer):
-        raise SnnCompileError("backend c runs integer graphs (compile with --target cortex-m7, "
-                              "loihi1 or loihi2)")
+def reference_name(graph) -> str:
+    """The reference the emitted C equals bit for bit: numpy-int, or numpy-f32-seq."""
+    return "numpy-int" if graph.nodes_where(lambda op: op.traits.integer) else "numpy-f32-seq"
 
 
 def run(graph, obs, record=()):
     """The registry's `c` runner."""
-    _require_integer(graph)
     return _policy_for(id(graph), graph).run(obs, record)
 
 
 def make_controller(graph):
     """The registry's `c` controller factory: the emitted step over the batch of drones."""
-    _require_integer(graph)
     return HostPolicy(graph).step_batch
 
 
 def selftest_cases(graph, count: int = 32, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(observations as float32, the reference's actions): recorded in flight when the graph
     flies the quadcopter (20 -> 4), seeded normal observations otherwise."""
-    from snncompile.backends import numpy_ref
+    from snncompile import backends
 
+    reference = reference_name(graph)
     n_obs = graph.op(graph.input_node()).size
     if (n_obs, graph.op(graph.output_node()).size) == (20, 4):
         from snncompile.flight.evaluate import fly_episodes
 
-        _, seen = fly_episodes(numpy_ref.make_int_controller(graph), 4, seed=seed,
+        _, seen = fly_episodes(backends.controller_factory(reference)(graph), 4, seed=seed,
                                record_obs=4000)
         obs = seen[np.linspace(0, len(seen) - 1, count).astype(int)]
     else:
         obs = np.random.default_rng(seed).normal(0, 1, (count, n_obs))
     obs = obs.astype(np.float32)
-    return obs, numpy_ref.run(graph, obs.astype(np.float64), record=()).outputs
+    expected = backends.run(reference, graph, obs.astype(np.float64)).outputs
+    return obs, np.asarray(expected, dtype=np.float64)

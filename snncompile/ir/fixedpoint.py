@@ -175,6 +175,19 @@ def dense_float32(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.nda
     return acc
 
 
+def spike_dense_float32(spikes: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
+    """y = b + the sum of W[:, j] over the inputs j that spiked, in index order, float32: the
+    event-driven float layer of the emitted C (no product, no FMA; skipping the zero inputs
+    is the only difference from dense_float32)."""
+    s = np.asarray(spikes) != 0
+    w = np.asarray(weight, dtype=np.float32)
+    acc = np.broadcast_to(np.asarray(bias, dtype=np.float32), (s.shape[0], w.shape[0])).copy()
+    for j in range(w.shape[1]):
+        rows = s[:, j]
+        acc[rows] += w[:, j]
+    return acc
+
+
 def dequantize(x: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """The Dequantize op: y = x * scale in float64."""
     return x * scale

@@ -10,6 +10,4 @@ EXCLUDED = {
                             "design (use numpy or numpy-f32)",
     ("loihi", "float"): "the chip runs integer graphs; float graphs are refused (compile with "
                         "--target loihi1 or loihi2)",
-    ("c", "float"): "the emitted C takes integer graphs so far; the float32 emitter (float SNN "
-                    "and ANN) is the open part of the C backend issue",
 }

@@ -1,5 +1,5 @@
 /* snncompile C runtime: the integer semantics of snncompile/ir/fixedpoint.py, function for
- * function, for the emitted policies (host and Cortex-M7). C99, no undefined behaviour: wraps
+ * function, and the float32 ops in the fixed order of the numpy-f32-seq reference, for the emitted policies (host and Cortex-M7). C99, no undefined behaviour: wraps
  * are done on uint64_t, left shifts of signed values are multiplications, every intermediate
  * fits int64_t for the widths the ops allow (see fixedpoint.py). Header-only (static inline).
  */
@@ -170,6 +170,41 @@ static inline float snn_dense_float32(const float *x, const float *w, float b, i
         acc = acc + product;
     }
     return acc;
+}
+
+/* ---- float32 ops, in numpy-f32-seq's order (compile with -ffp-contract=off) ---- */
+
+/* acc += the float32 weight row of one spiking input (fixedpoint.spike_dense_float32) */
+static inline void snn_add_float_row(float *acc, const float *row, int n) {
+    for (int i = 0; i < n; i++) acc[i] = acc[i] + row[i];
+}
+
+/* ops.LIF: reset 0 subtract, 1 zero, 2 none; immediate 0 (delayed) or 1 */
+static inline int snn_lif_float(float *v, int prev_spike, float x, float beta, float thr,
+                                int reset, int immediate) {
+    const float r = (float)prev_spike, leaked = beta * *v;
+    float vn;
+    if (immediate || reset == 2) {
+        vn = leaked + x;
+    } else if (reset == 0) {
+        const float drive = leaked + x;
+        vn = drive - r * thr;
+    } else {
+        vn = (1.0f - r) * leaked + x;
+    }
+    const int s = vn > thr;
+    if (immediate && reset == 0) vn = vn - (float)s * thr;
+    if (immediate && reset == 1) vn = vn * (1.0f - (float)s);
+    *v = vn;
+    return s;
+}
+
+/* ops.CubaLIF (delayed reset): i = alpha i + I, then the LIF update with i as its input */
+static inline int snn_cuba_lif_float(float *i_syn, float *v, int prev_spike, float x,
+                                     float alpha, float beta, float thr, int reset) {
+    const float kept = alpha * *i_syn;
+    *i_syn = kept + x;
+    return snn_lif_float(v, prev_spike, *i_syn, beta, thr, reset, 0);
 }
 
 #endif
