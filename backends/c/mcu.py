@@ -82,7 +82,8 @@ def run_qemu(elf: Path) -> dict:
     if not all(k in fields for k in needed):
         raise SnnCompileError(f"the MCU program printed no report: {output.strip()[:200]!r}")
     calibration = re.search(r"calibration_ticks \d+ for (\d+) instructions", output)
-    return {**{k: int(fields[k]) for k in needed},
+    steps = [int(t) for _, t in re.findall(r"^step_ticks (\d+) (\d+)", output, re.M)]
+    return {**{k: int(fields[k]) for k in needed}, "step_ticks": steps,
             "calibration_instructions": int(calibration.group(1))}
 
 
@@ -102,6 +103,7 @@ def report(folder: str | Path, control_hz: float = 100.0) -> dict:
     per_cycle = CORTEX_M7.energy["cpu_cycle"]
     return {"selftest_mismatches": run["selftest_mismatches"], **memory(elf),
             "instructions_per_step": instructions, "steps_measured": run["steps"],
+            "instructions_each_step": [round(t * per_tick) for t in run["step_ticks"]],
             "instructions_per_tick": per_tick, "cpi_assumed": CPI, "clock_hz": CLOCK_HZ,
             "est_latency_s": latency, "max_control_hz": 1.0 / latency,
             "cpu_fraction_at_control_hz": latency * control_hz, "control_hz": control_hz,

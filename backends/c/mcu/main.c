@@ -38,7 +38,9 @@ int main(void) {
     for (int k = 0; k < n; k++) {
         start = SYST_CVR;
         snn_policy_step(snn_policy_selftest_input(k), action);
-        ticks += elapsed_ticks(start) - empty;
+        const uint32_t step_ticks = elapsed_ticks(start) - empty;
+        ticks += step_ticks;
+        printf("step_ticks %d %lu\n", k, (unsigned long)step_ticks);
     }
     printf("selftest_mismatches %d\n", mismatches);
     printf("steps %d\n", n);

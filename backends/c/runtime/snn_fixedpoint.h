@@ -75,6 +75,11 @@ static inline void snn_add_row(int64_t *acc, const int8_t *row, int64_t count, i
 }
 
 static inline int64_t snn_dense_out(int64_t acc, int shift, int64_t bias, int bits) {
+    if (bits == 32 && shift >= 0 && shift < 32 && bias == (int32_t)bias) {
+        /* wrap to 32 bits = arithmetic modulo 2^32: on uint32_t, the same value */
+        const uint32_t wrapped = ((uint32_t)acc << shift) + (uint32_t)bias;
+        return wrapped >= 0x80000000u ? (int64_t)wrapped - 0x100000000LL : (int64_t)wrapped;
+    }
     return snn_wrap(snn_shift(acc, shift) + bias, bits);
 }
 
