@@ -221,7 +221,7 @@ class _Emitter:
 
     def _neuron_call(self, node: str, op) -> str:
         n = _c_name(node)
-        if isinstance(op, ops.IntCubaLIF):
+        if "u" in op.traits.state:  # a current-based neuron keeps its synaptic current
             self.unit.state.append(f"static int32_t cur_{n}[{op.size}];\n")
             self.unit.reset.append(f"    memset(cur_{n}, 0, sizeof cur_{n});\n")
             return (f"snn_cuba_lif_step32(&cur_{n}[i], &mem_{n}[i], spk_{n}[i], current, "
@@ -269,7 +269,7 @@ class _Emitter:
     def float_neurons(self, node: str, op, group: list) -> None:
         n, size = _c_name(node), op.size
         index = "int16_t" if size < (1 << 15) else "int32_t"
-        cuba = isinstance(op, ops.CubaLIF)
+        cuba = "i" in op.traits.state  # a current-based neuron keeps its synaptic current
         self.unit.state += [f"static float mem_{n}[{size}];\n",
                             f"static uint8_t spk_{n}[{size}];\n",
                             f"static {index} list_{n}[{size}];\n", f"static int count_{n};\n",
@@ -294,7 +294,7 @@ class _Emitter:
 
     def _float_neuron_call(self, n: str, op) -> str:
         thr, beta = _float_literal(op.threshold, True), _float_literal(op.beta, True)
-        if isinstance(op, ops.CubaLIF):
+        if "i" in op.traits.state:
             return (f"snn_cuba_lif_float(&cur_{n}[i], &mem_{n}[i], spk_{n}[i], current, "
                     f"{_float_literal(op.alpha, True)}, {beta}, {thr}, {FLOAT_RESETS[op.reset]})")
         timing = 0 if op.reset_timing == "delayed" else 1

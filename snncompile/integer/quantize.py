@@ -256,7 +256,7 @@ class _Builder:
                                                  / op.threshold),
                        decay=d, beta=op.beta, beta_effective=fx.effective_beta(d),
                        beta_error=abs(fx.effective_beta(d) - op.beta), reset=reset)
-        if hasattr(op, "alpha"):
+        if "i" in op.traits.state:  # current-based: the synaptic current decays too
             du = fx.decay_constant(op.alpha)
             self.emit(name, ops.IntCubaLIF(thr, du, d, reset, self.profile.current_bits,
                                            self.profile.v_bits))
