@@ -12,8 +12,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[test]'
 	touch $(STAMP)
 
+# Every shipped policy on every backend and target: report/report.md, report.json, pictures.
 demo: $(STAMP)
-	$(PY) examples/demo.py
+	.venv/bin/snncompile demo
 
 # The dependency rule (import contracts in pyproject.toml) and ruff run before the tests.
 lint: $(STAMP)

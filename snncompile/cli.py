@@ -649,6 +649,27 @@ def _add_mcu(sub) -> None:
     p.set_defaults(func=_cmd_mcu)
 
 
+def _cmd_demo(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from snncompile.demo.main import demo
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise SnnCompileError(f"--out {out}: is a file; give a folder")
+    written = demo(out, args.episodes)
+    print((out / "report.md").read_text())
+    print("wrote " + ", ".join(str(p) for p in written))
+
+
+def _add_demo(sub) -> None:
+    p = sub.add_parser("demo", help="every shipped policy on every backend and target: one "
+                                    "table (report/report.md, .json) and pictures")
+    p.add_argument("--episodes", type=_positive, default=20, help="episodes per row")
+    p.add_argument("--out", default="report", help="folder for the report and pictures")
+    p.set_defaults(func=_cmd_demo)
+
+
 def _add_all(sub) -> None:
     """Register every subcommand on the argparse sub-parser collection."""
     _add_bench(sub)
@@ -661,6 +682,7 @@ def _add_all(sub) -> None:
     _add_simulate(sub)
     _add_emit_c(sub)
     _add_mcu(sub)
+    _add_demo(sub)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -121,3 +121,17 @@ def test_a_layer_beyond_the_axon_limits_is_a_one_line_error(tmp_path, capsys):
     assert err == ["snncompile: error: node 'lif2': fan-in 5000 axons (from 'fc2') exceeds 4096 "
                    "input axons per core of loihi1"]
     assert not out.exists() and not out.with_name("wide_loihi1.report.json").exists()
+
+
+def test_demo_writes_the_report_and_its_pictures(tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main(["demo", "--episodes", "1", "--out", str(out)]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"report.md", "report.json", "trajectories.png", "spike_raster.png",
+            "firing_rates.png", "energy.png", "actions.png", "training.png"} <= names
+    rows = json.loads((out / "report.json").read_text())["rows"]
+    backends = {(r["policy"], r["backend"], r["target"]) for r in rows}
+    assert ("snn_c10", "loihi (hardware)", "loihi2") in backends
+    assert ("ann", "c", "cortex-m7-float") in backends
+    assert all(r["agreement"] == 0 for r in rows if r["backend"] == "numpy")
+    assert "| snn_c10 | c | cortex-m7 |" in (out / "report.md").read_text()

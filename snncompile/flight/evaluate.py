@@ -128,3 +128,19 @@ def calibration_observations(float_controller, episodes: int, count: int = 5000,
     """Observations from flying the float graph (nominal parameters, seeds apart from eval's)."""
     _, obs = fly_episodes(float_controller, episodes, seed=seed, record_obs=count)
     return obs
+
+
+def fly_trajectory(controller: Controller, seed: int = 0, start: str = "paper"):
+    """One episode of one drone (nominal parameters): positions (T, 3) NED in m, the
+    observations it saw (T, 20), its actions (T, 4) and its EpisodeStats."""
+    core = QuadBatch(1, randomize_params=False, start=start)
+    core.seed([seed])
+    obs = core.reset_all()
+    positions, seen, actions = [], [], []
+    while True:
+        positions.append(core.states[0, 0:3].copy())
+        seen.append(obs[0].copy())
+        action = np.asarray(controller(obs.copy()), dtype=np.float64)
+        actions.append(action[0].copy())
+        if core.step(action)[0] != dyn.RUNNING:
+            return np.array(positions), np.array(seen), np.array(actions), core.episode_stats(0)
