@@ -19,7 +19,7 @@ from snncompile.flight.evaluate import (
     torch_controller,
 )
 
-HOVER_ACTION = -0.544  # facts file: hover needs U = 0.228, a = 2 U - 1
+HOVER_ACTION = -0.544  # hover: U = 0.228 with the nominal parameters (params.py), a = 2 U - 1
 POLICIES = Path(__file__).parent / "policies"
 EPISODES = 8
 

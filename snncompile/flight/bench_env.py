@@ -9,7 +9,7 @@ import numpy as np
 from snncompile.quad.env import QuadGatesEnv
 from snncompile.quad.vecenv import QuadVecEnv
 
-HOVER_ACTION = -0.544  # facts file: hover needs U = 0.228
+HOVER_ACTION = -0.544  # hover: U = 0.228 with the nominal parameters (params.py), a = 2 U - 1
 
 
 def _flight_actions(rng: np.random.Generator, shape: tuple) -> np.ndarray:

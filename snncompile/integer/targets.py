@@ -1,6 +1,6 @@
 """Hardware target profiles as data: arithmetic, limits, features and energy/time tables.
 
-Every number cites its source (see ../shared/facts/hardware.md for the collected facts):
+Every number cites its source:
 [Davies18] Davies et al., "Loihi: a neuromorphic manycore processor", IEEE Micro 38(1), 2018
            (Table 2: energy and time per event, pre-silicon, 0.75 V).
 [Lava]     Lava's bit-accurate LIF model (lava proc/lif/models.py, PyLifModelBitAcc): 24-bit u

@@ -8,7 +8,7 @@ from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 from snncompile.ir.lint import verify
 
-CONTROL_PERIOD_S = 0.01  # the env's dt: one control step (facts file, 100 Hz)
+CONTROL_PERIOD_S = 0.01  # the env's dt: one control step (the paper's 100 Hz)
 
 
 def policy_attrs(cycles: int, obs_size: int, out_size: int, source: dict) -> dict:

@@ -96,7 +96,7 @@ def _wrap_angle(a: float) -> float:
 
 @njit(cache=True)
 def observe_one(s: np.ndarray, target: int, gates: np.ndarray, out: np.ndarray) -> None:
-    """The 20 observations in the frame of the target gate (see the facts file, 'Observation')."""
+    """The 20 observations in the frame of the target gate (the paper's observation vector)."""
     gx, gy, gz, gyaw = gates[target, 0], gates[target, 1], gates[target, 2], gates[target, 3]
     c, sn = math.cos(gyaw), math.sin(gyaw)
     dx, dy = s[0] - gx, s[1] - gy

@@ -1,7 +1,8 @@
 """Quadcopter model parameters (5-inch racing drone) and their domain randomization.
 
-Nominal values: ../shared/facts/quadcopter.md, read from the public code of Ferede et al.
-(tudelft/optimal_quad_control_RL) and the paper (van Breukelen Castillo et al., Sec. 2.1, 2.6).
+Nominal values from the public code of Ferede et al. (tudelft/optimal_quad_control_RL:
+the quadcopter model and its randomization ranges) and the paper (van Breukelen Castillo
+et al., Sec. 2.1, 2.6).
 """
 
 from __future__ import annotations

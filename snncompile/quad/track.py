@@ -1,6 +1,7 @@
 """The figure-eight track: 8 gate passages over 7 physical gates (passages 1 and 5 share a gate).
 
-Gate table from ../shared/facts/quadcopter.md (public code of Ferede et al.). All gates are
+Gate table from the public code of Ferede et al. (tudelft/optimal_quad_control_RL, the
+figure-eight track of its gate-racing env). All gates are
 1.5 m squares at z = -1.5 m (NED, so 1.5 m above ground); the normal [cos yaw, sin yaw, 0] is the
 direction of passage.
 """

@@ -1,4 +1,4 @@
-"""PPO training of spiking and ANN policies with the paper's settings (facts file, "PPO setup").
+"""PPO training of spiking and ANN policies with the paper's settings (the paper's PPO setup).
 
 Writes into the output folder: progress.csv (a resumed run keeps the earlier rows in
 progress_<steps>.csv) and TensorBoard logs, last.zip (checkpoint every 1e6
@@ -31,7 +31,7 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 @dataclass(frozen=True)
 class PPOSettings:
-    """The paper's PPO hyper-parameters (SB3 defaults unless listed in the facts file)."""
+    """The paper's PPO hyper-parameters (SB3 defaults unless the paper lists them)."""
 
     n_envs: int = 100
     n_steps: int = 1000

@@ -16,8 +16,8 @@ The layer width is a compile-time constant (WIDTH, the paper's 64): with a fixed
 LLVM unrolls the 64-wide row operations and drops their runtime checks (measured 15 % faster
 per PPO minibatch than the same code over runtime widths).
 
-Semantics are snnTorch Leaky with the defaults the paper used (facts file, "snnTorch Leaky
-semantics"): m[t] = beta m[t-1] + I[t] - thr s[t-1] (reset s[t-1] detached),
+Semantics are snnTorch Leaky with the defaults the paper used (snnTorch 1.0,
+_neurons/leaky.py): m[t] = beta m[t-1] + I[t] - thr s[t-1] (reset s[t-1] detached),
 s[t] = H(m[t] - thr) strict, atan surrogate alpha = 2, membranes zero for every observation.
 Layer 1's current is held over the cycles and computed once with torch (F.linear, as nn.Linear).
 """
