@@ -670,6 +670,48 @@ def _add_demo(sub) -> None:
     p.set_defaults(func=_cmd_demo)
 
 
+def _cmd_sweep(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from snncompile.demo.sweep import sweep
+
+    try:
+        cycles = sorted({int(c) for c in args.cycles.split(",")})
+    except ValueError:
+        raise SnnCompileError(f"--cycles {args.cycles!r}: expected integers like 2,5,10") \
+            from None
+    if min(cycles) < 1:
+        raise SnnCompileError(f"--cycles {args.cycles!r}: cycle counts must be >= 1")
+    if args.tau <= 0 or args.common_hz <= 0:
+        raise SnnCompileError("--tau and --common-hz must be positive")
+    written = sweep(cycles, args.seeds, int(args.timesteps), Path(args.out), args.episodes,
+                    args.ray, args.tau, args.common_hz, not args.no_hardware)
+    print(written[1].read_text())
+    print("wrote " + ", ".join(str(p) for p in written))
+
+
+def _add_sweep(sub) -> None:
+    from snncompile.demo.sweep import PAPER_TAU
+
+    p = sub.add_parser("sweep", help="the cycle study: train (or reuse) one SNN per cycle count "
+                                     "and seed, fly each under three conditions; resumable")
+    p.add_argument("--cycles", default="2,3,4,5,8,10", help="cycle counts, comma-separated")
+    p.add_argument("--seeds", type=_positive, default=2)
+    p.add_argument("--timesteps", type=float, default=2e7, help="training steps per run")
+    p.add_argument("--episodes", type=_positive, default=100, help="episodes per condition")
+    p.add_argument("--out", default="runs/sweep", help="folder of the runs and the table")
+    p.add_argument("--tau", type=float, default=PAPER_TAU,
+                   help="inference-constrained: network cycles per second (paper: 806-852)")
+    p.add_argument("--common-hz", type=float, default=333.0,
+                   help="frequency-constrained: the common control rate (paper: 333, 500)")
+    p.add_argument("--no-hardware", action="store_true",
+                   help="skip the Cortex-M7 (QEMU) and Loihi 2 figures")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run the tasks on a Ray cluster (or 'local'); pip install "
+                        "snncompile[ray]")
+    p.set_defaults(func=_cmd_sweep)
+
+
 def _add_all(sub) -> None:
     """Register every subcommand on the argparse sub-parser collection."""
     _add_bench(sub)
@@ -683,6 +725,7 @@ def _add_all(sub) -> None:
     _add_emit_c(sub)
     _add_mcu(sub)
     _add_demo(sub)
+    _add_sweep(sub)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -135,3 +135,25 @@ def test_demo_writes_the_report_and_its_pictures(tmp_path, capsys):
     assert ("ann", "c", "cortex-m7-float") in backends
     assert all(r["agreement"] == 0 for r in rows if r["backend"] == "numpy")
     assert "| snn_c10 | c | cortex-m7 |" in (out / "report.md").read_text()
+
+
+def test_sweep_trains_evaluates_and_resumes(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--cycles", "2", "--seeds", "1", "--timesteps", "1e5", "--episodes", "2",
+            "--no-hardware", "--out", str(out)]
+    assert main(argv) == 0
+    table = json.loads((out / "sweep.json").read_text())
+    row = table["2"]["inference-constrained"]
+    assert row["control_hz"] == pytest.approx(850.0 / 2) and len(row["mean_reward"]) == 2
+    result = out / "c2_s0" / "result.json"
+    stamp = result.stat().st_mtime_ns
+    assert main(argv) == 0  # a finished task is read back, not redone
+    assert result.stat().st_mtime_ns == stamp and (out / "sweep.png").exists()
+
+
+def test_sweep_on_ray_local(tmp_path):
+    pytest.importorskip("ray", reason="sweep --ray needs Ray: pip install snncompile[ray]")
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--cycles", "2", "--seeds", "1", "--timesteps", "1e5", "--episodes",
+                 "2", "--no-hardware", "--out", str(out), "--ray", "local"]) == 0
+    assert (out / "c2_s0" / "result.json").exists()

@@ -22,16 +22,17 @@ CRASH_REASONS = ("ground", "out_of_box", "missed_gate", "rate_limit")
 
 
 def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize: bool = False,
-                 start: str = "paper", record_obs: int = 0,
-                 progress: bool = False) -> tuple[list[EpisodeStats], np.ndarray]:
+                 start: str = "paper", record_obs: int = 0, progress: bool = False,
+                 dt: float = 0.01) -> tuple[list[EpisodeStats], np.ndarray]:
     """Fly `episodes` episodes at once (drone i seeded with seed + i, one episode each).
 
     Returns the per-episode statistics and, if record_obs > 0, up to that many observations seen
     in flight (for calibration and conformance checks). A controller with a `set_active(mask)`
     method is told, before each step, which drones are still flying (chip counters count only
-    those). progress=True shows a bar of finished episodes."""
+    those). progress=True shows a bar of finished episodes. dt: the control period (s); the
+    episodes last 12 s whatever it is."""
     bar = _progress_bar(episodes) if progress else None
-    core = QuadBatch(episodes, randomize_params=randomize, start=start)
+    core = QuadBatch(episodes, randomize_params=randomize, start=start, dt=dt)
     core.seed([seed + i for i in range(episodes)])
     obs = core.reset_all()
     active = np.ones(episodes, dtype=bool)
