@@ -728,10 +728,27 @@ def _add_all(sub) -> None:
     _add_sweep(sub)
 
 
+DESCRIPTION = ("Compile spiking control policies from PPO training to neuromorphic chips and "
+               "microcontrollers, and check at every step that they still fly.")
+
+
+class _Subcommands(argparse._SubParsersAction):
+    """Every subcommand shows its defaults in --help."""
+
+    def add_parser(self, name, **kwargs):
+        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        kwargs.setdefault("description", kwargs.get("help"))
+        return super().add_parser(name, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """All subcommands; each module adds its own."""
-    parser = argparse.ArgumentParser(prog="snncompile", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    from snncompile import __version__
+
+    parser = argparse.ArgumentParser(prog="snncompile", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"snncompile {__version__}")
+    parser.register("action", "parsers", _Subcommands)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_all(sub)
     return parser
 

@@ -4,6 +4,7 @@ import json
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from snncompile.cli import main
@@ -123,3 +124,65 @@ def test_compile_json_is_valid_json(tmp_path, capsys):
     captured = capsys.readouterr()
     assert json.loads(captured.out) == {"wrote": [str(tmp_path / "f.snn")]}
     assert captured.err.startswith("wrote ")
+
+
+def _mutations(data: bytes, seed: int, flips: int, cuts: int):
+    rng = np.random.default_rng(seed)
+    for position in rng.choice(len(data), flips, replace=False):
+        mutated = bytearray(data)
+        mutated[position] ^= 1 << int(rng.integers(8))
+        yield f"flip@{position}", bytes(mutated)
+    for length in rng.choice(len(data), cuts, replace=False):
+        yield f"cut@{length}", data[:length]
+
+
+@pytest.mark.parametrize("kind", ["graph", "policy"])
+def test_fuzzed_files_give_clean_errors_never_tracebacks(tmp_path, kind):
+    from snncompile.errors import SnnCompileError
+    from snncompile.ir import serialize
+    from snncompile.lower import lower_sb3_zip
+
+    source = Path(GOLDEN_INT) if kind == "graph" else Path(SNN)
+    load = serialize.load if kind == "graph" else lower_sb3_zip
+    bad = tmp_path / ("x.snn" if kind == "graph" else "x.zip")
+    unexpected = []
+    for label, data in _mutations(source.read_bytes(), 0, 250, 60):
+        bad.write_bytes(data)
+        try:
+            load(bad)
+        except SnnCompileError as err:
+            assert "\n" not in str(err) and str(bad) in str(err)
+        except Exception as err:  # anything else is a bug
+            unexpected.append(f"{label}: {type(err).__name__}: {err}")
+    assert not unexpected, unexpected[:5]
+
+
+def test_graph_files_are_byte_reproducible(tmp_path):
+    from snncompile.ir import serialize
+    from snncompile.lower import lower_sb3_zip
+
+    graph = lower_sb3_zip(SNN)
+    a = serialize.save(graph, tmp_path / "a.snn").read_bytes()
+    b = serialize.save(lower_sb3_zip(SNN), tmp_path / "b.snn").read_bytes()
+    assert a == b
+
+
+def test_non_finite_weights_are_refused_naming_the_tensor(tmp_path, capsys):
+    import io
+
+    import torch
+
+    bad = tmp_path / "nan.zip"
+    with zipfile.ZipFile(SNN) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.namelist():
+            data = zin.read(item)
+            if item == "policy.pth":
+                state = torch.load(io.BytesIO(data), weights_only=True)
+                state["mlp_extractor.actor.1.weight"][0, 0] = float("nan")
+                buffer = io.BytesIO()
+                torch.save(state, buffer)
+                data = buffer.getvalue()
+            zout.writestr(item, data)
+    assert main(["compile", str(bad), "-o", str(tmp_path / "x.snn")]) == 2
+    assert "tensor mlp_extractor.actor.1.weight holds NaN" in _error(capsys)[0]
+    assert not (tmp_path / "x.snn").exists()

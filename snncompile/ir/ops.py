@@ -101,6 +101,9 @@ def _check_matrix(op, rows_name: str = "bias") -> None:
         _fail(op, f"weight must be a 2-D array (out, in), got shape {np.shape(w)}")
     if not isinstance(b, np.ndarray) or b.shape != (w.shape[0],):
         _fail(op, f"{rows_name} shape {np.shape(b)} does not match {w.shape[0]} outputs")
+    for name, values in (("weight", w), (rows_name, b)):
+        if values.dtype.kind == "f" and not np.isfinite(values).all():
+            _fail(op, f"{name} holds NaN or infinite values")
 
 
 def _check_vector(op, name: str) -> None:

@@ -44,13 +44,21 @@ def save(graph: Graph, path: str | Path) -> Path:
     path = Path(path)
     verify(graph)
     with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("graph.json", json.dumps(graph_to_json(graph), indent=1, sort_keys=True))
+        _write_entry(zf, "graph.json",
+                     json.dumps(graph_to_json(graph), indent=1, sort_keys=True).encode())
         for name in graph.nodes():
             for field, array in ops.array_fields(graph.op(name)).items():
                 buf = io.BytesIO()
                 np.save(buf, array, allow_pickle=False)
-                zf.writestr(f"arrays/{name}.{field}.npy", buf.getvalue())
+                _write_entry(zf, f"arrays/{name}.{field}.npy", buf.getvalue())
     return path
+
+
+def _write_entry(zf: zipfile.ZipFile, name: str, data: bytes) -> None:
+    """A zip entry with a fixed timestamp, so equal graphs give byte-equal files."""
+    info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+    info.compress_type = zipfile.ZIP_DEFLATED
+    zf.writestr(info, data)
 
 
 def load(path: str | Path) -> Graph:

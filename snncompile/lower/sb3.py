@@ -13,6 +13,7 @@ import json
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from snncompile.errors import SnnCompileError
@@ -38,7 +39,11 @@ def read_sb3_zip(path: Path) -> tuple[dict, dict]:
         raise SnnCompileError(f"{path}: missing zip entry {err}") from None
     except Exception as err:  # json / torch unpickler errors come in many types
         raise SnnCompileError(f"{path}: unreadable policy ({type(err).__name__}: {err})") from None
-    return data, {k: v.detach().numpy().copy() for k, v in state.items()}
+    arrays = {k: v.detach().numpy().copy() for k, v in state.items()}
+    for key, array in arrays.items():
+        if array.dtype.kind == "f" and not np.isfinite(array).all():
+            raise SnnCompileError(f"{path}: tensor {key} holds NaN or infinite values")
+    return data, arrays
 
 
 def _space_sizes(path: Path, data: dict) -> tuple[int, int]:
