@@ -495,7 +495,7 @@ def _add_show(sub) -> None:
     p.set_defaults(func=_cmd_show)
 
 
-def _cmd_check(args: argparse.Namespace) -> None:
+def _cmd_check(args: argparse.Namespace) -> int:
     from snncompile import backends
     from snncompile.backends import numpy_ref
     from snncompile.flight import compare as check
@@ -511,7 +511,12 @@ def _cmd_check(args: argparse.Namespace) -> None:
     if args.episodes:
         controller = backends.controller_factory(args.backend)(graph)
         report["closed_loop"] = check.closed_loop(model, controller, args.episodes, args.seed)
-    print(json.dumps(report, indent=2) if args.json else _check_summary(report))
+    lines = check.verdict(report)
+    report["verdict"] = "PASS" if all(line.startswith("PASS") for line in lines) else "FAIL"
+    report["verdict_lines"] = lines
+    print(json.dumps(report, indent=2) if args.json else
+          _check_summary(report) + "\n" + "\n".join(lines))
+    return 0 if report["verdict"] == "PASS" else 1
 
 
 def _check_same_policy(args, graph) -> None:
@@ -553,7 +558,8 @@ def _add_check(sub) -> None:
     p.add_argument("--against", required=True, help="the SB3 policy zip it came from")
     p.add_argument("--backend", choices=["numpy", "numpy-f32"], default="numpy")
     p.add_argument("--observations", type=_positive, default=10000)
-    p.add_argument("--episodes", type=int, default=0, help="closed-loop episodes (0: skip)")
+    p.add_argument("--episodes", type=_non_negative, default=0,
+                   help="closed-loop episodes (0: skip)")
     p.add_argument("--seed", type=_non_negative, default=0)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_check)

@@ -186,3 +186,19 @@ def test_non_finite_weights_are_refused_naming_the_tensor(tmp_path, capsys):
     assert main(["compile", str(bad), "-o", str(tmp_path / "x.snn")]) == 2
     assert "tensor mlp_extractor.actor.1.weight holds NaN" in _error(capsys)[0]
     assert not (tmp_path / "x.snn").exists()
+
+
+def test_check_ends_in_a_verdict_and_exits_1_on_fail(tmp_path, capsys):
+    from snncompile.ir import ops, serialize
+    from snncompile.lower import lower_sb3_zip
+
+    policy = str(POLICIES / "snn_c5.zip")
+    graph = lower_sb3_zip(policy)
+    good = serialize.save(graph, tmp_path / "good.snn")
+    off = graph.map_ops(lambda n, op: ops.Dense(op.weight + 0.1, op.bias) if n == "head" else op)
+    bad = serialize.save(off, tmp_path / "bad.snn")
+    assert main(["check", str(good), "--against", policy, "--observations", "200"]) == 0
+    assert "PASS: open loop, 0 of 200" in capsys.readouterr().out
+    assert main(["check", str(bad), "--against", policy, "--observations", "200", "--json"]) == 1
+    report = json.loads(capsys.readouterr().out)
+    assert report["verdict"] == "FAIL" and report["verdict_lines"][0].startswith("FAIL")

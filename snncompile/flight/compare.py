@@ -54,7 +54,9 @@ def spike_agreement(ref_spikes, ref_mems, torch_spikes, threshold: float) -> dic
     firsts = _first_flips(flips)
     margins = [abs(float(ref_mems[layer][c, b, n]) - threshold)
                for b, (c, layer, n) in firsts.items()]
+    explained = [b for (b, _), m in zip(firsts.items(), margins) if m < NEAR_THRESHOLD]
     return {
+        "explained_observations": sorted(explained),
         "per_layer_agreement": [1.0 - float(f.mean()) for f in flips],
         "neuron_cycles": int(sum(f.size for f in flips)),
         "flipped_neuron_cycles": int(sum(f.sum() for f in flips)),
@@ -73,6 +75,7 @@ def open_loop(graph, model, run_backend, obs: np.ndarray) -> dict:
     diff = np.abs(result.outputs - torch_actions(model, obs)).max(axis=1)
     report = {"observations": int(obs.shape[0]), "max_action_diff": float(diff.max()),
               "actions_within_1e-5": float((diff <= ACTION_TOLERANCE).mean())}
+    explained: set = set()
     lif_nodes = graph.neuron_nodes()
     if lif_nodes:
         spikes, _ = record_layers(model.policy.mlp_extractor, obs)
@@ -80,7 +83,31 @@ def open_loop(graph, model, run_backend, obs: np.ndarray) -> dict:
         report["spikes"] = spike_agreement([result.spikes[n] for n in lif_nodes],
                                            [result.membranes[n] for n in lif_nodes], spikes,
                                            threshold)
+        explained = set(report["spikes"].pop("explained_observations"))
+    off = np.flatnonzero(diff > ACTION_TOLERANCE)
+    report["unexplained_action_mismatches"] = int(sum(int(b) not in explained for b in off))
     return report
+
+
+CLOSED_LOOP_TOLERANCE = {"crash_rate_diff_points": 1.0, "mean_reward_rel_diff": 0.01}
+
+
+def verdict(report: dict) -> list[str]:
+    """PASS/FAIL lines against the stated tolerances: every action within 1e-5 of torch unless
+    its difference follows a spike flip within 1e-5 of threshold; in closed loop, crash rates
+    within 1 point and mean rewards within 1 %."""
+    ol = report["open_loop"]
+    lines = [("PASS" if ol["unexplained_action_mismatches"] == 0 else "FAIL")
+             + f": open loop, {ol['unexplained_action_mismatches']} of {ol['observations']} "
+             f"actions off by more than {ACTION_TOLERANCE:g} without a near-threshold flip"]
+    cl = report.get("closed_loop")
+    if cl:
+        ok = abs(cl["crash_rate_diff_points"]) <= CLOSED_LOOP_TOLERANCE["crash_rate_diff_points"] \
+            and cl["mean_reward_rel_diff"] <= CLOSED_LOOP_TOLERANCE["mean_reward_rel_diff"]
+        lines.append(("PASS" if ok else "FAIL") + f": closed loop, crash rate diff "
+                     f"{cl['crash_rate_diff_points']:+.2f} points (<= 1), mean reward rel diff "
+                     f"{100 * cl['mean_reward_rel_diff']:.2f} % (<= 1 %)")
+    return lines
 
 
 def closed_loop(model, backend_controller, episodes: int, seed: int) -> dict:
