@@ -119,9 +119,9 @@ def test_host_library_on_10000_in_flight_observations():
 def test_host_library_matches_the_reference_on_random_graphs(seed):
     from snncompile.integer.quantize import quantize
     from snncompile.integer.targets import CORTEX_M7, LOIHI2
-    from tests.test_loihi import _random_snn
+    from tests.graphs import random_snn
 
-    float_graph = _random_snn(seed, cuba=seed % 2 == 1, recurrent=seed < 2)
+    float_graph = random_snn(seed, cuba=seed % 2 == 1, recurrent=seed < 2)
     obs = np.random.default_rng(seed).normal(0, 1.5, (300, 5)).astype(np.float32)
     graph = quantize(float_graph, (LOIHI2, CORTEX_M7)[seed % 2], obs)[0]
     ref = numpy_ref.run(graph, obs.astype(np.float64), record=()).outputs

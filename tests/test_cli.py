@@ -5,7 +5,6 @@ import json
 import pytest
 
 from snncompile.cli import main
-from tests.test_lower import policy_zips  # noqa: F401  (module-scoped fixture)
 
 
 def test_bench_env_json_has_the_promised_keys(capsys):
@@ -14,7 +13,7 @@ def test_bench_env_json_has_the_promised_keys(capsys):
     assert result["drone_steps_per_s"] > 0 and result["single_env_steps_per_s"] > 0
 
 
-def test_compile_show_and_eval_on_the_numpy_backend(policy_zips, tmp_path, capsys):  # noqa: F811
+def test_compile_show_and_eval_on_the_numpy_backend(policy_zips, tmp_path, capsys):
     graph = tmp_path / "snn.snn"
     assert main(["compile", str(policy_zips["snn"]), "-o", str(graph), "--critic"]) == 0
     assert (tmp_path / "snn_critic.snn").exists()
@@ -34,7 +33,7 @@ def test_compile_show_and_eval_on_the_numpy_backend(policy_zips, tmp_path, capsy
     assert tables["numpy-f32"]["backend"] == "numpy-f32"
 
 
-def test_unknown_backend_is_a_one_line_error(policy_zips, tmp_path, capsys):  # noqa: F811
+def test_unknown_backend_is_a_one_line_error(policy_zips, tmp_path, capsys):
     graph = tmp_path / "snn.snn"
     main(["compile", str(policy_zips["snn"]), "-o", str(graph)])
     capsys.readouterr()
@@ -44,7 +43,7 @@ def test_unknown_backend_is_a_one_line_error(policy_zips, tmp_path, capsys):  # 
                                                "numpy-f32-seq, numpy-int, loihi, c")
 
 
-def test_check_reports_agreement_and_explains_flips(policy_zips, tmp_path, capsys):  # noqa: F811
+def test_check_reports_agreement_and_explains_flips(policy_zips, tmp_path, capsys):
     graph = tmp_path / "snn.snn"
     main(["compile", str(policy_zips["snn"]), "-o", str(graph)])
     capsys.readouterr()
@@ -59,7 +58,7 @@ def test_check_reports_agreement_and_explains_flips(policy_zips, tmp_path, capsy
     assert report["closed_loop"]["episodes"] == 6
 
 
-def test_eval_refuses_a_critic_graph(policy_zips, tmp_path, capsys):  # noqa: F811
+def test_eval_refuses_a_critic_graph(policy_zips, tmp_path, capsys):
     main(["compile", str(policy_zips["snn"]), "-o", str(tmp_path / "p.snn"), "--critic"])
     capsys.readouterr()
     assert main(["eval", str(tmp_path / "p_critic.snn"), "--episodes", "2"]) == 2

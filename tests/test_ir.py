@@ -3,7 +3,6 @@
 import json
 import zipfile
 
-import numpy as np
 import pytest
 
 from snncompile.errors import SnnCompileError
@@ -11,18 +10,7 @@ from snncompile.ir import ops, serialize
 from snncompile.ir.graph import Graph, GraphError
 from snncompile.ir.lint import verify
 from snncompile.ir.schedule import schedule
-from snncompile.lower.builders import policy_attrs, spiking_mlp
-
-
-def small_snn(seed=0, cycles=5, n_in=6, hidden=8, n_out=3, reset="subtract", timing="delayed"):
-    rng = np.random.default_rng(seed)
-    sizes = [n_in, hidden, hidden]
-    layers = [(rng.normal(0, 0.8, (b, a)).astype(np.float32), rng.normal(0.3, 0.2, b)
-               .astype(np.float32)) for a, b in zip(sizes, sizes[1:])]
-    head = (rng.normal(0, 0.5, (n_out, hidden)).astype(np.float32), np.zeros(n_out, np.float32))
-    lif = dict(beta=0.95, threshold=1.0, reset=reset, reset_timing=timing)
-    attrs = policy_attrs(cycles, n_in, n_out, {"kind": "snn", "network": "actor", "file": "t"})
-    return spiking_mlp(layers, head, lif, attrs, "action")
+from tests.graphs import small_snn
 
 
 def test_text_form_is_one_line_per_node_and_stable():

@@ -18,6 +18,7 @@ from snncompile.integer.targets import LOIHI1, LOIHI2
 from snncompile.ir import serialize
 from snncompile.lower.builders import policy_attrs, spiking_mlp
 from tests.conformance.cases import _int_wrap
+from tests.graphs import random_snn
 
 GOLDEN = Path(__file__).parent / "golden"
 
@@ -31,29 +32,6 @@ def test_aligned_timing_is_bit_identical_to_numpy_int_on_the_shipped_policy(targ
     assert ours.outputs.tobytes() == expected.tobytes()
 
 
-def _random_snn(seed: int, cuba: bool, recurrent: bool):
-    """A seeded random float graph: 5 -> 12 -> 10 -> 3, CubaLIF or LIF, optional recurrence."""
-    from snncompile.ir import ops
-    from snncompile.ir.graph import Graph
-
-    rng = np.random.default_rng(seed)
-    sizes = [5, 12, 10]
-    graph = Graph(policy_attrs(8, 5, 3, {"kind": "snn", "network": "actor", "file": "r"}))
-    prev = graph.add("obs", ops.Input(5))
-    for i, (a, b) in enumerate(zip(sizes, sizes[1:]), start=1):
-        prev = graph.add(f"fc{i}", ops.Dense(rng.normal(0, 0.8, (b, a)), rng.normal(0.3, 0.2, b)),
-                         prev)
-        neuron = ops.CubaLIF(b, 0.7, 0.9, 1.0) if cuba else ops.LIF(b, 0.9, 1.0)
-        prev = graph.add(f"lif{i}", neuron, prev)
-    if recurrent:
-        graph.add("rec2", ops.Dense(rng.normal(0, 0.3, (10, 10)), np.zeros(10)), [("lif2", 1)])
-        graph.connect("rec2", "lif2")
-    graph.add("rate", ops.RateReadout(10), "lif2")
-    graph.add("head", ops.Dense(rng.normal(0, 0.5, (3, 10)), np.zeros(3)), "rate")
-    graph.add("action", ops.Output(3), "head")
-    return graph
-
-
 def _first_divergence(ref, ours) -> str:
     for node, spikes in ref.spikes.items():
         diff = np.argwhere(spikes != ours.spikes[node])
@@ -65,7 +43,7 @@ def _first_divergence(ref, ours) -> str:
 
 @pytest.mark.parametrize("seed", range(6))
 def test_differential_against_numpy_int_on_random_integer_graphs(seed):
-    float_graph = _random_snn(seed, cuba=seed % 2 == 1, recurrent=seed % 3 == 0)
+    float_graph = random_snn(seed, cuba=seed % 2 == 1, recurrent=seed % 3 == 0)
     obs = np.random.default_rng(100 + seed).normal(0, 1.5, (200, 5))
     profile = replace(LOIHI2, neurons_per_core=4)  # every layer split over several cores
     int_graph = quantize(float_graph, profile, obs)[0]
@@ -134,7 +112,7 @@ def test_hardware_timing_delays_each_layer_hop_by_one_timestep():
 
 def test_float_graphs_and_over_large_networks_get_named_errors():
     with pytest.raises(SnnCompileError, match="runs integer graphs"):
-        Simulator(_random_snn(0, False, False), LOIHI2)
+        Simulator(random_snn(0, False, False), LOIHI2)
     rng = np.random.default_rng(0)
     layers = [(rng.normal(0, 0.3, (140_000, 5)), np.zeros(140_000))]
     big = spiking_mlp(layers, (rng.normal(0, 0.01, (2, 140_000)), np.zeros(2)),
@@ -155,7 +133,7 @@ def test_the_c_kernel_equals_the_python_chip_model(monkeypatch, seed, timing):
 
     if isinstance(sim_native.library(), str):
         pytest.skip(f"chip kernel unavailable: {sim_native.library()} (needs gcc)")
-    float_graph = _random_snn(seed, cuba=seed % 2 == 1, recurrent=seed < 2)
+    float_graph = random_snn(seed, cuba=seed % 2 == 1, recurrent=seed < 2)
     obs = np.random.default_rng(seed).normal(0, 1.5, (70, 5))
     profile = replace(LOIHI2, neurons_per_core=3, cores_per_tile=2, mesh_tiles_x=2)
     int_graph = quantize(float_graph, profile, obs)[0]

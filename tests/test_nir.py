@@ -9,7 +9,7 @@ from snncompile.backends import numpy_ref  # noqa: E402
 from snncompile.errors import SnnCompileError  # noqa: E402
 from snncompile.ir import ops  # noqa: E402
 from snncompile.ir.nir_io import NirAssumptionWarning, export_nir, import_nir  # noqa: E402
-from tests.test_ir import small_snn  # noqa: E402
+from tests.graphs import small_snn  # noqa: E402
 
 
 def test_export_import_is_bitwise_lossless(tmp_path):

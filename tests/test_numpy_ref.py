@@ -11,7 +11,7 @@ from snncompile.flight.compare import spike_agreement
 from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 from snncompile.lower import lower_sequential
-from tests.test_ir import small_snn
+from tests.graphs import small_snn
 
 # One neuron, beta 0.5, threshold 1, input 0.75 held for 6 cycles (all values exact in binary).
 GOLDEN = {

@@ -7,23 +7,9 @@ import pytest
 
 from snncompile.quad import dynamics as dyn
 from snncompile.quad.params import GRAVITY, NOMINAL
+from tests.graphs import HOVER_W, hover_command, steady_command
 
 P = NOMINAL.to_vector()
-HOVER_W = math.sqrt(GRAVITY / (4 * NOMINAL.k_w))
-
-
-def steady_command(w: float) -> float:
-    """U whose steady-state motor speed is w (inverse of eq. 5)."""
-    y = ((w - NOMINAL.w_min) / (NOMINAL.w_max - NOMINAL.w_min)) ** 2
-    k = NOMINAL.k_l
-    return (-(1 - k) + math.sqrt((1 - k) ** 2 + 4 * k * y)) / (2 * k)
-
-
-def hover_command() -> float:
-    """U that holds the motors at the hover speed."""
-    return steady_command(HOVER_W)
-
-
 def state_with(motors=(0, 0, 0, 0), z=-1.5, **angles) -> np.ndarray:
     s = np.zeros(dyn.STATE_SIZE)
     s[2] = z

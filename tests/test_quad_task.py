@@ -9,7 +9,7 @@ from snncompile.quad import dynamics as dyn
 from snncompile.quad.core import QuadBatch
 from snncompile.quad.params import K_L, NOMINAL
 from snncompile.quad.track import FIGURE_EIGHT, physical_gate_count
-from tests.test_quad_dynamics import HOVER_W, hover_command
+from tests.graphs import HOVER_W, hover_command
 
 
 def test_track_has_eight_passages_over_seven_gates():

@@ -15,7 +15,7 @@ from snncompile.integer.targets import CORTEX_M7, LOIHI1, LOIHI2, get_profile
 from snncompile.ir import ops, serialize
 from snncompile.ir.fixedpoint import encode_mant_exp
 from snncompile.ir.graph import Graph
-from tests.test_ir import small_snn
+from tests.graphs import small_snn
 
 
 def one_int_neuron(reset: str) -> Graph:
