@@ -34,6 +34,21 @@ def _cells(row) -> list[str]:
             f"{rate:,.0f} Hz" if rate else "-"]
 
 
+AGREEMENT_TOLERANCE = 1e-5  # float32 torch vs the float64 graph: rounding only
+
+
+def verdicts(rows) -> list[str]:
+    """Per policy: does the compiled float graph compute what the torch policy computes?"""
+    lines = []
+    for row in rows:
+        if row.backend == "torch":
+            ok = row.agreement is not None and row.agreement <= AGREEMENT_TOLERANCE
+            lines.append(f"- {row.policy}: {'PASS' if ok else 'FAIL'}, the compiled float graph "
+                         f"and the torch policy differ by at most {row.agreement:.2g} "
+                         f"(tolerance {AGREEMENT_TOLERANCE:g}) on 500 in-flight observations")
+    return lines
+
+
 def markdown(rows, episodes: int, mcu_note: str) -> str:
     """The table, with what was flown and how to read it."""
     head = ["# snncompile demo: does it still fly, how fast, at what energy?\n",
@@ -46,9 +61,13 @@ def markdown(rows, episodes: int, mcu_note: str) -> str:
             "simulator's counters and energy model (Davies 2018 table for loihi1, a labelled "
             "estimate for loihi2; host transfers included), and the Cortex-M7 under QEMU "
             f"(instructions at CPI 1, 480 MHz, 0.85 nJ per cycle, an estimate). {mcu_note}\n"]
+    legend = ["Columns: reward = mean episode reward; crash % of episodes; gates passed per "
+              "episode; mean speed in m/s; energy in J and latency in s per control step; max "
+              "rate = the highest control rate the target's latency allows.\n",
+              "Verdicts (torch vs compiled):\n", *verdicts(rows), ""]
     lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines += ["| " + " | ".join(_cells(r)) + " |" for r in rows]
-    return "\n".join(head + lines) + "\n"
+    return "\n".join(head + legend + lines) + "\n"
 
 
 def write(rows, out: Path, episodes: int, mcu_note: str, pictures: list[Path]) -> list[Path]:
