@@ -572,8 +572,10 @@ def _cmd_nir(args: argparse.Namespace) -> None:
     if args.action == "export":
         if args.cycles or args.reset or args.reset_timing:
             raise SnnCompileError("--cycles, --reset and --reset-timing apply to nir import")
-        nir_io.export_nir(_load_graph(args.file), out)
+        nir_io.export_nir(_load_graph(args.file), out, snntorch=args.snntorch)
     else:
+        if args.snntorch:
+            raise SnnCompileError("--snntorch applies to nir export")
         graph = nir_io.import_nir(args.file, cycles=args.cycles, reset=args.reset,
                                   reset_timing=args.reset_timing)
         serialize.save(graph, out)
@@ -591,6 +593,9 @@ def _add_nir(sub) -> None:
                    help="import without snncompile metadata: reset mode to assume (zero)")
     p.add_argument("--reset-timing", choices=["delayed", "immediate"], default=None,
                    help="import without snncompile metadata: reset timing (delayed)")
+    p.add_argument("--snntorch", action="store_true",
+                   help="export: the subset snnTorch's import_from_nir reads (no readout "
+                        "node, no metadata; average the outputs over the C steps)")
     p.set_defaults(func=_cmd_nir)
 
 

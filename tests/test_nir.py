@@ -117,3 +117,26 @@ def test_snntorch_exported_file_imports(tmp_path):
     obs = np.random.default_rng(1).standard_normal((50, 6))
     np.testing.assert_allclose(numpy_ref.run(graph, obs).outputs,
                                numpy_ref.run(ours, obs).outputs, atol=1e-6)
+
+
+def test_snntorch_reads_our_snntorch_subset_export(tmp_path):
+    pytest.importorskip("nirtorch", reason="snnTorch's NIR importer needs the nirtorch package")
+    import snntorch
+    import torch
+    from snntorch.import_nir import import_from_nir
+
+    from snncompile.lower import lower_sequential
+
+    graph = lower_sequential(_leaky_net(), obs_size=6, cycles=4)
+    net = import_from_nir(nir.read(export_nir(graph, tmp_path / "s.nir", snntorch=True)))
+    leaky = [m for m in net.modules() if isinstance(m, snntorch.Leaky)]
+    assert len(leaky) == 2 and all(m.reset_mechanism == "zero" for m in leaky)
+    obs = np.random.default_rng(0).standard_normal((40, 6)).astype(np.float32)
+    with torch.no_grad():
+        out, state = net(torch.as_tensor(obs))
+        total = out
+        for _ in range(graph.cycles - 1):
+            out, state = net(torch.as_tensor(obs), state)
+            total = total + out
+    theirs = (total / graph.cycles).numpy()
+    assert np.isfinite(theirs).all() and theirs.shape == (40, 8)

@@ -92,8 +92,14 @@ def _to_nir(graph: Graph, name: str, exporters: dict):
     return export(op, _meta(graph, name))
 
 
-def export_nir(graph: Graph, path: str | Path) -> Path:
-    """Write graph as a NIR file (HDF5) readable by plain NIR readers; returns the path."""
+def export_nir(graph: Graph, path: str | Path, snntorch: bool = False) -> Path:
+    """Write graph as a NIR file (HDF5) readable by plain NIR readers; returns the path.
+
+    snntorch=True writes the subset snnTorch's import_from_nir reads: no Scale node for the
+    rate readout (the head reads the last layer's spikes; averaging its outputs over the C
+    steps gives the action, since the head is affine) and no snncompile metadata (reading
+    it back assumes snnTorch's convention). snnTorch builds its Leaky with reset to zero and
+    reset_delay=False, whatever the file's policy used."""
     import nir
 
     verify(graph)
@@ -102,11 +108,23 @@ def export_nir(graph: Graph, path: str | Path) -> Path:
     meta = {META_KEY: json.dumps({"attrs": graph.attrs, "dt": NIR_DT, "order": graph.nodes()},
                                  sort_keys=True)}
     edges = [(e.source, e.target) for e in graph.edges()]
+    if snntorch:
+        nodes, edges, meta = _snntorch_subset(graph, nodes, edges)
     nir_graph = nir.NIRGraph(nodes=nodes, edges=edges, metadata=meta)
     path = Path(path)
     with atomic_path(path) as tmp:
         nir.write(tmp, nir_graph)
     return path
+
+
+def _snntorch_subset(graph: Graph, nodes: dict, edges: list):
+    """Readouts removed (their consumers read the readout's input), metadata dropped."""
+    readouts = {n: graph.source(n) for n in graph.nodes_where(lambda op: op.traits.readout)}
+    kept = {k: v for k, v in nodes.items() if k not in readouts}
+    for node in kept.values():
+        node.metadata = {}
+    rewired = [(readouts.get(u, u), v) for u, v in edges if v not in readouts]
+    return kept, rewired, {}
 
 
 def _node_meta(node) -> dict | None:
