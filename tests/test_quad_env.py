@@ -135,3 +135,15 @@ def test_step_after_episode_end_asks_for_reset():
 def test_lower_control_rate_scales_the_time_limit():
     core = quad.QuadBatch(1, dt=0.02)
     assert core.max_steps == 600
+
+
+def test_import_snncompile_registers_the_env_without_loading_it():
+    import subprocess
+    import sys
+
+    code = ("import sys, snncompile, gymnasium as gym; assert 'numba' not in sys.modules; "
+            "env = gym.make('snncompile/QuadGates-v0'); obs, _ = env.reset(seed=0); "
+            "print(obs.shape)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "(20,)"
