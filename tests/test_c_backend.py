@@ -50,7 +50,7 @@ def runtime():
     lib = ctypes.CDLL(str(build_library("shim", {shim: [f"-I{RUNTIME}"]},
                                         ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off",
                                          "-Wall", "-Wextra", "-pedantic", "-Werror"])))
-    for name in ("wrap", "saturate", "decay", "shift", "round", "inject", "lif_step"):
+    for name in ("wrap", "saturate", "decay", "shift", "round", "inject", "lif_step", "decay32"):
         getattr(lib, f"shim_{name}").restype = ctypes.c_int64
     return lib
 
@@ -71,6 +71,12 @@ def test_runtime_wrap_and_saturate_match_fixedpoint(runtime, x, bits):
 def test_runtime_decay_and_shift_match_fixedpoint(runtime, v, d, x, k):
     assert runtime.shim_decay(ctypes.c_int64(v), ctypes.c_int64(d)) == int(fx.decay(v, d))
     assert runtime.shim_shift(ctypes.c_int64(x), k) == int(fx.shift(np.int64(x), k))
+
+
+@settings(max_examples=300, deadline=None)
+@given(v=st.integers(-(1 << 31), (1 << 31) - 1), d=st.integers(0, 4096))
+def test_runtime_32_bit_decay_matches_fixedpoint_on_the_whole_range(runtime, v, d):
+    assert runtime.shim_decay32(ctypes.c_int32(v), ctypes.c_int32(d)) == int(fx.decay(v, d))
 
 
 @settings(max_examples=300, deadline=None)
@@ -126,6 +132,22 @@ def test_host_library_matches_the_reference_on_random_graphs(seed):
     graph = quantize(float_graph, (LOIHI2, CORTEX_M7)[seed % 2], obs)[0]
     ref = numpy_ref.run(graph, obs.astype(np.float64), record=()).outputs
     assert HostPolicy(graph).step_batch(obs).tobytes() == ref.tobytes()
+
+
+def test_a_delay_the_emitter_cannot_express_is_refused():
+    from snncompile.ir import ops
+    from snncompile.ir.graph import Graph
+
+    graph = Graph({"cycles": 4})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.Dense(np.ones((1, 1)), np.zeros(1)), "x")
+    graph.add("lif1", ops.LIF(1, 0.5, 1.0), "fc")
+    graph.add("fc2", ops.Dense(np.ones((1, 1)), np.zeros(1)), "lif1")
+    graph.add("lif2", ops.LIF(1, 0.5, 1.0), [("fc2", 2)])
+    graph.add("rate", ops.RateReadout(1), "lif2")
+    graph.add("y", ops.Output(1), "rate")
+    with pytest.raises(SnnCompileError, match="delays only on the spike edges into synapses"):
+        emit_c(graph, np.zeros((0, 1)), np.zeros((0, 1)))
 
 
 def test_an_op_the_emitter_lacks_is_named():

@@ -140,3 +140,28 @@ def test_snntorch_reads_our_snntorch_subset_export(tmp_path):
             total = total + out
     theirs = (total / graph.cycles).numpy()
     assert np.isfinite(theirs).all() and theirs.shape == (40, 8)
+
+
+def test_nir_semantics_the_convention_cannot_express_are_refused(tmp_path):
+    n = 3
+    nodes = {"input": nir.Input(input_type={"input": np.array([2])}),
+             "fc": nir.Affine(weight=np.ones((n, 2)), bias=np.zeros(n)),
+             "lif": nir.LIF(tau=np.full(n, 1e-3), r=np.ones(n), v_leak=np.full(n, 0.5),
+                            v_threshold=np.ones(n), v_reset=np.zeros(n)),
+             "output": nir.Output(output_type={"output": np.array([n])})}
+    path = tmp_path / "leaky.nir"
+    nir.write(path, nir.NIRGraph(nodes=nodes, edges=[("input", "fc"), ("fc", "lif"),
+                                                     ("lif", "output")]))
+    with pytest.raises(SnnCompileError, match="node 'lif': v_leak must be 0"):
+        import_nir(path)
+
+
+def test_numpy_scalar_fields_serialize(tmp_path):
+    from snncompile.ir import serialize
+    from snncompile.ir.graph import Graph
+
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(np.int64(3)))
+    graph.add("y", ops.Output(np.int64(3)), "x")
+    back = serialize.load(serialize.save(graph, tmp_path / "g.snn"))
+    assert back.op("x").size == 3

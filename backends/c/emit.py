@@ -185,7 +185,14 @@ class _Emitter:
             f"            {self.value(node)}[i] = snn_dense_out(acc[i], {op.shift}, b_{n}[i], "
             f"{op.current_bits});\n    }}\n")
 
+    def _no_delayed_inputs(self, node: str) -> None:
+        delayed = [e.source for e in self.g.input_edges(node) if e.delay]
+        if delayed:
+            raise SnnCompileError(f"{self.g.line(node)}: the C emitter takes delays only on the "
+                                  f"spike edges into synapses (delayed input {delayed[0]!r})")
+
     def neurons(self, node: str, op, group: list) -> None:
+        self._no_delayed_inputs(node)
         n, size = _c_name(node), op.size
         if op.v_bits > 32 or getattr(op, "current_bits", 32) > 32 or \
                 np.abs(op.threshold).max() >= (1 << 31):
@@ -245,6 +252,10 @@ class _Emitter:
         n, src = _c_name(node), self.value(source.source)
         self.declare(node, "float")
         self.unit.data.append(_array("float", f"b_{n}", op.bias))
+        if source.delay and (self.dense_spikes or
+                             self.g.op(source.source).traits.emits != "spikes"):
+            raise SnnCompileError(f"{self.g.line(node)}: the C emitter reads delayed inputs "
+                                  "only as spike lists (event-driven, not --dense)")
         if self.g.op(source.source).traits.emits != "spikes" or self.dense_spikes:
             self.unit.data.append(_array("float", f"w_{n}", op.weight))
             group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
@@ -267,6 +278,7 @@ class _Emitter:
                      f"        {self.value(node)}[i] = {src}[i] > 0.0f ? {src}[i] : 0.0f;\n")
 
     def float_neurons(self, node: str, op, group: list) -> None:
+        self._no_delayed_inputs(node)
         n, size = _c_name(node), op.size
         index = "int16_t" if size < (1 << 15) else "int32_t"
         cuba = "i" in op.traits.state  # a current-based neuron keeps its synaptic current
@@ -277,6 +289,7 @@ class _Emitter:
                             self._trace_arrays(n, size, "float")]
         self.unit.reset += [f"    memset(mem_{n}, 0, sizeof mem_{n});\n",
                             f"    memset(spk_{n}, 0, sizeof spk_{n});\n", f"    count_{n} = 0;\n",
+                            f"    memset({self.value(node)}, 0, sizeof {self.value(node)});\n",
                             *([f"    memset(cur_{n}, 0, sizeof cur_{n});\n"] if cuba else [])]
         inputs = " + ".join(f"{self.value(s)}[i]" for s in self.g.inputs(node))
         group.append(f"    count_{n} = 0;\n    for (int i = 0; i < {size}; i++) {{\n"

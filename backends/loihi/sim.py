@@ -172,7 +172,10 @@ class Simulator:
         for core, row in zip(step.per_core, counters):
             core.update(zip(sim_native.KERNEL_COUNTERS, row.tolist()))
         step.per_core_activity(self.chip)
-        return step.result(())
+        result = step.result(())
+        # the kernel counts per core: per-node activity is kept for the neuron layers only
+        result.activity = {n: a for n, a in result.activity.items() if n in self.chip.layer_cores}
+        return result
 
     def _inputs(self, name: str, step) -> list:
         return [step.delayed(e.source, e.delay) if e.delay else step.values[e.source]

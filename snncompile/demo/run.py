@@ -78,7 +78,7 @@ class Demo:
         self.runs: dict[str, PolicyRun] = {}
 
     def run(self, policies=POLICIES) -> "Demo":
-        steps = sum(2 + (6 if n.startswith("snn") else 1) for n in policies)
+        steps = sum(2 + (8 if n.startswith("snn") else 1) for n in policies)
         with tqdm(total=steps, desc="demo", unit="run") as self.bar:
             for name in policies:
                 self._policy(name)
@@ -91,7 +91,8 @@ class Demo:
     def _policy(self, name: str) -> None:
         path = self.dir / f"{name}.zip"
         graph, model = lower_sb3_zip(path), load_sb3_policy(path)
-        _, probe = fly_episodes(numpy_ref.make_controller(graph), 4, seed=self.seed + 10_000,
+        # seeds apart from the calibration flights' (10,000 on): agreement on unseen data
+        _, probe = fly_episodes(numpy_ref.make_controller(graph), 4, seed=self.seed + 20_000,
                                 record_obs=500)
         run = self.runs[name] = PolicyRun(name, graph, probe)
         float_actions = numpy_ref.run(graph, probe, record=()).outputs

@@ -101,7 +101,9 @@ def run_task(task: Task) -> dict:
 
     result_file = task.folder / "result.json"
     if result_file.exists():
-        return json.loads(result_file.read_text())
+        done = json.loads(result_file.read_text())
+        if done.get("task") == asdict(task):
+            return done  # the same task finished earlier: read back, not redone
     graph = lower_sb3_zip(_trained(task))
     result = {"task": asdict(task), "conditions": {
         "100 Hz": _fly(graph, task.episodes, 100.0),

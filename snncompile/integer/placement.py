@@ -203,14 +203,10 @@ def map_to_mesh(graph: Graph, segments: list, p: TargetProfile, mapping: str) ->
 
 def mesh_cost(graph: Graph, segments: list) -> int:
     """Static hop cost of a mapping: tile hops per timestep if every neuron spiked once."""
-    traffic = _traffic(graph, segments)
+    traffic = _traffic(graph, segments)  # undirected: an edge holds both directions' messages
     return int(sum(d["weight"] * (abs(segments[a]["x"] - segments[b]["x"])
                                   + abs(segments[a]["y"] - segments[b]["y"]))
-                   for a, b, d in traffic.edges(data=True) if _sends(graph, segments, a, b)))
-
-
-def _sends(graph: Graph, segments: list, a: int, b: int) -> bool:
-    return segments[b]["node"] in _destinations(graph, segments[a]["node"])
+                   for a, b, d in traffic.edges(data=True)))
 
 
 def _mapped(graph: Graph, segments: list, p: TargetProfile, mapping: str) -> tuple[list, dict]:

@@ -170,8 +170,24 @@ class _Importer:
                     node.weight.shape[0], dtype=np.asarray(node.weight).dtype)),
                 nir.LIF: self._lif, nir.IF: self._lif, nir.CubaLIF: self._cuba}
 
+    def _convention(self, name: str, node, tau_field: str | None) -> None:
+        """Refuse what the snnTorch convention cannot express: a leak or reset potential,
+        or an input gain r other than tau / dt (1 for IF)."""
+        for field in ("v_leak", "v_reset"):
+            values = getattr(node, field, None)
+            if values is not None and np.any(np.asarray(values) != 0):
+                raise SnnCompileError(f"{self.path}: node {name!r}: {field} must be 0 (snnTorch "
+                                      "convention); other values are not supported")
+        expected = 1.0 if tau_field is None else \
+            _uniform(self.path, name, tau_field, getattr(node, tau_field)) / self.dt
+        r = _uniform(self.path, name, "r", node.r)
+        if not np.isclose(r, expected, rtol=1e-6):
+            raise SnnCompileError(f"{self.path}: node {name!r}: r {r} is not {expected} "
+                                  f"({'tau / dt' if tau_field else 'IF'}: snnTorch's convention)")
+
     def _lif(self, name: str, node) -> ops.LIF:
         threshold = _uniform(self.path, name, "v_threshold", node.v_threshold)
+        self._convention(name, node, "tau" if hasattr(node, "tau") else None)
         beta = 1.0
         if hasattr(node, "tau"):  # snnTorch convention: tau = dt / (1 - beta), r = 1/(1 - beta)
             beta = 1.0 - self.dt / _uniform(self.path, name, "tau", node.tau)
@@ -183,6 +199,7 @@ class _Importer:
         if self.reset_timing != "delayed":
             raise SnnCompileError(f"{self.path}: node {name!r} (CubaLIF): only the delayed "
                                   "reset is supported")
+        self._convention(name, node, "tau_mem")
         tau_syn = _uniform(self.path, name, "tau_syn", node.tau_syn)
         w_in = _uniform(self.path, name, "w_in", node.w_in)
         if not np.isclose(w_in, tau_syn / self.dt):

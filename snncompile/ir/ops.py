@@ -440,9 +440,13 @@ def array_fields(op) -> dict[str, np.ndarray]:
 
 
 def scalar_fields(op) -> dict:
-    """The op's non-array fields by name (plain JSON values)."""
-    return {f.name: getattr(op, f.name) for f in fields(op)
+    """The op's non-array fields by name, as plain Python values (JSON-ready)."""
+    return {f.name: _plain(getattr(op, f.name)) for f in fields(op)
             if not isinstance(getattr(op, f.name), np.ndarray)}
+
+
+def _plain(value):
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def ops_equal(a, b) -> bool:

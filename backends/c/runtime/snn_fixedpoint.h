@@ -103,11 +103,12 @@ static inline int snn_cuba_lif_step(int64_t *u, int64_t *v, int prev_spike, int6
 /* 32-bit variants for states of at most 32 bits (every target's v_bits and current_bits):
  * the same values as the int64 functions above, in the instructions of a 32-bit core (one
  * 32 x 32 -> 64 multiply for the decay, 32-bit accumulators for 8-bit weight rows). */
-static inline int32_t snn_decay32(int32_t v, int32_t d) {
-    const uint32_t magnitude = (uint32_t)(v < 0 ? -v : v);  /* |v| <= 2^31 - 1 (saturated) */
-    const uint32_t kept = (uint32_t)(((uint64_t)magnitude * (uint32_t)(SNN_DECAY_UNIT - d))
-                                     >> SNN_DECAY_BITS);
-    return v < 0 ? -(int32_t)kept : (int32_t)kept;
+static inline int64_t snn_decay32(int32_t v, int32_t d) {
+    /* |v| on uint32_t: -2^31 (a wrapped current) has no int32_t magnitude */
+    const uint32_t magnitude = v < 0 ? 0u - (uint32_t)v : (uint32_t)v;
+    const uint64_t kept = ((uint64_t)magnitude * (uint32_t)(SNN_DECAY_UNIT - d))
+                          >> SNN_DECAY_BITS;
+    return v < 0 ? -(int64_t)kept : (int64_t)kept;
 }
 
 static inline int snn_lif_step32(int32_t *v, int prev_spike, int64_t current, int32_t d,

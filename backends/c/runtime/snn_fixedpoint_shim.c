@@ -14,3 +14,4 @@ int shim_lif_step(int64_t *v, int prev, int64_t current, int64_t d, int64_t thr,
                   int v_bits) {
     return snn_lif_step(v, prev, current, d, thr, reset, v_bits);
 }
+int64_t shim_decay32(int32_t v, int32_t d) { return snn_decay32(v, d); }
