@@ -67,8 +67,13 @@ def _add_bench(sub) -> None:
     p.set_defaults(func=_cmd_bench)
 
 def _cmd_train(args: argparse.Namespace) -> None:
-    from snncompile.training.train import train
+    from snncompile.training.train import PPOSettings, train
 
+    rollout = PPOSettings().n_envs * PPOSettings().n_steps
+    if args.timesteps % rollout:
+        whole = -(-args.timesteps // rollout) * rollout
+        print(f"note: PPO collects whole rollouts of {rollout:,} steps (100 envs x 1000), so "
+              f"--timesteps {args.timesteps:,} trains {whole:,}", file=sys.stderr)
     train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed, resume=args.resume,
           implementation=args.impl, start=args.start)
 
@@ -76,8 +81,9 @@ def _cmd_train(args: argparse.Namespace) -> None:
 def _add_train(sub) -> None:
     p = sub.add_parser("train", help="PPO training with the paper's settings")
     p.add_argument("--policy", choices=["snn", "ann"], required=True)
-    p.add_argument("--cycles", type=int, default=10, help="SNN cycles per control step")
-    p.add_argument("--timesteps", type=float, required=True, help="total env steps, e.g. 2e7")
+    p.add_argument("--cycles", type=_positive, default=10, help="SNN cycles per control step")
+    p.add_argument("--timesteps", type=_positive_steps, required=True,
+                   help="total env steps, e.g. 2e7")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--seed", type=_non_negative, default=0)
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.zip")
@@ -90,6 +96,17 @@ def _add_train(sub) -> None:
 def _as_int_steps(args: argparse.Namespace) -> argparse.Namespace:
     args.timesteps = int(args.timesteps)
     return args
+
+
+def _positive_steps(text: str) -> float:
+    """argparse type: a positive whole number of steps, written 20000000 or 2e7."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of steps, got {text!r}") from None
+    if value < 1 or value != int(value):
+        raise argparse.ArgumentTypeError(f"must be a positive whole number, got {text}")
+    return value
 
 
 def _controller(args: argparse.Namespace):
@@ -449,7 +466,9 @@ def _cmd_compile(args: argparse.Namespace) -> None:
     if integer:
         return _compile_integer(graph, profile, args, out)
     _float_only_options(args)
-    attrs = {k: v for k, v in graph.attrs.items() if k != "placement"}  # no stale placement
+    attrs = {k: v for k, v in graph.attrs.items() if k not in ("placement", "target")}
+    if profile is not None:  # a float target (cortex-m7-float) is recorded like an integer one
+        attrs["target"] = profile.name
     graph = graph.map_ops(lambda name, op: op, attrs)
     serialize.save(graph if profile is None else place(graph, profile), out)
     written = [out]

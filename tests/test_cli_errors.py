@@ -65,12 +65,21 @@ def test_integer_graph_and_report_are_a_pair(float_graph, tmp_path, capsys):
     (["compile", SNN, "-o", "x.snn", "--target", "loihi2", "--calibrate-episodes", "0"],
      "--calibrate-episodes"),
     (["simulate", GOLDEN_INT, "--episodes", "0"], "--episodes"),
+    (["train", "--policy", "snn", "--cycles", "0", "--timesteps", "1e5", "--out", "x"],
+     "--cycles"),
 ])
 def test_non_positive_counts_fail_in_argument_parsing(capsys, argv, option):
     with pytest.raises(SystemExit) as exit_info:
         main(argv)
     assert exit_info.value.code == 2
     assert f"argument {option}: must be a positive integer" in capsys.readouterr().err
+
+
+def test_train_steps_must_be_positive_whole_numbers(capsys):
+    for steps in ("-1", "0", "2.5", "many"):
+        with pytest.raises(SystemExit):
+            main(["train", "--policy", "snn", "--timesteps", steps, "--out", "x"])
+        assert "argument --timesteps" in capsys.readouterr().err
 
 
 def test_check_refuses_integer_graphs_and_other_policies(float_graph, capsys):
