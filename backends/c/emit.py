@@ -89,6 +89,7 @@ class _Emitter:
     def __init__(self, graph: Graph, prefix: str, dense_spikes: bool = False):
         self.g, self.plan, self.prefix = graph, schedule(graph), prefix
         self.dense_spikes = dense_spikes  # the paper-style port: every layer dense, every cycle
+        self.types: dict[str, str] = {}  # C element type of each node's value array
         self.unit = _Unit()
         self.keep = {}
         for e in self.plan.delayed:
@@ -101,7 +102,11 @@ class _Emitter:
         return self.g.op(node).size
 
     def declare(self, node: str, ctype: str) -> None:
+        self.types[node] = ctype
         self.unit.state.append(f"static {ctype} {self.value(node)}[{self.size(node)}];\n")
+
+    def _ctype(self, node: str) -> str:
+        return self.types[node]
 
     # ---- held group ----
     def host_dense(self, node: str, op: ops.HostDense, group: list) -> None:
@@ -115,9 +120,12 @@ class _Emitter:
     def quantize(self, node: str, op: ops.Quantize, group: list) -> None:
         n, src = _c_name(node), self.value(self.g.source(node))
         self.unit.data.append(_array("double", f"scale_{n}", op.scale))
-        self.declare(node, "int64_t")
+        # the injected current fits 32 bits when its saturation and encoding do
+        fits = op.bits <= 32 and (not op.exp_bits or op.mant_bits + (1 << op.exp_bits) <= 32)
+        self.declare(node, "int32_t" if fits else "int64_t")
         group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
-                     f"        {self.value(node)}[i] = snn_inject({src}[i], scale_{n}[i], "
+                     f"        {self.value(node)}[i] = ({'int32_t' if fits else 'int64_t'})"
+                     f"snn_inject({src}[i], scale_{n}[i], "
                      f"{op.bits}, {op.mant_bits}, {op.exp_bits});\n")
 
     # ---- cycle group ----
@@ -139,7 +147,8 @@ class _Emitter:
         if _int_type(op.weight) != "int8_t":
             raise SnnCompileError(f"{self.g.line(node)}: the C emitter takes 8-bit weights")
         self.unit.data.append(_array(_int_type(op.bias), f"b_{n}", op.bias))
-        self.declare(node, "int64_t")
+        # wrapped to current_bits: a 32-bit current fits int32_t (the usual case)
+        self.declare(node, "int32_t" if op.current_bits <= 32 else "int64_t")
         if self.g.op(edge.source).traits.readout:
             self.unit.data.append(_array("int8_t", f"wt_{n}", op.weight.T))
             return self._counts_dense(node, op, edge.source, group)
@@ -154,8 +163,8 @@ class _Emitter:
             f"            snn_add_spike_row(acc, wt_{n}[{spikes}[q]], {op.size});\n"
             f"        SNN_COUNT(snn_synops, (uint64_t)n_spikes * {op.size});\n"
             f"        for (int i = 0; i < {op.size}; i++)\n"
-            f"            {self.value(node)}[i] = snn_dense_out(acc[i], {op.shift}, b_{n}[i], "
-            f"{op.current_bits});\n    }}\n")
+            f"            {self.value(node)}[i] = ({self._ctype(node)})snn_dense_out(acc[i], "
+            f"{op.shift}, b_{n}[i], {op.current_bits});\n    }}\n")
 
     def _spike_dense16(self, node: str, op, edge, group: list) -> None:
         """Spike-fed synapses whose sums fit 16 bits: two lanes per 32-bit add."""
@@ -171,8 +180,8 @@ class _Emitter:
             f"            snn_add_spike_row16(acc, wt_{n}[{spikes}[q]], {width // 4});\n"
             f"        SNN_COUNT(snn_synops, (uint64_t)n_spikes * {op.size});\n"
             f"        for (int i = 0; i < {op.size}; i++)\n"
-            f"            {self.value(node)}[i] = snn_dense_out(acc[snn_lane(i)], {op.shift}, "
-            f"b_{n}[i], {op.current_bits});\n    }}\n")
+            f"            {self.value(node)}[i] = ({self._ctype(node)})snn_dense_out("
+            f"acc[snn_lane(i)], {op.shift}, b_{n}[i], {op.current_bits});\n    }}\n")
 
     def _counts_dense(self, node: str, op, source: str, group: list) -> None:
         n, counts = _c_name(node), self.value(source)
@@ -182,8 +191,8 @@ class _Emitter:
             f"            if ({counts}[j]) snn_add_count_row(acc, wt_{n}[j], (int32_t){counts}[j],"
             f" {op.size});\n"
             f"        for (int i = 0; i < {op.size}; i++)\n"
-            f"            {self.value(node)}[i] = snn_dense_out(acc[i], {op.shift}, b_{n}[i], "
-            f"{op.current_bits});\n    }}\n")
+            f"            {self.value(node)}[i] = ({self._ctype(node)})snn_dense_out(acc[i], "
+            f"{op.shift}, b_{n}[i], {op.current_bits});\n    }}\n")
 
     def _no_delayed_inputs(self, node: str) -> None:
         delayed = [e.source for e in self.g.input_edges(node) if e.delay]

@@ -34,7 +34,7 @@ static const double scale_scale[1] = {
 
 static const float *v_x;
 static float v_fc[1];
-static int64_t v_q[1];
+static int32_t v_q[1];
 static int32_t mem_lif[1];
 static uint8_t spk_lif[1];
 static int16_t list_lif[1];
@@ -45,7 +45,7 @@ uint8_t snn_policy_trace_spk_lif[6][1];
 #endif
 static int32_t cur_lif[1];
 static int64_t v_rate[1];
-static int64_t v_head[1];
+static int32_t v_head[1];
 static double v_scale[1];
 
 void snn_policy_reset(void) {
@@ -61,7 +61,7 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     for (int i = 0; i < 1; i++)
         v_fc[i] = snn_dense_float32(v_x, w_fc[i], b_fc[i], 1);
     for (int i = 0; i < 1; i++)
-        v_q[i] = snn_inject(v_fc[i], scale_q[i], 24, 0, 0);
+        v_q[i] = (int32_t)snn_inject(v_fc[i], scale_q[i], 24, 0, 0);
     snn_policy_reset();
     for (int t = 0; t < SNN_CYCLES; t++) {
         count_lif = 0;
@@ -84,7 +84,7 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
         for (int j = 0; j < 1; j++)
             if (v_rate[j]) snn_add_count_row(acc, wt_head[j], (int32_t)v_rate[j], 1);
         for (int i = 0; i < 1; i++)
-            v_head[i] = snn_dense_out(acc[i], 0, b_head[i], 32);
+            v_head[i] = (int32_t)snn_dense_out(acc[i], 0, b_head[i], 32);
     }
     for (int i = 0; i < 1; i++)
         v_scale[i] = (double)v_head[i] * scale_scale[i];

@@ -40,8 +40,8 @@ static const double scale_scale[1] = {
 
 static const float *v_x;
 static float v_fc[1];
-static int64_t v_q[1];
-static int64_t v_rec[1];
+static int32_t v_q[1];
+static int32_t v_rec[1];
 static int32_t mem_lif[1];
 static uint8_t spk_lif[1];
 static int16_t list_lif[1];
@@ -53,7 +53,7 @@ uint8_t snn_policy_trace_spk_lif[6][1];
 static int16_t hist_lif[1][1];
 static int hist_count_lif[1];
 static int64_t v_rate[1];
-static int64_t v_head[1];
+static int32_t v_head[1];
 static double v_scale[1];
 
 void snn_policy_reset(void) {
@@ -68,7 +68,7 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     for (int i = 0; i < 1; i++)
         v_fc[i] = snn_dense_float32(v_x, w_fc[i], b_fc[i], 1);
     for (int i = 0; i < 1; i++)
-        v_q[i] = snn_inject(v_fc[i], scale_q[i], 24, 0, 0);
+        v_q[i] = (int32_t)snn_inject(v_fc[i], scale_q[i], 24, 0, 0);
     snn_policy_reset();
     for (int t = 0; t < SNN_CYCLES; t++) {
         {
@@ -78,7 +78,7 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
                 snn_add_spike_row16(acc, wt_rec[hist_lif[((t - 1) % 1)][q]], 1);
             SNN_COUNT(snn_synops, (uint64_t)n_spikes * 1);
             for (int i = 0; i < 1; i++)
-                v_rec[i] = snn_dense_out(acc[snn_lane(i)], 0, b_rec[i], 24);
+                v_rec[i] = (int32_t)snn_dense_out(acc[snn_lane(i)], 0, b_rec[i], 24);
         }
         count_lif = 0;
         for (int i = 0; i < 1; i++) {
@@ -102,7 +102,7 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
         for (int j = 0; j < 1; j++)
             if (v_rate[j]) snn_add_count_row(acc, wt_head[j], (int32_t)v_rate[j], 1);
         for (int i = 0; i < 1; i++)
-            v_head[i] = snn_dense_out(acc[i], 0, b_head[i], 32);
+            v_head[i] = (int32_t)snn_dense_out(acc[i], 0, b_head[i], 32);
     }
     for (int i = 0; i < 1; i++)
         v_scale[i] = (double)v_head[i] * scale_scale[i];
