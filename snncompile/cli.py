@@ -522,14 +522,15 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
     graph, model = _load_graph(args.file), load_sb3_policy(args.against)
     _check_same_policy(args, graph)
-    obs = check.recorded_observations(model, args.observations, args.seed)
+    obs = check.recorded_observations(model, args.observations, args.seed, not args.json)
     dtype = {"numpy": "float64", "numpy-f32": "float32"}[args.backend]
     report = {"file": args.file, "against": args.against, "backend": args.backend,
               "open_loop": check.open_loop(
                   graph, model, lambda g, o: numpy_ref.run(g, o, dtype, membranes=True), obs)}
     if args.episodes:
         controller = backends.controller_factory(args.backend)(graph)
-        report["closed_loop"] = check.closed_loop(model, controller, args.episodes, args.seed)
+        report["closed_loop"] = check.closed_loop(model, controller, args.episodes, args.seed,
+                                                  not args.json)
     lines = check.verdict(report)
     report["verdict"] = "PASS" if all(line.startswith("PASS") for line in lines) else "FAIL"
     report["verdict_lines"] = lines

@@ -18,11 +18,12 @@ NEAR_THRESHOLD = 1e-5  # a flip is explained when the reference membrane is this
 ACTION_TOLERANCE = 1e-5
 
 
-def recorded_observations(model, count: int, seed: int) -> np.ndarray:
+def recorded_observations(model, count: int, seed: int, progress: bool = False) -> np.ndarray:
     """`count` observations seen while the torch policy flies (deterministic, nominal params)."""
     chunks, total, episode_seed = [], 0, seed
     while total < count:
-        _, obs = fly_episodes(torch_controller(model), 200, seed=episode_seed, record_obs=count)
+        _, obs = fly_episodes(torch_controller(model), 200, seed=episode_seed, record_obs=count,
+                              progress=progress)
         chunks.append(obs)
         total += obs.shape[0]
         episode_seed += 200
@@ -110,10 +111,13 @@ def verdict(report: dict) -> list[str]:
     return lines
 
 
-def closed_loop(model, backend_controller, episodes: int, seed: int) -> dict:
+def closed_loop(model, backend_controller, episodes: int, seed: int,
+                progress: bool = False) -> dict:
     """Table 1 metrics of torch and backend over the same seeded episodes, and differences."""
-    torch_table = summarize(fly_episodes(torch_controller(model), episodes, seed=seed)[0])
-    backend_table = summarize(fly_episodes(backend_controller, episodes, seed=seed)[0])
+    torch_table = summarize(fly_episodes(torch_controller(model), episodes, seed=seed,
+                                         progress=progress)[0])
+    backend_table = summarize(fly_episodes(backend_controller, episodes, seed=seed,
+                                           progress=progress)[0])
     rel = abs(backend_table["mean_reward"] - torch_table["mean_reward"])
     rel /= max(abs(torch_table["mean_reward"]), 1e-9)
     return {"episodes": episodes, "torch": torch_table, "backend": backend_table,
