@@ -592,7 +592,13 @@ def _cmd_nir(args: argparse.Namespace) -> None:
     if args.action == "export":
         if args.cycles or args.reset or args.reset_timing:
             raise SnnCompileError("--cycles, --reset and --reset-timing apply to nir import")
-        nir_io.export_nir(_load_graph(args.file), out, snntorch=args.snntorch)
+        graph = _load_graph(args.file)
+        nir_io.export_nir(graph, out, snntorch=args.snntorch)
+        if args.snntorch:
+            print(f"snncompile: warning: --snntorch writes what snnTorch reads and drops the "
+                  f"rest: the reset (snnTorch imports reset to zero), cycles={graph.cycles}, "
+                  "the rate readout (average the outputs over the C steps) and the action "
+                  "mapping; a plain export round-trips exactly", file=sys.stderr)
     else:
         if args.snntorch:
             raise SnnCompileError("--snntorch applies to nir export")
@@ -604,11 +610,12 @@ def _cmd_nir(args: argparse.Namespace) -> None:
 
 def _add_nir(sub) -> None:
     p = sub.add_parser("nir", help="NIR export / import (lossless for snncompile graphs)")
-    p.add_argument("action", choices=["export", "import"])
+    p.add_argument("action", choices=["export", "import"],
+                   help="export: graph -> NIR file; import: NIR file -> graph")
     p.add_argument("file", help="graph to export, or NIR file to import")
-    p.add_argument("-o", "--output", required=True)
+    p.add_argument("-o", "--output", required=True, help="file to write (.nir or .snn)")
     p.add_argument("--cycles", type=_positive, default=None,
-                   help="import: cycles per control step")
+                   help="import: cycles per control step (overrides the file's)")
     p.add_argument("--reset", choices=["zero", "subtract", "none"], default=None,
                    help="import without snncompile metadata: reset mode to assume (zero)")
     p.add_argument("--reset-timing", choices=["delayed", "immediate"], default=None,
@@ -728,7 +735,8 @@ def _add_sweep(sub) -> None:
                                      "and seed, fly each under three conditions; resumable")
     p.add_argument("--cycles", default="2,3,4,5,8,10", help="cycle counts, comma-separated")
     p.add_argument("--seeds", type=_positive, default=2)
-    p.add_argument("--timesteps", type=float, default=2e7, help="training steps per run")
+    p.add_argument("--timesteps", type=_positive_steps, default=2e7,
+                   help="training steps per run")
     p.add_argument("--episodes", type=_positive, default=100, help="episodes per condition")
     p.add_argument("--out", default="runs/sweep", help="folder of the runs and the table")
     p.add_argument("--tau", type=float, default=PAPER_TAU,
@@ -763,11 +771,20 @@ DESCRIPTION = ("Compile spiking control policies from PPO training to neuromorph
                "microcontrollers, and check at every step that they still fly.")
 
 
+class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows defaults, except None (options whose default the help text states itself)."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
+
+
 class _Subcommands(argparse._SubParsersAction):
     """Every subcommand shows its defaults in --help."""
 
     def add_parser(self, name, **kwargs):
-        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        kwargs.setdefault("formatter_class", _DefaultsHelp)
         kwargs.setdefault("description", kwargs.get("help"))
         return super().add_parser(name, **kwargs)
 

@@ -90,7 +90,10 @@ def run_qemu(elf: Path) -> dict:
 def report(folder: str | Path, control_hz: float = 100.0) -> dict:
     """Build, size, run and measure the emitted policy in `folder`; a JSON-ready dict."""
     folder = Path(folder)
-    if not folder.is_dir() or not emitted_sources(folder):
+    if not folder.is_dir():
+        raise SnnCompileError(f"{folder}: no such folder (write one with snncompile emit-c "
+                              f"GRAPH -o {folder})")
+    if not emitted_sources(folder):
         raise SnnCompileError(f"{folder}: no emitted C (run snncompile emit-c GRAPH -o {folder})")
     missing = missing_tools()
     if missing:

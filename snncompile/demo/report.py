@@ -60,7 +60,9 @@ def markdown(rows, episodes: int, mcu_note: str) -> str:
             "are per control step (one inference): the Loihi "
             "simulator's counters and energy model (Davies 2018 table for loihi1, a labelled "
             "estimate for loihi2; host transfers included), and the Cortex-M7 under QEMU "
-            f"(instructions at CPI 1, 480 MHz, 0.85 nJ per cycle, an estimate). {mcu_note}\n"]
+            "(instructions at CPI 1, 480 MHz, 0.85 nJ per cycle, an estimate). Loihi "
+            "hardware timing delays every layer hop by one timestep, as the chip does, so its "
+            f"flight differs from aligned timing by design. {mcu_note}\n"]
     legend = ["Columns: reward = mean episode reward; crash % of episodes; gates passed per "
               "episode; mean speed in m/s; energy in J and latency in s per control step; max "
               "rate = the highest control rate the target's latency allows.\n",
