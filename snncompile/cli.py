@@ -212,27 +212,23 @@ def _output(path: str, *inputs: str):
     return out
 
 
-def _non_negative(text: str) -> int:
-    """argparse type: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") \
-            from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
-    return value
+def _integer_at_least(minimum: int, label: str):
+    """argparse type: an integer >= minimum; the message says `label` ("positive", ...)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a {label} integer, got {text!r}") \
+                from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be a {label} integer, got {value}")
+        return value
+
+    return parse
 
 
-def _positive(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
+_non_negative = _integer_at_least(0, "non-negative")
+_positive = _integer_at_least(1, "positive")
 
 
 def _fly(args: argparse.Namespace, controller, backend: str) -> dict:
