@@ -61,19 +61,9 @@ class TargetProfile:
     notes: str = ""
 
 
-_LOIHI1_ENERGY = {  # [Davies18] Table 2
-    "synaptic_op": EnergyEntry(23.6, 3.5, "Davies18 Table 2 (synaptic spike op, minimum)"),
-    "neuron_update_active": EnergyEntry(81.0, 8.4, "Davies18 Table 2"),
-    "neuron_update_inactive": EnergyEntry(52.0, 5.3, "Davies18 Table 2"),
-    "spike_in_tile": EnergyEntry(1.7, 2.1, "Davies18 Table 2"),
-    "hop_east_west": EnergyEntry(3.0, 4.1, "Davies18 Table 2"),
-    "hop_north_south": EnergyEntry(4.0, 6.5, "Davies18 Table 2"),
-    "barrier_sync_1_32_tiles": EnergyEntry(0.0, 465.0, "Davies18 Table 2 (113-465 ns, upper)"),
-}
-
 LOIHI1 = TargetProfile(
     name="loihi1", integer=True, reset_modes=("zero",), graded_spikes=False,
-    sources=("Davies18", "Lava", "SANAFE"), energy=_LOIHI1_ENERGY,
+    sources=("Davies18", "Lava", "SANAFE"),  # per-event energy tables: integer/energy.py
     notes="Loihi 1 resets v to 0 on a spike: no subtract reset [Davies18, Lava]. 128 cores, "
           "1024 compartments, 4096 in/out axons, 128 KB synapse memory per core [Davies18].")
 
@@ -81,9 +71,6 @@ LOIHI2 = TargetProfile(
     name="loihi2", integer=True, reset_modes=("subtract", "zero"), graded_spikes=True,
     neurons_per_core=8192, synapse_memory_bits=128 * 1024 * 8, first_layer_on="embedded-x86",
     sources=("Intel21",),
-    energy={k: EnergyEntry(e.energy_pj, e.time_ns, "estimate: Loihi 1 figure "
-                           f"({e.source}); Intel publishes no Loihi 2 per-op table", True)
-            for k, e in _LOIHI1_ENERGY.items()},
     notes="Programmable (microcode) neurons allow subtract reset; graded spikes up to 24 bits; "
           "8192 neurons per core, 128 cores, 6 embedded x86 cores [Intel21]. Synapse memory per "
           "core is not published; 128 KB (Loihi 1) is assumed.")
