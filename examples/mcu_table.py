@@ -6,9 +6,13 @@ the emulated Cortex-M7 (QEMU mps2-an500), instructions per control step, and the
 Variants: SNN C = 10 and C = 5 on the integer target cortex-m7 (compiled here with the default
 50 calibration episodes), the float SNN C = 10 (event-driven float32), the naive dense port of
 the float SNN (every layer dense over every input, every cycle: the paper-style firmware) and
-the ANN. For each, a least-squares fit of the per-step instruction counts against the per-step
-synaptic operations (counted by the host build) splits the cost into instructions per synaptic
-op and a fixed part per step (neuron updates, layer 1, the head).
+the ANN.
+
+The kernel figures come from one least-squares fit over the self-test steps of both integer
+SNNs: instructions of a step = a synops + b spikes + c neuron updates + d, with the synaptic
+ops and spikes of each step counted by the host build, neuron updates = C x neurons (the two
+policies differ in C, which separates c from d) and d the per-step part (layer 1 on the FPU,
+the injection, the head, the call).
 """
 
 from __future__ import annotations
@@ -46,15 +50,16 @@ def variants() -> dict:
             "ann": (lower_sb3_zip(POLICIES / "ann.zip"), False)}
 
 
-def synops_each_step(graph, files, obs) -> list[int]:
-    """Synaptic ops of every self-test step, from the host build's counters."""
-    policy, counts, before = HostPolicy(graph, files), [], 0
+def counts_each_step(graph, files, obs) -> tuple[list[int], list[int]]:
+    """(spikes, synaptic ops) of every self-test step, from the host build's counters."""
+    policy, spikes, synops, before = HostPolicy(graph, files), [], [], (0, 0)
     for row in obs:
         policy.step_batch(row[None])
-        total = policy.counters()[1]
-        counts.append(total - before)
+        total = policy.counters()
+        spikes.append(total[0] - before[0])
+        synops.append(total[1] - before[1])
         before = total
-    return counts
+    return spikes, synops
 
 
 def measure(graph, dense: bool) -> dict:
@@ -63,25 +68,46 @@ def measure(graph, dense: bool) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         write_sources(files, Path(tmp))
         result = mcu.report(tmp)
-    synops = synops_each_step(graph, files, obs)
-    steps = np.array(result.pop("instructions_each_step"), dtype=float)
-    if np.ptp(synops) > 0:
-        slope, fixed = np.polyfit(np.array(synops, float), steps, 1)
-        result.update(instructions_per_synop=float(slope), fixed_instructions=float(fixed))
-    result.update(synops_per_step=float(np.mean(synops)))
+    spikes, synops = counts_each_step(graph, files, obs)
+    neurons = sum(graph.op(n).size for n in graph.neuron_nodes())
+    result.update(synops_per_step=float(np.mean(synops)), spikes_per_step=float(np.mean(spikes)),
+                  neuron_updates_per_step=neurons * graph.cycles,
+                  steps=[{"instructions": i, "synops": o, "spikes": k}
+                         for i, o, k in zip(result.pop("instructions_each_step"), synops, spikes)])
     return result
+
+
+def kernel_fit(rows: list[dict]) -> dict:
+    """Instructions per synaptic op, per spike, per neuron update and per step, jointly over
+    the steps of the given variants; with the fit's largest residual."""
+    design, measured = [], []
+    for row in rows:
+        for step in row["steps"]:
+            design.append([step["synops"], step["spikes"], row["neuron_updates_per_step"], 1.0])
+            measured.append(step["instructions"])
+    design, measured = np.array(design, float), np.array(measured, float)
+    coef, *_ = np.linalg.lstsq(design, measured, rcond=None)
+    residual = np.abs(design @ coef - measured).max()
+    return {"per_synop": float(coef[0]), "per_spike": float(coef[1]),
+            "per_neuron_update": float(coef[2]), "per_step": float(coef[3]),
+            "max_residual_instructions": float(residual), "steps_fitted": len(measured)}
 
 
 def main(out: Path) -> dict:
     table = {name: measure(graph, dense) for name, (graph, dense) in variants().items()}
+    table["kernel_fit"] = kernel_fit([table["snn_c10_int"], table["snn_c5_int"]])
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(table, indent=2) + "\n")
     for name, row in table.items():
-        print(f"{name:>20}: {row['instructions_per_step']:>9.0f} instructions/step, "
-              f"{row['synops_per_step']:>7.0f} synops, max {row['max_control_hz']:>6.0f} Hz, "
-              f"self-test {row['verdict']}"
-              + (f", {row['instructions_per_synop']:.2f}/synop + {row['fixed_instructions']:.0f}"
-                 if "instructions_per_synop" in row else ""))
+        if name != "kernel_fit":
+            print(f"{name:>20}: {row['instructions_per_step']:>9.0f} instructions/step, "
+                  f"{row['synops_per_step']:>7.0f} synops, {row['spikes_per_step']:>5.0f} "
+                  f"spikes, max {row['max_control_hz']:>6.0f} Hz, self-test {row['verdict']}")
+    fit = table["kernel_fit"]
+    print(f"kernels (integer SNNs, {fit['steps_fitted']} steps): {fit['per_synop']:.2f} per "
+          f"synaptic op, {fit['per_neuron_update']:.2f} per neuron update, "
+          f"{fit['per_spike']:.1f} per spike, {fit['per_step']:.0f} per step "
+          f"(largest residual {fit['max_residual_instructions']:.0f})")
     return table
 
 

@@ -35,7 +35,7 @@ def _emitted(case_name: str) -> dict:
     return emit_c(graph, obs, numpy_ref.run(graph, obs.astype(np.float64)).outputs)
 
 
-@pytest.mark.parametrize("case", ["int_recurrent_lif", "int_cuba_lif"])
+@pytest.mark.parametrize("case", ["int_recurrent_lif", "int_cuba_lif", "int32_lif_subtract"])
 def test_emitted_files_are_byte_stable_goldens(case):
     files = _emitted(case)
     assert files == _emitted(case)
@@ -101,6 +101,45 @@ def test_runtime_lif_step_matches_fixedpoint(runtime, v, prev, current, d, thr, 
                                   np.array([current]), d, np.array([thr]),
                                   ("subtract", "zero")[reset], v_bits)
     assert (v_c.value, spike) == (int(v_ref[0]), int(s_ref[0]))
+
+
+INT32 = st.integers(-(1 << 31), (1 << 31) - 1)
+EDGES32 = st.sampled_from([-(1 << 31), -(1 << 31) + 1, -1, 0, 1, (1 << 31) - 1])
+
+
+@settings(max_examples=300, deadline=None)
+@given(currents=st.lists(st.one_of(INT32, EDGES32), min_size=1, max_size=24),
+       d=st.one_of(st.integers(0, 4096), st.sampled_from([0, 2047, 2048, 2049, 4096])),
+       thr=st.one_of(st.integers(0, (1 << 31) - 1), st.sampled_from([0, (1 << 31) - 1])),
+       reset=st.integers(0, 1))
+def test_runtime_32_bit_lif_kernel_matches_fixedpoint(runtime, currents, d, thr, reset):
+    """snn_lif32 keeps the pending part of the next update instead of v: from rest it must give
+    fixedpoint.lif_step's membranes and spikes, saturation included."""
+    steps = len(currents)
+    v_c, s_c = (ctypes.c_int64 * steps)(), (ctypes.c_int * steps)()
+    runtime.shim_lif32_run((ctypes.c_int32 * steps)(*currents), steps, d, thr, reset, v_c, s_c)
+    v, s = np.zeros(1, np.int64), np.zeros(1, np.int64)
+    for t, current in enumerate(currents):
+        v, s, _ = fx.lif_step(v, s, np.array([current]), d, np.array([thr]),
+                              ("subtract", "zero")[reset], 32)
+        assert (v_c[t], s_c[t]) == (int(v[0]), int(s[0])), f"cycle {t}"
+
+
+@settings(max_examples=100, deadline=None)
+@given(data=st.data(), n8=st.integers(1, 3), n_in=st.integers(1, 6))
+def test_runtime_spike_current_wraps_like_int_dense(runtime, data, n8, n_in):
+    width = 8 * n8
+    rows = np.array(data.draw(st.lists(st.one_of(INT32, EDGES32), min_size=n_in * width,
+                                       max_size=n_in * width)), np.int32).reshape(n_in, width)
+    bias = np.array(data.draw(st.lists(INT32, min_size=width, max_size=width)), np.int32)
+    spikes = np.array(data.draw(st.lists(st.integers(0, n_in - 1), max_size=n_in)), np.int16)
+    out = np.zeros(width, np.int32)
+    runtime.shim_spike_current32(out.ctypes.data_as(ctypes.c_void_p),
+                                 bias.ctypes.data_as(ctypes.c_void_p),
+                                 rows.ctypes.data_as(ctypes.c_void_p), n8,
+                                 spikes.ctypes.data_as(ctypes.c_void_p), len(spikes))
+    total = bias.astype(np.int64) + rows[spikes].astype(np.int64).sum(axis=0)
+    assert out.tolist() == fx.wrap(total, 32).tolist()
 
 
 @pytest.mark.parametrize("target", ["cortex-m7", "loihi2", "loihi1"])
@@ -207,6 +246,38 @@ def test_self_test_passes_on_the_emulated_cortex_m7(tmp_path):
     assert abs(result["instructions_per_tick"] - 40) < 0.01  # QEMU -icount shift=0, 25 MHz
     assert 0 < result["flash_bytes"] < 2 * 1024 * 1024 and 0 < result["ram_bytes"] < 1 << 20
     assert result["max_control_hz"] > 100
+
+
+def _saturating_m7_graph():
+    """A random SNN quantized for cortex-m7 and observations up to 1000x its calibration
+    range: injections, currents and membranes at their 32-bit limits."""
+    from snncompile.integer.quantize import quantize
+    from snncompile.integer.targets import CORTEX_M7
+    from tests.graphs import random_snn
+
+    rng = np.random.default_rng(7)
+    calibration = rng.normal(0, 1.5, (300, 5)).astype(np.float32)
+    graph = quantize(random_snn(3, cuba=False, recurrent=False), CORTEX_M7, calibration)[0]
+    obs = (rng.normal(0, 1.5, (12, 5)) * np.logspace(0, 3, 12)[:, None]).astype(np.float32)
+    return graph, obs
+
+
+@pytest.mark.skipif(bool(mcu.missing_tools()),
+                    reason=f"the Cortex-M7 check needs {mcu.PACKAGES}")
+@pytest.mark.parametrize("case", ["int32_membrane_saturates_symmetrically",
+                                  "int32_lif_zero_fast_decay", "saturating random graph"])
+def test_the_32_bit_kernels_are_bit_exact_on_the_emulated_cortex_m7(tmp_path, case):
+    """The Cortex-M7 build runs the assembly kernels (LDM/STM rows, QSUB, SMLAL) that the host
+    build replaces by plain C: its self-test checks them at the saturation edges."""
+    if case.startswith("saturating"):
+        graph, obs = _saturating_m7_graph()
+    else:
+        spec = next(c for c in INT_CASES if c.name == case)
+        graph, obs = spec.build(), np.array([spec.obs], np.float32)
+    expected = numpy_ref.run(graph, obs.astype(np.float64)).outputs
+    write_sources(emit_c(graph, obs, expected), tmp_path)
+    assert "snn_lif32_layer" in (tmp_path / "snn_policy.c").read_text()
+    assert mcu.report(tmp_path)["selftest_mismatches"] == 0
 
 
 @pytest.mark.parametrize("policy", ["snn_c10", "ann"])

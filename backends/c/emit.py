@@ -33,6 +33,15 @@ def _c_name(node: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in node)
 
 
+def _padded(size: int) -> int:
+    return -(-size // 8) * 8
+
+
+def _wrap32(values: np.ndarray) -> np.ndarray:
+    """Values modulo 2^32 as int32 (a 32-bit current's arithmetic is modulo 2^32)."""
+    return ((np.asarray(values, np.int64) + (1 << 31)) % (1 << 32) - (1 << 31)).astype(np.int64)
+
+
 def _int_type(values: np.ndarray) -> str:
     lo, hi = (int(values.min()), int(values.max())) if values.size else (0, 0)
     for bits in (8, 16, 32):
@@ -102,8 +111,10 @@ class _Emitter:
         return self.g.op(node).size
 
     def declare(self, node: str, ctype: str) -> None:
+        """The node's value array, padded to a multiple of 8 (the 32-bit kernels' block); the
+        padding stays zero."""
         self.types[node] = ctype
-        self.unit.state.append(f"static {ctype} {self.value(node)}[{self.size(node)}];\n")
+        self.unit.state.append(f"static {ctype} {self.value(node)}[{_padded(self.size(node))}];\n")
 
     def _ctype(self, node: str) -> str:
         return self.types[node]
@@ -146,15 +157,14 @@ class _Emitter:
         n = _c_name(node)
         if _int_type(op.weight) != "int8_t":
             raise SnnCompileError(f"{self.g.line(node)}: the C emitter takes 8-bit weights")
-        self.unit.data.append(_array(_int_type(op.bias), f"b_{n}", op.bias))
         # wrapped to current_bits: a 32-bit current fits int32_t (the usual case)
         self.declare(node, "int32_t" if op.current_bits <= 32 else "int64_t")
+        if op.current_bits == 32 and op.shift >= 0 and not self.g.op(edge.source).traits.readout:
+            return self._spike_dense32(node, op, edge, group)
+        self.unit.data += [_array(_int_type(op.bias), f"b_{n}", op.bias),
+                           _array("int8_t", f"wt_{n}", op.weight.T)]
         if self.g.op(edge.source).traits.readout:
-            self.unit.data.append(_array("int8_t", f"wt_{n}", op.weight.T))
             return self._counts_dense(node, op, edge.source, group)
-        if np.abs(op.weight.astype(np.int64)).sum(axis=1).max() < (1 << 15):
-            return self._spike_dense16(node, op, edge, group)
-        self.unit.data.append(_array("int8_t", f"wt_{n}", op.weight.T))
         spikes, count = self.spikes_of(edge.source, edge.delay)
         group.append(
             f"    {{\n        int32_t acc[{op.size}] = {{0}};\n"
@@ -166,22 +176,22 @@ class _Emitter:
             f"            {self.value(node)}[i] = ({self._ctype(node)})snn_dense_out(acc[i], "
             f"{op.shift}, b_{n}[i], {op.current_bits});\n    }}\n")
 
-    def _spike_dense16(self, node: str, op, edge, group: list) -> None:
-        """Spike-fed synapses whose sums fit 16 bits: two lanes per 32-bit add."""
-        n, width = _c_name(node), -(-op.size // 4) * 4
-        padded = np.zeros((op.input_size, width), dtype=np.int64)
-        padded[:, :op.size] = op.weight.T
-        self.unit.data.append(_array("int8_t", f"wt_{n}", padded))
+    def _spike_dense32(self, node: str, op, edge, group: list) -> None:
+        """32-bit currents (the MCU targets): bias, then the shifted row of every spiking input
+        added modulo 2^32 (rows padded to the value array's multiple of 8)."""
+        n, width = _c_name(node), _padded(op.size)
+        rows = np.zeros((op.input_size, width), dtype=np.int64)
+        rows[:, :op.size] = _wrap32(op.weight.T.astype(np.int64) << op.shift)
+        bias = np.zeros(width, dtype=np.int64)
+        bias[:op.size] = _wrap32(op.bias)
+        self.unit.data += [_array("int32_t", f"b_{n}", bias),
+                           _array("int32_t", f"wt_{n}", rows)]
         spikes, count = self.spikes_of(edge.source, edge.delay)
         group.append(
-            f"    {{\n        int16_t acc[{width}] = {{0}};\n"
-            f"        const int n_spikes = {count};\n"
-            f"        for (int q = 0; q < n_spikes; q++)\n"
-            f"            snn_add_spike_row16(acc, wt_{n}[{spikes}[q]], {width // 4});\n"
-            f"        SNN_COUNT(snn_synops, (uint64_t)n_spikes * {op.size});\n"
-            f"        for (int i = 0; i < {op.size}; i++)\n"
-            f"            {self.value(node)}[i] = ({self._ctype(node)})snn_dense_out("
-            f"acc[snn_lane(i)], {op.shift}, b_{n}[i], {op.current_bits});\n    }}\n")
+            f"    {{\n        const int n_spikes = {count};\n"
+            f"        snn_spike_current32({self.value(node)}, b_{n}, &wt_{n}[0][0], {width // 8}, "
+            f"{spikes}, n_spikes);\n"
+            f"        SNN_COUNT(snn_synops, (uint64_t)n_spikes * {op.size});\n    }}\n")
 
     def _counts_dense(self, node: str, op, source: str, group: list) -> None:
         n, counts = _c_name(node), self.value(source)
@@ -207,6 +217,8 @@ class _Emitter:
                 np.abs(op.threshold).max() >= (1 << 31):
             raise SnnCompileError(f"{self.g.line(node)}: the C emitter keeps states in 32 bits; "
                                   "this layer needs wider ones")
+        if self._fits_lif32(node, op):
+            return self._lif32(node, op, group)
         self.unit.data.append(_array(_int_type(op.threshold), f"thr_{n}", op.threshold))
         index = "int16_t" if size < (1 << 15) else "int32_t"
         self.unit.state += [f"static int32_t mem_{n}[{size}];\n",
@@ -226,6 +238,45 @@ class _Emitter:
                      f"        count_{n} += s;\n"
                      f"#ifdef SNN_TRACE\n        {self.prefix}_trace_mem_{n}[t][i] = mem_{n}[i];\n"
                      f"        {self.prefix}_trace_spk_{n}[t][i] = (uint8_t)s;\n#endif\n    }}\n"
+                     f"    SNN_COUNT(snn_spikes, (uint64_t)count_{n});\n")
+        if node in self.keep:
+            self._history(node)
+
+    def _fits_lif32(self, node: str, op) -> bool:
+        """The 32-bit LIF kernel: a plain LIF with a 32-bit membrane fed by one 32-bit current,
+        thresholds in [0, 2^31)."""
+        inputs = self.g.inputs(node)
+        return (isinstance(op, ops.IntLIF) and op.v_bits == 32 and len(inputs) == 1
+                and self._ctype(inputs[0]) == "int32_t"
+                and 0 <= int(op.threshold.min()) and int(op.threshold.max()) < (1 << 31))
+
+    def _lif32(self, node: str, op, group: list) -> None:
+        """snn_lif32_layer: the state is the pending part of the next update (see the runtime
+        header), the spikes a list; traced builds copy the membranes out."""
+        n, size, width = _c_name(node), op.size, _padded(op.size)
+        neg_thr = np.full(width, -(1 << 31), dtype=np.int64)  # padding never spikes
+        neg_thr[:size] = -op.threshold.astype(np.int64)
+        self.unit.data.append(_array("int32_t", f"neg_thr_{n}", neg_thr))
+        index = "int16_t" if size < (1 << 15) else "int32_t"
+        self.unit.state += [f"static int32_t pending_{n}[{width}];\n",
+                            f"static {index} list_{n}[{width}];\n", f"static int count_{n};\n",
+                            f"#ifdef SNN_TRACE\nstatic int32_t trace_v_{n}[{width}];\n#endif\n",
+                            self._trace_arrays(n, size)]
+        self.unit.reset += [f"    memset(pending_{n}, 0, sizeof pending_{n});\n",
+                            f"    count_{n} = 0;\n"]
+        keep_y = op.decay <= 2048  # the decay's two SMLAL forms (runtime header)
+        factor = -(op.decay << 20) if keep_y else (4096 - op.decay) << 20
+        factor_text = "INT32_MIN" if factor == -(1 << 31) else str(factor)
+        call = (f"snn_lif32_layer(pending_{n}, {self.value(self.g.inputs(node)[0])}, neg_thr_{n}, "
+                f"{width // 8}, {factor_text}, {int(keep_y)}, {RESETS[op.reset]}, list_{n}")
+        p = self.prefix
+        group.append(f"#ifdef SNN_TRACE\n    count_{n} = {call}, trace_v_{n});\n"
+                     f"    for (int i = 0; i < {size}; i++) {{\n"
+                     f"        {p}_trace_mem_{n}[t][i] = trace_v_{n}[i];\n"
+                     f"        {p}_trace_spk_{n}[t][i] = 0;\n    }}\n"
+                     f"    for (int q = 0; q < count_{n}; q++) "
+                     f"{p}_trace_spk_{n}[t][list_{n}[q]] = 1;\n"
+                     f"#else\n    count_{n} = {call}, 0);\n#endif\n"
                      f"    SNN_COUNT(snn_spikes, (uint64_t)count_{n});\n")
         if node in self.keep:
             self._history(node)
@@ -252,7 +303,7 @@ class _Emitter:
         self.unit.state += [f"static {index} hist_{n}[{keep}][{size}];\n",
                             f"static int hist_count_{n}[{keep}];\n"]
         self.unit.end_cycle.append(
-            f"    memcpy(hist_{n}[t % {keep}], list_{n}, sizeof list_{n});\n"
+            f"    memcpy(hist_{n}[t % {keep}], list_{n}, sizeof hist_{n}[0]);\n"
             f"    hist_count_{n}[t % {keep}] = count_{n};\n")
 
     # ---- float ops (float32, fixed order, no FMA: numpy-f32-seq) ----

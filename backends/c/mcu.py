@@ -40,8 +40,9 @@ def _run(command: list[str], what: str, timeout: float = 120) -> str:
     except subprocess.TimeoutExpired:
         raise SnnCompileError(f"{what} did not finish within {timeout:.0f} s") from None
     if done.returncode not in (0, 1) or (what != "qemu" and done.returncode):
-        first = (done.stderr or done.stdout).strip().splitlines()
-        raise SnnCompileError(f"{what} failed: {first[0] if first else done.returncode}")
+        lines = (done.stderr or done.stdout).strip().splitlines()
+        errors = [line for line in lines if "error" in line.lower()] or lines
+        raise SnnCompileError(f"{what} failed: {errors[0] if errors else done.returncode}")
     return done.stdout
 
 

@@ -152,6 +152,17 @@ INT_CASES = [
     Case("int_cuba_current_wraps", lambda: _int_neuron(
         ops.IntCubaLIF(np.array([10 ** 6]), 0, 0, "subtract", 8, 24), 4, scale=100.0),
         (1.0,), (0.0,), {"lif": [0] * 4}, {"lif": [100, 44, 88, -24]}, True),
+    # 32-bit membranes and currents (the MCU targets: the C backend's 32-bit kernels)
+    Case("int32_lif_subtract", lambda: _int_neuron(
+        ops.IntLIF(np.array([64]), 2048, "subtract", 32), 6, bits=32), (0.75,), (2 / 6,),
+        {"lif": [0, 1, 0, 0, 1, 0]}, {"lif": [48, 72, 20, 58, 77, 22]}, True),
+    Case("int32_membrane_saturates_symmetrically", lambda: _int_neuron(
+        ops.IntLIF(np.array([(1 << 31) - 1]), 0, "subtract", 32), 3, scale=float(1 << 30),
+        bits=32), (-1.0,), (0.0,), {"lif": [0, 0, 0]},
+        {"lif": [-(1 << 30), -(1 << 31) + 1, -(1 << 31) + 1]}, True),
+    Case("int32_lif_zero_fast_decay", lambda: _int_neuron(
+        ops.IntLIF(np.array([60]), 3072, "zero", 32), 6, bits=32), (0.75,), (2 / 6,),
+        {"lif": [0, 0, 1, 0, 0, 1]}, {"lif": [48, 60, 63, 48, 60, 63]}, True),
     Case("int_recurrent_lif", lambda: _int_neuron(
         ops.IntLIF(np.array([64]), 2048, "subtract", 24), 6, recurrent=(-32, 16)), (0.75,),
         (3 / 6,), {"lif": [0, 1, 0, 1, 0, 1]}, {"lif": [64, 96, 16, 72, 4, 66]}, True),

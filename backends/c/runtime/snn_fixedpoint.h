@@ -9,7 +9,7 @@
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
-#if defined(__ARM_FEATURE_SIMD32)
+#if defined(__ARM_FEATURE_DSP)
 #include <arm_acle.h>
 #endif
 
@@ -64,7 +64,14 @@ static inline int64_t snn_mant_exp(int64_t q, int mant_bits, int exp_bits) {
 /* fixedpoint.inject: saturate(round(x scale), bits), then the mantissa/exponent encoding */
 static inline int64_t snn_inject(float x, double scale, int bits, int mant_bits,
                                  int exp_bits) {
-    const int64_t q = snn_saturate(snn_round((double)x * scale), bits);
+    const double scaled = (double)x * scale;
+    if (!exp_bits && bits <= 32 && fabs(scaled) < (double)(((int64_t)1 << (bits - 1)) - 1)) {
+        /* no saturation and a result that fits int32_t: the FPU converts it (a double to
+         * int64_t conversion is a library call on a 32-bit core) */
+        const int32_t magnitude = (int32_t)floor(fabs(scaled) + 0.5);
+        return scaled < 0 ? -magnitude : magnitude;
+    }
+    const int64_t q = snn_saturate(snn_round(scaled), bits);
     return exp_bits ? snn_mant_exp(q, mant_bits, exp_bits) : q;
 }
 
@@ -131,40 +138,156 @@ static inline void snn_add_spike_row(int32_t *acc, const int8_t *row, int n) {
     for (int i = 0; i < n; i++) acc[i] += row[i];
 }
 
-/* acc += one 8-bit weight row into 16-bit lanes, for layers whose every output provably fits
- * 16 bits (sum over the row of |w| < 2^15, checked by the emitter). Lanes are interleaved in
- * quads, output i of quad k in acc[snn_lane(i)]: on a DSP core (Cortex-M7) each 4 weights are
- * one word, sign-extended in two SXTB16 and added in two SADD16; elsewhere the same sums in
- * plain C. Rows are padded to a multiple of 4 with zeros. */
-static inline int snn_lane(int i) {
-    return (i & ~3) | ((i & 1) << 1) | ((i >> 1) & 1);
-}
-
-static inline void snn_add_spike_row16(int16_t *acc, const int8_t *row, int n4) {
-#if defined(__ARM_FEATURE_SIMD32)
-    for (int k = 0; k < n4; k++) {
-        uint32_t w, a, b;
-        memcpy(&w, row + 4 * k, 4);
-        memcpy(&a, acc + 4 * k, 4);
-        memcpy(&b, acc + 4 * k + 2, 4);
-        a = __sadd16(a, __sxtb16(w));            /* bytes 0 and 2 */
-        b = __sadd16(b, __sxtb16((w >> 8) | (w << 24)));  /* bytes 1 and 3 */
-        memcpy(acc + 4 * k, &a, 4);
-        memcpy(acc + 4 * k + 2, &b, 4);
-    }
-#else
-    for (int k = 0; k < n4; k++) {
-        acc[4 * k] = (int16_t)(acc[4 * k] + row[4 * k]);
-        acc[4 * k + 1] = (int16_t)(acc[4 * k + 1] + row[4 * k + 2]);
-        acc[4 * k + 2] = (int16_t)(acc[4 * k + 2] + row[4 * k + 1]);
-        acc[4 * k + 3] = (int16_t)(acc[4 * k + 3] + row[4 * k + 3]);
-    }
-#endif
-}
-
 /* acc += count x row (spike counts of a readout, at most C) */
 static inline void snn_add_count_row(int32_t *acc, const int8_t *row, int32_t count, int n) {
     for (int i = 0; i < n; i++) acc[i] += count * row[i];
+}
+
+/* ---- The 32-bit kernels of the MCU targets (v_bits = current_bits = 32) ----
+ *
+ * Synapses: the current of a spike-fed layer starts as its bias and gets the row (w << shift)
+ * of every input that spiked, on uint32_t (the wrap of fixedpoint.int_dense to 32 bits is
+ * arithmetic modulo 2^32). Rows are padded to a multiple of 8 entries.
+ *
+ * Neurons: fixedpoint.lif_step keeps v and the last spike s; here each neuron keeps one word,
+ * the negated part of the next update that is known before its input arrives,
+ *     n = -(decay(v) - s thr)            (subtract reset)
+ *     n = -(s ? 0 : decay(v))            (zero reset),
+ * which always fits 32 bits (s = 1 means v > thr >= 0). Then one cycle is
+ *     q  = sat32(current - n)            (QSUB: the exact 33-bit sum, clamped to int32)
+ *     y  = sat32(0 - q) = -v'            (the second QSUB makes the clamp symmetric, +-(2^31-1))
+ *     s' = y < -thr                      (v' > thr)
+ *     n' = decay(y) + s' thr             (decay is odd: decay(-v') = -decay(v')),
+ * and decay(y) = y - ceil_away(y d / 4096) (d <= 2048) or trunc(y (4096 - d) / 4096) (d > 2048)
+ * is one SMLAL: the high word of {x : B} + y m, m = -(d << 20) or (4096 - d) << 20, with
+ * B = 2^32 - 1 when y < 0 (rounds the product's division by 2^32 up) and 0 otherwise.
+ * Per neuron on a Cortex-M7: 3 loads, 2 QSUB, ASR, CMP, branch, SMLAL, store. */
+
+#if defined(__GNUC__)
+#define SNN_UNLIKELY(x) __builtin_expect((x), 0)
+#define SNN_NOINLINE __attribute__((noinline, unused))
+#else
+#define SNN_UNLIKELY(x) (x)
+#define SNN_NOINLINE
+#endif
+
+/* QSUB: a - b clamped to [-2^31, 2^31 - 1] */
+static inline int32_t snn_qsub(int32_t a, int32_t b) {
+#if defined(__ARM_FEATURE_DSP)
+    return __qsub(a, b);
+#else
+    const int64_t d = (int64_t)a - b;
+    return d > INT32_MAX ? INT32_MAX : (d < INT32_MIN ? INT32_MIN : (int32_t)d);
+#endif
+}
+
+/* int32_t of a uint32_t's bits, without implementation-defined conversion */
+static inline int32_t snn_int32_bits(uint32_t u) {
+    return u < 0x80000000u ? (int32_t)u : (int32_t)(u - 0x80000000u) - INT32_MAX - 1;
+}
+
+/* SMLAL's high word: ({hi : lo} + a b) >> 32, modulo 2^32 (gcc emits one SMLAL) */
+static inline int32_t snn_smlal_hi(uint32_t lo, int32_t hi, int32_t a, int32_t b) {
+    const uint64_t acc = (((uint64_t)(uint32_t)hi << 32) | lo) + (uint64_t)((int64_t)a * b);
+    return snn_int32_bits((uint32_t)(acc >> 32));
+}
+
+/* *p = value; on a Cortex-M an STR of its own, which keeps gcc from merging the two paths of
+ * snn_lif32 into one store behind a register move (11 instructions per neuron, not 12) */
+static inline void snn_store_word(int32_t *p, int32_t value) {
+#if defined(__ARM_ARCH_7EM__) && defined(__thumb2__)
+    __asm__("str %1, %0" : "=m"(*p) : "r"(value));
+#else
+    *p = value;
+#endif
+}
+
+/* the membrane v' of the neuron's next update (for traces only) */
+static inline int32_t snn_lif32_membrane(int32_t current, int32_t n) {
+    return -snn_qsub(0, snn_qsub(current, n));
+}
+
+/* one neuron, one cycle: updates *n and returns the spike; keep_y selects the decay form
+ * (d <= 2048), reset_zero the reset (both constants at every call site) */
+static inline int snn_lif32(int32_t *n, int32_t current, int32_t neg_thr, int32_t m,
+                            int keep_y, int reset_zero) {
+    const int32_t y = snn_qsub(0, snn_qsub(current, *n));
+    const uint32_t round_up = y < 0 ? 0xFFFFFFFFu : 0u;
+    const int32_t x = keep_y ? y : 0;
+    if (SNN_UNLIKELY(y < neg_thr)) {
+        *n = reset_zero ? 0 : snn_smlal_hi(round_up, x - neg_thr, y, m);
+        return 1;
+    }
+    snn_store_word(n, snn_smlal_hi(round_up, x, y, m));
+    return 0;
+}
+
+/* one cycle of a layer of 8 n8 neurons (padded with neg_thr = INT32_MIN, which never spikes):
+ * updates n[], lists the spiking neurons in list[] and returns their number; trace_v, when not
+ * null, receives each membrane v'. Not inlined: inside the long step function gcc would
+ * rematerialize the constants in every neuron (13 instructions instead of 11). */
+static SNN_NOINLINE int snn_lif32_layer(int32_t *restrict n, const int32_t *restrict current,
+                                  const int32_t *restrict neg_thr, int n8, int32_t m,
+                                  int keep_y, int reset_zero, int16_t *restrict list,
+                                  int32_t *restrict trace_v) {
+    int count = 0;
+    for (int i = 0; i < 8 * n8; i += 8) {
+#if defined(__GNUC__) && __GNUC__ >= 8 && !defined(__clang__)
+#pragma GCC unroll 8
+#endif
+        for (int k = 0; k < 8; k++) {  /* unrolled: no loop cost per neuron */
+            if (trace_v) trace_v[i + k] = snn_lif32_membrane(current[i + k], n[i + k]);
+            if (snn_lif32(&n[i + k], current[i + k], neg_thr[i + k], m, keep_y, reset_zero))
+                list[count++] = (int16_t)(i + k);
+        }
+    }
+    return count;
+}
+
+/* four words of out = x + y, the pointers advanced (LDM/STM take ascending registers) */
+#define SNN_ADD4_ASM                       \
+    "ldm %[x]!, {r4, r5, r6, r8}\n\t"      \
+    "ldm %[y]!, {r9, r10, r11, r12}\n\t"   \
+    "add r9, r9, r4\n\t"                   \
+    "add r10, r10, r5\n\t"                 \
+    "add r11, r11, r6\n\t"                 \
+    "add r12, r12, r8\n\t"                 \
+    "stm %[o]!, {r9, r10, r11, r12}\n\t"
+
+/* out = a + b over 8 n8 entries, modulo 2^32 (out may be a): one spiking input's row (weights
+ * already shifted, padded with zeros) added to a current, fixedpoint.int_dense's accumulation
+ * and its wrap to 32 bits */
+static inline void snn_sum_row32(int32_t *out, const int32_t *a, const int32_t *b, int n8) {
+#if defined(__ARM_ARCH_7EM__) && defined(__thumb2__)
+    /* per 8 entries: 6 LDM/STM of 4 words, 8 ADD, SUBS, BNE (gcc alone: 40 LDR/ADD/STR) */
+    uint32_t *o = (uint32_t *)out;  /* the unsigned view: additions wrap */
+    const int32_t *x = a, *y = b;
+    int blocks = n8;
+    if (blocks > 0)
+        __asm__ volatile("1:\n\t" SNN_ADD4_ASM SNN_ADD4_ASM
+                         "subs %[blocks], %[blocks], #1\n\t"
+                         "bne 1b"
+                         : [x] "+r"(x), [y] "+r"(y), [o] "+r"(o), [blocks] "+r"(blocks)
+                         :
+                         : "r4", "r5", "r6", "r8", "r9", "r10", "r11", "r12", "cc", "memory");
+#else
+    uint32_t *o = (uint32_t *)out;
+    for (int i = 0; i < 8 * n8; i++) o[i] = (uint32_t)a[i] + (uint32_t)b[i];
+#endif
+}
+
+/* current = bias + the rows (8 n8 entries each) of the n_spikes listed inputs: the first row
+ * is added to the bias on the way in, so a cycle copies no bias */
+static inline void snn_spike_current32(int32_t *current, const int32_t *bias,
+                                       const int32_t *rows, int n8, const int16_t *spikes,
+                                       int n_spikes) {
+    if (n_spikes == 0) {
+        memcpy(current, bias, (size_t)n8 * 8 * sizeof *current);
+        return;
+    }
+    snn_sum_row32(current, bias, rows + spikes[0] * 8 * n8, n8);
+    for (int q = 1; q < n_spikes; q++)
+        snn_sum_row32(current, current, rows + spikes[q] * 8 * n8, n8);
 }
 
 /* fixedpoint.dense_float32 for one output: b + sum_j w[j] x[j], in index order, float32, no

@@ -15,3 +15,21 @@ int shim_lif_step(int64_t *v, int prev, int64_t current, int64_t d, int64_t thr,
     return snn_lif_step(v, prev, current, d, thr, reset, v_bits);
 }
 int64_t shim_decay32(int32_t v, int32_t d) { return snn_decay32(v, d); }
+
+/* One neuron through `steps` cycles of the 32-bit kernel from rest: membranes and spikes. */
+void shim_lif32_run(const int32_t *currents, int steps, int32_t d, int32_t thr, int reset_zero,
+                    int64_t *v_out, int *s_out) {
+    const int keep_y = d <= 2048;
+    const int32_t m = keep_y ? (int32_t)(-(int64_t)d * (1 << 20)) : (4096 - d) * (1 << 20);
+    int32_t n = 0;
+    for (int t = 0; t < steps; t++) {
+        v_out[t] = snn_lif32_membrane(currents[t], n);
+        s_out[t] = snn_lif32(&n, currents[t], -thr, m, keep_y, reset_zero);
+    }
+}
+
+/* snn_spike_current32 on 8 n8 outputs */
+void shim_spike_current32(int32_t *current, const int32_t *bias, const int32_t *rows, int n8,
+                          const int16_t *spikes, int n_spikes) {
+    snn_spike_current32(current, bias, rows, n8, spikes, n_spikes);
+}

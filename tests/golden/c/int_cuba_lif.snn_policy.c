@@ -33,8 +33,8 @@ static const double scale_scale[1] = {
 };
 
 static const float *v_x;
-static float v_fc[1];
-static int32_t v_q[1];
+static float v_fc[8];
+static int32_t v_q[8];
 static int32_t mem_lif[1];
 static uint8_t spk_lif[1];
 static int16_t list_lif[1];
@@ -44,9 +44,9 @@ int64_t snn_policy_trace_mem_lif[6][1];
 uint8_t snn_policy_trace_spk_lif[6][1];
 #endif
 static int32_t cur_lif[1];
-static int64_t v_rate[1];
-static int32_t v_head[1];
-static double v_scale[1];
+static int64_t v_rate[8];
+static int32_t v_head[8];
+static double v_scale[8];
 
 void snn_policy_reset(void) {
     memset(mem_lif, 0, sizeof mem_lif);

@@ -22,8 +22,8 @@ static const double scale_q[1] = {
 static const int8_t b_rec[1] = {
     16
 };
-static const int8_t wt_rec[1][4] = {
-    {-32, 0, 0, 0}
+static const int8_t wt_rec[1][1] = {
+    {-32}
 };
 static const int8_t thr_lif[1] = {
     64
@@ -39,9 +39,9 @@ static const double scale_scale[1] = {
 };
 
 static const float *v_x;
-static float v_fc[1];
-static int32_t v_q[1];
-static int32_t v_rec[1];
+static float v_fc[8];
+static int32_t v_q[8];
+static int32_t v_rec[8];
 static int32_t mem_lif[1];
 static uint8_t spk_lif[1];
 static int16_t list_lif[1];
@@ -52,9 +52,9 @@ uint8_t snn_policy_trace_spk_lif[6][1];
 #endif
 static int16_t hist_lif[1][1];
 static int hist_count_lif[1];
-static int64_t v_rate[1];
-static int32_t v_head[1];
-static double v_scale[1];
+static int64_t v_rate[8];
+static int32_t v_head[8];
+static double v_scale[8];
 
 void snn_policy_reset(void) {
     memset(mem_lif, 0, sizeof mem_lif);
@@ -72,13 +72,13 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     snn_policy_reset();
     for (int t = 0; t < SNN_CYCLES; t++) {
         {
-            int16_t acc[4] = {0};
+            int32_t acc[1] = {0};
             const int n_spikes = (t >= 1 ? hist_count_lif[((t - 1) % 1)] : 0);
             for (int q = 0; q < n_spikes; q++)
-                snn_add_spike_row16(acc, wt_rec[hist_lif[((t - 1) % 1)][q]], 1);
+                snn_add_spike_row(acc, wt_rec[hist_lif[((t - 1) % 1)][q]], 1);
             SNN_COUNT(snn_synops, (uint64_t)n_spikes * 1);
             for (int i = 0; i < 1; i++)
-                v_rec[i] = (int32_t)snn_dense_out(acc[snn_lane(i)], 0, b_rec[i], 24);
+                v_rec[i] = (int32_t)snn_dense_out(acc[i], 0, b_rec[i], 24);
         }
         count_lif = 0;
         for (int i = 0; i < 1; i++) {
@@ -93,7 +93,7 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     #endif
         }
         SNN_COUNT(snn_spikes, (uint64_t)count_lif);
-        memcpy(hist_lif[t % 1], list_lif, sizeof list_lif);
+        memcpy(hist_lif[t % 1], list_lif, sizeof hist_lif[0]);
         hist_count_lif[t % 1] = count_lif;
         for (int q = 0; q < count_lif; q++) v_rate[list_lif[q]] += 1;
     }
