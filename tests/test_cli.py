@@ -136,18 +136,31 @@ def test_demo_writes_the_report_and_its_pictures(tmp_path, capsys):
     assert "| snn_c10 | c | cortex-m7 |" in (out / "report.md").read_text()
 
 
-def test_sweep_trains_evaluates_and_resumes(tmp_path, capsys):
+def test_sweep_trains_evaluates_and_resumes(tmp_path, capsys, monkeypatch):
+    from snncompile.demo import sweep
+
     out = tmp_path / "sweep"
     argv = ["sweep", "--cycles", "2", "--seeds", "1", "--timesteps", "1e5", "--episodes", "2",
-            "--no-hardware", "--out", str(out)]
-    assert main(argv) == 0
+            "--out", str(out)]
+    assert main(argv + ["--no-hardware"]) == 0
     table = json.loads((out / "sweep.json").read_text())
-    row = table["2"]["inference-constrained"]
+    row = table["2"]["conditions"]["inference-constrained"]
     assert row["control_hz"] == pytest.approx(850.0 / 2) and len(row["mean_reward"]) == 2
     result = out / "c2_s0" / "result.json"
     stamp = result.stat().st_mtime_ns
-    assert main(argv) == 0  # a finished task is read back, not redone
+    assert main(argv + ["--no-hardware"]) == 0  # a finished task is read back, not redone
     assert result.stat().st_mtime_ns == stamp and (out / "sweep.png").exists()
+
+    # the targets' rates: 1 / latency, capped at the paper's 500 Hz (the training is reused)
+    figures = {"cortex_m7": {"latency_s": 1 / 300, "energy_j": 2e-5, "max_control_hz": 300.0},
+               "loihi2": {"latency_s": 4e-5, "energy_j": 5e-7, "max_control_hz": 25_000.0}}
+    monkeypatch.setattr(sweep, "_hardware", lambda graph, cycles: figures)
+    assert main(argv) == 0
+    conditions = json.loads(result.read_text())["conditions"]
+    assert conditions["C backend on Cortex-M7"]["control_hz"] == 300.0
+    assert conditions["Loihi 2 simulator"]["control_hz"] == sweep.RATE_CAP_HZ
+    table = (out / "sweep.md").read_text()
+    assert "C backend on Cortex-M7 latency" in table and "3333.3 us (300 Hz)" in table
 
 
 def test_sweep_on_ray_local(tmp_path):

@@ -1,16 +1,18 @@
 """`snncompile sweep`: the paper's cycle study in simulation (its Fig. 5 and Tables 3-5).
 
 One SNN per cycle count C and seed is trained (or reused, or resumed) with the paper's PPO
-settings, then flown (the float graph, nominal parameters, deterministic) under three
-conditions, each with the env's dt set to the control period:
+settings, then flown (the float graph, nominal parameters, deterministic) with the env's dt set
+to the control period, under these conditions:
 - "100 Hz": the training rate;
-- "inference-constrained": a fixed budget of network cycles per second tau (the paper's
-  flight controller reached 806-852, its Table 3), so the control rate is tau / C;
+- "inference-constrained": the paper's flight-controller budget of tau network cycles per
+  second (806-852 measured, its Table 3), so the control rate is tau / C;
+- "C backend on Cortex-M7" and "Loihi 2 simulator": the rate that C allows on those targets,
+  1 / latency from the emitted integer C's QEMU instruction count (CPI 1 at 480 MHz) and from
+  the Loihi 2 simulator, capped at RATE_CAP_HZ (the paper's highest commanded rate, 500 Hz,
+  Tables 3 and 5); flights at the same rate are flown once;
 - "frequency-constrained": one common control rate for every C (the paper's Table 5).
-The Cortex-M7 figures of the emitted integer C (QEMU instructions per step) and the Loihi 2
-simulator's latency say which rate each C would allow on those targets. Every (C, seed) task
-writes its result.json atomically, so an interrupted sweep continues where it stopped; with
-`ray` the tasks run as Ray tasks (a cluster's address, or "local")."""
+Every (C, seed) task writes its result.json atomically, so an interrupted sweep continues where
+it stopped; with `ray` the tasks run as Ray tasks (a cluster's address, or "local")."""
 
 from __future__ import annotations
 
@@ -26,6 +28,8 @@ from snncompile.errors import SnnCompileError
 from snncompile.flight.evaluate import fly_episodes, summarize
 
 PAPER_TAU = 850.0  # network cycles per second on the paper's STM32H743 (Table 3: 806-852)
+RATE_CAP_HZ = 500.0  # the paper's highest commanded control rate (Tables 3 and 5)
+TARGET_CONDITIONS = {"cortex_m7": "C backend on Cortex-M7", "loihi2": "Loihi 2 simulator"}
 FLIGHT_KEYS = ("mean_reward", "crash_rate", "mean_gates", "mean_speed")
 
 
@@ -84,8 +88,11 @@ def _hardware(graph, cycles: int) -> dict:
         with tempfile.TemporaryDirectory() as tmp:
             write_sources(emit_c(m7, *selftest_cases(m7, 8)), Path(tmp))
             result = mcu.report(tmp)
-        figures["cortex_m7"] = {k: result[k] for k in ("instructions_per_step", "est_latency_s",
-                                                       "max_control_hz", "selftest_mismatches")}
+        figures["cortex_m7"] = {"instructions_per_step": result["instructions_per_step"],
+                                "latency_s": result["est_latency_s"],
+                                "energy_j": result["energy_per_inference_j"],
+                                "max_control_hz": result["max_control_hz"],
+                                "selftest_mismatches": result["selftest_mismatches"]}
     loihi = LoihiController(quantize(graph, LOIHI2, calibration)[0])
     loihi(calibration[:200])
     report = loihi.report()
@@ -105,12 +112,17 @@ def run_task(task: Task) -> dict:
         if done.get("task") == asdict(task):
             return done  # the same task finished earlier: read back, not redone
     graph = lower_sb3_zip(_trained(task))
-    result = {"task": asdict(task), "conditions": {
-        "100 Hz": _fly(graph, task.episodes, 100.0),
-        "inference-constrained": _fly(graph, task.episodes, task.tau / task.cycles),
-        "frequency-constrained": _fly(graph, task.episodes, task.common_hz)}}
-    if task.hardware:
-        result["hardware"] = _hardware(graph, task.cycles)
+    hardware = _hardware(graph, task.cycles) if task.hardware else {}
+    rates = {"100 Hz": 100.0, "inference-constrained": task.tau / task.cycles,
+             **{TARGET_CONDITIONS[k]: min(v["max_control_hz"], RATE_CAP_HZ)
+                for k, v in hardware.items()},
+             "frequency-constrained": task.common_hz}
+    flown: dict[float, dict] = {}  # conditions at one rate share one flight
+    for rate in rates.values():
+        if rate not in flown:
+            flown[rate] = _fly(graph, task.episodes, rate)
+    result = {"task": asdict(task), "hardware": hardware,
+              "conditions": {name: flown[rate] for name, rate in rates.items()}}
     write_text(result_file, json.dumps(result, indent=2) + "\n")
     return result
 
@@ -130,41 +142,51 @@ def _run_all(tasks: list[Task], ray_address: str | None) -> list[dict]:
     return ray.get([remote.remote(t) for t in tasks])
 
 
+def _mean_std(values: list[float]) -> list[float]:
+    return [float(np.mean(values)), float(np.std(values))]
+
+
 def aggregate(results: list[dict]) -> dict:
-    """Mean and standard deviation over seeds, per cycle count and condition."""
+    """Mean and standard deviation over seeds, per cycle count, condition and target."""
     by_cycles: dict[int, list[dict]] = {}
     for r in results:
         by_cycles.setdefault(r["task"]["cycles"], []).append(r)
     table = {}
     for cycles, runs in sorted(by_cycles.items()):
-        row = {}
-        for condition in runs[0]["conditions"]:
-            values = {k: [run["conditions"][condition][k] for run in runs] for k in FLIGHT_KEYS}
-            row[condition] = {"control_hz": runs[0]["conditions"][condition]["control_hz"],
-                              **{k: [float(np.mean(v)), float(np.std(v))]
-                                 for k, v in values.items()}}
-        row["seeds"] = len(runs)
-        row["hardware"] = runs[0].get("hardware", {})
+        row = {"seeds": len(runs), "conditions": {}, "hardware": {}}
+        for condition, first in runs[0]["conditions"].items():
+            row["conditions"][condition] = {"control_hz": first["control_hz"], **{
+                k: _mean_std([run["conditions"][condition][k] for run in runs])
+                for k in FLIGHT_KEYS}}
+        for target, first in runs[0].get("hardware", {}).items():
+            row["hardware"][target] = {k: _mean_std([run["hardware"][target][k] for run in runs])
+                                       for k in ("latency_s", "energy_j", "max_control_hz")}
         table[str(cycles)] = row
     return table
 
 
-def markdown(table: dict, timesteps: int) -> str:
-    lines = [f"# Cycle study: {timesteps:,} training steps per run\n",
-             "mean +- std over seeds; reward / gates / speed (m/s) / crash %\n",
-             "| C | seeds | 100 Hz | inference-constrained | frequency-constrained | "
-             "Cortex-M7 max rate | Loihi 2 max rate |", "|---|---|---|---|---|---|---|"]
+def _cell(c: dict) -> str:
+    return (f"{c['mean_reward'][0]:.1f} +- {c['mean_reward'][1]:.1f} / "
+            f"{c['mean_gates'][0]:.1f} / {c['mean_speed'][0]:.2f} / "
+            f"{c['crash_rate'][0]:.0f} % at {c['control_hz']:.0f} Hz")
+
+
+def markdown(table: dict, timesteps: int, episodes: int) -> str:
+    conditions = list(next(iter(table.values()))["conditions"]) if table else []
+    targets = [t for t in TARGET_CONDITIONS if any(t in r["hardware"] for r in table.values())]
+    lines = [f"# Cycle study: {timesteps:,} training steps per run, {episodes} episodes per "
+             "flight\n",
+             "Cells: mean reward +- std over seeds / gates / mean speed (m/s) / crash rate, at "
+             "the control rate flown. Targets: latency per inference (us) and the highest "
+             f"control rate (capped at {RATE_CAP_HZ:.0f} Hz when flown).\n",
+             "| C | seeds | " + " | ".join(conditions + [f"{TARGET_CONDITIONS[t]} latency"
+                                                          for t in targets]) + " |",
+             "|---" * (2 + len(conditions) + len(targets)) + "|"]
     for cycles, row in table.items():
-        cells = []
-        for condition in ("100 Hz", "inference-constrained", "frequency-constrained"):
-            c = row[condition]
-            cells.append(f"{c['mean_reward'][0]:.1f} +- {c['mean_reward'][1]:.1f} / "
-                         f"{c['mean_gates'][0]:.1f} / {c['mean_speed'][0]:.2f} / "
-                         f"{c['crash_rate'][0]:.0f} % at {c['control_hz']:.0f} Hz")
-        hw = row["hardware"]
-        rates = [f"{hw[k]['max_control_hz']:,.0f} Hz" if k in hw else "-"
-                 for k in ("cortex_m7", "loihi2")]
-        lines.append(f"| {cycles} | {row['seeds']} | " + " | ".join(cells + rates) + " |")
+        cells = [_cell(row["conditions"][c]) for c in conditions]
+        cells += [f"{1e6 * row['hardware'][t]['latency_s'][0]:.1f} us "
+                  f"({row['hardware'][t]['max_control_hz'][0]:,.0f} Hz)" for t in targets]
+        lines.append(f"| {cycles} | {row['seeds']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -175,16 +197,36 @@ def plot(table: dict, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     cycles = [int(c) for c in table]
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    rows = [table[str(c)] for c in cycles]
+    fig, grid = plt.subplots(2, 3, figsize=(15, 8))
+    axes, legend_ax = grid.ravel()[:5], grid.ravel()[5]
     for ax, key, label in zip(axes, ("mean_reward", "mean_gates", "mean_speed"),
                               ("mean reward", "gates per episode", "mean speed (m/s)")):
-        for condition in ("100 Hz", "inference-constrained", "frequency-constrained"):
-            mean = [table[str(c)][condition][key][0] for c in cycles]
-            std = [table[str(c)][condition][key][1] for c in cycles]
-            ax.errorbar(cycles, mean, yerr=std, marker="o", capsize=3, label=condition)
+        for condition in rows[0]["conditions"]:
+            values = [r["conditions"][condition] for r in rows]
+            ax.errorbar(cycles, [v[key][0] for v in values], yerr=[v[key][1] for v in values],
+                        marker="o", capsize=3,
+                        label=f"{condition} ({values[0]['control_hz']:.0f} Hz at C={cycles[0]})")
         ax.set(xlabel="cycles per control step C", ylabel=label)
-    axes[0].legend(fontsize=8)
-    fig.suptitle("cycle study (error bars: std over seeds)")
+    for ax, key, scale, label in ((axes[3], "latency_s", 1e6, "latency per inference (us)"),
+                                  (axes[4], "energy_j", 1e6, "energy per inference (uJ)")):
+        for target, name in TARGET_CONDITIONS.items():
+            if all(target in r["hardware"] for r in rows):
+                ax.errorbar(cycles, [scale * r["hardware"][target][key][0] for r in rows],
+                            yerr=[scale * r["hardware"][target][key][1] for r in rows],
+                            marker="s", capsize=3, label=name)
+        ax.set(xlabel="cycles per control step C", ylabel=label)
+        if ax.get_legend_handles_labels()[0]:
+            ax.set_yscale("log")
+            ax.legend(fontsize=8)
+        else:
+            ax.text(0.5, 0.5, "no hardware figures\n(--no-hardware)", ha="center",
+                    transform=ax.transAxes)
+    legend_ax.axis("off")
+    legend_ax.legend(*axes[0].get_legend_handles_labels(), loc="center", fontsize=9,
+                     title="flown at (rate at the smallest C)")
+    fig.suptitle("cycle study (error bars: std over seeds; latency and energy: Cortex-M7 from "
+                 "QEMU instructions at CPI 1 and 480 MHz, Loihi 2 from the simulator)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -199,6 +241,6 @@ def sweep(cycles: list[int], seeds: int, timesteps: int, out: Path, episodes: in
              for c in cycles for s in range(seeds)]
     table = aggregate(_run_all(tasks, ray_address))
     written = [write_text(out / "sweep.json", json.dumps(table, indent=2) + "\n"),
-               write_text(out / "sweep.md", markdown(table, timesteps)),
+               write_text(out / "sweep.md", markdown(table, timesteps, episodes)),
                plot(table, out / "sweep.png")]
     return written
