@@ -1,13 +1,15 @@
 """The Python API under the CLI: lower a policy, run the reference backend, read the trace.
 
-    python examples/api_demo.py [POLICY.zip]   (default: the shipped SNN if present, else ANN)
+    python examples/api_demo.py [POLICY.zip] [--out DIR]
 
-Writes examples/spike_raster.png for a spiking policy.
+POLICY defaults to the shipped SNN C = 10. Writes DIR/POLICY.snn (the lowered graph, saved
+and reloaded) and, for a spiking policy, DIR/spike_raster.png; DIR defaults to runs/api_demo
+(ignored by git, so the example never overwrites a tracked file).
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -40,11 +42,12 @@ def spike_raster(result: numpy_ref.Result, observation: int, path: Path) -> None
     plt.close(fig)
 
 
-def main(policy: Path) -> None:
+def main(policy: Path, out: Path) -> None:
     """Lower, save, reload, run on in-flight observations, print per-layer activity."""
     graph = lower_sb3_zip(policy)  # reads the zip without unpickling anything
     print(graph.text())
-    graph = serialize.load(serialize.save(graph, Path("/tmp") / (policy.stem + ".snn")))
+    out.mkdir(parents=True, exist_ok=True)
+    graph = serialize.load(serialize.save(graph, out / (policy.stem + ".snn")))
     interpreter = numpy_ref.Interpreter(graph)
     _, observations = fly_episodes(lambda o: interpreter.run(o).outputs, 20, record_obs=500)
     result = interpreter.run(observations)
@@ -55,12 +58,16 @@ def main(policy: Path) -> None:
             print(f"  {name:>6}: {act.spikes / per_obs:8.1f} spikes, "
                   f"{act.synaptic_events / per_obs:8.1f} synaptic events, "
                   f"{act.macs / per_obs:8.1f} MACs per inference")
+    print(f"wrote {out / (policy.stem + '.snn')}")
     if result.spikes:
-        spike_raster(result, 0, Path(__file__).parent / "spike_raster.png")
-        print("wrote examples/spike_raster.png")
+        spike_raster(result, 0, out / "spike_raster.png")
+        print(f"wrote {out / 'spike_raster.png'}")
 
 
 if __name__ == "__main__":
-    default = next((POLICIES / n for n in ("snn_c10.zip", "snn_c5.zip", "ann.zip")
-                    if (POLICIES / n).exists()), None)
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else default)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("policy", nargs="?", type=Path, default=POLICIES / "snn_c10.zip",
+                        help="SB3 policy zip")
+    parser.add_argument("--out", type=Path, default=Path("runs/api_demo"), help="output folder")
+    args = parser.parse_args()
+    main(args.policy, args.out)

@@ -54,7 +54,8 @@ def _bench_options(args: argparse.Namespace) -> None:
 
 def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks with JSON output")
-    p.add_argument("what", choices=["env", "train", "sim"])
+    p.add_argument("what", choices=["env", "train", "sim"],
+                   help="env: VecEnv steps/s; train: PPO steps/s; sim: Loihi simulator synops/s")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--num-envs", type=_positive, default=None, help="env: drones (100)")
     p.add_argument("--seconds", type=float, default=None, help="env: seconds per case (3)")
@@ -80,14 +81,16 @@ def _cmd_train(args: argparse.Namespace) -> None:
 
 def _add_train(sub) -> None:
     p = sub.add_parser("train", help="PPO training with the paper's settings")
-    p.add_argument("--policy", choices=["snn", "ann"], required=True)
+    p.add_argument("--policy", choices=["snn", "ann"], required=True,
+                   help="spiking actor-critic (snnTorch LIF) or the paper's ANN baseline")
     p.add_argument("--cycles", type=_positive, default=10, help="SNN cycles per control step")
     p.add_argument("--timesteps", type=_positive_steps, required=True,
                    help="total env steps, e.g. 2e7")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--seed", type=_non_negative, default=0)
+    p.add_argument("--seed", type=_non_negative, default=0, help="PPO and environment seed")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.zip")
-    p.add_argument("--impl", choices=["fused", "snntorch"], default="fused")
+    p.add_argument("--impl", choices=["fused", "snntorch"], default="fused",
+                   help="SNN forward pass: fused (fast, same numbers) or snnTorch's Leaky")
     p.add_argument("--start", choices=["paper", "gate"], default="paper",
                    help="episode start mode (paper: the paper's wide box)")
     p.set_defaults(func=lambda a: _cmd_train(_as_int_steps(a)))
@@ -109,6 +112,11 @@ def _positive_steps(text: str) -> float:
     return value
 
 
+def _deterministic(args: argparse.Namespace) -> bool:
+    """--deterministic (the default) or --stochastic; neither given leaves the attribute unset."""
+    return getattr(args, "deterministic", True)
+
+
 def _controller(args: argparse.Namespace):
     """Torch policy (SB3 zip) or a compiled graph on a backend."""
     from snncompile.flight.evaluate import load_sb3_policy, torch_controller
@@ -121,14 +129,14 @@ def _controller(args: argparse.Namespace):
     if args.backend in (None, "torch") and _file_kind(args.policy) == "policy":
         if given:
             raise SnnCompileError(f"{', '.join(given)} applies to --backend loihi only")
-        if not args.deterministic:
+        if not _deterministic(args):
             import torch
 
             torch.manual_seed(args.seed)
-        return torch_controller(load_sb3_policy(args.policy), args.deterministic), "torch"
+        return torch_controller(load_sb3_policy(args.policy), _deterministic(args)), "torch"
     if args.backend == "torch":
         raise SnnCompileError(f"{args.policy}: --backend torch needs a policy zip")
-    if not args.deterministic:
+    if not _deterministic(args):
         raise SnnCompileError("--stochastic needs the torch policy (graphs output mean actions)")
     from snncompile import backends
 
@@ -238,7 +246,7 @@ def _fly(args: argparse.Namespace, controller, backend: str) -> dict:
                             start=args.start, progress=not args.json)
     table = summarize(stats)
     table.update(policy=str(args.policy), backend=backend, seed=args.seed,
-                 deterministic=args.deterministic, domain_randomization=args.dr, start=args.start)
+                 deterministic=_deterministic(args), domain_randomization=args.dr, start=args.start)
     if hasattr(controller, "report"):
         table["hardware"] = controller.report(args.energy_table)
     return table
@@ -341,16 +349,23 @@ def _print_table(table: dict) -> None:
 def _add_eval(sub) -> None:
     p = sub.add_parser("eval", help="fly a policy N episodes, Table 1 metrics")
     p.add_argument("policy", help="SB3 .zip from `snncompile train`, or a compiled .snn graph")
-    p.add_argument("--backend", default=None,
-                   help="torch (zip only, default for zips) or a backend for graphs (numpy...)")
-    p.add_argument("--episodes", type=_positive, default=1000)
-    p.add_argument("--seed", type=_non_negative, default=0)
+    from snncompile.backends import BACKENDS
+
+    p.add_argument("--backend", default=None, metavar="{torch," + ",".join(BACKENDS) + "}",
+                   help="torch (zips only; their default) or a backend for graphs "
+                        "(default for graphs: numpy)")
+    p.add_argument("--episodes", type=_positive, default=1000, help="episodes to fly")
+    p.add_argument("--seed", type=_non_negative, default=0, help="seed of the first episode")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--deterministic", dest="deterministic", action="store_true", default=True)
-    group.add_argument("--stochastic", dest="deterministic", action="store_false")
+    group.add_argument("--deterministic", dest="deterministic", action="store_true",
+                       default=argparse.SUPPRESS, help="fly the policy's mean action (default)")
+    group.add_argument("--stochastic", dest="deterministic", action="store_false",
+                       default=argparse.SUPPRESS,
+                       help="sample actions from the PPO policy's distribution")
     p.add_argument("--dr", action="store_true", help="domain randomization on")
-    p.add_argument("--start", choices=["paper", "gate"], default="paper")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--start", choices=["paper", "gate"], default="paper",
+                   help="episode start: the paper's wide box, or in front of a gate")
+    p.add_argument("--json", action="store_true", help="print the table as JSON")
     _add_chip_options(p)
     p.set_defaults(func=_cmd_eval)
 
@@ -369,14 +384,15 @@ def _add_simulate(sub) -> None:
     p = sub.add_parser("simulate", help="fly an integer graph on the simulated Loihi chip: "
                                         "flight, counters, energy and latency per inference")
     p.add_argument("policy", help="integer .snn graph compiled for loihi1 or loihi2")
-    p.add_argument("--episodes", type=_positive, default=100)
-    p.add_argument("--seed", type=_non_negative, default=0)
+    p.add_argument("--episodes", type=_positive, default=100, help="episodes to fly")
+    p.add_argument("--seed", type=_non_negative, default=0, help="seed of the first episode")
     p.add_argument("--dr", action="store_true", help="domain randomization on")
-    p.add_argument("--start", choices=["paper", "gate"], default="paper")
+    p.add_argument("--start", choices=["paper", "gate"], default="paper",
+                   help="episode start: the paper's wide box, or in front of a gate")
     p.add_argument("--verify", action="store_true",
                    help="check every step's actions against numpy-int, bit for bit (exit 1 on "
                         "a mismatch)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
     _add_chip_options(p)
     p.set_defaults(func=_cmd_simulate, deterministic=True)
 
@@ -572,12 +588,14 @@ def _add_check(sub) -> None:
     p = sub.add_parser("check", help="compare a graph on a backend with the torch policy")
     p.add_argument("file", help=".snn graph")
     p.add_argument("--against", required=True, help="the SB3 policy zip it came from")
-    p.add_argument("--backend", choices=["numpy", "numpy-f32"], default="numpy")
-    p.add_argument("--observations", type=_positive, default=10000)
+    p.add_argument("--backend", choices=["numpy", "numpy-f32"], default="numpy",
+                   help="reference that runs the graph: float64 or float32")
+    p.add_argument("--observations", type=_positive, default=10000,
+                   help="in-flight observations compared action by action")
     p.add_argument("--episodes", type=_non_negative, default=0,
                    help="closed-loop episodes (0: skip)")
-    p.add_argument("--seed", type=_non_negative, default=0)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--seed", type=_non_negative, default=0, help="seed of the first episode")
+    p.add_argument("--json", action="store_true", help="print the verdict and figures as JSON")
     p.set_defaults(func=_cmd_check)
 
 
@@ -679,7 +697,7 @@ def _add_mcu(sub) -> None:
     p.add_argument("folder", help="folder written by emit-c")
     p.add_argument("--control-hz", type=float, default=100.0,
                    help="control rate for the CPU-time fraction")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=_cmd_mcu)
 
 
@@ -730,7 +748,8 @@ def _add_sweep(sub) -> None:
     p = sub.add_parser("sweep", help="the cycle study: train (or reuse) one SNN per cycle count "
                                      "and seed, fly each under three conditions; resumable")
     p.add_argument("--cycles", default="2,3,4,5,8,10", help="cycle counts, comma-separated")
-    p.add_argument("--seeds", type=_positive, default=2)
+    p.add_argument("--seeds", type=_positive, default=2,
+                   help="training seeds per cycle count (0 .. N-1)")
     p.add_argument("--timesteps", type=_positive_steps, default=2e7,
                    help="training steps per run")
     p.add_argument("--episodes", type=_positive, default=100, help="episodes per condition")

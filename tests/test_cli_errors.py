@@ -211,3 +211,64 @@ def test_check_ends_in_a_verdict_and_exits_1_on_fail(tmp_path, capsys):
     assert main(["check", str(bad), "--against", policy, "--observations", "200", "--json"]) == 1
     report = json.loads(capsys.readouterr().out)
     assert report["verdict"] == "FAIL" and report["verdict_lines"][0].startswith("FAIL")
+
+
+def _options(parser, path=("snncompile",)):
+    """(command, option) of every argument of every subcommand."""
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _options(sub, path + (name,))
+        elif action.dest != "help":
+            yield " ".join(path), action
+
+
+def test_every_option_has_help_and_shows_its_default(capsys):
+    from snncompile.cli import build_parser
+
+    missing = [f"{command} {action.option_strings or action.dest}"
+               for command, action in _options(build_parser()) if not action.help]
+    assert missing == []
+    with pytest.raises(SystemExit):
+        main(["eval", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "episodes to fly (default: 1000)" in text
+    assert "{torch,numpy," in text and "(default: True)" not in text
+
+
+def test_version(capsys):
+    from snncompile import __version__
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    assert stop.value.code == 0 and capsys.readouterr().out.strip() == f"snncompile {__version__}"
+
+
+def test_the_project_carries_an_osi_license():
+    import tomllib
+
+    root = Path(__file__).parent.parent
+    assert (root / "LICENSE").read_text().startswith("MIT License")
+    assert tomllib.loads((root / "pyproject.toml").read_text())["project"]["license"] == {
+        "text": "MIT"}
+
+
+def test_the_api_example_writes_only_into_its_output_folder(tmp_path):
+    import importlib.util
+
+    examples = Path(__file__).parent.parent / "examples"
+
+    def stamps():  # training runs (examples/training) may be writing checkpoints meanwhile
+        return {p: p.stat().st_mtime_ns for p in examples.rglob("*")
+                if p.is_file() and "training" not in p.parts}
+
+    before = stamps()
+    spec = importlib.util.spec_from_file_location("api_demo", examples / "api_demo.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.main(examples / "policies" / "snn_c10.zip", tmp_path / "out")
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["snn_c10.snn",
+                                                                    "spike_raster.png"]
+    assert stamps() == before
