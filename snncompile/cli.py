@@ -336,14 +336,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _print_table(table: dict) -> None:
-    keys = ("episodes", "mean_reward", "std_reward", "max_reward", "mean_length", "mean_speed",
-            "max_speed", "mean_gates")
+    keys = ("episodes", "mean_reward", "sem_reward", "std_reward", "max_reward", "mean_length",
+            "mean_speed", "max_speed", "mean_gates")
     print(f"{'':>12} {'all':>10} {'crashed':>10} {'successful':>10}")
     for key in keys:
         row = [table.get(key), table["crashed"].get(key), table["successful"].get(key)]
         print(f"{key:>12} " + " ".join(f"{v:>10.2f}" if v is not None else f"{'-':>10}"
                                          for v in row))
-    print(f"{'crash rate':>12} {table['crash_rate']:>9.1f}%")
+    print(f"{'crash rate':>12} {table['crash_rate']:>9.1f}% +- {table['crash_rate_se']:.1f} "
+          "(standard error; sem_reward: the mean reward's)")
 
 
 def _add_eval(sub) -> None:

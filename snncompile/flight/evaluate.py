@@ -21,10 +21,19 @@ Controller = Callable[[np.ndarray], np.ndarray]
 CRASH_REASONS = ("ground", "out_of_box", "missed_gate", "rate_limit")
 
 
+def episode_seeds(seed: int, episodes: int) -> list[int]:
+    """The env seeds of the episodes of `seed`: numpy's SeedSequence(seed) expanded into
+    64-bit words, so that two seeds give unrelated episodes (seeds s and s + 1 share none) and
+    the first k of N episodes are the k episodes of a shorter run. Episode i is what
+    QuadGatesEnv.reset(seed=episode_seeds(seed, N)[i]) draws."""
+    return [int(x) for x in np.random.SeedSequence(seed).generate_state(episodes, np.uint64)]
+
+
 def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize: bool = False,
                  start: str = "paper", record_obs: int = 0, progress: bool = False,
                  dt: float = 0.01) -> tuple[list[EpisodeStats], np.ndarray]:
-    """Fly `episodes` episodes at once (drone i seeded with seed + i, one episode each).
+    """Fly `episodes` episodes at once (drone i seeded with episode_seeds(seed, episodes)[i],
+    one episode each).
 
     Returns the per-episode statistics and, if record_obs > 0, up to that many observations seen
     in flight (for calibration and conformance checks). A controller with a `set_active(mask)`
@@ -33,7 +42,7 @@ def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize
     episodes last 12 s whatever it is."""
     bar = _progress_bar(episodes) if progress else None
     core = QuadBatch(episodes, randomize_params=randomize, start=start, dt=dt)
-    core.seed([seed + i for i in range(episodes)])
+    core.seed(episode_seeds(seed, episodes))
     obs = core.reset_all()
     active = np.ones(episodes, dtype=bool)
     results: list[EpisodeStats | None] = [None] * episodes
@@ -69,7 +78,9 @@ def _group(stats: list[EpisodeStats]) -> dict:
     if not stats:
         return {"episodes": 0}
     r = np.array([s.episode_return for s in stats])
+    sem = float(r.std(ddof=1) / np.sqrt(len(r))) if len(r) > 1 else 0.0
     return {"episodes": len(stats), "mean_reward": float(r.mean()), "std_reward": float(r.std()),
+            "sem_reward": sem,
             "max_reward": float(r.max()),
             "mean_length": float(np.mean([s.length for s in stats])),
             "mean_speed": float(np.mean([s.mean_speed for s in stats])),
@@ -78,11 +89,14 @@ def _group(stats: list[EpisodeStats]) -> dict:
 
 
 def summarize(stats: list[EpisodeStats]) -> dict:
-    """Table 1 metrics over all episodes plus `crashed` and `successful` groups."""
+    """Table 1 metrics over all episodes plus `crashed` and `successful` groups, with the
+    standard errors of the mean reward and of the crash rate (percentage points)."""
     crashed = [s for s in stats if s.end_reason in CRASH_REASONS]
     successful = [s for s in stats if s.end_reason not in CRASH_REASONS]
     table = _group(stats)
     table["crash_rate"] = 100.0 * len(crashed) / len(stats)
+    rate = len(crashed) / len(stats)  # its standard error: a binomial proportion's
+    table["crash_rate_se"] = 100.0 * float(np.sqrt(rate * (1.0 - rate) / len(stats)))
     table["end_reasons"] = {r: sum(s.end_reason == r for s in stats)
                             for r in (*CRASH_REASONS, "time_limit")}
     table["crashed"], table["successful"] = _group(crashed), _group(successful)
@@ -135,7 +149,7 @@ def fly_trajectory(controller: Controller, seed: int = 0, start: str = "paper"):
     """One episode of one drone (nominal parameters): positions (T, 3) NED in m, the
     observations it saw (T, 20), its actions (T, 4) and its EpisodeStats."""
     core = QuadBatch(1, randomize_params=False, start=start)
-    core.seed([seed])
+    core.seed(episode_seeds(seed, 1))  # episode 0 of fly_episodes(..., seed)
     obs = core.reset_all()
     positions, seen, actions = [], [], []
     while True:

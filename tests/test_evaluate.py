@@ -1,0 +1,49 @@
+"""Closed-loop evaluation: independent episode streams per seed, and their error bars."""
+
+import numpy as np
+
+from snncompile.flight.evaluate import episode_seeds, fly_episodes, fly_trajectory, summarize
+from snncompile.quad.env import QuadGatesEnv
+from tests.graphs import hover_command
+
+
+def _hover(obs: np.ndarray) -> np.ndarray:
+    return np.full((len(obs), 4), hover_command())
+
+
+def _starts(seed: int, episodes: int) -> np.ndarray:
+    """The first observation of every episode of a seed."""
+    _, seen = fly_episodes(_hover, episodes, seed=seed, record_obs=episodes)
+    return seen
+
+
+def test_seeds_give_unrelated_episodes_not_shifted_copies():
+    """Seeds s .. s+N-1 once made seeds 1, 2 and 3 share 999 of 1000 episodes."""
+    starts = {seed: {tuple(row) for row in _starts(seed, 50)} for seed in (1, 2, 3)}
+    assert not starts[1] & starts[2] and not starts[2] & starts[3]
+    assert len(set(episode_seeds(1, 1000)) & set(episode_seeds(2, 1000))) == 0
+
+
+def test_a_short_run_is_the_first_episodes_of_a_long_one():
+    short, long = fly_episodes(_hover, 3, seed=9)[0], fly_episodes(_hover, 8, seed=9)[0]
+    assert [s.episode_return for s in short] == [s.episode_return for s in long[:3]]
+
+
+def test_episode_i_is_a_single_env_reset_with_its_seed():
+    starts = _starts(4, 5)
+    env = QuadGatesEnv()
+    for i, env_seed in enumerate(episode_seeds(4, 5)):
+        obs, _ = env.reset(seed=env_seed)
+        assert np.array_equal(obs, starts[i].astype(obs.dtype))
+    positions = fly_trajectory(_hover, seed=4)[0]
+    assert positions.shape[1] == 3  # episode 0 of seed 4, as fly_episodes flies it
+    assert fly_trajectory(_hover, seed=4)[3].episode_return == \
+        fly_episodes(_hover, 1, seed=4)[0][0].episode_return
+
+
+def test_summary_carries_standard_errors():
+    stats = fly_episodes(_hover, 12, seed=0)[0]
+    table, returns = summarize(stats), np.array([s.episode_return for s in stats])
+    rate = table["crash_rate"] / 100
+    assert table["crash_rate_se"] == np.sqrt(rate * (1 - rate) / 12) * 100
+    assert table["sem_reward"] == returns.std(ddof=1) / np.sqrt(12) > 0
