@@ -1,11 +1,13 @@
 """Copy a training run's best policy into examples/policies with its curve and eval table.
 
     python examples/ship_policy.py runs/snn_c10 snn_c10 [--episodes 1000]
+    python examples/ship_policy.py --reevaluate snn_c10 [--gate-start-eval]
 
 Writes NAME.zip (best.zip of the run), NAME_training.csv (steps, rollout mean episode reward)
 and .png, and NAME_eval.json (`snncompile eval --episodes N --json`: deterministic, nominal
 parameters, seed 0, the paper's start box); with --gate-start-eval also NAME_eval_gate.json
-(`--start gate`: 1 m in front of a random gate, the public code's start).
+(`--start gate`: 1 m in front of a random gate, the public code's start). --reevaluate
+rewrites only the eval tables of a shipped NAME.zip (its training run as recorded there).
 """
 
 from __future__ import annotations
@@ -44,21 +46,39 @@ def ship(run: Path, name: str, episodes: int, gate_start_eval: bool) -> None:
     plot_training(run / "progress.csv", POLICIES / f"{name}_training.png",
                   f"{name}: PPO training (domain randomization, stochastic, {trained_from} start)",
                   PAPER_CONVERGED.get(name.removesuffix("_gate")))
+    _write_evals(name, episodes, gate_start_eval, run, trained_from)
+
+
+def _write_evals(name: str, episodes: int, gate_start_eval: bool, run: Path,
+                 trained_from: str) -> None:
+    target = POLICIES / f"{name}.zip"
     model = load_sb3_policy(target)
     for start in ("paper", "gate") if gate_start_eval else ("paper",):
         table = _evaluate(model, episodes, start, target, run, trained_from)
         suffix = "_gate" if start == "gate" else ""
         (POLICIES / f"{name}_eval{suffix}.json").write_text(json.dumps(table, indent=2) + "\n")
-        print(start, json.dumps({k: table[k] for k in ("mean_reward", "crash_rate",
-                                                        "mean_gates")}))
+        print(name, start, json.dumps({k: table[k] for k in ("mean_reward", "crash_rate",
+                                                              "crash_rate_se", "mean_gates")}))
+
+
+def reevaluate(name: str, episodes: int, gate_start_eval: bool) -> None:
+    """New eval tables for a shipped policy, keeping the training run it records."""
+    shipped = json.loads((POLICIES / f"{name}_eval.json").read_text())
+    _write_evals(name, episodes, gate_start_eval, Path(shipped["training_run"]),
+                 shipped["trained_from_start"])
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run", type=Path)
-    parser.add_argument("name")
+    parser.add_argument("run", type=Path, nargs="?", help="training run folder (best.zip)")
+    parser.add_argument("name", help="name in examples/policies")
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--gate-start-eval", action="store_true",
                         help="also evaluate from gate starts (NAME_eval_gate.json)")
+    parser.add_argument("--reevaluate", action="store_true",
+                        help="only rewrite the eval tables of the shipped NAME.zip")
     args = parser.parse_args()
-    ship(args.run, args.name, args.episodes, args.gate_start_eval)
+    if args.reevaluate:
+        reevaluate(args.name, args.episodes, args.gate_start_eval)
+    else:
+        ship(args.run, args.name, args.episodes, args.gate_start_eval)

@@ -38,6 +38,13 @@ def cache_dir() -> Path:
     return Path(base) / "snncompile"
 
 
+def first_error(output: str) -> str:
+    """The line of a compiler's output worth showing: the first that says "error", else the
+    first line (gcc starts with "In file included from ..." when the error is in a header)."""
+    lines = output.strip().splitlines()
+    return next((line for line in lines if "error" in line.lower()), lines[0] if lines else "")
+
+
 def build_library(name: str, sources: dict[Path, list[str]], common_flags: list[str],
                   headers: list[Path] = ()) -> Path:
     """Compile each source with its own flags plus `common_flags`, link, return the path.

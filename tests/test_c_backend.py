@@ -302,3 +302,13 @@ def test_naive_dense_port_computes_the_same_actions(tmp_path):
     files = emit_c(graph, obs, expected, dense_spikes=True)
     assert "snn_add_float_row" not in files["snn_policy.c"].split("void snn_policy_reset")[1]
     assert HostPolicy(graph, files).selftest() == 0
+
+
+def test_compiler_errors_show_the_error_line_not_the_include_chain():
+    from snncompile.cbuild import first_error
+
+    output = ("In file included from out/snn_policy.c:3:\n"
+              "out/snn_fixedpoint.h:219:32: error: 'x' undeclared\ncc1: all warnings\n")
+    assert first_error(output) == "out/snn_fixedpoint.h:219:32: error: 'x' undeclared"
+    assert first_error("ld: cannot find -lm\n") == "ld: cannot find -lm"
+    assert first_error("") == ""

@@ -17,7 +17,7 @@ import numpy as np
 
 from snncompile.backends.c.emit import RUNTIME_HEADER, emit_c
 from snncompile.backends.result import Activity, Result, check_record
-from snncompile.cbuild import build_library, cache_dir, compiler
+from snncompile.cbuild import build_library, cache_dir, compiler, first_error
 from snncompile.errors import SnnCompileError
 
 RUNTIME = Path(__file__).parent / "runtime"
@@ -50,9 +50,8 @@ def build(files: dict[str, str], extra_flags: tuple = ()) -> Path:
         return build_library(f"policy-{key}", {source: [f"-I{folder}", *extra_flags]},
                              HOST_FLAGS, headers=[p for p in paths if p.suffix == ".h"])
     except subprocess.CalledProcessError as err:
-        first = (err.stderr or "").strip().splitlines()
-        raise SnnCompileError(f"the emitted C does not compile: {first[0] if first else err}") \
-            from None
+        raise SnnCompileError(f"the emitted C does not compile: "
+                              f"{first_error(err.stderr or '') or err}") from None
 
 
 class HostPolicy:

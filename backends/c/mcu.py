@@ -16,6 +16,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+from snncompile.cbuild import first_error
 from snncompile.errors import SnnCompileError
 from snncompile.integer.targets import CORTEX_M7
 
@@ -40,9 +41,8 @@ def _run(command: list[str], what: str, timeout: float = 120) -> str:
     except subprocess.TimeoutExpired:
         raise SnnCompileError(f"{what} did not finish within {timeout:.0f} s") from None
     if done.returncode not in (0, 1) or (what != "qemu" and done.returncode):
-        lines = (done.stderr or done.stdout).strip().splitlines()
-        errors = [line for line in lines if "error" in line.lower()] or lines
-        raise SnnCompileError(f"{what} failed: {errors[0] if errors else done.returncode}")
+        raise SnnCompileError(f"{what} failed: "
+                              f"{first_error(done.stderr or done.stdout) or done.returncode}")
     return done.stdout
 
 
