@@ -64,8 +64,11 @@ def _write_evals(name: str, episodes: int, gate_start_eval: bool, run: Path,
 def reevaluate(name: str, episodes: int, gate_start_eval: bool) -> None:
     """New eval tables for a shipped policy, keeping the training run it records."""
     shipped = json.loads((POLICIES / f"{name}_eval.json").read_text())
-    _write_evals(name, episodes, gate_start_eval, Path(shipped["training_run"]),
-                 shipped["trained_from_start"])
+    run = Path(shipped.get("training_run") or f"examples/training/{name}")
+    state = run / "train_state.json"
+    recorded = json.loads(state.read_text()).get("run", {}) if state.exists() else {}
+    _write_evals(name, episodes, gate_start_eval, run,
+                 recorded.get("start", shipped["trained_from_start"]))
 
 
 if __name__ == "__main__":
