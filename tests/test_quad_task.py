@@ -124,6 +124,26 @@ def test_rewards_sum_to_distance_progress_minus_rate_penalty():
     assert total == pytest.approx(start - end - penalty, abs=1e-9)
 
 
+def test_the_rate_penalty_is_charged_per_second_at_any_control_rate():
+    """Flown at 500 Hz the penalty per step is a fifth of the paper's 10 ms one, so an episode's
+    reward does not grow with the control rate."""
+    totals = {}
+    for dt in (0.01, 0.002):
+        core = QuadBatch(1, randomize_params=False, start="gate", dt=dt)
+        core.seed([0])
+        core.reset_all()
+        _place(core, (0.0, 1.5, -1.5), vel=(0, 0, 0), target=3)
+        core.states[0, 9:12] = (0.0, 0.0, 2.0)  # a steady yaw rate, hovering in place
+        penalty, steps = 0.0, int(round(0.2 / dt))
+        for _ in range(steps):
+            assert core.step(HOVER_ACTION)[0] == dyn.RUNNING
+            penalty += 0.001 * np.linalg.norm(core.states[0, 9:12]) * dt / 0.01
+            totals[dt] = totals.get(dt, 0.0) + core.rewards[0]
+        progress = totals[dt] + penalty
+        assert abs(progress) < 0.05  # hovering: next to no progress, the penalty dominates
+    assert totals[0.002] == pytest.approx(totals[0.01], rel=0.05)
+
+
 def test_time_limit_truncates_and_does_not_crash():
     core = _single()
     _place(core, (0.0, 1.5, -1.5), target=3)

@@ -42,6 +42,7 @@ BOX_MIN_Z = -7.0
 RATE_LIMIT = 1000.0  # rad/s, numerical guard
 CRASH_REWARD = -10.0
 RATE_PENALTY = 0.001
+PAPER_DT = 0.01  # the paper's control period: the rate penalty above is per 10 ms step
 
 # End reasons (codes in the kernel, names in the statistics).
 RUNNING, GROUND, OUT_OF_BOX, MISSED_GATE, RATE_LIMIT_HIT, TIME_LIMIT = 0, 1, 2, 3, 4, 5
@@ -192,7 +193,10 @@ def step_batch(states, params, actions, targets, steps, gates, dt, substeps, max
     """One control step for every drone: dynamics, gate logic, reward, end reason, observation.
 
     Reward (paper Sec. 2.2): |p_old - g| - |p_new - g| - 0.001 |Omega_new| with g the target gate
-    at the start of the step; a crash replaces it by -10. A miss ends the episode without penalty;
+    at the start of the step; a crash replaces it by -10. The rate penalty is the paper's per
+    10 ms step, charged per unit time (times dt / 0.01), so that an episode's reward does not
+    grow with the control rate; at the paper's 100 Hz it is the paper's reward exactly. A miss
+    ends the episode without penalty;
     reaching max_steps is a time limit (truncation). Actions are clipped to [-1, 1] here."""
     ds = np.empty(STATE_SIZE)
     u = np.empty(4)
@@ -209,7 +213,7 @@ def step_batch(states, params, actions, targets, steps, gates, dt, substeps, max
         else:
             dist_new = math.sqrt((s[0] - g[0]) ** 2 + (s[1] - g[1]) ** 2 + (s[2] - g[2]) ** 2)
             rates = math.sqrt(s[9] * s[9] + s[10] * s[10] + s[11] * s[11])
-            rewards[k] = dist_old - dist_new - RATE_PENALTY * rates
+            rewards[k] = dist_old - dist_new - RATE_PENALTY * rates * (dt / PAPER_DT)
         steps[k] += 1
         if reason == RUNNING and steps[k] >= max_steps:
             reason = TIME_LIMIT
