@@ -571,8 +571,9 @@ def _check_same_policy(args, graph) -> None:
 
 def _check_summary(report: dict) -> str:
     ol = report["open_loop"]
-    lines = [f"actions: max diff {ol['max_action_diff']:.3g}, "
-             f"{100 * ol['actions_within_1e-5']:.3f} % within 1e-5"]
+    lines = [f"actions (clipped to [-1, 1], as flown): max diff {ol['max_action_diff']:.3g}, "
+             f"{100 * ol['actions_within_1e-5']:.3f} % within 1e-5 (unclipped means: max diff "
+             f"{ol['max_unclipped_action_diff']:.3g})"]
     if "spikes" in ol:
         sp = ol["spikes"]
         lines.append(f"spikes: agreement per layer {sp['per_layer_agreement']}, "

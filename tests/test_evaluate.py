@@ -47,3 +47,24 @@ def test_summary_carries_standard_errors():
     rate = table["crash_rate"] / 100
     assert table["crash_rate_se"] == np.sqrt(rate * (1 - rate) / 12) * 100
     assert table["sem_reward"] == returns.std(ddof=1) / np.sqrt(12) > 0
+
+
+def test_check_compares_actions_as_the_env_applies_them(monkeypatch):
+    """A float32 torch mean of 130.00003 and a float64 one of 130.0 both fly as 1.0."""
+    from snncompile.backends.result import Result
+    from snncompile.flight import compare
+    from snncompile.ir import ops
+    from snncompile.ir.graph import Graph
+
+    graph = Graph({"cycles": 1})  # an ANN-like actor: no neurons, no spike flips to explain
+    graph.add("obs", ops.Input(2))
+    graph.add("fc", ops.Dense(np.ones((4, 2)), np.zeros(4)), "obs")
+    graph.add("action", ops.Output(4), "fc")
+    obs = np.zeros((2, 2))
+    ours = np.array([[130.0, 0.25, -0.5, 0.0], [0.1, 0.2, 0.3, 0.4]])
+    theirs = ours + np.array([[3e-5, 0, 0, 0], [0, 0, 2e-5, 0]])
+    monkeypatch.setattr(compare, "torch_actions", lambda model, o: theirs)
+    report = compare.open_loop(graph, None, lambda g, o: Result(outputs=ours), obs)
+    assert report["max_unclipped_action_diff"] == np.abs(ours - theirs).max()
+    assert report["max_action_diff"] == np.abs(ours[1, 2] - theirs[1, 2])
+    assert report["unexplained_action_mismatches"] == 1  # the 2e-5 inside [-1, 1] still counts

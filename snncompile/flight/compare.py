@@ -73,8 +73,12 @@ def open_loop(graph, model, run_backend, obs: np.ndarray) -> dict:
         raise SnnCompileError(f"check compares actor graphs; this graph outputs "
                               f"{graph.output_node()!r}")
     result = run_backend(graph, obs)
-    diff = np.abs(result.outputs - torch_actions(model, obs)).max(axis=1)
+    ours, theirs = result.outputs, torch_actions(model, obs)
+    raw = np.abs(ours - theirs).max(axis=1)
+    # compared as the env applies them: clipped to [-1, 1] (a mean of 130 flies as 1)
+    diff = np.abs(np.clip(ours, -1.0, 1.0) - np.clip(theirs, -1.0, 1.0)).max(axis=1)
     report = {"observations": int(obs.shape[0]), "max_action_diff": float(diff.max()),
+              "max_unclipped_action_diff": float(raw.max()),
               "actions_within_1e-5": float((diff <= ACTION_TOLERANCE).mean())}
     explained: set = set()
     lif_nodes = graph.neuron_nodes()
@@ -94,8 +98,9 @@ CLOSED_LOOP_TOLERANCE = {"crash_rate_diff_points": 1.0, "mean_reward_rel_diff": 
 
 
 def verdict(report: dict) -> list[str]:
-    """PASS/FAIL lines against the stated tolerances: every action within 1e-5 of torch unless
-    its difference follows a spike flip within 1e-5 of threshold; in closed loop, crash rates
+    """PASS/FAIL lines against the stated tolerances: every action (clipped to [-1, 1], as the
+    env applies it) within 1e-5 of torch unless its difference follows a spike flip within 1e-5
+    of threshold; in closed loop, crash rates
     within 1 point and mean rewards within 1 %."""
     ol = report["open_loop"]
     lines = [("PASS" if ol["unexplained_action_mismatches"] == 0 else "FAIL")
