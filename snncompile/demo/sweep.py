@@ -102,6 +102,15 @@ def _hardware(graph, cycles: int) -> dict:
     return figures
 
 
+def _training(task: Task) -> dict:
+    """The run's best rollout reward and converged reward (mean over the last 10 % of its
+    steps, the paper's Fig. 5 measure)."""
+    from snncompile.training.curves import run_summary
+
+    summary = run_summary(task.folder / "progress.csv", None)
+    return {"best_reward": summary["best"], "converged_reward": summary["converged"]}
+
+
 def run_task(task: Task) -> dict:
     """Train (or reuse), evaluate, write result.json; a finished task is read back."""
     from snncompile.lower import lower_sb3_zip
@@ -121,7 +130,7 @@ def run_task(task: Task) -> dict:
     for rate in rates.values():
         if rate not in flown:
             flown[rate] = _fly(graph, task.episodes, rate)
-    result = {"task": asdict(task), "hardware": hardware,
+    result = {"task": asdict(task), "hardware": hardware, "training": _training(task),
               "conditions": {name: flown[rate] for name, rate in rates.items()}}
     write_text(result_file, json.dumps(result, indent=2) + "\n")
     return result
@@ -153,7 +162,9 @@ def aggregate(results: list[dict]) -> dict:
         by_cycles.setdefault(r["task"]["cycles"], []).append(r)
     table = {}
     for cycles, runs in sorted(by_cycles.items()):
-        row = {"seeds": len(runs), "conditions": {}, "hardware": {}}
+        row = {"seeds": len(runs), "conditions": {}, "hardware": {}, "training": {
+            k: _mean_std([run["training"][k] for run in runs])
+            for k in ("best_reward", "converged_reward")}}
         for condition, first in runs[0]["conditions"].items():
             row["conditions"][condition] = {"control_hz": first["control_hz"], **{
                 k: _mean_std([run["conditions"][condition][k] for run in runs])
@@ -176,14 +187,19 @@ def markdown(table: dict, timesteps: int, episodes: int) -> str:
     targets = [t for t in TARGET_CONDITIONS if any(t in r["hardware"] for r in table.values())]
     lines = [f"# Cycle study: {timesteps:,} training steps per run, {episodes} episodes per "
              "flight\n",
-             "Cells: mean reward +- std over seeds / gates / mean speed (m/s) / crash rate, at "
-             "the control rate flown. Targets: latency per inference (us) and the highest "
-             f"control rate (capped at {RATE_CAP_HZ:.0f} Hz when flown).\n",
-             "| C | seeds | " + " | ".join(conditions + [f"{TARGET_CONDITIONS[t]} latency"
-                                                          for t in targets]) + " |",
-             "|---" * (2 + len(conditions) + len(targets)) + "|"]
+             "Training: best rollout reward and converged reward (mean of the last 10 % of the "
+             "steps, the paper's Fig. 5 measure; +- std over seeds). Flights: mean reward +- "
+             "std over seeds / gates / mean speed (m/s) / crash rate, at the control rate "
+             "flown. Targets: latency per inference (us) and the highest control rate (capped "
+             f"at {RATE_CAP_HZ:.0f} Hz when flown).\n",
+             "| C | seeds | training: best / converged | " + " | ".join(
+                 conditions + [f"{TARGET_CONDITIONS[t]} latency" for t in targets]) + " |",
+             "|---" * (3 + len(conditions) + len(targets)) + "|"]
     for cycles, row in table.items():
-        cells = [_cell(row["conditions"][c]) for c in conditions]
+        training = row["training"]
+        cells = [f"{training['best_reward'][0]:.1f} / {training['converged_reward'][0]:.1f} +- "
+                 f"{training['converged_reward'][1]:.1f}"]
+        cells += [_cell(row["conditions"][c]) for c in conditions]
         cells += [f"{1e6 * row['hardware'][t]['latency_s'][0]:.1f} us "
                   f"({row['hardware'][t]['max_control_hz'][0]:,.0f} Hz)" for t in targets]
         lines.append(f"| {cycles} | {row['seeds']} | " + " | ".join(cells) + " |")
