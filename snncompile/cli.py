@@ -112,6 +112,9 @@ def _positive_steps(text: str) -> float:
     return value
 
 
+SEED_HELP = "seed of the episodes (drawn from numpy's SeedSequence(seed))"
+
+
 def _deterministic(args: argparse.Namespace) -> bool:
     """--deterministic (the default) or --stochastic; neither given leaves the attribute unset."""
     return getattr(args, "deterministic", True)
@@ -356,7 +359,7 @@ def _add_eval(sub) -> None:
                    help="torch (zips only; their default) or a backend for graphs "
                         "(default for graphs: numpy)")
     p.add_argument("--episodes", type=_positive, default=1000, help="episodes to fly")
-    p.add_argument("--seed", type=_non_negative, default=0, help="seed of the first episode")
+    p.add_argument("--seed", type=_non_negative, default=0, help=SEED_HELP)
     group = p.add_mutually_exclusive_group()
     group.add_argument("--deterministic", dest="deterministic", action="store_true",
                        default=argparse.SUPPRESS, help="fly the policy's mean action (default)")
@@ -386,7 +389,7 @@ def _add_simulate(sub) -> None:
                                         "flight, counters, energy and latency per inference")
     p.add_argument("policy", help="integer .snn graph compiled for loihi1 or loihi2")
     p.add_argument("--episodes", type=_positive, default=100, help="episodes to fly")
-    p.add_argument("--seed", type=_non_negative, default=0, help="seed of the first episode")
+    p.add_argument("--seed", type=_non_negative, default=0, help=SEED_HELP)
     p.add_argument("--dr", action="store_true", help="domain randomization on")
     p.add_argument("--start", choices=["paper", "gate"], default="paper",
                    help="episode start: the paper's wide box, or in front of a gate")
@@ -596,7 +599,7 @@ def _add_check(sub) -> None:
                    help="in-flight observations compared action by action")
     p.add_argument("--episodes", type=_non_negative, default=0,
                    help="closed-loop episodes (0: skip)")
-    p.add_argument("--seed", type=_non_negative, default=0, help="seed of the first episode")
+    p.add_argument("--seed", type=_non_negative, default=0, help=SEED_HELP)
     p.add_argument("--json", action="store_true", help="print the verdict and figures as JSON")
     p.set_defaults(func=_cmd_check)
 
