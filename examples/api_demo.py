@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from snncompile.backends import numpy_ref
+from snncompile.errors import SnnCompileError
 from snncompile.flight.evaluate import fly_episodes
 from snncompile.ir import serialize
 from snncompile.lower import lower_sb3_zip
@@ -68,6 +69,12 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("policy", nargs="?", type=Path, default=POLICIES / "snn_c10.zip",
                         help="SB3 policy zip")
-    parser.add_argument("--out", type=Path, default=Path("runs/api_demo"), help="output folder")
+    parser.add_argument("--out", type=Path, default=Path("runs/api_demo"),
+                        help="output folder (default: runs/api_demo)")
     args = parser.parse_args()
-    main(args.policy, args.out)
+    if args.out.exists() and not args.out.is_dir():
+        parser.error(f"--out {args.out}: is a file; give a folder")
+    try:
+        main(args.policy, args.out)
+    except SnnCompileError as err:
+        parser.exit(2, f"api_demo: error: {err}\n")

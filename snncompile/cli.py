@@ -109,6 +109,23 @@ def _positive_steps(text: str) -> float:
         raise argparse.ArgumentTypeError(f"must be a number of steps, got {text!r}") from None
     if value < 1 or value != int(value):
         raise argparse.ArgumentTypeError(f"must be a positive whole number, got {text}")
+    if value > MAX_STEPS:
+        raise argparse.ArgumentTypeError(f"{text} steps is beyond {MAX_STEPS:.0e} (the paper "
+                                         "trained 1.5e8)")
+    return value
+
+
+MAX_STEPS = 1e11
+
+
+def _positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (a rate, a budget)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
     return value
 
 
@@ -347,7 +364,7 @@ def _print_table(table: dict) -> None:
         print(f"{key:>12} " + " ".join(f"{v:>10.2f}" if v is not None else f"{'-':>10}"
                                          for v in row))
     print(f"{'crash rate':>12} {table['crash_rate']:>9.1f}% +- {table['crash_rate_se']:.1f} "
-          "(standard error; sem_reward: the mean reward's)")
+          "(standard error, normal approximation; sem_reward: the mean reward's)")
 
 
 def _add_eval(sub) -> None:
@@ -536,6 +553,9 @@ def _cmd_check(args: argparse.Namespace) -> int:
     from snncompile.flight import compare as check
     from snncompile.flight.evaluate import load_sb3_policy
 
+    if _file_kind(args.against) != "policy":
+        raise SnnCompileError(f"--against {args.against}: a {_file_kind(args.against)} file; "
+                              "check compares a graph with the policy zip it came from")
     graph, model = _load_graph(args.file), load_sb3_policy(args.against)
     _check_same_policy(args, graph)
     obs = check.recorded_observations(model, args.observations, args.seed, not args.json)
@@ -656,7 +676,13 @@ def _cmd_emit_c(args: argparse.Namespace) -> None:
         raise SnnCompileError(f"-o {out}: is a file; give a folder")
     if not out.parent.is_dir():
         raise SnnCompileError(f"-o {out}: folder {out.parent} does not exist")
+    if not args.prefix.isidentifier() or not args.prefix.isascii():
+        raise SnnCompileError(f"--prefix {args.prefix!r}: not a C identifier")
     graph = _load_graph(args.file)
+    target = graph.attrs.get("target", "float")
+    if target not in ("float", "cortex-m7", "cortex-m7-float"):
+        print(f"note: {args.file} was compiled for {target}; the C computes that graph exactly, "
+              "but the MCU targets are cortex-m7 and cortex-m7-float", file=sys.stderr)
     obs, expected = selftest_cases(graph, args.selftest)
     files = emit_c(graph, obs, expected, args.prefix, args.dense)
     written = write_sources(files, out)
@@ -672,7 +698,8 @@ def _add_emit_c(sub) -> None:
     p.add_argument("-o", "--output", required=True, help="folder to write into")
     p.add_argument("--selftest", type=_positive, default=32,
                    help="observations embedded with their expected actions (in flight)")
-    p.add_argument("--prefix", default="snn_policy", help="C name prefix of the API")
+    p.add_argument("--prefix", default="snn_policy",
+                   help="C name prefix of the API (`snncompile mcu` needs the default)")
     p.add_argument("--dense", action="store_true",
                    help="float graphs: spike-fed layers dense over every input, every cycle "
                         "(the naive port, for comparison)")
@@ -700,7 +727,7 @@ def _add_mcu(sub) -> None:
     p = sub.add_parser("mcu", help="cross-compile emitted C for the Cortex-M7 (STM32H743), "
                                    "run its self-test in QEMU, count instructions per step")
     p.add_argument("folder", help="folder written by emit-c")
-    p.add_argument("--control-hz", type=float, default=100.0,
+    p.add_argument("--control-hz", type=_positive_float, default=100.0,
                    help="control rate for the CPU-time fraction")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=_cmd_mcu)
@@ -733,14 +760,15 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
     from snncompile.demo.sweep import sweep
 
     try:
-        cycles = sorted({int(c) for c in args.cycles.split(",")})
+        given = [int(c) for c in args.cycles.split(",")]
     except ValueError:
         raise SnnCompileError(f"--cycles {args.cycles!r}: expected integers like 2,5,10") \
             from None
+    cycles = sorted(set(given))
+    if len(cycles) != len(given):
+        raise SnnCompileError(f"--cycles {args.cycles!r}: a cycle count is given twice")
     if min(cycles) < 1:
         raise SnnCompileError(f"--cycles {args.cycles!r}: cycle counts must be >= 1")
-    if args.tau <= 0 or args.common_hz <= 0:
-        raise SnnCompileError("--tau and --common-hz must be positive")
     written = sweep(cycles, args.seeds, int(args.timesteps), Path(args.out), args.episodes,
                     args.ray, args.tau, args.common_hz, not args.no_hardware)
     print(written[1].read_text())
@@ -751,7 +779,9 @@ def _add_sweep(sub) -> None:
     from snncompile.demo.sweep import PAPER_TAU
 
     p = sub.add_parser("sweep", help="the cycle study: train (or reuse) one SNN per cycle count "
-                                     "and seed, fly each under three conditions; resumable")
+                                     "and seed, fly each at 100 Hz, at the paper's budget tau / C,"
+                                     " at the rates the targets allow and at --common-hz; "
+                                     "resumable")
     p.add_argument("--cycles", default="2,3,4,5,8,10", help="cycle counts, comma-separated")
     p.add_argument("--seeds", type=_positive, default=2,
                    help="training seeds per cycle count (0 .. N-1)")
@@ -759,9 +789,9 @@ def _add_sweep(sub) -> None:
                    help="training steps per run")
     p.add_argument("--episodes", type=_positive, default=100, help="episodes per condition")
     p.add_argument("--out", default="runs/sweep", help="folder of the runs and the table")
-    p.add_argument("--tau", type=float, default=PAPER_TAU,
+    p.add_argument("--tau", type=_positive_float, default=PAPER_TAU,
                    help="inference-constrained: network cycles per second (paper: 806-852)")
-    p.add_argument("--common-hz", type=float, default=333.0,
+    p.add_argument("--common-hz", type=_positive_float, default=333.0,
                    help="frequency-constrained: the common control rate (paper: 333, 500)")
     p.add_argument("--no-hardware", action="store_true",
                    help="skip the Cortex-M7 (QEMU) and Loihi 2 figures")

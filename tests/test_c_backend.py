@@ -312,3 +312,18 @@ def test_compiler_errors_show_the_error_line_not_the_include_chain():
     assert first_error(output) == "out/snn_fixedpoint.h:219:32: error: 'x' undeclared"
     assert first_error("ld: cannot find -lm\n") == "ld: cannot find -lm"
     assert first_error("") == ""
+
+
+def test_emit_c_and_mcu_refuse_what_they_cannot_build(tmp_path, capsys):
+    graph = GOLDEN / "snn_c10_cortex-m7.v1.snn"
+    assert main(["emit-c", str(graph), "-o", str(tmp_path / "a"), "--prefix", "9bad-name"]) == 2
+    assert "--prefix '9bad-name': not a C identifier" in capsys.readouterr().err
+    assert main(["emit-c", str(graph), "-o", str(tmp_path / "b"), "--prefix", "my_pol",
+                 "--selftest", "2"]) == 0
+    assert main(["mcu", str(tmp_path / "b")]) == 2
+    assert "mcu builds the default API prefix" in capsys.readouterr().err
+    assert main(["mcu", str(graph)]) == 2
+    assert "a file; mcu takes the folder emit-c wrote" in capsys.readouterr().err
+    assert main(["emit-c", str(GOLDEN / "snn_c10_loihi1.v1.snn"), "-o", str(tmp_path / "c"),
+                 "--selftest", "2"]) == 0
+    assert "was compiled for loihi1" in capsys.readouterr().err

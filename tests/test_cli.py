@@ -169,3 +169,32 @@ def test_sweep_on_ray_local(tmp_path):
     assert main(["sweep", "--cycles", "2", "--seeds", "1", "--timesteps", "1e5", "--episodes",
                  "2", "--no-hardware", "--out", str(out), "--ray", "local"]) == 0
     assert (out / "c2_s0" / "result.json").exists()
+
+
+def test_an_interrupted_sweep_run_is_not_stored_as_finished(tmp_path, monkeypatch, capsys):
+    """Ctrl-C stops training at a checkpoint; the sweep must say so and keep no result."""
+    import snncompile.training.train as training
+
+    def interrupted(policy, cycles, timesteps, out, seed=0, resume=False):
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "train_state.json").write_text('{"num_timesteps": 300100}')
+
+    monkeypatch.setattr(training, "train", interrupted)
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--cycles", "2", "--seeds", "1", "--timesteps", "3e6", "--episodes",
+                 "2", "--no-hardware", "--out", str(out)]) == 2
+    assert "training stopped at 300,100 of 3,000,000 steps; run the sweep again to resume" in \
+        capsys.readouterr().err
+    assert not (out / "c2_s0" / "result.json").exists() and not (out / "sweep.md").exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["sweep", "--cycles", "2,2"], "a cycle count is given twice"),
+    (["sweep", "--timesteps", "1e30"], "is beyond 1e+11"),
+    (["mcu", "out", "--control-hz", "-5"], "must be a positive number, got -5"),
+    (["mcu", "out", "--control-hz", "nan"], "must be a positive number, got nan")])
+def test_sweep_and_mcu_numbers_are_checked(argv, message, capsys):
+    with pytest.raises(SystemExit) as stop:
+        assert main(argv) == 2
+        raise SystemExit(2)
+    assert stop.value.code == 2 and message in capsys.readouterr().err

@@ -272,3 +272,14 @@ def test_the_api_example_writes_only_into_its_output_folder(tmp_path):
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["snn_c10.snn",
                                                                     "spike_raster.png"]
     assert stamps() == before
+
+
+def test_check_against_a_graph_says_it_needs_the_policy(tmp_path, capsys):
+    graph = tmp_path / "g.snn"
+    assert main(["compile", str(Path(__file__).parent.parent / "examples/policies/snn_c5.zip"),
+                 "-o", str(graph)]) == 0
+    capsys.readouterr()
+    assert main(["check", str(graph), "--against", str(graph)]) == 2
+    assert capsys.readouterr().err.strip() == (f"snncompile: error: --against {graph}: a graph "
+                                               "file; check compares a graph with the policy zip "
+                                               "it came from")

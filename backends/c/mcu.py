@@ -91,11 +91,17 @@ def run_qemu(elf: Path) -> dict:
 def report(folder: str | Path, control_hz: float = 100.0) -> dict:
     """Build, size, run and measure the emitted policy in `folder`; a JSON-ready dict."""
     folder = Path(folder)
+    if folder.is_file():
+        raise SnnCompileError(f"{folder}: a file; mcu takes the folder emit-c wrote "
+                              f"(snncompile emit-c {folder} -o DIR, then snncompile mcu DIR)")
     if not folder.is_dir():
         raise SnnCompileError(f"{folder}: no such folder (write one with snncompile emit-c "
                               f"GRAPH -o {folder})")
     if not emitted_sources(folder):
         raise SnnCompileError(f"{folder}: no emitted C (run snncompile emit-c GRAPH -o {folder})")
+    if not (folder / "snn_policy.h").exists():
+        raise SnnCompileError(f"{folder}: no snn_policy.h; mcu builds the default API prefix "
+                              "(emit-c without --prefix)")
     missing = missing_tools()
     if missing:
         raise SnnCompileError(f"{', '.join(missing)} not found: install {PACKAGES}")

@@ -56,11 +56,18 @@ def _trained(task: Task) -> Path:
     from snncompile.training.train import train
 
     state = task.folder / "train_state.json"
-    done = json.loads(state.read_text())["num_timesteps"] if state.exists() else 0
-    if done < task.timesteps:
+    if _steps_done(state) < task.timesteps:
         train("snn", task.cycles, task.timesteps, task.folder, seed=task.seed,
               resume=(task.folder / "last.zip").exists())
+    done = _steps_done(state)
+    if done < task.timesteps:  # interrupted (Ctrl-C stops training at a checkpoint)
+        raise SnnCompileError(f"{task.folder}: training stopped at {done:,} of "
+                              f"{task.timesteps:,} steps; run the sweep again to resume it")
     return task.folder / "best.zip"
+
+
+def _steps_done(state: Path) -> int:
+    return json.loads(state.read_text())["num_timesteps"] if state.exists() else 0
 
 
 def _fly(graph, episodes: int, hz: float) -> dict:
@@ -108,7 +115,8 @@ def _training(task: Task) -> dict:
     from snncompile.training.curves import run_summary
 
     summary = run_summary(task.folder / "progress.csv", None)
-    return {"best_reward": summary["best"], "converged_reward": summary["converged"]}
+    return {"best_reward": summary["best"], "converged_reward": summary["converged"],
+            "steps": _steps_done(task.folder / "train_state.json")}
 
 
 def run_task(task: Task) -> dict:
@@ -162,7 +170,10 @@ def aggregate(results: list[dict]) -> dict:
         by_cycles.setdefault(r["task"]["cycles"], []).append(r)
     table = {}
     for cycles, runs in sorted(by_cycles.items()):
-        row = {"seeds": len(runs), "conditions": {}, "hardware": {}, "training": {
+        row = {"seeds": len(runs), "conditions": {}, "hardware": {},
+               "steps_trained": max(run["training"].get("steps", run["task"]["timesteps"])
+                                    for run in runs),
+               "training": {
             k: _mean_std([run["training"][k] for run in runs])
             for k in ("best_reward", "converged_reward")}}
         for condition, first in runs[0]["conditions"].items():
@@ -185,8 +196,10 @@ def _cell(c: dict) -> str:
 def markdown(table: dict, timesteps: int, episodes: int) -> str:
     conditions = list(next(iter(table.values()))["conditions"]) if table else []
     targets = [t for t in TARGET_CONDITIONS if any(t in r["hardware"] for r in table.values())]
-    lines = [f"# Cycle study: {timesteps:,} training steps per run, {episodes} episodes per "
-             "flight\n",
+    trained = sorted({r.get("steps_trained", timesteps) for r in table.values()})
+    steps = f"{timesteps:,}" if trained == [timesteps] else \
+        f"{timesteps:,} asked, {', '.join(f'{t:,}' for t in trained)} trained (whole PPO rollouts)"
+    lines = [f"# Cycle study: {steps} training steps per run, {episodes} episodes per flight\n",
              "Training: best rollout reward and converged reward (mean of the last 10 % of the "
              "steps, the paper's Fig. 5 measure; +- std over seeds). Flights: mean reward +- "
              "std over seeds / gates / mean speed (m/s) / crash rate, at the control rate "

@@ -78,7 +78,9 @@ def _group(stats: list[EpisodeStats]) -> dict:
     if not stats:
         return {"episodes": 0}
     r = np.array([s.episode_return for s in stats])
-    sem = float(r.std(ddof=1) / np.sqrt(len(r))) if len(r) > 1 else 0.0
+    # std_reward describes the episodes (population std); the standard error of the mean uses
+    # the sample std, and is undefined (None) for a single episode
+    sem = float(r.std(ddof=1) / np.sqrt(len(r))) if len(r) > 1 else None
     return {"episodes": len(stats), "mean_reward": float(r.mean()), "std_reward": float(r.std()),
             "sem_reward": sem,
             "max_reward": float(r.max()),
@@ -95,7 +97,8 @@ def summarize(stats: list[EpisodeStats]) -> dict:
     successful = [s for s in stats if s.end_reason not in CRASH_REASONS]
     table = _group(stats)
     table["crash_rate"] = 100.0 * len(crashed) / len(stats)
-    rate = len(crashed) / len(stats)  # its standard error: a binomial proportion's
+    rate = len(crashed) / len(stats)  # its standard error: a binomial proportion's (normal
+    # approximation: 0 at a rate of 0 or 100 %, where it says little for few episodes)
     table["crash_rate_se"] = 100.0 * float(np.sqrt(rate * (1.0 - rate) / len(stats)))
     table["end_reasons"] = {r: sum(s.end_reason == r for s in stats)
                             for r in (*CRASH_REASONS, "time_limit")}
