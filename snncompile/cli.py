@@ -485,6 +485,9 @@ def _cmd_compile(args: argparse.Namespace) -> None:
     from snncompile.ir import serialize
 
     out = _output(args.output, args.policy)
+    if out.suffix != ".snn":
+        print(f"note: -o {out}: graph files are zip archives, usually named .snn",
+              file=sys.stderr)
     profile = None if args.target == "float" else targets.get_profile(args.target)
     integer = profile is not None and profile.integer
     if args.critic and (integer or _file_kind(args.policy) != "policy"):
@@ -611,7 +614,7 @@ def _check_summary(report: dict) -> str:
 
 def _add_check(sub) -> None:
     p = sub.add_parser("check", help="compare a graph on a backend with the torch policy")
-    p.add_argument("file", help=".snn graph")
+    p.add_argument("file", help="float .snn graph (or a policy .zip, lowered on the fly)")
     p.add_argument("--against", required=True, help="the SB3 policy zip it came from")
     p.add_argument("--backend", choices=["numpy", "numpy-f32"], default="numpy",
                    help="reference that runs the graph: float64 or float32")
