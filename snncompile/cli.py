@@ -101,6 +101,9 @@ def _as_int_steps(args: argparse.Namespace) -> argparse.Namespace:
     return args
 
 
+MAX_STEPS = 1e11  # far beyond any run (the paper trained 1.5e8): a typo, not a budget
+
+
 def _positive_steps(text: str) -> float:
     """argparse type: a positive whole number of steps, written 20000000 or 2e7."""
     try:
@@ -113,9 +116,6 @@ def _positive_steps(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text} steps is beyond {MAX_STEPS:.0e} (the paper "
                                          "trained 1.5e8)")
     return value
-
-
-MAX_STEPS = 1e11
 
 
 def _positive_float(text: str) -> float:

@@ -42,6 +42,11 @@ def _wrap32(values: np.ndarray) -> np.ndarray:
     return ((np.asarray(values, np.int64) + (1 << 31)) % (1 << 32) - (1 << 31)).astype(np.int64)
 
 
+def _index_type(size: int) -> str:
+    """C type of a spike list's neuron indices."""
+    return "int16_t" if size < (1 << 15) else "int32_t"
+
+
 def _int_type(values: np.ndarray) -> str:
     lo, hi = (int(values.min()), int(values.max())) if values.size else (0, 0)
     for bits in (8, 16, 32):
@@ -220,7 +225,7 @@ class _Emitter:
         if self._fits_lif32(node, op):
             return self._lif32(node, op, group)
         self.unit.data.append(_array(_int_type(op.threshold), f"thr_{n}", op.threshold))
-        index = "int16_t" if size < (1 << 15) else "int32_t"
+        index = _index_type(size)
         self.unit.state += [f"static int32_t mem_{n}[{size}];\n",
                             f"static uint8_t spk_{n}[{size}];\n",
                             f"static {index} list_{n}[{size}];\n", f"static int count_{n};\n",
@@ -229,7 +234,6 @@ class _Emitter:
                             f"    memset(spk_{n}, 0, sizeof spk_{n});\n", f"    count_{n} = 0;\n"]
         inputs = " + ".join(f"(int64_t){self.value(s)}[i]" for s in self.g.inputs(node))
         step = self._neuron_call(node, op)
-        index = "int16_t" if size < (1 << 15) else "int32_t"
         group.append(f"    count_{n} = 0;\n    for (int i = 0; i < {size}; i++) {{\n"
                      f"        const int64_t current = {inputs};\n"
                      f"        const int s = {step};\n"
@@ -257,7 +261,7 @@ class _Emitter:
         neg_thr = np.full(width, -(1 << 31), dtype=np.int64)  # padding never spikes
         neg_thr[:size] = -op.threshold.astype(np.int64)
         self.unit.data.append(_array("int32_t", f"neg_thr_{n}", neg_thr))
-        index = "int16_t" if size < (1 << 15) else "int32_t"
+        index = _index_type(size)
         self.unit.state += [f"static int32_t pending_{n}[{width}];\n",
                             f"static {index} list_{n}[{width}];\n", f"static int count_{n};\n",
                             f"#ifdef SNN_TRACE\nstatic int32_t trace_v_{n}[{width}];\n#endif\n",
@@ -299,7 +303,7 @@ class _Emitter:
 
     def _history(self, node: str) -> None:
         n, keep, size = _c_name(node), self.keep[node], self.g.op(node).size
-        index = "int16_t" if size < (1 << 15) else "int32_t"
+        index = _index_type(size)
         self.unit.state += [f"static {index} hist_{n}[{keep}][{size}];\n",
                             f"static int hist_count_{n}[{keep}];\n"]
         self.unit.end_cycle.append(
@@ -340,7 +344,7 @@ class _Emitter:
     def float_neurons(self, node: str, op, group: list) -> None:
         self._no_delayed_inputs(node)
         n, size = _c_name(node), op.size
-        index = "int16_t" if size < (1 << 15) else "int32_t"
+        index = _index_type(size)
         cuba = "i" in op.traits.state  # a current-based neuron keeps its synaptic current
         self.unit.state += [f"static float mem_{n}[{size}];\n",
                             f"static uint8_t spk_{n}[{size}];\n",
