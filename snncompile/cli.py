@@ -27,8 +27,9 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     else:
         from snncompile.training import bench as bench_train
 
+        settings = bench_train.small_settings(args.num_envs or 100, args.rollout_steps or 1000)
         result = bench_train.bench_train(iterations=args.iterations or 2,
-                                         repeats=args.repeats or 2)
+                                         repeats=args.repeats or 2, settings=settings)
     if args.json:
         _print_json(result)
     else:
@@ -38,13 +39,14 @@ def _cmd_bench(args: argparse.Namespace) -> None:
                       f"{key:>28}: {value}")
 
 
-BENCH_OPTIONS = {"env": ("num_envs", "seconds"), "train": ("iterations", "repeats"),
+BENCH_OPTIONS = {"env": ("num_envs", "seconds"),
+                 "train": ("iterations", "repeats", "num_envs", "rollout_steps"),
                  "sim": ("repeats", "no_large")}
 
 
 def _bench_options(args: argparse.Namespace) -> None:
     wrong = [f"--{k.replace('_', '-')}" for k in ("num_envs", "seconds", "iterations", "repeats",
-                                                  "no_large")
+                                                  "no_large", "rollout_steps")
              if getattr(args, k) not in (None, False) and k not in BENCH_OPTIONS[args.what]]
     if wrong:
         raise SnnCompileError(f"{', '.join(wrong)} does not apply to bench {args.what}")
@@ -57,7 +59,10 @@ def _add_bench(sub) -> None:
     p.add_argument("what", choices=["env", "train", "sim"],
                    help="env: VecEnv steps/s; train: PPO steps/s; sim: Loihi simulator synops/s")
     p.add_argument("--json", action="store_true", help="print JSON")
-    p.add_argument("--num-envs", type=_positive, default=None, help="env: drones (100)")
+    p.add_argument("--num-envs", type=_positive, default=None,
+                   help="env: drones (100); train: parallel envs of a rollout (100)")
+    p.add_argument("--rollout-steps", type=_positive, default=None,
+                   help="train: steps per env per rollout (1000, the paper's)")
     p.add_argument("--seconds", type=float, default=None, help="env: seconds per case (3)")
     p.add_argument("--iterations", type=_positive, default=None,
                    help="train: PPO iterations per policy (2)")

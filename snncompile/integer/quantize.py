@@ -277,7 +277,18 @@ class _Builder:
         self.renamed[head] = f"{head}_scale"
 
     def readout(self, name: str, op) -> None:
-        self.emit(name, ops.IntRateReadout(op.size))
+        """Spike counts n; where the rates themselves are the result (a spiking output layer,
+        not a readout head), y = n (1 / C) as the float graph's n / C, within one rounding."""
+        node = self.emit(name, ops.IntRateReadout(op.size))
+        heads = [n for n in self.src.consumers(name) if isinstance(self.src.op(n), ops.Dense)]
+        if len(heads) < len(self.src.consumers(name)):
+            if heads:
+                _fail(name, "integer targets take a rate readout that feeds either a Dense head "
+                            "or the output, not both")
+            per_count = np.full(op.size, 1.0 / self.src.cycles)
+            self.out.add(f"{name}_rate", ops.Dequantize(per_count), node)
+            self.renamed[name] = f"{name}_rate"
+            self.report(name, "readout", rates="spike counts x 1/C (a spiking output layer)")
 
     def copy(self, name: str, op) -> None:
         self.emit(name, type(op)(op.size))

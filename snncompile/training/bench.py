@@ -9,6 +9,7 @@ runs (every run is kept under "samples"); the ratios compare like with like."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -33,15 +34,29 @@ def steps_per_s(kind: str, cycles: int, implementation: str, iterations: int, se
     return steps / (time.perf_counter() - start)
 
 
-def _in_subprocess(kind: str, cycles: int, implementation: str, iterations: int) -> float:
-    code = ("import json, sys; from snncompile.bench_train import steps_per_s; "
+def small_settings(num_envs: int, n_steps: int) -> PPOSettings:
+    """The paper's settings with another rollout (num_envs x n_steps), for a short check; the
+    minibatch shrinks to the rollout when the rollout is smaller."""
+    return dataclasses.replace(PPOSettings(), n_envs=num_envs, n_steps=n_steps,
+                               batch_size=min(PPOSettings().batch_size, num_envs * n_steps))
+
+
+def _in_subprocess(kind: str, cycles: int, implementation: str, iterations: int,
+                   settings: PPOSettings) -> float:
+    fields = dataclasses.asdict(settings)
+    code = ("import json; from snncompile.training.bench import steps_per_s; "
+            "from snncompile.training.train import PPOSettings; "
             f"print(json.dumps(steps_per_s({kind!r}, {cycles}, {implementation!r}, "
-            f"{iterations})))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+            f"{iterations}, settings=PPOSettings(**{fields!r}))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if out.returncode:
+        last = (out.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"bench train: the {kind} ({implementation}) run failed: {last}")
     return float(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
-def bench_train(iterations: int = 2, cycles: int = 10, repeats: int = 2) -> dict:
+def bench_train(iterations: int = 2, cycles: int = 10, repeats: int = 2,
+                settings: PPOSettings = PPOSettings()) -> dict:
     """JSON-ready dict of env-steps/s for the three policies (best of `repeats` interleaved runs)
     and their ratios."""
     from snncompile.training.policies.fused_lif import kernel_name
@@ -49,9 +64,11 @@ def bench_train(iterations: int = 2, cycles: int = 10, repeats: int = 2) -> dict
     samples = {key: [] for key in CASES}
     for _ in range(repeats):
         for key, (kind, implementation) in CASES.items():
-            samples[key].append(_in_subprocess(kind, cycles, implementation, iterations))
+            samples[key].append(_in_subprocess(kind, cycles, implementation, iterations,
+                                               settings))
     result = {"benchmark": "train", "cycles": cycles, "iterations": iterations,
-              "repeats": repeats, "fused_kernels": kernel_name(), "samples": samples}
+              "repeats": repeats, "fused_kernels": kernel_name(), "samples": samples,
+              "num_envs": settings.n_envs, "rollout_steps": settings.n_steps}
     result.update({key: max(runs) for key, runs in samples.items()})
     result["fused_over_snntorch"] = result["snn_fused_steps_per_s"] / \
         result["snn_snntorch_steps_per_s"]
