@@ -55,3 +55,76 @@ def steady_command(w: float) -> float:
 def hover_command() -> float:
     """U that holds the motors at the hover speed."""
     return steady_command(HOVER_W)
+
+
+TARGET_CHOICES = (("loihi1", {"reset": "zero"}), ("loihi2", {}), ("cortex-m7", {}))
+
+
+def _random_weights(rng, rows: int, cols: int) -> np.ndarray:
+    """Weights of one layer: a magnitude drawn log-uniformly from 1e-3 to 1e3, random signs,
+    and a few outliers 100 times larger (weights that set a per-layer scale on their own)."""
+    magnitude = 10.0 ** rng.uniform(-3, 3)
+    weight = rng.normal(0, magnitude / np.sqrt(cols), (rows, cols))
+    outliers = rng.random((rows, cols)) < 0.02
+    weight[outliers] *= 100.0
+    weight[np.abs(weight).max(axis=1) == 0, 0] = magnitude  # no all-zero output channel
+    return weight
+
+
+def random_float_case(seed: int):
+    """(float graph, target, allow_approx, calibration observations) of a seeded random spiking
+    network, drawn from the ranges of issue 18: 1-3 layers of 1-257 neurons, LIF or CubaLIF,
+    subtract or zero reset, a recurrent input over a delay of 1-3 on some layers, weights from
+    1e-3 to 1e3 with outliers, 1-64 cycles; and a target among loihi1, loihi2 and cortex-m7."""
+    from snncompile.ir import ops
+    from snncompile.ir.graph import Graph
+
+    rng = np.random.default_rng(seed)
+    n_layers, cycles, n_in = int(rng.integers(1, 4)), int(rng.integers(1, 65)), \
+        int(rng.integers(1, 9))
+    sizes = [n_in] + [int(rng.choice([1, 2, 3, 7, 8, 9, 31, 64, 65, 100, 257]))
+                      for _ in range(n_layers)]
+    target, allow = TARGET_CHOICES[int(rng.integers(len(TARGET_CHOICES)))]
+    n_out = int(rng.integers(1, 5))
+    graph = Graph(policy_attrs(cycles, n_in, n_out, {"kind": "snn", "network": "actor",
+                                                     "file": f"random-{seed}"}))
+    prev = graph.add("obs", ops.Input(n_in))
+    for k, (a, b) in enumerate(zip(sizes, sizes[1:]), start=1):
+        weight = _random_weights(rng, b, a)
+        scale = float(np.median(np.abs(weight)) * np.sqrt(a))  # a typical input current
+        bias = rng.normal(0.2, 0.3, b) * scale
+        prev = graph.add(f"fc{k}", ops.Dense(weight, bias), prev)
+        reset = str(rng.choice(["subtract", "zero"]))
+        # thresholds from a tenth to ten times the typical current: 8-bit weights cannot
+        # express a threshold below their own step, and the quantizer refuses those
+        beta, threshold = float(rng.uniform(0.5, 1.0)), float(scale * 10.0 ** rng.uniform(-1, 1))
+        neuron = ops.CubaLIF(b, float(rng.uniform(0.3, 0.95)), beta, threshold, reset) \
+            if rng.random() < 0.4 else ops.LIF(b, beta, threshold, reset)
+        layer = graph.add(f"lif{k}", neuron, prev)
+        if rng.random() < 0.4:
+            delay = int(rng.integers(1, 4))
+            graph.add(f"rec{k}", ops.Dense(_random_weights(rng, b, b), np.zeros(b)),
+                      [(layer, delay)])
+            graph.connect(f"rec{k}", layer)
+        prev = layer
+    graph.add("rate", ops.RateReadout(sizes[-1]), prev)
+    graph.add("head", ops.Dense(_random_weights(rng, n_out, sizes[-1]), rng.normal(0, 1, n_out)),
+              "rate")
+    graph.add("action", ops.Output(n_out), "head")
+    calibration = rng.normal(0, 1, (64, n_in)) * rng.uniform(0.5, 3, n_in)
+    return graph, target, allow, calibration
+
+
+def extreme_observations(calibration: np.ndarray, seed: int) -> np.ndarray:
+    """Observations up to 1e8 times the calibration range, and rows with +-inf and NaN."""
+    rng = np.random.default_rng(seed)
+    n_in = calibration.shape[1]
+    span = np.abs(calibration).max(axis=0)
+    factors = 10.0 ** rng.uniform(-1, 8, (24, 1))
+    wide = rng.uniform(-1, 1, (24, n_in)) * span * factors
+    special = rng.uniform(-1, 1, (8, n_in)) * span
+    for row, value in zip(special, (np.inf, -np.inf, np.nan, np.inf, -np.inf, np.nan, np.nan,
+                                    np.inf)):
+        row[rng.integers(n_in)] = value
+    special[-1, :] = np.inf
+    return np.concatenate([calibration[:8], wide, special])

@@ -50,12 +50,14 @@ def runtime():
     lib = ctypes.CDLL(str(build_library("shim", {shim: [f"-I{RUNTIME}"]},
                                         ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off",
                                          "-Wall", "-Wextra", "-pedantic", "-Werror"])))
-    for name in ("wrap", "saturate", "decay", "shift", "round", "inject", "lif_step", "decay32"):
+    for name in ("wrap", "saturate", "shift", "round", "saturating_round", "inject",
+                 "inject_pow2f", "dense_out", "decay32"):
         getattr(lib, f"shim_{name}").restype = ctypes.c_int64
     return lib
 
 
 I40 = st.integers(-(1 << 40), 1 << 40)
+INT32_RANGE = st.integers(-(1 << 31), (1 << 31) - 1)
 
 
 @settings(max_examples=300, deadline=None)
@@ -66,11 +68,20 @@ def test_runtime_wrap_and_saturate_match_fixedpoint(runtime, x, bits):
 
 
 @settings(max_examples=300, deadline=None)
-@given(v=st.integers(-(1 << 32) + 1, (1 << 32) - 1), d=st.integers(0, 4096),
-       x=I40, k=st.integers(-31, 20))
-def test_runtime_decay_and_shift_match_fixedpoint(runtime, v, d, x, k):
-    assert runtime.shim_decay(ctypes.c_int64(v), ctypes.c_int64(d)) == int(fx.decay(v, d))
+@given(x=I40, k=st.integers(-31, 20))
+def test_runtime_shift_matches_fixedpoint(runtime, x, k):
     assert runtime.shim_shift(ctypes.c_int64(x), k) == int(fx.shift(np.int64(x), k))
+
+
+@settings(max_examples=300, deadline=None)
+@given(acc=st.integers(-(1 << 31), (1 << 31) - 1), k=st.integers(-8, 31),
+       bias=st.one_of(INT32_RANGE, st.integers(-(1 << 40), 1 << 40)), bits=st.integers(8, 40))
+def test_runtime_dense_out_matches_int_dense(runtime, acc, k, bias, bits):
+    """snn_dense_out (its 32-bit fast path included) = fixedpoint.int_dense on one row."""
+    expected, _ = fx.int_dense(np.array([[acc]]), np.ones((1, 1), np.int64), np.array([bias]),
+                               k, bits)
+    assert runtime.shim_dense_out(ctypes.c_int64(acc), k, ctypes.c_int64(bias), bits) == \
+        int(expected[0, 0])
 
 
 @settings(max_examples=300, deadline=None)
@@ -79,28 +90,39 @@ def test_runtime_32_bit_decay_matches_fixedpoint_on_the_whole_range(runtime, v, 
     assert runtime.shim_decay32(ctypes.c_int32(v), ctypes.c_int32(d)) == int(fx.decay(v, d))
 
 
-@settings(max_examples=300, deadline=None)
-@given(x=st.floats(-1e4, 1e4, width=32), scale=st.floats(1e-3, 1e5), bits=st.integers(8, 32),
-       loihi=st.booleans())
+ANY_FLOAT32 = st.one_of(st.floats(-1e4, 1e4, width=32), st.floats(width=32),
+                       st.sampled_from([np.inf, -np.inf, np.nan, 3.4e38, -3.4e38, 1e13]))
+
+
+@settings(max_examples=400, deadline=None)
+@given(x=ANY_FLOAT32, scale=st.floats(1e-3, 1e5), bits=st.integers(8, 32), loihi=st.booleans())
 def test_runtime_injection_matches_fixedpoint(runtime, x, scale, bits, loihi):
+    """Every float32 input, NaN, +-inf and values far beyond the range included, has one
+    defined result, the same in C and in fixedpoint.inject (no undefined conversion)."""
     mant, exp = (13, 3) if loihi else (0, 0)
     ours = runtime.shim_inject(ctypes.c_float(x), ctypes.c_double(scale), bits, mant, exp)
     ref, _ = fx.inject(np.array([x], np.float32), np.array([scale]), bits, mant, exp)
     assert ours == int(ref[0])
 
 
-@settings(max_examples=300, deadline=None)
-@given(v=st.integers(-(1 << 31), 1 << 31), prev=st.integers(0, 1), current=I40,
-       d=st.integers(0, 4096), thr=st.integers(1, 1 << 30), reset=st.integers(0, 1),
-       v_bits=st.integers(8, 32))
-def test_runtime_lif_step_matches_fixedpoint(runtime, v, prev, current, d, thr, reset, v_bits):
-    v_c = ctypes.c_int64(int(fx.saturate(v, v_bits)))
-    spike = runtime.shim_lif_step(ctypes.byref(v_c), prev, ctypes.c_int64(current),
-                                  ctypes.c_int64(d), ctypes.c_int64(thr), reset, v_bits)
-    v_ref, s_ref, _ = fx.lif_step(np.array([int(fx.saturate(v, v_bits))]), np.array([prev]),
-                                  np.array([current]), d, np.array([thr]),
-                                  ("subtract", "zero")[reset], v_bits)
-    assert (v_c.value, spike) == (int(v_ref[0]), int(s_ref[0]))
+@settings(max_examples=400, deadline=None)
+@given(x=ANY_FLOAT32, k=st.integers(-40, 40), bits=st.integers(8, 32))
+def test_single_precision_injection_equals_the_double_one(runtime, x, k, bits):
+    """snn_inject_pow2f (no double: for an FPU with single precision only) = fixedpoint.inject
+    for every power-of-two scale."""
+    ours = runtime.shim_inject_pow2f(ctypes.c_float(x), ctypes.c_float(2.0 ** k), bits)
+    ref, _ = fx.inject(np.array([x], np.float32), np.array([2.0 ** k]), bits, 0, 0)
+    assert ours == int(ref[0])
+
+
+def test_injection_saturates_by_hand():
+    """Hand-computed: limit 2^7 - 1 = 127 for 8 bits; NaN -> 0; rounding half away from 0."""
+    x = np.array([np.nan, np.inf, -np.inf, 1e13, -1e13, 2.5, -2.5, 126.5, 200.0])
+    q, saturated = fx.inject(x, np.ones(9), 8, 0, 0)
+    assert q.tolist() == [0, 127, -127, 127, -127, 3, -3, 127, 127]
+    assert saturated == 6  # NaN, +-inf, +-1e13, 200 (126.5 rounds to 127, inside the range)
+    assert fx.inject(np.array([1e13 * 2 ** 22]), np.ones(1), 32, 0, 0)[0].tolist() == \
+        [(1 << 31) - 1]
 
 
 INT32 = st.integers(-(1 << 31), (1 << 31) - 1)
@@ -123,6 +145,47 @@ def test_runtime_32_bit_lif_kernel_matches_fixedpoint(runtime, currents, d, thr,
         v, s, _ = fx.lif_step(v, s, np.array([current]), d, np.array([thr]),
                               ("subtract", "zero")[reset], 32)
         assert (v_c[t], s_c[t]) == (int(v[0]), int(s[0])), f"cycle {t}"
+
+
+CURRENTS = st.lists(st.one_of(st.integers(-(1 << 33), 1 << 33), EDGES32), min_size=1,
+                    max_size=24)
+
+
+@settings(max_examples=300, deadline=None)
+@given(currents=CURRENTS, d=st.integers(0, 4096), thr=st.integers(1, (1 << 31) - 1),
+       reset=st.integers(0, 1), v_bits=st.integers(8, 32))
+def test_runtime_generic_lif_matches_fixedpoint(runtime, currents, d, thr, reset, v_bits):
+    """snn_lif_step32 (the emitted code's neuron path for layers off the 32-bit kernel) from
+    rest: fixedpoint.lif_step's membranes and spikes, cycle by cycle."""
+    steps, thr = len(currents), min(thr, (1 << (v_bits - 1)) - 1)
+    v_c, s_c = (ctypes.c_int64 * steps)(), (ctypes.c_int * steps)()
+    runtime.shim_lif_step32_run((ctypes.c_int64 * steps)(*currents), steps, d, thr, reset,
+                                v_bits, v_c, s_c)
+    v, s = np.zeros(1, np.int64), np.zeros(1, np.int64)
+    for t, current in enumerate(currents):
+        v, s, _ = fx.lif_step(v, s, np.array([current]), d, np.array([thr]),
+                              ("subtract", "zero")[reset], v_bits)
+        assert (v_c[t], s_c[t]) == (int(v[0]), int(s[0])), f"cycle {t}"
+
+
+@settings(max_examples=300, deadline=None)
+@given(currents=CURRENTS, du=st.integers(0, 4096), dv=st.integers(0, 4096),
+       thr=st.integers(1, (1 << 31) - 1), reset=st.integers(0, 1), bits=st.integers(8, 32),
+       v_bits=st.integers(8, 32))
+def test_runtime_cuba_lif_matches_fixedpoint(runtime, currents, du, dv, thr, reset, bits,
+                                             v_bits):
+    """snn_cuba_lif_step32 from rest: fixedpoint.cuba_lif_step's currents (wrapping),
+    membranes (saturating) and spikes, cycle by cycle."""
+    steps, thr = len(currents), min(thr, (1 << (v_bits - 1)) - 1)
+    u_c, v_c, s_c = (ctypes.c_int64 * steps)(), (ctypes.c_int64 * steps)(), \
+        (ctypes.c_int * steps)()
+    runtime.shim_cuba_lif_step32_run((ctypes.c_int64 * steps)(*currents), steps, du, dv, thr,
+                                     reset, bits, v_bits, u_c, v_c, s_c)
+    u, v, s = (np.zeros(1, np.int64) for _ in range(3))
+    for t, current in enumerate(currents):
+        u, v, s, _, _ = fx.cuba_lif_step(u, v, s, np.array([current]), du, dv, np.array([thr]),
+                                         ("subtract", "zero")[reset], bits, v_bits)
+        assert (u_c[t], v_c[t], s_c[t]) == (int(u[0]), int(v[0]), int(s[0])), f"cycle {t}"
 
 
 @settings(max_examples=100, deadline=None)

@@ -55,9 +55,16 @@ def _int_type(values: np.ndarray) -> str:
     return "int64_t"
 
 
+NON_FINITE = {"inf": "INFINITY", "-inf": "-INFINITY", "nan": "NAN"}  # <math.h>, C99
+
+
 def _float_literal(value: float, single: bool) -> str:
+    """The exact C literal: a hexadecimal float, or INFINITY / NAN (a NaN's payload and sign
+    are not kept: every NaN observation gives the same result, fixedpoint.inject's)."""
     text = float(value).hex()
-    return text + ("f" if single else "") if text not in ("inf", "-inf", "nan") else "0"
+    if text in ("nan", "-nan"):
+        return NON_FINITE["nan"]
+    return NON_FINITE.get(text, text + ("f" if single else ""))
 
 
 def _items(ctype: str, flat: np.ndarray) -> list[str]:
@@ -135,6 +142,8 @@ class _Emitter:
 
     def quantize(self, node: str, op: ops.Quantize, group: list) -> None:
         n, src = _c_name(node), self.value(self.g.source(node))
+        if _single_precision_injection(op):
+            return self._quantize_pow2f(node, op, group)
         self.unit.data.append(_array("double", f"scale_{n}", op.scale))
         # the injected current fits 32 bits when its saturation and encoding do
         fits = op.bits <= 32 and (not op.exp_bits or op.mant_bits + (1 << op.exp_bits) <= 32)
@@ -144,13 +153,24 @@ class _Emitter:
                      f"snn_inject({src}[i], scale_{n}[i], "
                      f"{op.bits}, {op.mant_bits}, {op.exp_bits});\n")
 
+    def _quantize_pow2f(self, node: str, op: ops.Quantize, group: list) -> None:
+        """Power-of-two scales, no exponent encoding: the injection in float alone (equal to
+        the double one, see snn_inject_pow2f), so an FPU without double needs no soft float."""
+        n, src = _c_name(node), self.value(self.g.source(node))
+        self.unit.data.append(_array("float", f"scale_{n}", op.scale))
+        self.declare(node, "int32_t")
+        group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
+                     f"        {self.value(node)}[i] = snn_inject_pow2f({src}[i], scale_{n}[i], "
+                     f"{op.bits});\n")
+
     # ---- cycle group ----
     def spikes_of(self, node: str, delay: int) -> tuple[str, str]:
         """(list, count) expressions of a neuron layer's spikes `delay` cycles ago."""
         n = _c_name(node)
         if not delay:
             return f"list_{n}", f"count_{n}"
-        slot = f"((t - {delay}) % {self.keep[node]})"
+        keep = self.keep[node]  # t + keep - delay >= 0: no negative index before cycle `delay`
+        slot = f"((t + {keep - delay}) % {keep})"
         return f"hist_{n}[{slot}]", f"(t >= {delay} ? hist_count_{n}[{slot}] : 0)"
 
     def int_dense(self, node: str, op: ops.IntDense, group: list) -> None:
@@ -226,10 +246,12 @@ class _Emitter:
             return self._lif32(node, op, group)
         self.unit.data.append(_array(_int_type(op.threshold), f"thr_{n}", op.threshold))
         index = _index_type(size)
+        # the list padded like the 32-bit kernels' (a 1-entry list read by a loop over the
+        # spikes trips gcc's -Warray-bounds)
         self.unit.state += [f"static int32_t mem_{n}[{size}];\n",
                             f"static uint8_t spk_{n}[{size}];\n",
-                            f"static {index} list_{n}[{size}];\n", f"static int count_{n};\n",
-                            self._trace_arrays(n, size)]
+                            f"static {index} list_{n}[{_padded(size)}];\n",
+                            f"static int count_{n};\n", self._trace_arrays(n, size)]
         self.unit.reset += [f"    memset(mem_{n}, 0, sizeof mem_{n});\n",
                             f"    memset(spk_{n}, 0, sizeof spk_{n});\n", f"    count_{n} = 0;\n"]
         inputs = " + ".join(f"(int64_t){self.value(s)}[i]" for s in self.g.inputs(node))
@@ -348,7 +370,8 @@ class _Emitter:
         cuba = "i" in op.traits.state  # a current-based neuron keeps its synaptic current
         self.unit.state += [f"static float mem_{n}[{size}];\n",
                             f"static uint8_t spk_{n}[{size}];\n",
-                            f"static {index} list_{n}[{size}];\n", f"static int count_{n};\n",
+                            f"static {index} list_{n}[{_padded(size)}];\n",
+                            f"static int count_{n};\n",
                             *([f"static float cur_{n}[{size}];\n"] if cuba else []),
                             self._trace_arrays(n, size, "float")]
         self.unit.reset += [f"    memset(mem_{n}, 0, sizeof mem_{n});\n",
@@ -407,6 +430,13 @@ class _Emitter:
     def output(self, node: str, op: ops.Output, group: list) -> None:
         group.append(f"    for (int i = 0; i < {op.size}; i++) action[i] = "
                      f"{self.value(self.g.source(node))}[i];\n")
+
+
+def _single_precision_injection(op: ops.Quantize) -> bool:
+    """Scales that are powers of two in float's normal range, 32 bits at most, no encoding."""
+    mantissa, exponent = np.frexp(np.asarray(op.scale, np.float64))
+    return (not op.exp_bits and op.bits <= 32 and bool(np.all(mantissa == 0.5))
+            and bool(np.all((exponent - 1 >= -126) & (exponent - 1 <= 127))))
 
 
 FLOAT_RESETS = {"subtract": 0, "zero": 1, "none": 2}

@@ -122,14 +122,19 @@ class Simulator:
                 self.routes_by.setdefault((r.source, layer), []).append(r)
         self.kernel, self.kernel_reason = _choose_kernel(self)
 
-    def run(self, obs: np.ndarray, record=("spikes",)) -> Result:
-        """Outputs, trace, per-node activity and per-core hardware counters for a batch. With
-        nothing to record, the C kernel runs the cycles (when available and the graph fits
-        it; `kernel_reason` says why not); the Python model otherwise."""
+    def run(self, obs: np.ndarray, record=("spikes",), engine: str = "auto") -> Result:
+        """Outputs, trace, per-node activity and per-core hardware counters for a batch.
+        engine "auto": the C kernel runs the cycles when available and the graph fits it
+        (`kernel_reason` says why not), the Python model otherwise; "kernel" or "model" insist
+        on one (the kernel records per-layer activity only, the model per node)."""
         record = check_record(record)
         obs = self._checked(obs)
-        if not record and self.kernel is not None:
-            return self._run_native(obs)
+        if engine not in ENGINES:
+            raise SnnCompileError(f"engine must be one of {ENGINES}, got {engine!r}")
+        if engine == "kernel" and self.kernel is None:
+            raise SnnCompileError(f"the chip kernel cannot run this graph: {self.kernel_reason}")
+        if engine != "model" and self.kernel is not None:
+            return self._run_native(obs, record)
         step = _Step(self, obs)
         for name in self.plan.held:
             step.values[name] = self._host(name, step)
@@ -143,24 +148,23 @@ class Simulator:
         return step.result(record)
 
     def _checked(self, obs) -> np.ndarray:
-        """Observations as a (B, n) float64 array of finite values, or a named error."""
+        """Observations as a (B, n) float64 array, or a named error. NaN and +-inf are
+        allowed: the host's injection gives them one defined current (fixedpoint.inject)."""
         obs = np.asarray(obs, dtype=np.float64)
         n = self.graph.op(self.graph.input_node()).size
         if obs.ndim != 2 or obs.shape[1] != n:
             raise SnnCompileError(f"observations must be an array (batch, {n}), got shape "
                                   f"{obs.shape}")
-        if not np.isfinite(obs).all():
-            raise SnnCompileError("observations hold NaN or infinite values")
         return obs
 
-    def _run_native(self, obs: np.ndarray) -> Result:
+    def _run_native(self, obs: np.ndarray, record: tuple = ()) -> Result:
         step = _Step(self, obs)
         for name in self.plan.held:
             step.values[name] = self._host(name, step)
         step.host_messages(self.plan.held)
-        counts, counters = sim_native.run(self.kernel, self, [step.values[n] for n in
-                                                             self.kernel.held_nodes],
-                                          obs.shape[0])
+        counts, counters, traces = sim_native.run(self.kernel, self,
+                                                  [step.values[n] for n in
+                                                   self.kernel.held_nodes], obs.shape[0], record)
         offset = 0
         for r in self.plan.readouts:
             size = self.graph.op(r).size
@@ -175,6 +179,7 @@ class Simulator:
         result = step.result(())
         # the kernel counts per core: per-node activity is kept for the neuron layers only
         result.activity = {n: a for n, a in result.activity.items() if n in self.chip.layer_cores}
+        result.spikes, result.membranes = traces.get("spikes", {}), traces.get("membranes", {})
         return result
 
     def _inputs(self, name: str, step) -> list:
@@ -253,6 +258,9 @@ def _cuba_slice(op: ops.IntCubaLIF, state, current, sl, s_new, act) -> None:
 
 CHIP_OPS = {ops.IntDense: _synapses, ops.IntLIF: _neurons, ops.IntCubaLIF: _neurons}
 NEURON_STEP = {ops.IntLIF: _lif_slice, ops.IntCubaLIF: _cuba_slice}
+
+
+ENGINES = ("auto", "kernel", "model")
 
 
 def _choose_kernel(sim: Simulator):

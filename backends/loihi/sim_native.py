@@ -142,7 +142,7 @@ def _unsupported(g, plan, layers, synapses) -> str | None:
 
 
 def _call(lib, packed: Packed, sim, held: np.ndarray, counts: np.ndarray,
-          counters: np.ndarray) -> None:
+          counters: np.ndarray, traces: tuple) -> None:
     t = packed.tables
     held_off = _i64(np.cumsum([0] + packed.held_sizes)[:-1] if packed.held_sizes else [0])
     p = [np.ascontiguousarray(x) for x in (t["layers"], t["cores"], t["inputs"], t["syns"],
@@ -155,7 +155,8 @@ def _call(lib, packed: Packed, sim, held: np.ndarray, counts: np.ndarray,
         ctypes.c_int(len(sim.plan.cycle)), ctypes.c_int(t["n_ro"]), ctypes.c_int(t["ring"]),
         ctypes.c_int(packed.n_cores), *ptr, ctypes.c_int64(held.shape[1]),
         ctypes.c_void_p(counts.ctypes.data), ctypes.c_int64(t["ro_total"]),
-        ctypes.c_void_p(counters.ctypes.data))
+        ctypes.c_void_p(counters.ctypes.data),
+        *[ctypes.c_void_p(None if x is None else x.ctypes.data) for x in traces])
     if status != 0:
         raise MemoryError("chip kernel: out of memory")
 
@@ -165,9 +166,11 @@ def _pool(threads: int) -> ThreadPoolExecutor:
     return ThreadPoolExecutor(max_workers=threads, thread_name_prefix="snncompile-chip")
 
 
-def run(packed: Packed, sim, held_values: list[np.ndarray],
-        batch: int) -> tuple[np.ndarray, np.ndarray]:
-    """(readout counts (B, ro_total) int64, per-core counters (n_cores, 9) int64)."""
+def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int,
+        record: tuple = ()) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(readout counts (B, ro_total) int64, per-core counters (n_cores, 9) int64, traces): the
+    traces, for what `record` names, are {"spikes" | "membranes": {layer: (timesteps, B, n)}}
+    as the Python model records them."""
     lib = library()
     held = np.ascontiguousarray(np.concatenate(held_values, axis=1).astype(np.int64)) \
         if held_values else np.zeros((batch, 1), np.int64)
@@ -175,14 +178,32 @@ def run(packed: Packed, sim, held_values: list[np.ndarray],
     parts = max(1, min(THREADS, batch // _MIN_ROWS_PER_THREAD))
     bounds = [(batch * k // parts, batch * (k + 1) // parts) for k in range(parts)]
     counters = np.zeros((parts, packed.n_cores, len(KERNEL_COUNTERS)), np.int64)
+    total = sum(sim.graph.op(n).size for n in packed.layers)
+    trace_s = np.zeros((batch, sim.timesteps, total), np.uint8) if "spikes" in record else None
+    trace_v = np.zeros((batch, sim.timesteps, total), np.int64) if "membranes" in record \
+        else None
 
     def task(k: int) -> None:
         lo, hi = bounds[k]
-        _call(lib, packed, sim, held[lo:hi], counts[lo:hi], counters[k])
+        _call(lib, packed, sim, held[lo:hi], counts[lo:hi], counters[k],
+              tuple(None if x is None else x[lo:hi] for x in (trace_s, trace_v)))
 
     if parts == 1:
         task(0)
     else:
         for future in [_pool(parts).submit(task, k) for k in range(parts)]:
             future.result()
-    return counts, counters.sum(axis=0)
+    return counts, counters.sum(axis=0), _per_layer(sim, packed, trace_s, trace_v)
+
+
+def _per_layer(sim, packed: Packed, trace_s, trace_v) -> dict:
+    """The flat kernel traces split by layer, as (timesteps, batch, neurons)."""
+    traces, offset = {}, 0
+    for name in packed.layers:
+        size = sim.graph.op(name).size
+        for key, flat in (("spikes", trace_s), ("membranes", trace_v)):
+            if flat is not None:
+                traces.setdefault(key, {})[name] = \
+                    np.ascontiguousarray(flat[:, :, offset:offset + size].transpose(1, 0, 2))
+        offset += size
+    return traces

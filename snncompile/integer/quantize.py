@@ -145,7 +145,13 @@ def _fitting_shift(name: str, weight: np.ndarray, scale: np.ndarray, profile) ->
     if peak == 0:
         _fail(name, "a layer whose weights are all zero has no scale; remove it or give it "
                     "weights")
-    return int(np.ceil(np.log2(peak / limit)))
+    amount = int(np.ceil(np.log2(peak / limit)))
+    if not -31 <= amount <= 31:
+        _fail(name, f"its weights are {peak / limit:.3g} times the {profile.weight_bits}-bit "
+                    "weight range in its neuron layer's membrane units (a shift of "
+                    f"{amount}; the synapses shift by -31 to 31): rescale this input or the "
+                    "layer's first input")
+    return amount
 
 
 def _cuba_gain(op, cycles: int) -> float:

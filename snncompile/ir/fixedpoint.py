@@ -10,7 +10,8 @@ Overflow policy, per variable:
 - synaptic current (IntDense output, IntCubaLIF's u): wraps modulo 2^current_bits into
   [-2^(bits-1), 2^(bits-1)), as Loihi's u does (Davies et al. 2018; Lava PyLifModelBitAcc);
 - membrane v: saturates at +-(2^(v_bits-1) - 1), as Loihi's v does;
-- injected layer-1 current (Quantize): saturates at its encoding's range;
+- injected layer-1 current (Quantize): saturates at its encoding's range, decided in float64
+  before any conversion (NaN -> 0, +-inf -> +-limit), so no input is undefined;
 - spike counts of the rate readout: never overflow (at most C per neuron);
 - weights, biases and thresholds: chosen at compile time to fit; quantize() reports clipping.
 
@@ -82,11 +83,25 @@ def round_to_int(x: np.ndarray) -> np.ndarray:
     return (np.sign(x) * np.floor(np.abs(x) + 0.5)).astype(np.int64)
 
 
+def saturating_round(x: np.ndarray, bits: int) -> tuple[np.ndarray, int]:
+    """round_half_away(x) saturated to +-(2^(bits-1) - 1), decided in float64 before any
+    conversion to an integer, so every input has one defined result: NaN -> 0, +-inf and
+    values beyond the range -> +-limit. bits <= 53 (the limit is exact in float64).
+    Returns (int64 values, how many were saturated or NaN)."""
+    if bits > 53:
+        raise ValueError(f"saturating_round takes at most 53 bits, got {bits}")
+    limit = float((1 << (bits - 1)) - 1)
+    x = np.asarray(x, dtype=np.float64)
+    outside = np.isnan(x) | (np.abs(x) >= limit + 0.5)
+    clipped = np.clip(np.where(np.isnan(x), 0.0, x), -limit, limit)
+    return round_to_int(clipped), int(np.count_nonzero(outside))
+
+
 def quantize(x: np.ndarray, scale: float, bits: int) -> tuple[np.ndarray, int]:
-    """(round(x * scale) saturated to `bits`, number of saturated values); x * scale in
-    float64."""
-    q = round_to_int(np.asarray(x, dtype=np.float64) * scale)
-    return saturate(q, bits), saturation_count(q, bits)
+    """saturating_round(x * scale, bits): (values, number saturated); x * scale in float64."""
+    with np.errstate(invalid="ignore", over="ignore"):  # inf * scale, NaN: defined above
+        scaled = np.asarray(x, dtype=np.float64) * scale
+    return saturating_round(scaled, bits)
 
 
 def encode_mant_exp(value: np.ndarray, mant_bits: int, exp_bits: int):
@@ -104,8 +119,9 @@ def encode_mant_exp(value: np.ndarray, mant_bits: int, exp_bits: int):
 def inject(x: np.ndarray, scale: np.ndarray, bits: int, mant_bits: int, exp_bits: int):
     """The Quantize op: the float layer-1 current as an integer injected current.
 
-    q = saturate(round(x * scale), bits); with exp_bits > 0, q -> mant << exp (Loihi's bias
-    encoding, mant signed mant_bits, exp < 2^exp_bits). Returns (q, saturated count)."""
+    q = saturating_round(x * scale, bits) (NaN -> 0, +-inf -> +-limit); with exp_bits > 0,
+    q -> mant << exp (Loihi's bias encoding, mant signed mant_bits, exp < 2^exp_bits).
+    Returns (q, saturated count)."""
     q, saturated = quantize(x, scale, bits)
     if exp_bits:
         mant, exp = encode_mant_exp(q, mant_bits, exp_bits)
@@ -170,8 +186,9 @@ def dense_float32(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.nda
     x = np.asarray(x, dtype=np.float32)
     w = np.asarray(weight, dtype=np.float32)
     acc = np.broadcast_to(np.asarray(bias, dtype=np.float32), (x.shape[0], w.shape[0])).copy()
-    for j in range(w.shape[1]):
-        acc += x[:, j:j + 1] * w[:, j]
+    with np.errstate(over="ignore", invalid="ignore"):  # IEEE inf and NaN, as the C computes
+        for j in range(w.shape[1]):
+            acc += x[:, j:j + 1] * w[:, j]
     return acc
 
 

@@ -293,8 +293,9 @@ class HostDense(_Matrix):
 
 @dataclass(frozen=True, eq=False)
 class Quantize(_Vector):
-    """q = saturate(round_half_away(x * scale), bits), per element (scale is per neuron); with
-    exp_bits > 0, q is then rounded to the nearest mant << exp (signed mant_bits mantissa,
+    """q = saturate(round_half_away(x * scale), bits), per element (scale is per neuron),
+    decided in float64 before any conversion: NaN -> 0, +-inf -> +-(2^(bits-1) - 1), bits <= 53;
+    with exp_bits > 0, q is then rounded to the nearest mant << exp (signed mant_bits mantissa,
     exp in [0, 2^exp_bits)), Loihi's bias encoding for the injected current."""
 
     scale: np.ndarray
@@ -306,7 +307,7 @@ class Quantize(_Vector):
 
     def __post_init__(self):
         _check_vector(self, "scale")
-        _check_positive_int(self, "bits")
+        _check_positive_int(self, "bits", 53)
         if self.exp_bits:
             _check_positive_int(self, "exp_bits", 5)
             _check_positive_int(self, "mant_bits", 32)

@@ -3,7 +3,7 @@
 Every value below was computed by hand from the op docstrings (snncompile.ir.ops); float cases
 use values exact in binary, so float32 and float64 backends must match them exactly. Each case
 holds one observation; `spikes` and `membranes` list one value per cycle of the named node's
-first neuron.
+first neuron, or, for a layer of several neurons, one such list per neuron.
 """
 
 from __future__ import annotations
@@ -55,8 +55,8 @@ def _int_head(graph: Graph, source: str, cycles: int) -> None:
 
 
 def _int_neuron(neuron, cycles: int, scale: float = 64.0, bits: int = 24,
-                recurrent=None) -> Graph:
-    """x -> HostDense (w = 1) -> Quantize -> neuron [+ rec] -> counts -> head -> y."""
+                recurrent=None, delay: int = 1) -> Graph:
+    """x -> HostDense (w = 1) -> Quantize -> neuron [+ rec over `delay`] -> counts -> head."""
     graph = Graph({"cycles": cycles})
     graph.add("x", ops.Input(1))
     graph.add("fc", ops.HostDense(np.ones((1, 1), np.float32), np.zeros(1, np.float32)), "x")
@@ -64,9 +64,42 @@ def _int_neuron(neuron, cycles: int, scale: float = 64.0, bits: int = 24,
     graph.add("lif", neuron, "q")
     if recurrent is not None:
         graph.add("rec", ops.IntDense(np.array([[recurrent[0]]], np.int8),
-                                      np.array([recurrent[1]], np.int64), 0, 24), [("lif", 1)])
+                                      np.array([recurrent[1]], np.int64), 0, 24),
+                  [("lif", delay)])
         graph.connect("rec", "lif")
     _int_head(graph, "lif", cycles)
+    return graph
+
+
+def _int_three_neurons() -> Graph:
+    """x -> HostDense (w = 1, 0.5, -1) -> Quantize (64) -> 3 LIFs (thresholds 64, 40, 64) ->
+    counts -> identity head -> y / 6."""
+    graph = Graph({"cycles": 6})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.HostDense(np.array([[1.0], [0.5], [-1.0]], np.float32),
+                                  np.zeros(3, np.float32)), "x")
+    graph.add("q", ops.Quantize(np.full(3, 64.0), 24), "fc")
+    graph.add("lif", ops.IntLIF(np.array([64, 40, 64]), 2048, "subtract", 24), "q")
+    graph.add("rate", ops.IntRateReadout(3), "lif")
+    graph.add("head", ops.IntDense(np.eye(3, dtype=np.int8), np.zeros(3, np.int64), 0, 32),
+              "rate")
+    graph.add("scale", ops.Dequantize(np.full(3, 1 / 6)), "head")
+    graph.add("y", ops.Output(3), "scale")
+    return graph
+
+
+def _int_two_layers() -> Graph:
+    """Layer 1 (threshold 16, beta 0) spikes every cycle on a current of 48; its synapses (100)
+    drive layer 2 (threshold 90, d = 2048): the case of the chip's timing modes."""
+    graph = Graph({"cycles": 3})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.HostDense(np.ones((1, 1), np.float32), np.zeros(1, np.float32)), "x")
+    graph.add("q", ops.Quantize(_one(64.0), 24), "fc")
+    graph.add("lif1", ops.IntLIF(np.array([16]), 4096, "subtract", 24), "q")
+    graph.add("fc2", ops.IntDense(np.array([[100]], np.int8), np.zeros(1, np.int64), 0, 24),
+              "lif1")
+    graph.add("lif", ops.IntLIF(np.array([90]), 2048, "subtract", 24), "fc2")
+    _int_head(graph, "lif", 3)
     return graph
 
 
@@ -166,6 +199,33 @@ INT_CASES = [
     Case("int_recurrent_lif", lambda: _int_neuron(
         ops.IntLIF(np.array([64]), 2048, "subtract", 24), 6, recurrent=(-32, 16)), (0.75,),
         (3 / 6,), {"lif": [0, 1, 0, 1, 0, 1]}, {"lif": [64, 96, 16, 72, 4, 66]}, True),
+    # rec = 16 - 32 s[t - delay]; current 48 + rec
+    Case("int_recurrent_lif_delay_2", lambda: _int_neuron(
+        ops.IntLIF(np.array([64]), 2048, "subtract", 24), 6, recurrent=(-32, 16), delay=2),
+        (0.75,), (2 / 6,), {"lif": [0, 1, 0, 0, 1, 0]}, {"lif": [64, 96, 48, 56, 92, 46]}, True),
+    Case("int_recurrent_lif_delay_3", lambda: _int_neuron(
+        ops.IntLIF(np.array([64]), 2048, "subtract", 24), 6, recurrent=(-32, 16), delay=3),
+        (0.75,), (3 / 6,), {"lif": [0, 1, 0, 1, 0, 1]}, {"lif": [64, 96, 48, 88, 12, 70]}, True),
+    # currents 48, 24, -48: neuron 1 crosses 40 once, neuron 2 decays toward zero from below
+    Case("int_three_neurons", _int_three_neurons, (0.75,), (2 / 6, 1 / 6, 0.0),
+         {"lif": [[0, 1, 0, 0, 1, 0], [0, 0, 1, 0, 0, 0], [0] * 6]},
+         {"lif": [[48, 72, 20, 58, 77, 22], [24, 36, 42, 5, 26, 37],
+                  [-48, -72, -84, -90, -93, -94]]}, True),
+    Case("int_two_layers", _int_two_layers, (0.75,), (2 / 3,),
+         {"lif1": [1, 1, 1], "lif": [1, 0, 1]}, {"lif1": [48, 32, 32], "lif": [100, 60, 130]},
+         True),
 ]
+
+# The chip's hardware timing (backends/loihi/sim.py): a spike reaches the next layer one
+# timestep later. "truncate" runs C = 3 timesteps (layer 2 gets input at t = 1, 2 only);
+# "extend" runs C + depth - 1 = 4 and counts the last 3. Same graph as int_two_layers.
+HARDWARE_CASES = {
+    "truncate": Case("int_two_layers_hardware_truncate", _int_two_layers, (0.75,), (1 / 3,),
+                     {"lif1": [1, 1, 1], "lif": [0, 1, 0]},
+                     {"lif1": [48, 32, 32], "lif": [0, 100, 60]}, True),
+    "extend": Case("int_two_layers_hardware_extend", _int_two_layers, (0.75,), (2 / 3,),
+                   {"lif1": [1, 1, 1, 1], "lif": [0, 1, 0, 1]},
+                   {"lif1": [48, 32, 32, 32], "lif": [0, 100, 60, 130]}, True),
+}
 
 CASES = FLOAT_CASES + INT_CASES

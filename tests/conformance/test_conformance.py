@@ -1,15 +1,19 @@
-"""The conformance suite: every case on every registered backend, through the uniform run()."""
+"""The conformance suite: every case on every registered backend, through the uniform run();
+the chip simulator's two engines (C kernel, Python model) on their own, in both timings."""
 
 import numpy as np
 import pytest
 
 from snncompile import backends
+from snncompile.backends.loihi import profile_of
+from snncompile.backends.loihi.sim import Simulator
 from snncompile.ir.lint import verify
-from tests.conformance.cases import CASES
+from tests.conformance.cases import CASES, HARDWARE_CASES, INT_CASES
 from tests.conformance.exclusions import EXCLUDED
 
 PAIRS = [(b, c) for b in backends.BACKENDS for c in CASES
          if (b, "integer" if c.integer else "float") not in EXCLUDED]
+ENGINES = ("kernel", "model")
 
 
 def test_every_backend_runs_cases_and_every_case_runs_somewhere():
@@ -17,15 +21,45 @@ def test_every_backend_runs_cases_and_every_case_runs_somewhere():
     assert {c.name for _, c in PAIRS} == {c.name for c in CASES}
 
 
+def _per_neuron(trace: np.ndarray, expected: list) -> list:
+    """The recorded (cycles, batch, neurons) trace of observation 0 in the case's shape: one
+    list over cycles (one neuron) or one list per neuron."""
+    if isinstance(expected[0], list):
+        return trace[:, 0, :].T.tolist()
+    return trace[:, 0, 0].tolist()
+
+
+def _check(result, case) -> None:
+    assert result.outputs[0].tolist() == pytest.approx(list(case.outputs), abs=1e-7)
+    for node, expected in case.spikes.items():
+        assert _per_neuron(result.spikes[node], expected) == expected, node
+    for node, expected in case.membranes.items():
+        assert _per_neuron(result.membranes[node], expected) == expected, node
+
+
 @pytest.mark.parametrize("backend,case", PAIRS, ids=[f"{b}-{c.name}" for b, c in PAIRS])
 def test_case(backend, case):
     graph = verify(case.build())
-    result = backends.run(backend, graph, np.array([case.obs]), record=("spikes", "membranes"))
-    assert result.outputs[0].tolist() == pytest.approx(list(case.outputs), abs=1e-7)
-    for node, expected in case.spikes.items():
-        assert result.spikes[node][:, 0, 0].tolist() == expected, node
-    for node, expected in case.membranes.items():
-        assert result.membranes[node][:, 0, 0].tolist() == expected, node
+    _check(backends.run(backend, graph, np.array([case.obs]), record=("spikes", "membranes")),
+           case)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("case", INT_CASES, ids=[c.name for c in INT_CASES])
+def test_both_chip_engines_meet_every_integer_case(case, engine):
+    """The C kernel itself (spikes and membranes recorded from it) and the Python model."""
+    graph = verify(case.build())
+    sim = Simulator(graph, profile_of(graph))
+    _check(sim.run(np.array([case.obs]), ("spikes", "membranes"), engine=engine), case)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("window", sorted(HARDWARE_CASES))
+def test_hardware_timing_meets_the_hand_computed_case(window, engine):
+    case = HARDWARE_CASES[window]
+    graph = verify(case.build())
+    sim = Simulator(graph, profile_of(graph), timing="hardware", window=window)
+    _check(sim.run(np.array([case.obs]), ("spikes", "membranes"), engine=engine), case)
 
 
 @pytest.mark.parametrize("kind", sorted({k for _, k in EXCLUDED}))

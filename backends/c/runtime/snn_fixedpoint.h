@@ -30,12 +30,6 @@ static inline int64_t snn_saturate(int64_t x, int bits) {
     return x > limit ? limit : (x < -limit ? -limit : x);
 }
 
-/* fixedpoint.decay: sign(v) ((|v| (4096 - d)) >> 12), |v| < 2^32 so the product < 2^44 */
-static inline int64_t snn_decay(int64_t v, int64_t d) {
-    const int64_t magnitude = ((v < 0 ? -v : v) * (SNN_DECAY_UNIT - d)) >> SNN_DECAY_BITS;
-    return v < 0 ? -magnitude : magnitude;
-}
-
 /* fixedpoint.shift: x 2^k for k >= 0 (a multiplication), floor(x / 2^-k) for k < 0 */
 static inline int64_t snn_shift(int64_t x, int k) {
     if (k >= 0) return x * ((int64_t)1 << k);
@@ -61,26 +55,49 @@ static inline int64_t snn_mant_exp(int64_t q, int mant_bits, int exp_bits) {
     return mant * ((int64_t)1 << e);
 }
 
-/* fixedpoint.inject: saturate(round(x scale), bits), then the mantissa/exponent encoding */
+/* fixedpoint.saturating_round: round half away from zero, saturated to +-(2^(bits-1) - 1),
+ * decided in double before any conversion (NaN -> 0, +-inf -> +-limit), bits <= 53 */
+static inline int64_t snn_saturating_round(double x, int bits) {
+    const double limit = (double)(((int64_t)1 << (bits - 1)) - 1);
+    if (x != x) return 0;
+    const double clipped = x > limit ? limit : (x < -limit ? -limit : x);
+    const double magnitude = floor(fabs(clipped) + 0.5);
+    if (bits <= 32) {  /* the FPU converts it (double to int64_t is a library call on a 32-bit
+                        * core) */
+        const int32_t m = (int32_t)magnitude;
+        return clipped < 0 ? -m : m;
+    }
+    return clipped < 0 ? -(int64_t)magnitude : (int64_t)magnitude;
+}
+
+/* fixedpoint.inject: saturating_round(x scale, bits), then the mantissa/exponent encoding */
 static inline int64_t snn_inject(float x, double scale, int bits, int mant_bits,
                                  int exp_bits) {
-    const double scaled = (double)x * scale;
-    if (!exp_bits && bits <= 32 && fabs(scaled) < (double)(((int64_t)1 << (bits - 1)) - 1)) {
-        /* no saturation and a result that fits int32_t: the FPU converts it (a double to
-         * int64_t conversion is a library call on a 32-bit core) */
-        const int32_t magnitude = (int32_t)floor(fabs(scaled) + 0.5);
-        return scaled < 0 ? -magnitude : magnitude;
-    }
-    const int64_t q = snn_saturate(snn_round(scaled), bits);
+    const int64_t q = snn_saturating_round((double)x * scale, bits);
     return exp_bits ? snn_mant_exp(q, mant_bits, exp_bits) : q;
 }
 
-/* fixedpoint.int_dense, event-driven: acc (int64) += count x weight row, for every input j
- * with a non-zero count; then y = wrap(shift(acc, k) + b, bits) */
-static inline void snn_add_row(int64_t *acc, const int8_t *row, int64_t count, int n) {
-    for (int i = 0; i < n; i++) acc[i] += count * row[i];
+/* snn_inject without double, for a power-of-two scale (a normal float), no exponent encoding
+ * and bits <= 32: an FPU with single precision only needs no soft double. Equal to snn_inject:
+ * x scale is exact in float unless it overflows to inf (the exact product is then beyond the
+ * range, so both saturate) or lies below 2^-126 (both round to 0); floor(|y|) = (uint32_t)|y|
+ * for 0 <= |y| < 2^31, |y| - floor(|y|) is exact, and round half away = floor + (fraction >=
+ * 1/2). */
+static inline int32_t snn_inject_pow2f(float x, float scale, int bits) {
+    const float scaled = x * scale;
+    const uint32_t limit = (uint32_t)(((int64_t)1 << (bits - 1)) - 1);
+    if (scaled != scaled) return 0;
+    const float magnitude = fabsf(scaled);
+    uint32_t q = limit;
+    if (magnitude < 2147483648.0f) {
+        const uint32_t whole = (uint32_t)magnitude;
+        const uint32_t rounded = whole + (magnitude - (float)whole >= 0.5f);
+        q = rounded < limit ? rounded : limit;
+    }
+    return scaled < 0 ? -(int32_t)q : (int32_t)q;
 }
 
+/* fixedpoint.int_dense's output: y = wrap(shift(acc, k) + b, bits), acc the accumulated rows */
 static inline int64_t snn_dense_out(int64_t acc, int shift, int64_t bias, int bits) {
     if (bits == 32 && shift >= 0 && shift < 32 && bias == (int32_t)bias) {
         /* wrap to 32 bits = arithmetic modulo 2^32: on uint32_t, the same value */
@@ -90,26 +107,11 @@ static inline int64_t snn_dense_out(int64_t acc, int shift, int64_t bias, int bi
     return snn_wrap(snn_shift(acc, shift) + bias, bits);
 }
 
-/* fixedpoint.lif_step for one neuron: reset 0 subtract, 1 zero; returns the spike */
-static inline int snn_lif_step(int64_t *v, int prev_spike, int64_t current, int64_t d,
-                               int64_t thr, int reset, int v_bits) {
-    const int64_t raw = reset == 0 ? snn_decay(*v, d) + current - prev_spike * thr
-                                   : snn_decay(*v * (1 - prev_spike), d) + current;
-    *v = snn_saturate(raw, v_bits);
-    return *v > thr;
-}
+/* Neurons with states of at most 32 bits (every target's v_bits and current_bits), in the
+ * instructions of a 32-bit core (one 32 x 32 -> 64 multiply for the decay, 32-bit accumulators
+ * for 8-bit weight rows). */
 
-/* fixedpoint.cuba_lif_step for one neuron */
-static inline int snn_cuba_lif_step(int64_t *u, int64_t *v, int prev_spike, int64_t current,
-                                    int64_t du, int64_t dv, int64_t thr, int reset,
-                                    int current_bits, int v_bits) {
-    *u = snn_wrap(snn_decay(*u, du) + current, current_bits);
-    return snn_lif_step(v, prev_spike, *u, dv, thr, reset, v_bits);
-}
-
-/* 32-bit variants for states of at most 32 bits (every target's v_bits and current_bits):
- * the same values as the int64 functions above, in the instructions of a 32-bit core (one
- * 32 x 32 -> 64 multiply for the decay, 32-bit accumulators for 8-bit weight rows). */
+/* fixedpoint.decay: sign(v) ((|v| (4096 - d)) >> 12), the product < 2^44 */
 static inline int64_t snn_decay32(int32_t v, int32_t d) {
     /* |v| on uint32_t: -2^31 (a wrapped current) has no int32_t magnitude */
     const uint32_t magnitude = v < 0 ? 0u - (uint32_t)v : (uint32_t)v;
@@ -118,6 +120,7 @@ static inline int64_t snn_decay32(int32_t v, int32_t d) {
     return v < 0 ? -(int64_t)kept : (int64_t)kept;
 }
 
+/* fixedpoint.lif_step for one neuron (reset 0 subtract, 1 zero); returns the spike */
 static inline int snn_lif_step32(int32_t *v, int prev_spike, int64_t current, int32_t d,
                                  int32_t thr, int reset, int v_bits) {
     const int64_t kept = (reset == 1 && prev_spike) ? 0 : snn_decay32(*v, d);
@@ -126,6 +129,7 @@ static inline int snn_lif_step32(int32_t *v, int prev_spike, int64_t current, in
     return *v > thr;
 }
 
+/* fixedpoint.cuba_lif_step for one neuron */
 static inline int snn_cuba_lif_step32(int32_t *u, int32_t *v, int prev_spike, int64_t current,
                                       int32_t du, int32_t dv, int32_t thr, int reset,
                                       int current_bits, int v_bits) {

@@ -4,17 +4,46 @@
 
 int64_t shim_wrap(int64_t x, int bits) { return snn_wrap(x, bits); }
 int64_t shim_saturate(int64_t x, int bits) { return snn_saturate(x, bits); }
-int64_t shim_decay(int64_t v, int64_t d) { return snn_decay(v, d); }
 int64_t shim_shift(int64_t x, int k) { return snn_shift(x, k); }
 int64_t shim_round(double x) { return snn_round(x); }
+int64_t shim_saturating_round(double x, int bits) { return snn_saturating_round(x, bits); }
 int64_t shim_inject(float x, double scale, int bits, int mant_bits, int exp_bits) {
     return snn_inject(x, scale, bits, mant_bits, exp_bits);
 }
-int shim_lif_step(int64_t *v, int prev, int64_t current, int64_t d, int64_t thr, int reset,
-                  int v_bits) {
-    return snn_lif_step(v, prev, current, d, thr, reset, v_bits);
+int64_t shim_inject_pow2f(float x, float scale, int bits) {
+    return snn_inject_pow2f(x, scale, bits);
+}
+int64_t shim_dense_out(int64_t acc, int shift, int64_t bias, int bits) {
+    return snn_dense_out(acc, shift, bias, bits);
 }
 int64_t shim_decay32(int32_t v, int32_t d) { return snn_decay32(v, d); }
+
+/* One neuron through `steps` cycles of snn_lif_step32 / snn_cuba_lif_step32 (the generic
+ * neuron path of the emitted code) from rest: membranes, currents and spikes. */
+void shim_lif_step32_run(const int64_t *currents, int steps, int32_t d, int32_t thr, int reset,
+                         int v_bits, int64_t *v_out, int *s_out) {
+    int32_t v = 0;
+    int s = 0;
+    for (int t = 0; t < steps; t++) {
+        s = snn_lif_step32(&v, s, currents[t], d, thr, reset, v_bits);
+        v_out[t] = v;
+        s_out[t] = s;
+    }
+}
+
+void shim_cuba_lif_step32_run(const int64_t *currents, int steps, int32_t du, int32_t dv,
+                              int32_t thr, int reset, int current_bits, int v_bits,
+                              int64_t *u_out, int64_t *v_out, int *s_out) {
+    int32_t u = 0, v = 0;
+    int s = 0;
+    for (int t = 0; t < steps; t++) {
+        s = snn_cuba_lif_step32(&u, &v, s, currents[t], du, dv, thr, reset, current_bits,
+                                v_bits);
+        u_out[t] = u;
+        v_out[t] = v;
+        s_out[t] = s;
+    }
+}
 
 /* One neuron through `steps` cycles of the 32-bit kernel from rest: membranes and spikes. */
 void shim_lif32_run(const int32_t *currents, int steps, int32_t d, int32_t thr, int reset_zero,

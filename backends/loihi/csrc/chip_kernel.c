@@ -18,6 +18,9 @@
  *   readouts: per readout [layer, out_off]
  * Counters per core: synaptic_ops, active, idle, spikes, messages, in_tile, hops_ew, hops_ns,
  * barrier_syncs (the order of snncompile.integer.energy.COUNTERS, host messages excluded).
+ * Traces (optional, NULL when not recorded): per drone and timestep, every neuron's spike
+ * (trace_s, uint8) and membrane v (trace_v, int64), (batch x timesteps x neurons), the layers at
+ * their offsets.
  */
 #include <stdint.h>
 #include <stdlib.h>
@@ -176,14 +179,23 @@ static void layer_step(const Net *net, int l, int t, const int64_t *layer_off,
     d->count[slot * net->n_layers + l] = n_spk;
 }
 
+/* Copies one timestep's spikes and membranes of every neuron into the traces. */
+static void record_timestep(const Drone *d, int slot, int64_t total, uint8_t *trace_s,
+                            int64_t *trace_v) {
+    if (trace_s) memcpy(trace_s, d->mask + (int64_t)slot * total, (size_t)total);
+    if (trace_v) memcpy(trace_v, d->v, sizeof(int64_t) * (size_t)total);
+}
+
 /* Runs drones [0, batch): held (batch x held_total) int64 injected currents; readout counts
- * (batch x ro_total) int64 are written; counters (n_cores x K_FIELDS) are accumulated. */
+ * (batch x ro_total) int64 are written; counters (n_cores x K_FIELDS) are accumulated; the
+ * traces, when given, are written. */
 int chip_run(int batch, int timesteps, int readout_from, int n_layers, int n_syn, int n_prog,
              int n_ro, int ring, int n_cores, const int64_t *layers, const int64_t *cores,
              const int64_t *inputs, const int64_t *syns, const int64_t *program,
              const int64_t *readouts, const int8_t *weights, const int64_t *biases,
              const int64_t *thresholds, const int64_t *held, const int64_t *held_off,
-             int64_t held_total, int64_t *counts, int64_t ro_total, int64_t *counters) {
+             int64_t held_total, int64_t *counts, int64_t ro_total, int64_t *counters,
+             uint8_t *trace_s, int64_t *trace_v) {
     Net net = {n_layers, n_syn, n_prog, n_ro, ring, layers, cores, inputs, syns, program,
                readouts, weights, biases, thresholds};
     int64_t layer_off[n_layers + 1], syn_off[n_syn + 1];
@@ -223,8 +235,11 @@ int chip_run(int batch, int timesteps, int readout_from, int n_layers, int n_syn
                                held_off, syn_off, &d, counters);
             }
             for (int c = 0; c < n_cores; c++) counters[c * K_FIELDS + K_BAR] += 1;
-            if (t < readout_from) continue;
             const int slot = t % ring;
+            const int64_t at = ((int64_t)b * timesteps + t) * total;
+            record_timestep(&d, slot, total, trace_s ? trace_s + at : NULL,
+                            trace_v ? trace_v + at : NULL);
+            if (t < readout_from) continue;
             for (int q = 0; q < n_ro; q++) {
                 const int64_t l = readouts[2 * q];
                 const uint8_t *m = d.mask + (int64_t)slot * total + layer_off[l];

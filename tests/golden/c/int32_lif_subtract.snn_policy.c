@@ -16,8 +16,8 @@ static const float w_fc[1][1] = {
 static const float b_fc[1] = {
     0x0.0p+0f
 };
-static const double scale_q[1] = {
-    0x1.0000000000000p+6
+static const float scale_q[1] = {
+    0x1.0000000000000p+6f
 };
 static const int32_t neg_thr_lif[8] = {
     -64, -2147483648, -2147483648, -2147483648, -2147483648, -2147483648, -2147483648, -2147483648
@@ -60,7 +60,7 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     for (int i = 0; i < 1; i++)
         v_fc[i] = snn_dense_float32(v_x, w_fc[i], b_fc[i], 1);
     for (int i = 0; i < 1; i++)
-        v_q[i] = (int32_t)snn_inject(v_fc[i], scale_q[i], 32, 0, 0);
+        v_q[i] = snn_inject_pow2f(v_fc[i], scale_q[i], 32);
     snn_policy_reset();
     for (int t = 0; t < SNN_CYCLES; t++) {
     #ifdef SNN_TRACE

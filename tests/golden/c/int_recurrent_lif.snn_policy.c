@@ -16,8 +16,8 @@ static const float w_fc[1][1] = {
 static const float b_fc[1] = {
     0x0.0p+0f
 };
-static const double scale_q[1] = {
-    0x1.0000000000000p+6
+static const float scale_q[1] = {
+    0x1.0000000000000p+6f
 };
 static const int8_t b_rec[1] = {
     16
@@ -44,7 +44,7 @@ static int32_t v_q[8];
 static int32_t v_rec[8];
 static int32_t mem_lif[1];
 static uint8_t spk_lif[1];
-static int16_t list_lif[1];
+static int16_t list_lif[8];
 static int count_lif;
 #ifdef SNN_TRACE
 int64_t snn_policy_trace_mem_lif[6][1];
@@ -68,14 +68,14 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     for (int i = 0; i < 1; i++)
         v_fc[i] = snn_dense_float32(v_x, w_fc[i], b_fc[i], 1);
     for (int i = 0; i < 1; i++)
-        v_q[i] = (int32_t)snn_inject(v_fc[i], scale_q[i], 24, 0, 0);
+        v_q[i] = snn_inject_pow2f(v_fc[i], scale_q[i], 24);
     snn_policy_reset();
     for (int t = 0; t < SNN_CYCLES; t++) {
         {
             int32_t acc[1] = {0};
-            const int n_spikes = (t >= 1 ? hist_count_lif[((t - 1) % 1)] : 0);
+            const int n_spikes = (t >= 1 ? hist_count_lif[((t + 0) % 1)] : 0);
             for (int q = 0; q < n_spikes; q++)
-                snn_add_spike_row(acc, wt_rec[hist_lif[((t - 1) % 1)][q]], 1);
+                snn_add_spike_row(acc, wt_rec[hist_lif[((t + 0) % 1)][q]], 1);
             SNN_COUNT(snn_synops, (uint64_t)n_spikes * 1);
             for (int i = 0; i < 1; i++)
                 v_rec[i] = (int32_t)snn_dense_out(acc[i], 0, b_rec[i], 24);

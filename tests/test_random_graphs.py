@@ -1,0 +1,115 @@
+"""Random integer graphs at their edges, against numpy-int (the oracle: fixedpoint.py run by
+the reference backend): through quantize, place and emit-c into a C program built with every
+sanitizer, and through the chip simulator's C kernel (spikes and membranes recorded from it).
+
+Graphs: tests/graphs.random_float_case (1-3 layers of 1-257 neurons, LIF and CubaLIF, both
+resets, recurrence over delays 1-3, weights from 1e-3 to 1e3 with outliers, 1-64 cycles, for
+loihi1, loihi2 or cortex-m7). Observations: tests/graphs.extreme_observations (up to 1e8 times
+the calibration range, +-inf, NaN). A graph whose numbers a target cannot express is refused
+with a one-line error naming the node; at least MIN_GRAPHS must compile."""
+
+import shutil
+import subprocess
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from snncompile.backends import numpy_ref
+from snncompile.backends.c.emit import emit_c
+from snncompile.backends.c.host import RUNTIME, write_sources
+from snncompile.backends.loihi.sim import Simulator
+from snncompile.integer.placement import place
+from snncompile.integer.quantize import QuantizationError, quantize
+from snncompile.integer.targets import get_profile
+from tests.graphs import extreme_observations, random_float_case
+
+SEEDS = range(80)
+MIN_GRAPHS = 50
+SANITIZE = ["-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-ffp-contract=off",
+            "-fsanitize=undefined,address,float-cast-overflow", "-fno-sanitize-recover=all"]
+MAIN = ('#include <stdio.h>\n#include "snn_policy.h"\n'
+        'int main(void) {\n    const int mismatches = snn_policy_selftest();\n'
+        '    printf("%d\\n", mismatches);\n    return mismatches != 0;\n}\n')
+CC = shutil.which("gcc") or shutil.which("cc")
+
+
+def _compiled(seed: int):
+    graph, target, allow, calibration = random_float_case(seed)
+    profile = get_profile(target)
+    with np.errstate(all="ignore"):
+        int_graph = place(quantize(graph, profile, calibration, allow)[0], profile)
+    return int_graph, extreme_observations(calibration, seed)
+
+
+@pytest.fixture(scope="module")
+def cases():
+    """{seed: (integer graph, observations)} of the graphs that compile; refusals listed."""
+    compiled, refused = {}, {}
+    for seed in SEEDS:
+        try:
+            compiled[seed] = _compiled(seed)
+        except QuantizationError as err:
+            refused[seed] = str(err)
+    return compiled, refused
+
+
+def test_enough_random_graphs_compile_and_refusals_name_the_node(cases):
+    compiled, refused = cases
+    assert len(compiled) >= MIN_GRAPHS, f"{len(compiled)} of {len(SEEDS)} compiled"
+    for message in refused.values():
+        assert message.startswith("node '") and "\n" not in message
+
+
+def _build_and_run(folder: Path, graph, obs: np.ndarray) -> tuple[int, str]:
+    obs32 = obs.astype(np.float32)
+    with np.errstate(all="ignore"):
+        expected = numpy_ref.run(graph, obs32.astype(np.float64)).outputs
+    write_sources(emit_c(graph, obs32, expected), folder)
+    (folder / "main.c").write_text(MAIN)
+    build = subprocess.run([CC, *SANITIZE, f"-I{folder}", f"-I{RUNTIME}", str(folder / "main.c"),
+                            str(folder / "snn_policy.c"), "-lm", "-o", str(folder / "selftest")],
+                           capture_output=True, text=True)
+    if build.returncode:
+        return -1, build.stderr.strip()[:400]
+    run = subprocess.run([str(folder / "selftest")], capture_output=True, text=True, timeout=120)
+    return run.returncode, (run.stdout + run.stderr).strip()[:400]
+
+
+@pytest.mark.skipif(CC is None, reason="needs a C compiler (package gcc)")
+def test_random_graphs_in_sanitized_c_are_bit_exact_with_numpy_int(cases, tmp_path):
+    """Every compiled graph's self-test (the extreme observations, numpy-int's actions) built
+    with -fsanitize=undefined,address,float-cast-overflow -fno-sanitize-recover=all under
+    -Wall -Wextra -pedantic -Werror: it builds, runs clean and matches bit for bit."""
+    compiled, _ = cases
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        outcomes = dict(zip(compiled, pool.map(
+            lambda seed: _build_and_run(tmp_path / f"g{seed}", *compiled[seed]), compiled)))
+    failed = {seed: text for seed, (code, text) in outcomes.items() if code != 0}
+    assert not failed, f"{len(failed)} of {len(compiled)} graphs failed: {failed}"
+
+
+def _on_the_chip(graph):
+    """The graph on a simulated chip: as placed for its Loihi target; an MCU graph (32-bit
+    states, int8 weights) placed for loihi2, where the kernel runs the same integer ops."""
+    if graph.attrs["target"] in ("loihi1", "loihi2"):
+        return graph, graph.attrs["target"]
+    attrs = {k: v for k, v in graph.attrs.items() if k not in ("target", "placement")}
+    return place(graph.map_ops(lambda name, op: op, attrs), get_profile("loihi2")), "loihi2"
+
+
+def test_random_graphs_on_the_chip_kernel_are_bit_exact_with_numpy_int(cases):
+    """Outputs, spikes and membranes of every cycle recorded from the C kernel itself."""
+    compiled, _ = cases
+    record = ("spikes", "membranes")
+    for seed, (graph, obs) in compiled.items():
+        chip_graph, target = _on_the_chip(graph)
+        with np.errstate(all="ignore"):
+            ours = Simulator(chip_graph, target).run(obs, record, engine="kernel")
+            reference = numpy_ref.run(graph, obs, record=record)
+        assert ours.outputs.tobytes() == reference.outputs.tobytes(), f"seed {seed}"
+        for layer in graph.neuron_nodes():
+            assert np.array_equal(ours.spikes[layer], reference.spikes[layer]), (seed, layer)
+            assert np.array_equal(ours.membranes[layer], reference.membranes[layer]), \
+                (seed, layer)
