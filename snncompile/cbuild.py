@@ -39,10 +39,17 @@ def cache_dir() -> Path:
 
 
 def first_error(output: str) -> str:
-    """The line of a compiler's output worth showing: the first that says "error", else the
-    first line (gcc starts with "In file included from ..." when the error is in a header)."""
+    """The line of a compiler's output worth showing: the first that says "error" (gcc starts
+    with "In file included from ..." when the error is in a header), else the linker's own
+    reason ("region `CODE' overflowed by ..."), never collect2's "ld returned 1 exit status"
+    when a better line exists; else the first line."""
     lines = output.strip().splitlines()
-    return next((line for line in lines if "error" in line.lower()), lines[0] if lines else "")
+    useful = [line for line in lines if not line.startswith("collect2:")]
+    for wanted in ("error", "overflow", "ld:"):
+        found = next((line for line in useful if wanted in line.lower()), None)
+        if found:
+            return found
+    return lines[0] if lines else ""
 
 
 def build_library(name: str, sources: dict[Path, list[str]], common_flags: list[str],

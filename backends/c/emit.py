@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from snncompile.errors import SnnCompileError
+from snncompile.integer import mcu_layout
 from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 from snncompile.ir.schedule import schedule
@@ -34,7 +35,7 @@ def _c_name(node: str) -> str:
 
 
 def _padded(size: int) -> int:
-    return -(-size // 8) * 8
+    return mcu_layout.padded(size)
 
 
 def _wrap32(values: np.ndarray) -> np.ndarray:
@@ -184,7 +185,7 @@ class _Emitter:
             raise SnnCompileError(f"{self.g.line(node)}: the C emitter takes 8-bit weights")
         # wrapped to current_bits: a 32-bit current fits int32_t (the usual case)
         self.declare(node, "int32_t" if op.current_bits <= 32 else "int64_t")
-        if op.current_bits == 32 and op.shift >= 0 and not self.g.op(edge.source).traits.readout:
+        if mcu_layout.uses_int32_rows(op, not self.g.op(edge.source).traits.readout):
             return self._spike_dense32(node, op, edge, group)
         self.unit.data += [_array(_int_type(op.bias), f"b_{n}", op.bias),
                            _array("int8_t", f"wt_{n}", op.weight.T)]

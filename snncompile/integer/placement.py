@@ -21,7 +21,9 @@ import math
 import networkx as nx
 
 from snncompile.errors import SnnCompileError
+from snncompile.integer import mcu_layout
 from snncompile.integer.targets import TargetProfile
+from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 from snncompile.ir.lint import verify
 
@@ -90,6 +92,17 @@ def _core_counts(graph: Graph, p: TargetProfile) -> dict[str, int]:
     _fail(layers[-1], f"no stable placement after {MAX_ROUNDS} rounds")
 
 
+def _mcu_synapse_bytes(graph: Graph, neuron: str) -> int:
+    """The layer's synapses as the MCU's C stores them (integer/mcu_layout.py); float layers
+    as float32 rows."""
+    total = 0
+    for dense in _synaptic_inputs(graph, neuron):
+        op = graph.op(dense)
+        total += mcu_layout.stored_weight_bytes(op, True) if isinstance(op, ops.IntDense) \
+            else op.weight.size * 4
+    return total
+
+
 def _segments(graph: Graph, neuron: str, count: int, first_core: int, cores: dict, p) -> list:
     size = graph.op(neuron).size
     width = math.ceil(size / count)
@@ -97,9 +110,11 @@ def _segments(graph: Graph, neuron: str, count: int, first_core: int, cores: dic
     out = []
     for k, lo in enumerate(range(0, size, width)):
         hi = min(lo + width, size)
+        stored = (hi - lo) * fan_in * p.weight_bits // 8 if p.core_per_layer \
+            else _mcu_synapse_bytes(graph, neuron)
         out.append({"core": first_core + k, "node": neuron, "neurons": [lo, hi],
                     "input_axons": fan_in, "output_axons": (hi - lo) * fan_out,
-                    "synapse_bytes": (hi - lo) * fan_in * p.weight_bits // 8})
+                    "synapse_bytes": stored})
     return out
 
 
@@ -131,7 +146,9 @@ def _single_cpu(graph: Graph, p: TargetProfile) -> list:
     """Every layer on core 0; every weight array (layer 1 and head included) in its memory."""
     segments = [seg for n in graph.neuron_nodes() for seg in _segments(graph, n, 1, 0, {}, p)]
     weighted = graph.nodes_where(lambda op: hasattr(op, "weight"))
-    total = sum(graph.op(n).weight.nbytes for n in weighted)
+    synaptic = {d for n in graph.neuron_nodes() for d in _synaptic_inputs(graph, n)}
+    total = sum(seg["synapse_bytes"] for seg in segments) + \
+        sum(graph.op(n).weight.nbytes for n in weighted if n not in synaptic)
     if weighted and total * 8 > p.synapse_memory_bits:
         _fail(weighted[-1], f"{total} bytes of weights exceed the {p.synapse_memory_bits // 8} "
                             f"bytes of weight memory of {p.name}")

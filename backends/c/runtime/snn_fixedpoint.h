@@ -16,6 +16,19 @@
 #define SNN_DECAY_BITS 12
 #define SNN_DECAY_UNIT 4096
 
+/* SNN_ALL_SPIKE builds (snncompile mcu's worst-case measurement, never a policy): every real
+ * neuron spikes every cycle, so every weight row is added and every reset taken. The flag is
+ * volatile, so the threshold comparison is still computed: an upper bound on the real worst
+ * case (one load and one OR per neuron update more). Actions of such a build are meaningless. */
+#ifdef SNN_ALL_SPIKE
+static volatile int snn_all_spike = 1;
+#define SNN_SPIKE(cond) ((cond) | snn_all_spike)
+#define SNN_SPIKE_IF_REAL(cond, real) (((cond) | snn_all_spike) & (real))
+#else
+#define SNN_SPIKE(cond) (cond)
+#define SNN_SPIKE_IF_REAL(cond, real) (cond)
+#endif
+
 /* fixedpoint.wrap: x modulo 2^bits into [-2^(bits-1), 2^(bits-1)), bits in [1, 63] */
 static inline int64_t snn_wrap(int64_t x, int bits) {
     const uint64_t half = (uint64_t)1 << (bits - 1);
@@ -86,13 +99,14 @@ static inline int64_t snn_inject(float x, double scale, int bits, int mant_bits,
 static inline int32_t snn_inject_pow2f(float x, float scale, int bits) {
     const float scaled = x * scale;
     const uint32_t limit = (uint32_t)(((int64_t)1 << (bits - 1)) - 1);
-    if (scaled != scaled) return 0;
     const float magnitude = fabsf(scaled);
-    uint32_t q = limit;
-    if (magnitude < 2147483648.0f) {
+    uint32_t q;
+    if (magnitude < 2147483648.0f) {  /* false for NaN */
         const uint32_t whole = (uint32_t)magnitude;
         const uint32_t rounded = whole + (magnitude - (float)whole >= 0.5f);
         q = rounded < limit ? rounded : limit;
+    } else {
+        q = scaled != scaled ? 0u : limit;
     }
     return scaled < 0 ? -(int32_t)q : (int32_t)q;
 }
@@ -126,7 +140,7 @@ static inline int snn_lif_step32(int32_t *v, int prev_spike, int64_t current, in
     const int64_t kept = (reset == 1 && prev_spike) ? 0 : snn_decay32(*v, d);
     const int64_t raw = kept + current - (reset == 0 && prev_spike ? thr : 0);
     *v = (int32_t)snn_saturate(raw, v_bits);
-    return *v > thr;
+    return SNN_SPIKE(*v > thr);
 }
 
 /* fixedpoint.cuba_lif_step for one neuron */
@@ -218,7 +232,8 @@ static inline int snn_lif32(int32_t *n, int32_t current, int32_t neg_thr, int32_
     const int32_t y = snn_qsub(0, snn_qsub(current, *n));
     const uint32_t round_up = y < 0 ? 0xFFFFFFFFu : 0u;
     const int32_t x = keep_y ? y : 0;
-    if (SNN_UNLIKELY(y < neg_thr)) {
+    /* neg_thr = INT32_MIN marks a padding neuron: it never spikes, not even in SNN_ALL_SPIKE */
+    if (SNN_UNLIKELY(SNN_SPIKE_IF_REAL(y < neg_thr, neg_thr != INT32_MIN))) {
         *n = reset_zero ? 0 : snn_smlal_hi(round_up, x - neg_thr, y, m);
         return 1;
     }
@@ -325,7 +340,7 @@ static inline int snn_lif_float(float *v, int prev_spike, float x, float beta, f
     } else {
         vn = (1.0f - r) * leaked + x;
     }
-    const int s = vn > thr;
+    const int s = SNN_SPIKE(vn > thr);
     if (immediate && reset == 0) vn = vn - (float)s * thr;
     if (immediate && reset == 1) vn = vn * (1.0f - (float)s);
     *v = vn;
