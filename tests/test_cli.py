@@ -194,7 +194,16 @@ def test_an_interrupted_sweep_run_is_not_stored_as_finished(tmp_path, monkeypatc
     (["mcu", "out", "--control-hz", "-5"], "must be a positive number, got -5"),
     (["mcu", "out", "--control-hz", "nan"], "must be a positive number, got nan")])
 def test_sweep_and_mcu_numbers_are_checked(argv, message, capsys):
-    with pytest.raises(SystemExit) as stop:
-        assert main(argv) == 2
-        raise SystemExit(2)
-    assert stop.value.code == 2 and message in capsys.readouterr().err
+    """Oracle: the exit status a shell would see is 2 and stderr names the bad number. The
+    checks in argparse types exit through SystemExit(2) from parse_args; the ones in a command
+    make main() return 2; both count, and the 2 comes from main() alone."""
+    assert _exit_status(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def _exit_status(argv: list[str]):
+    """What main(argv) ends with: its return value, or the code of the SystemExit it raises."""
+    try:
+        return main(argv)
+    except SystemExit as stop:
+        return stop.code

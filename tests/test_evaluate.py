@@ -1,6 +1,11 @@
 """Closed-loop evaluation: independent episode streams per seed, and their error bars."""
 
+import math
+import statistics
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from snncompile.flight.evaluate import episode_seeds, fly_episodes, fly_trajectory, summarize
 from snncompile.quad.env import QuadGatesEnv
@@ -41,12 +46,49 @@ def test_episode_i_is_a_single_env_reset_with_its_seed():
         fly_episodes(_hover, 1, seed=4)[0][0].episode_return
 
 
+POLICIES = Path(__file__).parent.parent / "examples" / "policies"
+
+
+def _shipped_ann_with_motors_off_for_the_first(drones: int):
+    """The shipped ANN (9 % crashes over 1000 episodes) flying every drone but the first
+    `drones`, whose motors it cuts (action -1: U = 0), so that they fall to the ground."""
+    from snncompile.backends import numpy_ref
+    from snncompile.lower import lower_sb3_zip
+
+    ann = numpy_ref.make_controller(lower_sb3_zip(POLICIES / "ann.zip"))
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        actions = ann(obs)
+        actions[:drones] = -1.0
+        return actions
+
+    return act
+
+
 def test_summary_carries_standard_errors():
-    stats = fly_episodes(_hover, 12, seed=0)[0]
-    table, returns = summarize(stats), np.array([s.episode_return for s in stats])
-    rate = table["crash_rate"] / 100
-    assert table["crash_rate_se"] == np.sqrt(rate * (1 - rate) / 12) * 100
-    assert table["sem_reward"] == returns.std(ddof=1) / np.sqrt(12) > 0
+    """Oracle: the standard library's statistics.stdev of the per-episode returns over
+    sqrt(n), and a binomial proportion's sqrt(p (1 - p) / n) of the crash flags, where a crash
+    is any end but the time limit; the policy crashes some of the episodes, not all."""
+    episodes = 10
+    stats = fly_episodes(_shipped_ann_with_motors_off_for_the_first(3), episodes, seed=0)[0]
+    crashed = [s.end_reason != "time_limit" for s in stats]
+    assert [s.end_reason for s in stats[:3]] == ["ground"] * 3
+    assert 3 <= sum(crashed) <= episodes - 2  # two episodes or more in each group: every
+    # standard error below is defined and nonzero (no 0 == 0 check)
+    table = summarize(stats)
+
+    rate = sum(crashed) / episodes
+    assert table["crash_rate"] == pytest.approx(100 * rate, rel=1e-12)
+    assert table["crash_rate_se"] == pytest.approx(100 * math.sqrt(rate * (1 - rate) / episodes),
+                                                   rel=1e-12)
+    groups = {"all": [True] * episodes, "crashed": crashed,
+              "successful": [not c for c in crashed]}
+    for group, member in groups.items():
+        returns = [s.episode_return for s, m in zip(stats, member) if m]
+        row = table if group == "all" else table[group]
+        assert row["episodes"] == len(returns), group
+        sem = statistics.stdev(returns) / math.sqrt(len(returns))
+        assert sem > 0 and row["sem_reward"] == pytest.approx(sem, rel=1e-9), group
 
 
 def test_check_compares_actions_as_the_env_applies_them(monkeypatch):

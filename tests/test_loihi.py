@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from snncompile.backends import numpy_ref
-from snncompile.backends.loihi import inference_report
+from snncompile.backends.loihi import inference_report, sim_native
 from snncompile.backends.loihi.sim import Simulator
 from snncompile.errors import SnnCompileError
 from snncompile.integer import energy
 from snncompile.integer.quantize import quantize
 from snncompile.integer.targets import LOIHI1, LOIHI2
-from snncompile.ir import serialize
+from snncompile.ir import ops, serialize
 from snncompile.lower.builders import policy_attrs, spiking_mlp
 from tests.conformance.cases import _int_wrap
 from tests.graphs import random_snn
@@ -70,6 +70,69 @@ def test_counters_and_hops_equal_hand_counts_on_two_cores():
     assert core1["neuron_updates_active"] == 4  # -56 from t = 0 on: never idle again
     assert core0["barrier_syncs"] == core1["barrier_syncs"] == 4
     assert result.hardware["total"]["host_messages"] == 2  # one bias write, one count read
+
+
+def _counts_from_spike_trains(graph, chip, spikes: dict, batch: int, timesteps: int) -> list:
+    """Each core's counters derived from spike trains (C, B, N) of the layers: its spikes; a
+    synaptic op per delivered spike (source spikes at t - delay, t < C) per neuron of the core;
+    one message per spike per destination core (every core of every layer it feeds), with the
+    tile hops |dx| and |dy| between the cores; every neuron updated every timestep."""
+    counts = []
+    for core in chip.cores:
+        neurons = core.hi - core.lo
+        fired = int(spikes[core.node][:, :, core.lo:core.hi].sum())
+        delivered = 0
+        for synapses in graph.input_edges(core.node):
+            if isinstance(graph.op(synapses.source), ops.IntDense):
+                (edge,) = graph.input_edges(synapses.source)
+                delivered += int(spikes[edge.source][:timesteps - edge.delay].sum())
+        destinations = [d for s in graph.consumers(core.node) for layer in graph.consumers(s)
+                        if graph.op(layer).traits.neurons for d in chip.layer_cores[layer]]
+        counts.append({"spikes": fired, "synaptic_ops": delivered * neurons,
+                       "neuron_updates": neurons * timesteps * batch,
+                       "messages": fired * len(destinations),
+                       "messages_in_tile": fired * sum(d.tile == core.tile for d in destinations),
+                       "hops_ew": fired * sum(abs(d.x - core.x) for d in destinations),
+                       "hops_ns": fired * sum(abs(d.y - core.y) for d in destinations),
+                       "barrier_syncs": timesteps * batch})
+    return counts
+
+
+@pytest.mark.parametrize("kernel", ["c", "python"])
+@pytest.mark.parametrize("cuba, recurrent", [(False, False), (True, False), (False, True)])
+def test_per_core_counters_equal_counts_from_the_reference_spike_trains(monkeypatch, cuba,
+                                                                        recurrent, kernel):
+    """Oracle: the reference interpreter's spike trains (numpy-int, not the chip model),
+    turned into counts by _counts_from_spike_trains; 6 cores on a 2 x 2 mesh of 2-core tiles."""
+    if kernel == "c" and isinstance(sim_native.library(), str):
+        pytest.skip(f"chip kernel unavailable: {sim_native.library()} (needs gcc)")
+    monkeypatch.setenv("SNNCOMPILE_CHIP_KERNEL", kernel)
+    obs = np.random.default_rng(7).normal(0, 1.5, (30, 5))
+    profile = replace(LOIHI2, neurons_per_core=4, cores_per_tile=2, mesh_tiles_x=2)
+    int_graph = quantize(random_snn(1, cuba, recurrent), profile, obs)[0]
+    sim = Simulator(int_graph, profile)
+    assert (sim.kernel is None) == (kernel == "python"), sim.kernel_reason
+    result = sim.run(obs, record=())
+    spikes = numpy_ref.run(int_graph, obs).spikes
+    assert all(0.1 < trains.mean() < 0.9 for trains in spikes.values())  # the layers spike
+    expected = _counts_from_spike_trains(int_graph, sim.chip, spikes, 30, int_graph.cycles)
+    assert len(expected) == 6 and sum(c["hops_ew"] for c in expected) > 0
+    assert sum(c["hops_ns"] for c in expected) > 0 and sum(c["messages_in_tile"]
+                                                           for c in expected) > 0
+    for core, (ours, theirs) in enumerate(zip(result.hardware["per_core"], expected)):
+        updates = ours["neuron_updates_active"] + ours["neuron_updates_idle"]
+        # the counters the oracle derives, compared as one dict (a failure shows them all)
+        assert {**ours, "neuron_updates": updates} == {**ours, **theirs}, f"core {core}"
+    total = result.hardware["total"]
+    assert total["host_messages"] == 30 * 12 + 30 * 10  # lif1's current in, lif2's counts out
+
+    report = inference_report(sim, total, result.hardware["per_core"], 30, 0.01)
+    per_inference = {"spikes": sum(int(t.sum()) for t in spikes.values()) / 30,
+                     "synops": sum(c["synaptic_ops"] for c in expected) / 30,
+                     "neuron_updates": (12 + 10) * int_graph.cycles,
+                     "hops": sum(c["hops_ew"] + c["hops_ns"] for c in expected) / 30}
+    for key, value in per_inference.items():
+        assert report[f"{key}_per_inference"] == pytest.approx(value, rel=1e-12), key
 
 
 def test_energy_is_the_dot_product_of_counts_and_table():
@@ -148,19 +211,74 @@ def test_the_c_kernel_equals_the_python_chip_model(monkeypatch, seed, timing):
     assert a.hardware["total"] == b.hardware["total"] and a.hardware["total"]["hops_ew"] > 0
 
 
-def test_simulate_verifies_against_numpy_int_and_reports_per_inference(capsys):
+class _SpikeCountingNumpyInt:
+    """numpy-int controller (the reference interpreter, not the chip model) that adds up the
+    spike trains it records; `simulate --verify` runs it in lockstep on the flying drones."""
+
+    def __init__(self, graph):
+        self.interpreter, self.inferences = numpy_ref.Interpreter(graph, np.float64), 0
+        self.spikes = dict.fromkeys(graph.neuron_nodes(), 0)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        result = self.interpreter.run(obs, ("spikes",))
+        self.inferences += obs.shape[0]
+        for layer, trains in result.spikes.items():
+            self.spikes[layer] += int(trains.sum())
+        return result.outputs
+
+
+def test_simulate_verifies_against_numpy_int_and_reports_per_inference(monkeypatch, capsys):
+    """Oracle for the counters: the spike trains of numpy-int on the drone-steps the chip flew
+    (the --verify reference: bit-identical actions): spikes; spikes of lif1 and lif2 x the 64
+    neurons each feeds give synaptic ops (lif3 feeds the host's readout); one message per spike,
+    in the one tile all 3 cores share (no hops); 3 x 64 neurons x 10 timesteps; 64 current
+    writes and 64 count reads per step."""
+    from snncompile import backends
     from snncompile.cli import main
 
-    graph = str(GOLDEN / "snn_c10_loihi2.v1.snn")
-    assert main(["simulate", graph, "--episodes", "3", "--verify", "--json"]) == 0
+    counting = []
+    factory = backends.controller_factory
+
+    def make_counting(graph):
+        counting.append(_SpikeCountingNumpyInt(graph))
+        return counting[-1]
+
+    monkeypatch.setattr(backends, "controller_factory",
+                        lambda name: make_counting if name == "numpy-int" else factory(name))
+    path = GOLDEN / "snn_c10_loihi2.v1.snn"
+    assert main(["simulate", str(path), "--episodes", "3", "--verify", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["verify"]["verdict"] == "PASS" and report["verify"]["steps"] > 100
-    for key in ("energy_per_inference_j", "latency_per_inference_s", "synops_per_inference",
-                "spikes_per_inference", "neuron_updates_per_inference", "cores_used",
-                "hops_per_inference"):
-        assert report[key] >= 0, key
     assert report["cores_used"] == 3 and report["flight"]["episodes"] == 3
     assert report["hardware"]["energy"]["estimate"] is True  # Loihi 2 figures are estimates
+
+    (reference,) = counting
+    n, spikes = reference.inferences, reference.spikes
+    assert report["hardware"]["inferences"] == n == report["verify"]["steps"]
+    assert report["spikes_per_inference"] == pytest.approx(sum(spikes.values()) / n, rel=1e-12)
+    feeding_the_chip = spikes["lif1"] + spikes["lif2"]
+    assert report["synops_per_inference"] == pytest.approx(64 * feeding_the_chip / n, rel=1e-12)
+    assert report["neuron_updates_per_inference"] == 3 * 64 * 10
+    assert report["hops_per_inference"] == 0
+    counters = report["hardware"]["counters_per_inference"]
+    assert counters["messages"] == counters["messages_in_tile"] == \
+        pytest.approx(feeding_the_chip / n, rel=1e-12)
+    assert counters["host_messages"] == 64 + 64 and counters["barrier_syncs"] == 3 * 10
+
+    # energy and latency by hand from those counts and Davies 2018 Table 2 (pJ, ns), the host
+    # link's 320 pJ / 10 ns a word; the neuron updates' active/idle split is the chip's own
+    layers = report["hardware"]["counters_per_layer"]
+    active = {layer: layers[layer]["neuron_updates_active"] for layer in ("lif1", "lif2", "lif3")}
+    assert sum(active.values()) + counters["neuron_updates_idle"] == pytest.approx(1920)
+    energy_pj = 23.6 * 64 * feeding_the_chip / n + 81.0 * sum(active.values()) \
+        + 52.0 * (1920 - sum(active.values())) + 1.7 * feeding_the_chip / n + 320.0 * 128
+    assert report["energy_per_inference_j"] == pytest.approx(energy_pj * 1e-12, rel=1e-9)
+    synops_into = {"lif1": 0, "lif2": 64 * spikes["lif1"] / n, "lif3": 64 * spikes["lif2"] / n}
+    sent = {"lif1": spikes["lif1"] / n, "lif2": spikes["lif2"] / n, "lif3": 0}
+    busy_ns = [3.5 * synops_into[layer] + 8.4 * active[layer] + 5.3 * (640 - active[layer])
+               + 2.1 * sent[layer] for layer in active]  # one core per layer
+    latency_ns = 10 * (max(busy_ns) / 10 + 113.0) + 10.0 * 128  # barrier over 1 tile: 113 ns
+    assert report["latency_per_inference_s"] == pytest.approx(latency_ns * 1e-9, rel=1e-9)
 
 
 def test_chip_options_and_float_graphs_are_one_line_errors(tmp_path, capsys):

@@ -120,26 +120,42 @@ def test_snntorch_exported_file_imports(tmp_path):
 
 
 def test_snntorch_reads_our_snntorch_subset_export(tmp_path):
+    """snnTorch runs the network it builds from our export for the graph's C cycles; oracle:
+    our numpy reference on the same graph in float32. snnTorch builds Leaky neurons with reset
+    to zero and reset_delay=False, so the graph uses those semantics (reset='zero',
+    reset_timing='immediate'; with a reset to zero the timing changes only the membrane left
+    after a spike, not the spikes); the spike trains must agree exactly (no flip at threshold
+    on this seeded network) and the rate-decoded actions to float32 rounding."""
     pytest.importorskip("nirtorch", reason="snnTorch's NIR importer needs the nirtorch package")
     import snntorch
+    import snntorch.utils
     import torch
     from snntorch.import_nir import import_from_nir
 
-    from snncompile.lower import lower_sequential
-
-    graph = lower_sequential(_leaky_net(), obs_size=6, cycles=4)
+    graph = small_snn(seed=3, cycles=6, reset="zero", timing="immediate")
     net = import_from_nir(nir.read(export_nir(graph, tmp_path / "s.nir", snntorch=True)))
-    leaky = [m for m in net.modules() if isinstance(m, snntorch.Leaky)]
-    assert len(leaky) == 2 and all(m.reset_mechanism == "zero" for m in leaky)
+    leaky = {name: m for name, m in net.named_modules() if isinstance(m, snntorch.Leaky)}
+    assert sorted(leaky) == ["lif1", "lif2"]
+    assert all(m.reset_mechanism == "zero" and not m.reset_delay for m in leaky.values())
+
+    spikes = {name: [] for name in leaky}
+    for name, module in leaky.items():
+        module.register_forward_hook(lambda m, inputs, out, name=name:
+                                     spikes[name].append(out.detach().numpy().copy()))
     obs = np.random.default_rng(0).standard_normal((40, 6)).astype(np.float32)
+    snntorch.utils.reset(net)  # the Leaky modules keep their membranes between calls
     with torch.no_grad():
-        out, state = net(torch.as_tensor(obs))
-        total = out
-        for _ in range(graph.cycles - 1):
-            out, state = net(torch.as_tensor(obs), state)
-            total = total + out
-    theirs = (total / graph.cycles).numpy()
-    assert np.isfinite(theirs).all() and theirs.shape == (40, 8)
+        total = sum(net(torch.as_tensor(obs))[0] for _ in range(graph.cycles))
+    theirs = (total / graph.cycles).numpy()  # the head is affine: mean of outputs = action
+
+    ours = numpy_ref.run(graph, obs, np.float32)
+    for name in leaky:
+        trains = np.stack(spikes[name])
+        assert trains.shape == ours.spikes[name].shape == (graph.cycles, 40, 8)
+        assert 0.1 < trains.mean() < 0.9, name  # the layers spike, not silent or saturated
+        assert np.array_equal(trains, ours.spikes[name]), name
+    assert theirs.shape == ours.outputs.shape == (40, 3)
+    np.testing.assert_allclose(theirs, ours.outputs, rtol=0, atol=1e-6)
 
 
 def test_nir_semantics_the_convention_cannot_express_are_refused(tmp_path):

@@ -142,13 +142,33 @@ def test_sb3_policy_actions_agree_between_implementations():
     assert torch.equal(actions["snntorch"], actions["fused"])
 
 
-def test_policy_kwargs_are_plain_json():
-    """compile reads the architecture from these values without unpickling anything."""
+def test_policy_kwargs_are_plain_json(tmp_path):
+    """compile reads the architecture from the saved zip's `data` entry as plain JSON, without
+    unpickling anything. Oracle: that entry read with the json module (SB3 pickles any value
+    that is not plain JSON into a ":serialized:" blob, and a tuple would come back a list) must
+    equal the kwargs, and the kwargs must describe the modules the model built: their widths,
+    the cycles make_model was given, the spiking network's own beta and threshold."""
     import json
+    import zipfile
 
     for kind in ("snn", "ann"):
         model = make_model(kind, 5, QuadVecEnv(4, seed=0), 0, _tiny_settings())
-        json.dumps(model.policy_kwargs)
+        model.save(tmp_path / f"{kind}.zip")
+        with zipfile.ZipFile(tmp_path / f"{kind}.zip") as zf:
+            stored = json.loads(zf.read("data"))["policy_kwargs"]
+        assert stored == model.policy_kwargs, kind
+        extractor = model.policy.mlp_extractor
+        if kind == "snn":
+            actor = [m for m in extractor.actor if isinstance(m, torch.nn.Linear)]
+            config = extractor.config
+            assert stored["cycles"] == 5 and (stored["cycles"], stored["beta"],
+                                              stored["threshold"]) == \
+                (config.cycles, config.beta, config.threshold)
+        else:
+            actor = [m for m in extractor.policy_net if isinstance(m, torch.nn.Linear)]
+            assert stored["activation"] == "relu"
+            assert sum(isinstance(m, torch.nn.ReLU) for m in extractor.policy_net) == len(actor)
+        assert stored["hidden"] == [m.out_features for m in actor] == [64, 64, 64], kind
 
 
 def test_ann_baseline_architecture():

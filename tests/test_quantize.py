@@ -1,6 +1,7 @@
 """Quantization to integer graphs: golden IntLIF trajectories, bit-exactness against plain
 Python integers, no mutation, profile limits and clear failures."""
 
+import struct
 from dataclasses import replace
 
 import numpy as np
@@ -13,7 +14,6 @@ from snncompile.integer.placement import place
 from snncompile.integer.quantize import QuantizationError, quantize
 from snncompile.integer.targets import CORTEX_M7, LOIHI1, LOIHI2, get_profile
 from snncompile.ir import ops, serialize
-from snncompile.ir.fixedpoint import encode_mant_exp
 from snncompile.ir.graph import Graph
 from tests.graphs import small_snn
 
@@ -47,8 +47,51 @@ def _calibration(graph, n=400):
     return np.random.default_rng(5).standard_normal((n, graph.op("obs").size))
 
 
-def _python_int_reference(graph: Graph, x: list[float]) -> list[float]:
-    """The integer ops' docstrings, executed with Python ints one neuron at a time."""
+def _float32(value: float) -> float:
+    """value rounded to the nearest float32 (ties to even), back as a Python float. One IEEE
+    float32 + or x is the float64 result of its float32 operands rounded once to float32
+    (float64 carries more than 2 x 24 + 2 bits, so the double rounding is exact)."""
+    return struct.unpack("f", struct.pack("f", value))[0]
+
+
+def _host_dense_reference(weight, bias, x: list[float]) -> list[float]:
+    """ops.HostDense: y = b + sum_j W[:, j] x[j] in float32, added in index order j = 0, 1, ...
+    starting from b, each product rounded to float32 before its add (no FMA)."""
+    x32 = [_float32(xj) for xj in x]
+    out = []
+    for row, b in zip(weight.tolist(), bias.tolist()):
+        acc = _float32(b)
+        for w, xj in zip(row, x32):
+            acc = _float32(acc + _float32(_float32(w) * xj))
+        out.append(acc)
+    return out
+
+
+def _round_half_away(value: float) -> int:
+    """The nearest integer, halves away from zero (exact: a float's fraction is exact)."""
+    whole = int(abs(value))
+    magnitude = whole + (abs(value) - whole >= 0.5)
+    return magnitude if value >= 0 else -magnitude
+
+
+def _loihi_bias(q: int, mant_bits: int, exp_bits: int) -> int:
+    """Quantize with exp_bits > 0: q as mant << exp, a signed mant_bits mantissa
+    (|mant| <= 2^(mant_bits - 1) - 1) at the smallest exponent in [0, 2^exp_bits) whose range
+    holds |q| (the top one if none does), mant = round_half_away(q / 2^exp), clamped. (The
+    smallest exponent, as fixedpoint.encode_mant_exp's docstring says; ops.Quantize's "nearest
+    mant << exp" is not always that: 16381 gives 2048 << 3, while 4095 << 2 is nearer.)"""
+    limit, top = (1 << (mant_bits - 1)) - 1, (1 << exp_bits) - 1
+    exp = next((e for e in range(top + 1) if abs(q) <= limit << e), top)
+    magnitude = (abs(q) + (1 << exp >> 1)) >> exp  # halves away from zero, in integers
+    mant = min(limit, magnitude) if q >= 0 else -min(limit, magnitude)
+    return mant << exp
+
+
+def _python_int_reference(graph: Graph, x: list[float]) -> tuple[list[float], dict]:
+    """The ops' docstrings (ops.py), executed with Python floats and ints one neuron at a time;
+    nothing from snncompile.ir.fixedpoint. Returns the actions and each IntLIF's membranes
+    (cycle by cycle). Graphs of small_snn's shape (one spiking input per IntLIF, the head
+    reading the last layer's counts)."""
     def decay(v, d):
         magnitude = (abs(v) * (4096 - d)) >> 12
         return magnitude if v >= 0 else -magnitude
@@ -56,46 +99,83 @@ def _python_int_reference(graph: Graph, x: list[float]) -> list[float]:
     def wrap(v, bits):
         return ((v + (1 << (bits - 1))) % (1 << bits)) - (1 << (bits - 1))
 
+    def saturate(v, bits):
+        limit = (1 << (bits - 1)) - 1
+        return max(-limit, min(limit, v))
+
+    def int_dense(op, inputs):
+        out = []
+        for row, b in zip(op.weight.tolist(), op.bias.tolist()):
+            total = sum(w * xi for w, xi in zip(row, inputs))
+            shifted = total * (1 << op.shift) if op.shift >= 0 else total // (1 << -op.shift)
+            out.append(wrap(shifted + b, op.current_bits))
+        return out
+
     names = graph.nodes()
     host, inject = graph.op(names[1]), graph.op(names[2])
-    current = [float(np.float32(sum(np.float32(w) * np.float32(xi) for w, xi in
-                                    zip(row, x)) + np.float32(b)))
-               for row, b in zip(host.weight, host.bias)]
-    layer_in = [int(np.sign(c * s) * np.floor(abs(c * s) + 0.5))
-                for c, s in zip(current, inject.scale)]
-    if inject.exp_bits:  # Loihi's bias encoding (its own hypothesis tests are in test_fixedpoint)
-        mant, exp = encode_mant_exp(np.array(layer_in), inject.mant_bits, inject.exp_bits)
-        layer_in = [m << e for m, e in zip(mant.tolist(), exp.tolist())]
+    assert isinstance(host, ops.HostDense) and isinstance(inject, ops.Quantize)
+    current = _host_dense_reference(host.weight, host.bias, x)
+    layer_in = [saturate(_round_half_away(c * s), inject.bits)
+                for c, s in zip(current, inject.scale.tolist())]
+    if inject.exp_bits:  # Loihi's bias encoding
+        layer_in = [_loihi_bias(q, inject.mant_bits, inject.exp_bits) for q in layer_in]
     lifs = [n for n in names if isinstance(graph.op(n), ops.IntLIF)]
     state = {n: ([0] * graph.op(n).size, [0] * graph.op(n).size) for n in lifs}
     counts = [0] * graph.op(lifs[-1]).size
+    membranes = {n: [] for n in lifs}
     for _ in range(graph.cycles):
         inputs = layer_in
         for n in lifs:
-            op, (v, s) = graph.op(n), state[n]
+            op, (v, r) = graph.op(n), state[n]  # r: the spikes of the previous cycle
             src = graph.op(graph.source(n))
             if isinstance(src, ops.IntDense):
-                inputs = [wrap((sum(int(w) * si for w, si in zip(row, inputs)) << src.shift)
-                               + int(b), src.current_bits) for row, b in zip(src.weight, src.bias)]
-            limit = (1 << (op.v_bits - 1)) - 1
-            new_v = [max(-limit, min(limit, decay(vi, op.decay) + ii - si * int(t)))
-                     for vi, ii, si, t in zip(v, inputs, s, op.threshold)]
-            new_s = [int(vi > int(t)) for vi, t in zip(new_v, op.threshold)]
+                inputs = int_dense(src, inputs)
+            thresholds = op.threshold.tolist()
+            if op.reset == "subtract":
+                new_v = [saturate(decay(vi, op.decay) + ii - ri * t, op.v_bits)
+                         for vi, ii, ri, t in zip(v, inputs, r, thresholds)]
+            else:  # "zero"
+                new_v = [saturate(decay((1 - ri) * vi, op.decay) + ii, op.v_bits)
+                         for vi, ii, ri in zip(v, inputs, r)]
+            new_s = [int(vi > t) for vi, t in zip(new_v, thresholds)]
             state[n], inputs = (new_v, new_s), new_s
+            membranes[n].append(new_v)
         counts = [c + si for c, si in zip(counts, inputs)]
     head, scale = graph.op("head"), graph.op("head_scale")
-    return [(sum(int(w) * c for w, c in zip(row, counts)) + int(b)) * sc
-            for row, b, sc in zip(head.weight, head.bias, scale.scale)]
+    actions = [y * sc for y, sc in zip(int_dense(head, counts), scale.scale.tolist())]
+    return actions, membranes
 
 
+@pytest.mark.parametrize("reset", ["subtract", "zero"])
 @pytest.mark.parametrize("target", ["loihi2", "cortex-m7"])
-def test_numpy_int_is_bit_exact_to_the_integer_semantics(target):
-    graph = small_snn(cycles=6)
+def test_numpy_int_is_bit_exact_to_the_integer_semantics(target, reset):
+    graph = small_snn(cycles=6, reset=reset)
     int_graph, _, _ = quantize(graph, get_profile(target), _calibration(graph))
+    assert {int_graph.op(n).reset for n in ("lif1", "lif2")} == {reset}
+    assert bool(int_graph.op("fc1_inject").exp_bits) == (target == "loihi2")
     obs = _calibration(graph, 12)
-    ours = numpy_ref.run(int_graph, obs).outputs
-    for row, x in zip(ours, obs):
-        assert row.tolist() == _python_int_reference(int_graph, x.tolist())
+    ours = numpy_ref.run(int_graph, obs, membranes=True)
+    assert 0 < ours.spikes["lif2"].mean() < 1  # the counts vary: the head is exercised
+    for b, x in enumerate(obs):
+        actions, membranes = _python_int_reference(int_graph, x.tolist())
+        assert ours.outputs[b].tolist() == actions, b
+        for layer, trace in membranes.items():  # every integer step, not only the spikes
+            assert ours.membranes[layer][:, b].tolist() == trace, (b, layer)
+
+
+def test_host_dense_adds_in_the_stated_order_without_fma():
+    """Rows where the order matters: 1 + 2^24 rounds to 2^24 before - 2^24 (0; the bias added
+    last gives 1), and (1 + 2^-12)^2 rounds to 1 + 2^-11 before - 1 (2^-11; an FMA or float64
+    gives 2^-11 + 2^-24). Oracle: _host_dense_reference, checked against those numbers."""
+    weight = np.array([[2.0 ** 24, -2.0 ** 24, 0.0], [0.0, 0.0, 1 + 2.0 ** -12]], np.float32)
+    bias = np.array([1.0, -1.0], np.float32)
+    x = [1.0, 1.0, 1 + 2.0 ** -12]
+    assert _host_dense_reference(weight, bias, x) == [0.0, 2.0 ** -11]
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(3))
+    graph.add("fc", ops.HostDense(weight, bias), "x")
+    graph.add("y", ops.Output(2), "fc")
+    assert numpy_ref.run(graph, np.array([x])).outputs[0].tolist() == [0.0, 2.0 ** -11]
 
 
 def test_quantize_never_mutates_its_input():

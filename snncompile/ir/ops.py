@@ -295,8 +295,10 @@ class HostDense(_Matrix):
 class Quantize(_Vector):
     """q = saturate(round_half_away(x * scale), bits), per element (scale is per neuron),
     decided in float64 before any conversion: NaN -> 0, +-inf -> +-(2^(bits-1) - 1), bits <= 53;
-    with exp_bits > 0, q is then rounded to the nearest mant << exp (signed mant_bits mantissa,
-    exp in [0, 2^exp_bits)), Loihi's bias encoding for the injected current."""
+    with exp_bits > 0, q is then encoded as mant << exp (Loihi's bias encoding: signed mant_bits
+    mantissa, exp in [0, 2^exp_bits)) with the smallest exponent whose mantissa range holds |q|
+    and mant = round_half_away(q / 2^exp) clipped to that range (fixedpoint.encode_mant_exp;
+    not always the nearest encodable value: 16381 -> 2048 << 3, not 4095 << 2)."""
 
     scale: np.ndarray
     bits: int
