@@ -100,9 +100,12 @@ def main(out: Path) -> dict:
     out.write_text(json.dumps(table, indent=2) + "\n")
     for name, row in table.items():
         if name != "kernel_fit":
-            print(f"{name:>20}: {row['instructions_per_step']:>9.0f} instructions/step, "
+            print(f"{name:>20}: {row['instructions_per_step']:>9.0f} instructions/step "
+                  f"(min {row['instructions_min']:.0f}, max {row['instructions_max']:.0f}, "
+                  f"worst case {row['instructions_worst_case']:.0f}), "
                   f"{row['synops_per_step']:>7.0f} synops, {row['spikes_per_step']:>5.0f} "
-                  f"spikes, max {row['max_control_hz']:>6.0f} Hz, self-test {row['verdict']}")
+                  f"spikes, max {row['max_control_hz']:>6.0f} Hz (guaranteed "
+                  f"{row['guaranteed_control_hz']:.0f} Hz), self-test {row['verdict']}")
     fit = table["kernel_fit"]
     print(f"kernels (integer SNNs, {fit['steps_fitted']} steps): {fit['per_synop']:.2f} per "
           f"synaptic op, {fit['per_neuron_update']:.2f} per neuron update, "
