@@ -95,7 +95,9 @@ def _add_train(sub) -> None:
     p.add_argument("--seed", type=_non_negative, default=0, help="PPO and environment seed")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.zip")
     p.add_argument("--impl", choices=["fused", "snntorch"], default="fused",
-                   help="SNN forward pass: fused (fast, same numbers) or snnTorch's Leaky")
+                   help="SNN forward pass: fused (fast; the same numbers as snnTorch up to a "
+                        "spike flip within 1e-5 of threshold, `check` measures it) or "
+                        "snnTorch's Leaky")
     p.add_argument("--start", choices=["paper", "gate"], default="paper",
                    help="episode start mode (paper: the paper's wide box)")
     p.set_defaults(func=lambda a: _cmd_train(_as_int_steps(a)))
@@ -618,9 +620,12 @@ def _check_summary(report: dict) -> str:
 
 
 def _add_check(sub) -> None:
-    p = sub.add_parser("check", help="compare a graph on a backend with the torch policy")
+    p = sub.add_parser("check", help="compare a graph on a backend with the torch policy (a "
+                       "spiking one's snnTorch path; its fused kernels checked against it too)")
     p.add_argument("file", help="float .snn graph (or a policy .zip, lowered on the fly)")
-    p.add_argument("--against", required=True, help="the SB3 policy zip it came from")
+    p.add_argument("--against", required=True,
+                   help="the SB3 policy zip it came from (actions, spikes and flights of a "
+                   "spiking policy from its snnTorch path)")
     p.add_argument("--backend", choices=["numpy", "numpy-f32"], default="numpy",
                    help="reference that runs the graph: float64 or float32")
     p.add_argument("--observations", type=_positive, default=10000,
@@ -691,10 +696,17 @@ def _cmd_emit_c(args: argparse.Namespace) -> None:
     if target not in ("float", "cortex-m7", "cortex-m7-float"):
         print(f"note: {args.file} was compiled for {target}; the C computes that graph exactly, "
               "but the MCU targets are cortex-m7 and cortex-m7-float", file=sys.stderr)
+    if args.selftest > MAX_SELFTEST:
+        raise SnnCompileError(f"--selftest {args.selftest:,}: at most {MAX_SELFTEST:,} (the "
+                              "cases lie in the MCU's flash with the network: 4,096 of a "
+                              "20 -> 4 policy take 459 KB of the STM32H743's 2 MB)")
     obs, expected = selftest_cases(graph, args.selftest)
     files = emit_c(graph, obs, expected, args.prefix, args.dense)
     written = write_sources(files, out)
     print("wrote " + ", ".join(str(p) for p in written))
+
+
+MAX_SELFTEST = 4096
 
 
 def _add_emit_c(sub) -> None:
@@ -705,7 +717,8 @@ def _add_emit_c(sub) -> None:
                                 "a policy zip (its float graph)")
     p.add_argument("-o", "--output", required=True, help="folder to write into")
     p.add_argument("--selftest", type=_positive, default=32,
-                   help="observations embedded with their expected actions (in flight)")
+                   help="observations embedded with their expected actions (in flight; at "
+                        f"most {MAX_SELFTEST:,})")
     p.add_argument("--prefix", default="snn_policy",
                    help="C name prefix of the API (`snncompile mcu` needs the default)")
     p.add_argument("--dense", action="store_true",
@@ -717,17 +730,24 @@ def _add_emit_c(sub) -> None:
 def _cmd_mcu(args: argparse.Namespace) -> int:
     from snncompile.backends.c import mcu
 
-    result = mcu.report(args.folder, args.control_hz)
+    result = mcu.report(args.folder, args.control_hz, args.fpu)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        print(f"{result['verdict']}: self-test {result['selftest_mismatches']} mismatches; "
-              f"flash {result['flash_bytes']} B, RAM {result['ram_bytes']} B; "
-              f"{result['instructions_per_step']:.0f} instructions per control step -> "
-              f"{result['est_latency_s'] * 1e6:.1f} us at 480 MHz (CPI {result['cpi_assumed']}),"
-              f" max {result['max_control_hz']:.0f} Hz, "
-              f"{100 * result['cpu_fraction_at_control_hz']:.2f} % CPU at "
-              f"{result['control_hz']:.0f} Hz")
+        r = result
+        print(f"self-test {r['selftest_mismatches']} mismatches; flash {r['flash_bytes']:,} B "
+              f"of {r['flash_limit_bytes']:,}, RAM {r['ram_bytes']:,} B of "
+              f"{r['ram_limit_bytes']:,} ({r['board_note']})")
+        print(f"instructions per control step: mean {r['instructions_per_step']:,.0f} "
+              f"(min {r['instructions_min']:,.0f}, max {r['instructions_max']:,.0f}), worst case "
+              f"{r['instructions_worst_case']:,.0f} (every neuron spiking)")
+        print(f"at 480 MHz, CPI {r['cpi_assumed']}: mean {r['est_latency_s'] * 1e6:.1f} us "
+              f"(max {r['max_control_hz']:,.0f} Hz), worst case "
+              f"{r['worst_case_latency_s'] * 1e6:.1f} us (guaranteed "
+              f"{r['guaranteed_control_hz']:,.0f} Hz); "
+              f"{100 * r['worst_case_cpu_fraction_at_control_hz']:.2f} % CPU at "
+              f"{r['control_hz']:.0f} Hz in the worst case")
+        print(f"{r['verdict']}" + (": " + "; ".join(r["problems"]) if r["problems"] else ""))
     return 0 if result["verdict"] == "PASS" else 1
 
 
@@ -737,8 +757,17 @@ def _add_mcu(sub) -> None:
     p.add_argument("folder", help="folder written by emit-c")
     p.add_argument("--control-hz", type=_positive_float, default=100.0,
                    help="control rate for the CPU-time fraction")
+    p.add_argument("--fpu", choices=mcu_fpus(), default=mcu_fpus()[0],
+                   help="the Cortex-M7's FPU: fpv5-d16 (the STM32H743's, single and double) or "
+                        "fpv5-sp-d16 (single precision only)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=_cmd_mcu)
+
+
+def mcu_fpus() -> tuple:
+    from snncompile.backends.c.mcu import FPUS
+
+    return FPUS
 
 
 def _cmd_demo(args: argparse.Namespace) -> None:

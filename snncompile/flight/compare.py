@@ -3,9 +3,18 @@
 Open loop on observations recorded in flight (actions, spikes per layer, with every spike flip
 explained), then closed loop (the same seeded episodes flown by both). The backend is passed in
 as functions, so this module depends on no backend.
+
+A spiking policy has two torch implementations of the same parameters: the snnTorch reference
+and the fused training kernels. The graph is checked against one of them, the reference, for
+actions, spikes and flights alike (a graph action compared with fused actions but explained by
+snnTorch spikes could not be explained). The fused kernels are then checked against the
+reference on the same observations, open loop: actions within 1e-6, or a spike flip within
+NEAR_THRESHOLD of threshold (they sum layer currents in another order than nn.Linear's BLAS).
 """
 
 from __future__ import annotations
+
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -16,24 +25,51 @@ from snncompile.training.policies.trace import record_layers
 
 NEAR_THRESHOLD = 1e-5  # a flip is explained when the reference membrane is this close to thr
 ACTION_TOLERANCE = 1e-5
+FUSED_ACTION_TOLERANCE = 1e-6  # fused kernels vs snnTorch: both float32, same layer-1 currents
+DRIFT_WINDOW = 1.0  # membranes within this of thr count for the reported fused/snnTorch drift
+REFERENCE = "snntorch"  # the torch path check compares graphs with (actions and spikes)
+FUSED = "fused"
+
+
+def is_spiking(model) -> bool:
+    """Whether the SB3 model is a spiking policy with both torch implementations."""
+    return hasattr(getattr(model, "policy", None), "set_implementation")
+
+
+@contextmanager
+def using(model, implementation: str):
+    """The model's spiking policy switched to `implementation` for the block (ANN: unchanged)."""
+    if not is_spiking(model):
+        yield model
+        return
+    before = model.policy.spiking_implementation
+    model.policy.set_implementation(implementation)
+    try:
+        yield model
+    finally:
+        model.policy.set_implementation(before)
 
 
 def recorded_observations(model, count: int, seed: int, progress: bool = False) -> np.ndarray:
-    """`count` observations seen while the torch policy flies (deterministic, nominal params)."""
+    """`count` observations seen while the torch policy flies (deterministic, nominal params;
+    a spiking policy flies its snnTorch reference path)."""
     chunks, total, episode_seed = [], 0, seed
-    while total < count:
-        _, obs = fly_episodes(torch_controller(model), 200, seed=episode_seed, record_obs=count,
-                              progress=progress)
-        chunks.append(obs)
-        total += obs.shape[0]
-        episode_seed += 200
+    with using(model, REFERENCE):
+        while total < count:
+            _, obs = fly_episodes(torch_controller(model), 200, seed=episode_seed,
+                                  record_obs=count, progress=progress)
+            chunks.append(obs)
+            total += obs.shape[0]
+            episode_seed += 200
     return np.concatenate(chunks)[:count]
 
 
 @torch.no_grad()
-def torch_actions(model, obs: np.ndarray) -> np.ndarray:
-    """Deterministic (mean) actions of the SB3 policy."""
-    dist = model.policy.get_distribution(torch.as_tensor(obs, dtype=torch.float32))
+def torch_actions(model, obs: np.ndarray, implementation: str = REFERENCE) -> np.ndarray:
+    """Deterministic (mean) actions of the SB3 policy, a spiking one through `implementation`
+    (default: the snnTorch reference, the path whose spikes check explains flips with)."""
+    with using(model, implementation):
+        dist = model.policy.get_distribution(torch.as_tensor(obs, dtype=torch.float32))
     return dist.distribution.mean.numpy().astype(np.float64)
 
 
@@ -48,14 +84,20 @@ def _first_flips(flips: list[np.ndarray]):
     return firsts
 
 
+def first_flips(ref_spikes, ref_mems, torch_spikes, threshold: float):
+    """(per-layer flip masks (C, B, N), {observation: (cycle, layer, neuron, |m_ref - thr|)}) of
+    each observation's first flip in causal order."""
+    flips = [(np.asarray(r) != 0) != (np.asarray(t) != 0) for r, t in zip(ref_spikes, torch_spikes)]
+    return flips, {b: (c, layer, n, abs(float(ref_mems[layer][c, b, n]) - threshold))
+                   for b, (c, layer, n) in _first_flips(flips).items()}
+
+
 def spike_agreement(ref_spikes, ref_mems, torch_spikes, threshold: float) -> dict:
     """Per-layer agreement; each observation's first flip must be a near-threshold case (later
     flips in the same observation are its consequences)."""
-    flips = [(r != t.astype(np.uint8)) for r, t in zip(ref_spikes, torch_spikes)]
-    firsts = _first_flips(flips)
-    margins = [abs(float(ref_mems[layer][c, b, n]) - threshold)
-               for b, (c, layer, n) in firsts.items()]
-    explained = [b for (b, _), m in zip(firsts.items(), margins) if m < NEAR_THRESHOLD]
+    flips, firsts = first_flips(ref_spikes, ref_mems, torch_spikes, threshold)
+    margins = [first[3] for first in firsts.values()]
+    explained = [b for b, m in zip(firsts, margins) if m < NEAR_THRESHOLD]
     return {
         "explained_observations": sorted(explained),
         "per_layer_agreement": [1.0 - float(f.mean()) for f in flips],
@@ -67,13 +109,72 @@ def spike_agreement(ref_spikes, ref_mems, torch_spikes, threshold: float) -> dic
     }
 
 
+def _flip_words(first) -> str:
+    if first is None:
+        return "no spike flip"
+    c, layer, n, margin = first
+    return (f"first spike flip at cycle {c}, layer {layer + 1}, neuron {n}, snnTorch membrane "
+            f"{margin:.3g} from threshold")
+
+
+def fused_vs_reference(model, obs: np.ndarray, reference=None) -> dict:
+    """The fused kernels against the snnTorch reference, open loop on `obs`: actions (unclipped
+    means) within FUSED_ACTION_TOLERANCE, else explained by a first spike flip whose snnTorch
+    membrane is within NEAR_THRESHOLD of threshold. `reference` = (actions, spikes, membranes)
+    of the snnTorch path when the caller has them."""
+    from snncompile.training.policies.fused_lif import kernel_name
+
+    net = model.policy.mlp_extractor
+    try:
+        fused = torch_actions(model, obs, FUSED)
+        fused_spikes, fused_mems = record_layers(net, obs, implementation=FUSED)
+    except ValueError as err:  # widths the kernels were not compiled for
+        return {"skipped": str(err)}
+    if reference is None:
+        reference = (torch_actions(model, obs), *record_layers(net, obs))
+    ref_actions, ref_spikes, ref_mems = reference
+    threshold = float(net.config.threshold)
+    flips, firsts = first_flips(ref_spikes, ref_mems, fused_spikes, threshold)
+    diff = np.abs(fused - ref_actions).max(axis=1)
+    off = np.flatnonzero(diff > FUSED_ACTION_TOLERANCE)
+    unexplained = [int(b) for b in off if firsts.get(int(b), (0, 0, 0, np.inf))[3]
+                   >= NEAR_THRESHOLD]
+    flipped = np.zeros(obs.shape[0], bool)
+    for f in flips:
+        flipped |= f.any(axis=(0, 2))
+    # how far the two float32 paths drift apart around the threshold where no spike differs:
+    # what NEAR_THRESHOLD has to cover (a flip needs a membrane within the drift of thr)
+    drift = 0.0
+    for f, r in zip(fused_mems, ref_mems):
+        f, r = f[:, ~flipped], r[:, ~flipped]
+        near = np.abs(r - threshold) <= DRIFT_WINDOW
+        drift = max(drift, float(np.abs(f - r)[near].max(initial=0.0)))
+    report = {
+        "kernel": kernel_name(), "near_threshold": NEAR_THRESHOLD,
+        "max_action_diff": float(diff.max(initial=0.0)),
+        "actions_within_1e-6": float((diff <= FUSED_ACTION_TOLERANCE).mean()),
+        "observations_off": int(off.size),
+        "observations_with_flips": len(firsts),
+        "first_flips_near_threshold": int(sum(f[3] < NEAR_THRESHOLD for f in firsts.values())),
+        "max_first_flip_margin": max((f[3] for f in firsts.values()), default=0.0),
+        "max_membrane_diff_near_threshold": drift,
+        "unexplained_observations": unexplained[:20],
+        "unexplained_count": len(unexplained),
+    }
+    if unexplained:
+        b = unexplained[0]
+        report["first_unexplained"] = {"observation": b, "action_diff": float(diff[b]),
+                                       "why": _flip_words(firsts.get(b))}
+    return report
+
+
 def open_loop(graph, model, run_backend, obs: np.ndarray) -> dict:
     """Action and spike comparison on recorded observations (actor graphs)."""
     if graph.output_node() != "action":
         raise SnnCompileError(f"check compares actor graphs; this graph outputs "
                               f"{graph.output_node()!r}")
     result = run_backend(graph, obs)
-    ours, theirs = result.outputs, torch_actions(model, obs)
+    ours, theirs = result.outputs, torch_actions(model, obs)  # snnTorch, as the spikes below
     raw = np.abs(ours - theirs).max(axis=1)
     # compared as the env applies them: clipped to [-1, 1] (a mean of 130 flies as 1)
     diff = np.abs(np.clip(ours, -1.0, 1.0) - np.clip(theirs, -1.0, 1.0)).max(axis=1)
@@ -82,15 +183,21 @@ def open_loop(graph, model, run_backend, obs: np.ndarray) -> dict:
               "actions_within_1e-5": float((diff <= ACTION_TOLERANCE).mean())}
     explained: set = set()
     lif_nodes = graph.neuron_nodes()
+    reference = None
     if lif_nodes:
-        spikes, _ = record_layers(model.policy.mlp_extractor, obs)
+        spikes, mems = record_layers(model.policy.mlp_extractor, obs)  # snnTorch reference
+        reference = (theirs, spikes, mems)
         threshold = float(graph.op(lif_nodes[0]).threshold)
         report["spikes"] = spike_agreement([result.spikes[n] for n in lif_nodes],
                                            [result.membranes[n] for n in lif_nodes], spikes,
                                            threshold)
         explained = set(report["spikes"].pop("explained_observations"))
-    off = np.flatnonzero(diff > ACTION_TOLERANCE)
-    report["unexplained_action_mismatches"] = int(sum(int(b) not in explained for b in off))
+    off = [int(b) for b in np.flatnonzero(diff > ACTION_TOLERANCE) if int(b) not in explained]
+    report["unexplained_action_mismatches"] = len(off)
+    if off:
+        report["first_unexplained"] = {"observation": off[0], "action_diff": float(diff[off[0]])}
+    if is_spiking(model):
+        report["fused_vs_snntorch"] = fused_vs_reference(model, obs, reference)
     return report
 
 
@@ -99,13 +206,25 @@ CLOSED_LOOP_TOLERANCE = {"crash_rate_diff_points": 1.0, "mean_reward_rel_diff": 
 
 def verdict(report: dict) -> list[str]:
     """PASS/FAIL lines against the stated tolerances: every action (clipped to [-1, 1], as the
-    env applies it) within 1e-5 of torch unless its difference follows a spike flip within 1e-5
-    of threshold; in closed loop, crash rates
-    within 1 point and mean rewards within 1 %."""
+    env applies it) within 1e-5 of torch (a spiking policy's snnTorch reference path) unless its
+    difference follows a spike flip within 1e-5 of threshold; the fused kernels' actions within
+    1e-6 of snnTorch's under the same rule; in closed loop, crash rates within 1 point and mean
+    rewards within 1 %. A failing line names the first observation that fails."""
     ol = report["open_loop"]
-    lines = [("PASS" if ol["unexplained_action_mismatches"] == 0 else "FAIL")
-             + f": open loop, {ol['unexplained_action_mismatches']} of {ol['observations']} "
-             f"actions off by more than {ACTION_TOLERANCE:g} without a near-threshold flip"]
+    line = (("PASS" if ol["unexplained_action_mismatches"] == 0 else "FAIL")
+            + f": open loop, {ol['unexplained_action_mismatches']} of {ol['observations']} "
+            f"actions off by more than {ACTION_TOLERANCE:g} without a near-threshold flip")
+    spiking = "fused_vs_snntorch" in ol
+    if "first_unexplained" in ol:
+        first = ol["first_unexplained"]
+        line += (f" (first: observation {first['observation']}, graph vs "
+                 f"{'snnTorch' if spiking else 'torch'} {first['action_diff']:.3g})")
+    if spiking:
+        line += "; torch actions and spikes from the snnTorch path"
+    lines = [line]
+    fused = ol.get("fused_vs_snntorch")
+    if fused and "skipped" not in fused:
+        lines.append(_fused_line(fused, ol["observations"]))
     cl = report.get("closed_loop")
     if cl:
         ok = abs(cl["crash_rate_diff_points"]) <= CLOSED_LOOP_TOLERANCE["crash_rate_diff_points"] \
@@ -116,11 +235,29 @@ def verdict(report: dict) -> list[str]:
     return lines
 
 
+def _fused_line(fused: dict, observations: int) -> str:
+    head = f"torch paths, fused kernels ({fused['kernel']}) vs snnTorch"
+    if not fused["observations_off"]:
+        return (f"PASS: {head}: all {observations} actions within {FUSED_ACTION_TOLERANCE:g} "
+                f"(max diff {fused['max_action_diff']:.3g})")
+    head += (f": {fused['observations_off']} of {observations} actions differ by more than "
+             f"{FUSED_ACTION_TOLERANCE:g} (max {fused['max_action_diff']:.3g})")
+    if not fused["unexplained_count"]:
+        return (f"PASS: {head}, each after a spike flip within {fused['near_threshold']:g} of "
+                f"threshold")
+    first = fused["first_unexplained"]
+    return (f"FAIL: {head}; {fused['unexplained_count']} without a near-threshold flip: the "
+            f"fused kernels disagree with snnTorch on observation {first['observation']} "
+            f"(action diff {first['action_diff']:.3g}, {first['why']})")
+
+
 def closed_loop(model, backend_controller, episodes: int, seed: int,
                 progress: bool = False) -> dict:
-    """Table 1 metrics of torch and backend over the same seeded episodes, and differences."""
-    torch_table = summarize(fly_episodes(torch_controller(model), episodes, seed=seed,
-                                         progress=progress)[0])
+    """Table 1 metrics of torch (a spiking policy's snnTorch reference path) and backend over
+    the same seeded episodes, and differences."""
+    with using(model, REFERENCE):
+        torch_table = summarize(fly_episodes(torch_controller(model), episodes, seed=seed,
+                                             progress=progress)[0])
     backend_table = summarize(fly_episodes(backend_controller, episodes, seed=seed,
                                            progress=progress)[0])
     rel = abs(backend_table["mean_reward"] - torch_table["mean_reward"])

@@ -20,6 +20,15 @@ Semantics are snnTorch Leaky with the defaults the paper used (snnTorch 1.0,
 _neurons/leaky.py): m[t] = beta m[t-1] + I[t] - thr s[t-1] (reset s[t-1] detached),
 s[t] = H(m[t] - thr) strict, atan surrogate alpha = 2, membranes zero for every observation.
 Layer 1's current is held over the cycles and computed once with torch (F.linear, as nn.Linear).
+
+Currents of layers 2 and 3: the weights of the spiking inputs summed from zero in ascending input
+order, then the bias, which is the order nn.Linear's MKL sgemm gives on binary inputs (measured,
+torch 2.13 on AVX2: bit for bit at batches of 8 and more, 1 or 2 threads). Another BLAS, CPU or
+batch shape (MKL at batches under 4) may round a current differently by an ulp or so; the
+membranes then differ by a few ulps (with cancellation, up to ~2e-6 near threshold on trained
+policies), and a spike differs only where a membrane is that close to the threshold; one such
+flip moves a rate by 1/C, an action by up to ~0.1. `snncompile check` explains such flips
+(fused_trace gives it the kernels' own membranes).
 """
 
 from __future__ import annotations
@@ -72,15 +81,17 @@ def _next_input(mask):
 
 @njit(**_KERNEL, inline="always")
 def _event_current(mask, weight_t, bias, out):
-    """out = bias + the rows of weight_t (inputs x outputs) of the inputs set in mask, added in
-    ascending input order."""
+    """out = (the rows of weight_t (inputs x outputs) of the inputs set in mask, added in
+    ascending input order from zero) + bias: nn.Linear's order under MKL's sgemm (bias last)."""
     for k in range(WIDTH):
-        out[k] = bias[k]
+        out[k] = 0.0
     while mask:
         j, mask = _next_input(mask)
         row = weight_t[j]
         for k in range(WIDTH):
             out[k] += row[k]
+    for k in range(WIDTH):
+        out[k] += bias[k]
 
 
 @njit(**_KERNEL)
@@ -287,6 +298,63 @@ def _backward_kernel(kernel, record, i1, w2, w3, cycles, beta, threshold, grad_r
     return gw2t.sum(0), gb2.sum(0), gw3t.sum(0), gb3.sum(0), gi1
 
 
+def _check_stack(x, cycles, w2, w3) -> None:
+    if x.dtype != torch.float32:
+        raise TypeError(f"the fused spiking kernels run in float32, got {x.dtype}")
+    if w2.shape[1:] != (WIDTH, WIDTH) or w3.shape[1:] != (WIDTH, WIDTH):
+        raise ValueError(f"the fused kernels are compiled for {WIDTH} neurons per layer, got "
+                         f"{tuple(w2.shape[1:])}; use implementation='snntorch'")
+    if not 1 <= cycles <= MAX_CYCLES:
+        raise ValueError(f"the fused kernels run 1 to {MAX_CYCLES} cycles, got {cycles}")
+
+
+def _layer1_currents(x, w1, b1) -> torch.Tensor:
+    """(A, B, N) held currents of layer 1, one F.linear per network over the whole batch (the
+    BLAS result can depend on the batch, so a trace must compute them as the forward does)."""
+    return torch.stack([F.linear(x, w1[a], b1[a]) for a in range(w1.shape[0])])
+
+
+def _layer1_membranes(i1: np.ndarray, cycles: int, beta, threshold) -> np.ndarray:
+    """(C, B, N) membranes of layer 1 from its held current i1 (B, N): the C kernels' lif_layer1
+    arithmetic, (beta m + I) - thr s, float32 without contraction (they record layers 2, 3)."""
+    mem, prev = np.zeros_like(i1), np.zeros_like(i1)
+    out = np.empty((cycles, *i1.shape), dtype=np.float32)
+    for t in range(cycles):
+        mem = beta * mem + i1 - prev * threshold
+        prev = (mem - threshold > 0).astype(np.float32)
+        out[t] = mem
+    return out
+
+
+@torch.no_grad()
+def fused_trace(x, cycles, beta, threshold, w1, b1, w2, b2, w3, b3, chunk: int = 4096):
+    """The kernel's own view of a stacked forward (arguments as FusedSpikingStack.forward):
+    (rates (A, B, N), membranes (A, 3, C, B, N)), from the kernels that run (kernel_name()), so
+    a check can see which membrane sat at the threshold. Spikes are membranes - thr > 0."""
+    _check_stack(x, cycles, w2, w3)
+    beta_c, thr_c = np.float32(beta), np.float32(threshold)
+    i1 = _np(_layer1_currents(x.contiguous(), w1, b1))  # the whole batch, as the forward does
+    n_net, n_obs = i1.shape[:2]
+    kernel = kernel_name()
+    w2t, w3t = _np(w2.transpose(1, 2)), _np(w3.transpose(1, 2))
+    rates = np.empty_like(i1)
+    mems = np.empty((n_net, LAYERS, cycles, n_obs, WIDTH), dtype=np.float32)
+    for lo in range(0, n_obs, chunk):
+        hi = min(n_obs, lo + chunk)
+        part = np.ascontiguousarray(i1[:, lo:hi])
+        record = np.empty(_record_shape(kernel, n_net, hi - lo, cycles), dtype=np.float32)
+        part_rates = np.empty_like(part)
+        _forward_kernel(kernel, part, w2t, _np(b2), w3t, _np(b3), cycles, beta_c, thr_c,
+                        part_rates, record)
+        rates[:, lo:hi] = part_rates
+        recorded = record.transpose(0, 2, 3, 1, 4)  # (A, layers, C, rows, N)
+        mems[:, LAYERS - recorded.shape[1]:, :, lo:hi] = recorded
+        if recorded.shape[1] < LAYERS:  # the C kernels keep layers 2 and 3
+            for a in range(n_net):
+                mems[a, 0, :, lo:hi] = _layer1_membranes(part[a], cycles, beta_c, thr_c)
+    return rates, mems
+
+
 class FusedSpikingStack(torch.autograd.Function):
     """A stacked networks of three Linear -> LIF layers (WIDTH each), observation held for C
     cycles, rate readout of the last layer.
@@ -296,15 +364,9 @@ class FusedSpikingStack(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x, cycles, beta, threshold, w1, b1, w2, b2, w3, b3):
-        if x.dtype != torch.float32:
-            raise TypeError(f"the fused spiking kernels run in float32, got {x.dtype}")
-        if w2.shape[1:] != (WIDTH, WIDTH) or w3.shape[1:] != (WIDTH, WIDTH):
-            raise ValueError(f"the fused kernels are compiled for {WIDTH} neurons per layer, got "
-                             f"{tuple(w2.shape[1:])}; use implementation='snntorch'")
-        if not 1 <= cycles <= MAX_CYCLES:
-            raise ValueError(f"the fused kernels run 1 to {MAX_CYCLES} cycles, got {cycles}")
+        _check_stack(x, cycles, w2, w3)
         beta_c, thr_c = np.float32(beta), np.float32(threshold)
-        i1 = torch.stack([F.linear(x, w1[a], b1[a]) for a in range(w1.shape[0])])
+        i1 = _layer1_currents(x, w1, b1)
         rates = torch.empty_like(i1)
         n_net, n_obs = i1.shape[0], i1.shape[1]
         kernel = kernel_name()

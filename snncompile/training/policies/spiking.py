@@ -20,7 +20,7 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
-from snncompile.training.policies.fused_lif import LAYERS, WIDTH, FusedSpikingStack
+from snncompile.training.policies.fused_lif import LAYERS, WIDTH, FusedSpikingStack, fused_trace
 
 IMPLEMENTATIONS = ("snntorch", "fused")
 
@@ -75,7 +75,7 @@ class SpikingActorCritic(nn.Module):
             return self._fused(features, [self.critic])[0]
         return self._snntorch(features, self.critic)
 
-    def _fused(self, x: torch.Tensor, nets: list) -> torch.Tensor:
+    def _fused_params(self, nets: list) -> list:
         if tuple(self.config.hidden) != (WIDTH,) * LAYERS:
             raise ValueError(f"the fused implementation is compiled for {LAYERS} layers of "
                              f"{WIDTH}, got {self.config.hidden}; use implementation='snntorch'")
@@ -83,9 +83,21 @@ class SpikingActorCritic(nn.Module):
         for layer in range(len(self.config.hidden)):
             params.append(torch.stack([net[layer].weight for net in nets]))
             params.append(torch.stack([net[layer].bias for net in nets]))
+        return params
+
+    def _fused(self, x: torch.Tensor, nets: list) -> torch.Tensor:
         cfg = self.config
         return FusedSpikingStack.apply(x.contiguous(), cfg.cycles, cfg.beta, cfg.threshold,
-                                       *params)
+                                       *self._fused_params(nets))
+
+    def fused_trace(self, x: torch.Tensor, network: str = "actor"):
+        """(rates (B, N), membranes (3, C, B, N)) of one network from the fused kernels, as
+        forward_actor / forward_critic would compute them with implementation='fused'."""
+        cfg = self.config
+        net = self.actor if network == "actor" else self.critic
+        rates, mems = fused_trace(x, cfg.cycles, cfg.beta, cfg.threshold,
+                                  *self._fused_params([net]))
+        return rates[0], mems[0]
 
     def _snntorch(self, x: torch.Tensor, net: nn.ModuleList) -> torch.Tensor:
         """The paper's loop: for each cycle, each layer: Linear then Leaky; rate of the last."""

@@ -1,6 +1,7 @@
-"""Per-layer spikes and membranes of a trained spiking policy, from the snnTorch reference path.
+"""Per-layer spikes and membranes of a trained spiking policy, from either implementation.
 
-Used to check other backends neuron by neuron (the fused twin returns only rates)."""
+Used to check other backends neuron by neuron against the snnTorch reference path, and the fused
+twin (whose forward returns only rates) against that reference."""
 
 from __future__ import annotations
 
@@ -11,10 +12,18 @@ from snncompile.training.policies.spiking import SpikingActorCritic
 
 
 @torch.no_grad()
-def record_layers(net: SpikingActorCritic, obs: np.ndarray, network: str = "actor"):
-    """(spikes, membranes): lists over layers of (C, B, N) arrays, float32 like the policy."""
-    layers = net.actor if network == "actor" else net.critic
+def record_layers(net: SpikingActorCritic, obs: np.ndarray, network: str = "actor",
+                  implementation: str = "snntorch"):
+    """(spikes, membranes): lists over layers of (C, B, N) arrays, float32 like the policy, from
+    the snnTorch reference path or (implementation='fused') the fused kernels' own records."""
     x = torch.as_tensor(obs, dtype=torch.float32)
+    if implementation == "fused":
+        _, mems = net.fused_trace(x, network)
+        threshold = np.float32(net.config.threshold)
+        return [(m - threshold > 0).astype(np.float32) for m in mems], list(mems)
+    if implementation != "snntorch":
+        raise ValueError(f"implementation must be 'snntorch' or 'fused', got {implementation!r}")
+    layers = net.actor if network == "actor" else net.critic
     mems = [lif.reset_mem() for lif in net._leaky]
     spikes = [[] for _ in layers]
     membranes = [[] for _ in layers]

@@ -1,8 +1,9 @@
 /* Forward of the fused spiking stack, one network, rows [0, n_rows).
  *
  * The same arithmetic as the numba kernels in fused_lif.py, in the same order, so both give the
- * same bits: layer currents are bias + the weight rows of the inputs that spiked, added in
- * ascending input order; m[t] = (beta m[t-1] + I[t]) - thr s[t-1]; s[t] = (m[t] - thr > 0).
+ * same bits: layer currents are the weight rows of the inputs that spiked, added from zero in
+ * ascending input order, then the bias (nn.Linear's order under MKL's sgemm);
+ * m[t] = (beta m[t-1] + I[t]) - thr s[t-1]; s[t] = (m[t] - thr > 0).
  * Compile with -ffp-contract=off: a fused multiply-add would round differently.
  *
  * Why C next to numba: GCC's vector types keep a row's 64 currents in registers while the
@@ -45,11 +46,12 @@ static void event_layer(int cycles, float beta, float thr, const float *weight_t
     }
     for (int t = 0; t < cycles; t++) {
         v8 current[VECS];
-        for (int v = 0; v < VECS; v++) current[v] = load8(bias + LANES * v);
+        for (int v = 0; v < VECS; v++) current[v] = splat(0.0f);
         for (uint64_t mask = in_masks[t]; mask; mask &= mask - 1) {
             const float *row = weight_t + (size_t)__builtin_ctzll(mask) * WIDTH;
             for (int v = 0; v < VECS; v++) current[v] += load8(row + LANES * v);
         }
+        for (int v = 0; v < VECS; v++) current[v] += load8(bias + LANES * v);
         for (int v = 0; v < VECS; v++) {
             m[v] = splat(beta) * m[v] + current[v] - prev[v] * splat(thr);
             prev[v] = spikes_of(m[v], thr);
