@@ -1,7 +1,7 @@
 """The MCU comparison of the C backend issue, from one run: the shipped policies as emitted C on
 the emulated Cortex-M7 (QEMU mps2-an500), instructions per control step, and the arithmetic.
 
-    python examples/mcu_table.py [--out examples/mcu/table.json]
+    python examples/mcu_table.py [--out examples/mcu/table.json] [--variants NAME ...]
 
 Variants: SNN C = 10 and C = 5 on the integer target cortex-m7 (compiled here with the default
 50 calibration episodes), the float SNN C = 10 (event-driven float32), the naive dense port of
@@ -43,11 +43,17 @@ def _integer(policy: str):
     return place(quantize(graph, CORTEX_M7, obs)[0], CORTEX_M7)
 
 
-def variants() -> dict:
-    float_c10 = lower_sb3_zip(POLICIES / "snn_c10.zip")
-    return {"snn_c10_int": (_integer("snn_c10"), False), "snn_c5_int": (_integer("snn_c5"), False),
-            "snn_c10_float": (float_c10, False), "snn_c10_float_dense": (float_c10, True),
-            "ann": (lower_sb3_zip(POLICIES / "ann.zip"), False)}
+VARIANTS = ("snn_c10_int", "snn_c5_int", "snn_c10_float", "snn_c10_float_dense", "ann")
+
+
+def variants(names: tuple[str, ...] = VARIANTS) -> dict:
+    """(graph, dense) of each named variant, built only for the names asked for."""
+    make = {"snn_c10_int": lambda: (_integer("snn_c10"), False),
+            "snn_c5_int": lambda: (_integer("snn_c5"), False),
+            "snn_c10_float": lambda: (lower_sb3_zip(POLICIES / "snn_c10.zip"), False),
+            "snn_c10_float_dense": lambda: (lower_sb3_zip(POLICIES / "snn_c10.zip"), True),
+            "ann": lambda: (lower_sb3_zip(POLICIES / "ann.zip"), False)}
+    return {name: make[name]() for name in names}
 
 
 def counts_each_step(graph, files, obs) -> tuple[list[int], list[int]]:
@@ -93,9 +99,11 @@ def kernel_fit(rows: list[dict]) -> dict:
             "max_residual_instructions": float(residual), "steps_fitted": len(measured)}
 
 
-def main(out: Path) -> dict:
-    table = {name: measure(graph, dense) for name, (graph, dense) in variants().items()}
-    table["kernel_fit"] = kernel_fit([table["snn_c10_int"], table["snn_c5_int"]])
+def main(out: Path, names: tuple[str, ...] = VARIANTS) -> dict:
+    """Measure the named variants; the kernel fit needs both integer SNNs."""
+    table = {name: measure(graph, dense) for name, (graph, dense) in variants(names).items()}
+    if {"snn_c10_int", "snn_c5_int"} <= table.keys():
+        table["kernel_fit"] = kernel_fit([table["snn_c10_int"], table["snn_c5_int"]])
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(table, indent=2) + "\n")
     for name, row in table.items():
@@ -106,7 +114,9 @@ def main(out: Path) -> dict:
                   f"{row['synops_per_step']:>7.0f} synops, {row['spikes_per_step']:>5.0f} "
                   f"spikes, max {row['max_control_hz']:>6.0f} Hz (guaranteed "
                   f"{row['guaranteed_control_hz']:.0f} Hz), self-test {row['verdict']}")
-    fit = table["kernel_fit"]
+    fit = table.get("kernel_fit")
+    if fit is None:
+        return table
     print(f"kernels (integer SNNs, {fit['steps_fitted']} steps): {fit['per_synop']:.2f} per "
           f"synaptic op, {fit['per_neuron_update']:.2f} per neuron update, "
           f"{fit['per_spike']:.1f} per spike, {fit['per_step']:.0f} per step "
@@ -117,4 +127,8 @@ def main(out: Path) -> dict:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "mcu" / "table.json")
-    main(parser.parse_args().out)
+    parser.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS),
+                        help="variants to measure (default: all; the kernel fit needs "
+                        "snn_c10_int and snn_c5_int)")
+    args = parser.parse_args()
+    main(args.out, tuple(args.variants))

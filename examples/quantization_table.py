@@ -1,10 +1,11 @@
 """Float vs integer flight of one policy on every target: the table of the quantization issue.
 
     python examples/quantization_table.py examples/policies/snn_c10.zip [--episodes 1000]
+        [--out FILE]
 
 Compiles the policy for loihi2, cortex-m7 and loihi1 (reset approximated), flies each integer
 graph and the float graph on the same seeded episodes, and writes
-examples/policies/<name>_quantization.json (reports included).
+examples/policies/<name>_quantization.json (reports included; --out FILE writes FILE instead).
 """
 
 from __future__ import annotations
@@ -26,8 +27,9 @@ def _row(table: dict) -> dict:
     return {k: table[k] for k in ("mean_reward", "crash_rate", "mean_gates", "mean_speed")}
 
 
-def main(policy: Path, episodes: int, calibrate: int) -> dict:
-    """Fly float and every integer target; returns and writes the comparison."""
+def main(policy: Path, episodes: int, calibrate: int, out: Path | None = None) -> dict:
+    """Fly float and every integer target; returns and writes the comparison (to out, by
+    default <policy>_quantization.json next to the policy)."""
     graph = lower_sb3_zip(policy)
     float_ctl = numpy_ref.make_controller(graph)
     obs = calibration_observations(float_ctl, calibrate)
@@ -44,7 +46,8 @@ def main(policy: Path, episodes: int, calibrate: int) -> dict:
         result[name] = {**row, "report": report}
         print(f"{name:>10}: {json.dumps(row)}")
     print(f"{'float':>10}: {json.dumps(result['float'])}")
-    out = policy.with_name(policy.stem + "_quantization.json")
+    out = out or policy.with_name(policy.stem + "_quantization.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     return result
 
@@ -54,5 +57,7 @@ if __name__ == "__main__":
     parser.add_argument("policy", type=Path)
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--calibrate-episodes", type=int, default=50)
+    parser.add_argument("--out", type=Path,
+                        help="JSON to write (default: <policy>_quantization.json beside it)")
     args = parser.parse_args()
-    main(args.policy, args.episodes, args.calibrate_episodes)
+    main(args.policy, args.episodes, args.calibrate_episodes, args.out)
