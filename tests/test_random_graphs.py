@@ -6,7 +6,8 @@ Graphs: tests/graphs.random_float_case (1-3 layers of 1-257 neurons, LIF and Cub
 resets, recurrence over delays 1-3, weights from 1e-3 to 1e3 with outliers, 1-64 cycles, for
 loihi1, loihi2 or cortex-m7). Observations: tests/graphs.extreme_observations (up to 1e8 times
 the calibration range, +-inf, NaN). A graph whose numbers a target cannot express is refused
-with a one-line error naming the node; at least MIN_GRAPHS must compile."""
+with a one-line error naming the node (so is one whose weights exceed the target's memory); at
+least MIN_GRAPHS must compile."""
 
 import shutil
 import subprocess
@@ -20,12 +21,12 @@ from snncompile.backends import numpy_ref
 from snncompile.backends.c.emit import emit_c
 from snncompile.backends.c.host import RUNTIME, write_sources
 from snncompile.backends.loihi.sim import Simulator
-from snncompile.integer.placement import place
+from snncompile.integer.placement import PlacementError, place
 from snncompile.integer.quantize import QuantizationError, quantize
 from snncompile.integer.targets import get_profile
 from tests.graphs import extreme_observations, random_float_case
 
-SEEDS = range(80)
+SEEDS = range(90)
 MIN_GRAPHS = 50
 SANITIZE = ["-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-ffp-contract=off",
             "-fsanitize=undefined,address,float-cast-overflow", "-fno-sanitize-recover=all"]
@@ -50,7 +51,7 @@ def cases():
     for seed in SEEDS:
         try:
             compiled[seed] = _compiled(seed)
-        except QuantizationError as err:
+        except (QuantizationError, PlacementError) as err:
             refused[seed] = str(err)
     return compiled, refused
 

@@ -147,11 +147,13 @@ def _single_cpu(graph: Graph, p: TargetProfile) -> list:
     segments = [seg for n in graph.neuron_nodes() for seg in _segments(graph, n, 1, 0, {}, p)]
     weighted = graph.nodes_where(lambda op: hasattr(op, "weight"))
     synaptic = {d for n in graph.neuron_nodes() for d in _synaptic_inputs(graph, n)}
-    total = sum(seg["synapse_bytes"] for seg in segments) + \
-        sum(graph.op(n).weight.nbytes for n in weighted if n not in synaptic)
+    stored = {seg["node"]: seg["synapse_bytes"] for seg in segments}
+    stored.update({n: graph.op(n).weight.nbytes for n in weighted if n not in synaptic})
+    total = sum(stored.values())
     if weighted and total * 8 > p.synapse_memory_bits:
-        _fail(weighted[-1], f"{total} bytes of weights exceed the {p.synapse_memory_bits // 8} "
-                            f"bytes of weight memory of {p.name}")
+        biggest = max(stored, key=stored.get)
+        _fail(biggest, f"{total:,} bytes of weights ({stored[biggest]:,} of them here) exceed the "
+                       f"{p.synapse_memory_bits // 8:,} bytes of weight memory of {p.name}")
     return segments
 
 
