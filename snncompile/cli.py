@@ -80,8 +80,26 @@ def _cmd_train(args: argparse.Namespace) -> None:
         whole = -(-args.timesteps // rollout) * rollout
         print(f"note: PPO collects whole rollouts of {rollout:,} steps (100 envs x 1000), so "
               f"--timesteps {args.timesteps:,} trains {whole:,}", file=sys.stderr)
+    energy = _energy_options(args)
     train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed, resume=args.resume,
-          implementation=args.impl, start=args.start)
+          implementation=args.impl, start=args.start, energy=energy)
+
+
+def _energy_options(args: argparse.Namespace):
+    from pathlib import Path
+
+    from snncompile.training.train import EnergyOptions
+
+    if args.energy_weight and args.policy != "snn":
+        raise SnnCompileError("--energy-weight applies to spiking policies (--policy snn)")
+    if args.energy_target != "loihi2" and not args.energy_weight:
+        raise SnnCompileError("--energy-target needs --energy-weight")
+    if args.init is not None and not Path(args.init).is_file():
+        raise SnnCompileError(f"--init {args.init}: no such policy zip")
+    if args.energy_weight and args.impl == "fused":
+        print("note: energy-aware training runs the actor on the snnTorch path (the cost "
+              "needs the hidden layers' surrogate gradients)", file=sys.stderr)
+    return EnergyOptions(args.energy_weight, args.energy_target, args.init)
 
 
 def _add_train(sub) -> None:
@@ -100,6 +118,13 @@ def _add_train(sub) -> None:
                         "snnTorch's Leaky")
     p.add_argument("--start", choices=["paper", "gate"], default="paper",
                    help="episode start mode (paper: the paper's wide box)")
+    p.add_argument("--energy-weight", type=_non_negative_float, default=0.0,
+                   help="W: add W x the actor's estimated cost per inference (nJ) on "
+                        "--energy-target to the PPO loss (0: off)")
+    p.add_argument("--energy-target", choices=["loihi2", "cortex-m7"], default="loihi2",
+                   help="the target whose event costs price the spikes")
+    p.add_argument("--init", default=None,
+                   help="start from this policy zip's parameters (e.g. a shipped policy)")
     p.set_defaults(func=lambda a: _cmd_train(_as_int_steps(a)))
 
 
@@ -133,6 +158,17 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
     if not 0 < value < float("inf"):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _non_negative_float(text: str) -> float:
+    """argparse type: a finite number >= 0 (a weight)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not 0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
     return value
 
 

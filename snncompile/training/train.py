@@ -58,12 +58,41 @@ def policy_spec(kind: str, cycles: int, implementation: str = "fused"):
 
 
 def make_model(kind: str, cycles: int, env, seed: int, settings: PPOSettings,
-               implementation: str = "fused", tensorboard_log: str | None = None) -> PPO:
-    """A fresh PPO model on env with the paper's settings."""
+               implementation: str = "fused", tensorboard_log: str | None = None,
+               algorithm=PPO) -> PPO:
+    """A fresh PPO (or `algorithm`, a PPO subclass) model on env with the paper's settings."""
     policy, kwargs = policy_spec(kind, cycles, implementation)
     ppo_args = {k: v for k, v in asdict(settings).items() if k != "n_envs"}
-    return PPO(policy, env, policy_kwargs=kwargs, seed=seed, verbose=0, device="cpu",
-               tensorboard_log=tensorboard_log, **ppo_args)
+    return algorithm(policy, env, policy_kwargs=kwargs, seed=seed, verbose=0, device="cpu",
+                     tensorboard_log=tensorboard_log, **ppo_args)
+
+
+@dataclass(frozen=True)
+class EnergyOptions:
+    """Energy-aware training (training/energy_aware.py): W per nJ of the actor's estimated
+    cost per inference on `target`; `init`: a policy zip whose parameters the run starts
+    from (fine-tuning a shipped policy)."""
+
+    weight: float = 0.0
+    target: str = "loihi2"
+    init: str | None = None
+
+    def as_run(self) -> dict:
+        return {"energy_weight": self.weight, "energy_target": self.target if self.weight
+                else None, "init": self.init}
+
+
+def _initialized(model: PPO, init: str, kind: str, cycles: int) -> PPO:
+    """model with the parameters of the policy zip `init` (same kind and cycle count)."""
+    source = load_ppo(init)
+    kwargs = source.policy_kwargs
+    if ("cycles" in kwargs) != (kind == "snn") or (kind == "snn" and kwargs["cycles"] != cycles):
+        raise SnnCompileError(f"--init {init}: a {'snn' if 'cycles' in kwargs else 'ann'} policy"
+                              f"{' of C = %d' % kwargs['cycles'] if 'cycles' in kwargs else ''},"
+                              f" not the {kind}{' of C = %d' % cycles if kind == 'snn' else ''} "
+                              "asked for")
+    model.policy.load_state_dict(source.policy.state_dict())
+    return model
 
 
 class TrainingMonitor(BaseCallback):
@@ -116,16 +145,21 @@ def save_checkpoint(model: PPO, out: Path, best_reward: float, run: dict) -> Non
 
 def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0,
           resume: bool = False, implementation: str = "fused", settings=PPOSettings(),
-          start: str = "paper") -> PPO:
+          start: str = "paper", energy: EnergyOptions = EnergyOptions()) -> PPO:
     """Train (or resume) a policy until `timesteps` total env steps; returns the model.
 
-    Domain randomization is on (paper Sec. 2.6); `start` picks the episode start mode."""
+    Domain randomization is on (paper Sec. 2.6); `start` picks the episode start mode;
+    `energy` adds the energy term (SNN only) and may start from a policy's parameters."""
     out = Path(out)
+    if energy.weight and kind != "snn":
+        raise SnnCompileError("--energy-weight applies to spiking policies (--policy snn)")
     out.mkdir(parents=True, exist_ok=True)
     run = {"policy": kind, "cycles": cycles if kind == "snn" else None, "start": start}
+    if energy.weight or energy.init:
+        run.update(energy.as_run())
     env = QuadVecEnv(settings.n_envs, seed=seed, randomize_params=True, start=start)
     model, best = _load_or_create(kind, cycles, env, seed, settings, implementation, out, resume,
-                                  run)
+                                  run, energy)
     _keep_earlier_log(out, model.num_timesteps)
     model.set_logger(configure(str(out), ["csv", "tensorboard"]))
     done = model.num_timesteps
@@ -184,17 +218,28 @@ def _keep_earlier_log(out: Path, num_timesteps: int) -> None:
 
 
 def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path, resume: bool,
-                    run: dict):
-    last = out / "last.zip"
+                    run: dict, energy: EnergyOptions = EnergyOptions()):
+    from snncompile.training.energy_aware import EnergyAwarePPO
+    from snncompile.training.energy_cost import spike_cost
+
+    last, algorithm = out / "last.zip", EnergyAwarePPO if energy.weight else PPO
     if not resume:
         if last.exists():
             raise SnnCompileError(f"{last} exists: pass --resume to continue, or choose a new "
                                   "--out")
-        return make_model(kind, cycles, env, seed, settings, implementation), float("-inf")
-    if not last.exists():
-        raise SnnCompileError(f"--resume: no checkpoint {last}")
-    state = json.loads((out / "train_state.json").read_text())
-    _check_same_run(out / "train_state.json", state.get("run"), run)
-    model = load_ppo(last, env=env)  # our own checkpoint: trusted
-    model.num_timesteps = state["num_timesteps"]
-    return model, state["best_reward"]
+        model = make_model(kind, cycles, env, seed, settings, implementation,
+                           algorithm=algorithm)
+        if energy.init:
+            model = _initialized(model, energy.init, kind, cycles)
+        best = float("-inf")
+    else:
+        if not last.exists():
+            raise SnnCompileError(f"--resume: no checkpoint {last}")
+        state = json.loads((out / "train_state.json").read_text())
+        _check_same_run(out / "train_state.json", state.get("run"), run)
+        model = load_ppo(last, env=env, algorithm=algorithm)  # our own checkpoint: trusted
+        model.num_timesteps, best = state["num_timesteps"], state["best_reward"]
+    if energy.weight:
+        model.configure_energy(energy.weight, spike_cost(energy.target,
+                                                         model.policy.spiking_config.hidden))
+    return model, best

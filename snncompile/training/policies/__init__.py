@@ -7,11 +7,12 @@ import zipfile
 from pathlib import Path
 
 
-def load_ppo(path: str | Path, env=None):
+def load_ppo(path: str | Path, env=None, algorithm=None):
     """PPO.load with the policy class resolved by snncompile, not by the module path pickled in
     the zip (the policies moved from snncompile.policies to snncompile.training.policies).
 
-    Trusted files only: SB3 unpickles the rest of the zip."""
+    Trusted files only: SB3 unpickles the rest of the zip. `algorithm`: PPO or a subclass
+    (energy-aware training)."""
     from stable_baselines3 import PPO
 
     with zipfile.ZipFile(path) as zf:
@@ -20,4 +21,5 @@ def load_ppo(path: str | Path, env=None):
         from snncompile.training.policies.spiking import SpikingActorCriticPolicy as policy
     else:
         from snncompile.training.policies.ann import AnnActorCriticPolicy as policy
-    return PPO.load(path, env=env, device="cpu", custom_objects={"policy_class": policy})
+    return (algorithm or PPO).load(path, env=env, device="cpu",
+                                   custom_objects={"policy_class": policy})

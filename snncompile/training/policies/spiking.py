@@ -55,6 +55,10 @@ class SpikingActorCritic(nn.Module):
         # Leaky modules hold no parameters; kept out of the state dict so both twins load alike.
         self._leaky = [snntorch.Leaky(beta=config.beta, threshold=config.threshold)
                        for _ in config.hidden]
+        # energy-aware training: the actor's spike counts per layer, (B, N) each, summed over
+        # the cycles, kept (with their surrogate gradients) from the last snnTorch forward
+        self.track_actor_spikes = False
+        self.actor_spike_counts: list | None = None
 
     def forward(self, features: torch.Tensor):
         """(actor rates, critic rates), each (B, hidden[-1])."""
@@ -102,13 +106,17 @@ class SpikingActorCritic(nn.Module):
     def _snntorch(self, x: torch.Tensor, net: nn.ModuleList) -> torch.Tensor:
         """The paper's loop: for each cycle, each layer: Linear then Leaky; rate of the last."""
         mems = [lif.reset_mem() for lif in self._leaky]
-        total = 0.0
+        last, track = len(net) - 1, self.track_actor_spikes and net is self.actor
+        counts = [0.0] * len(net)
         for _ in range(self.config.cycles):
             spikes = x
             for layer, (linear, lif) in enumerate(zip(net, self._leaky)):
                 spikes, mems[layer] = lif(linear(spikes), mems[layer])
-            total = total + spikes
-        return total / self.config.cycles
+                if track or layer == last:
+                    counts[layer] = counts[layer] + spikes
+        if track:
+            self.actor_spike_counts = counts
+        return counts[last] / self.config.cycles
 
 
 class SpikingActorCriticPolicy(ActorCriticPolicy):

@@ -1,0 +1,63 @@
+"""A differentiable estimate of a spiking actor's cost per inference on a target, for
+energy-aware training: the same event costs the backends report, charged per spike.
+
+Per inference (one control step of C cycles) the actor's hidden layer l emits n_l spikes
+(summed over cycles and neurons). On the target each spike costs
+- loihi2: fan-out(l) synaptic ops x E_synop plus one message in its tile x E_msg (the layers
+  share a tile); the last layer's spikes feed the host's readout, no synaptic op on chip;
+  E from the loihi2 table of snncompile.integer.energy (Davies 2018, Table 2, labelled an
+  estimate for Loihi 2);
+- cortex-m7: fan-out(l) synaptic ops x the fitted instructions per synaptic op plus the fitted
+  instructions per spike (CORTEX_M7_KERNEL_FIT below), times the energy per cycle of the
+  profile (CPI 1).
+Neuron updates cost the same whatever the spikes (C x neurons), so they carry no gradient and
+are left out. cost = sum_l c_l n_l, in nJ; its gradient reaches the weights through the
+surrogate gradient of every spike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from snncompile.errors import SnnCompileError
+from snncompile.integer import energy
+from snncompile.integer.targets import CORTEX_M7
+
+# The C backend's 32-bit kernels on the emulated Cortex-M7: one least-squares fit over the 64
+# self-test steps of the shipped integer SNNs C = 10 and C = 5 (python examples/mcu_table.py,
+# QEMU mps2-an500, -icount shift=0, measured 2026-12-17): instructions per synaptic op and per
+# spike (the list entry and the readout count).
+CORTEX_M7_KERNEL_FIT = {"instructions_per_synop": 1.98, "instructions_per_spike": 13.6}
+ENERGY_TARGETS = ("loihi2", "cortex-m7")
+
+
+@dataclass(frozen=True)
+class SpikeCost:
+    """nJ per spike of each hidden layer of the actor on one target."""
+
+    target: str
+    per_spike_nj: tuple
+
+    def of(self, spike_counts: list[torch.Tensor]) -> torch.Tensor:
+        """(B,) cost per inference in nJ from each layer's (B, N) spike counts."""
+        return sum(c * n.sum(dim=1) for c, n in zip(self.per_spike_nj, spike_counts))
+
+
+def spike_cost(target: str, hidden: tuple) -> SpikeCost:
+    """The per-spike costs of a spiking actor with these hidden widths on `target`."""
+    fan_outs = [*hidden[1:], 0]  # the last layer feeds the readout (host or the MCU's head)
+    if target == "loihi2":
+        costs = energy.get_table(energy.DEFAULT_TABLE["loihi2"]).costs
+        synop, message = costs["synaptic_ops"].energy_pj, costs["messages_in_tile"].energy_pj
+        per = [(f * synop + message) * 1e-3 if f else 0.0 for f in fan_outs]
+    elif target == "cortex-m7":
+        nj_per_instruction = CORTEX_M7.energy["cpu_cycle"].energy_pj * 1e-3
+        fit = CORTEX_M7_KERNEL_FIT
+        per = [(f * fit["instructions_per_synop"] + fit["instructions_per_spike"])
+               * nj_per_instruction for f in fan_outs]
+    else:
+        raise SnnCompileError(f"--energy-target must be one of {', '.join(ENERGY_TARGETS)}, "
+                              f"got {target!r}")
+    return SpikeCost(target, tuple(per))
