@@ -157,9 +157,9 @@ def test_report_per_inference_divides_by_inferences():
     host = report["energy"]["host"]
     assert report["energy_per_inference_j"] == pytest.approx(
         report["energy"]["energy_per_inference_j"] + host["energy_j"])
-    with pytest.raises(SnnCompileError, match="energy table sanafe does not describe loihi2"):
+    with pytest.raises(SnnCompileError, match="unknown energy table 'sanafe9'"):
         inference_report(sim, result.hardware["total"], result.hardware["per_core"], 3, 0.01,
-                         "sanafe")
+                         "sanafe9")
     assert energy.barrier_ns(1) == 113.0 and energy.barrier_ns(32) == 465.0
 
 
@@ -296,6 +296,20 @@ def test_chip_options_and_float_graphs_are_one_line_errors(tmp_path, capsys):
     assert len(err) == 2
 
 
+def test_any_energy_table_prices_a_loihi2_graph_labelled_as_an_estimate(capsys):
+    """A table prices events: SANA-FE's Loihi 1 table on a loihi2 graph is allowed, and each
+    report says whether its figures are an estimate for this chip."""
+    from snncompile.cli import main
+
+    l2 = str(GOLDEN / "snn_c10_loihi2.v1.snn")
+    assert main(["simulate", l2, "--episodes", "1", "--energy-table", "sanafe", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)["hardware"]
+    assert report["energy"]["table"] == "sanafe" and report["energy"]["estimate"] is True
+    assert report["energy"]["describes"] == ["loihi1"]
+    assert set(report["energy_by_table"]) == {"sanafe", "davies2018", "loihi2-estimate"}
+    assert all(cost["estimate"] for cost in report["energy_by_table"].values())
+
+
 def test_graphs_of_other_targets_and_meaningless_options_are_refused(capsys):
     from snncompile.cli import main
 
@@ -304,12 +318,10 @@ def test_graphs_of_other_targets_and_meaningless_options_are_refused(capsys):
     assert main(["simulate", m7, "--episodes", "1"]) == 2
     assert main(["simulate", l2, "--episodes", "1", "--window", "truncate"]) == 2
     assert main(["simulate", l2, "--episodes", "1", "--timing", "hardware", "--verify"]) == 2
-    assert main(["simulate", l2, "--episodes", "1", "--energy-table", "sanafe"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "graph compiled for cortex-m7, not a neuromorphic chip" in err[0]
     assert err[1].endswith("--window applies to --timing hardware")
     assert "hardware timing delays every layer hop" in err[2]
-    assert "energy table sanafe does not describe loihi2" in err[3]
     with pytest.raises(SnnCompileError, match="graph compiled for loihi2, simulated as loihi1"):
         Simulator(serialize.load(l2), LOIHI1)
     with pytest.raises(SnnCompileError, match=r"observations must be an array \(batch, 20\)"):

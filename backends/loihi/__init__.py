@@ -83,14 +83,15 @@ def inference_report(sim: Simulator, total: dict, per_core: list, inferences: in
     per_inference = {k: v / n for k, v in total.items()}
     cores = [{k: v / n for k, v in c.items()} for c in per_core]
     target = sim.chip.profile.name
-    if table is not None and table not in energy.TABLES_FOR[target]:
-        raise SnnCompileError(f"energy table {table} does not describe {target}; {target} takes "
-                              f"{', '.join(energy.TABLES_FOR[target])}")
+    if table is not None:
+        energy.get_table(table)  # an unknown name is a named error
     names = dict.fromkeys([table or energy.DEFAULT_TABLE[target], *energy.TABLES_FOR[target]])
     costs = {name: energy.inference_cost(per_inference, cores, sim.timesteps,
                                          energy.get_table(name), control_period_s,
                                          sim.chip.tiles)
              for name in names}
+    for name, cost in costs.items():  # a table of another chip is an estimate for this one
+        cost["estimate"] = energy.get_table(name).estimate_for(target)
     cost = next(iter(costs.values()))
     per_layer: dict[str, dict] = {}
     for core, counts in zip(sim.chip.cores, cores):

@@ -110,6 +110,9 @@ class Simulator:
         self.readout_from = extra  # the readout counts timesteps readout_from .. timesteps - 1
         self.plan = schedule(self.graph)
         self.timing, self.window = timing, window
+        # Loihi does a spike's synaptic work in the timestep it is sent (SANA-FE models it so):
+        # in hardware timing a spike sent in the last timestep still costs its synaptic ops
+        self.count_at_send = timing == "hardware"
         self.edges = {n: self.graph.input_edges(n) for n in self.graph.nodes()}
         self.keep = {}
         for e in self.plan.delayed:
@@ -209,10 +212,24 @@ def _synapses(sim: Simulator, name: str, op: ops.IntDense, xs, step) -> np.ndarr
         sl = slice(core.lo, core.hi)
         out[:, sl], wrapped = fx.int_dense(spikes, weight_t[:, sl], op.bias[sl], op.shift,
                                            op.current_bits)
-        step.count(core.index, synaptic_ops=delivered * (core.hi - core.lo))
+        if not sim.count_at_send:
+            step.count(core.index, synaptic_ops=delivered * (core.hi - core.lo))
         step.activity[name].wraps += wrapped
-    step.activity[name].synaptic_events += delivered * op.size
+    if not sim.count_at_send:
+        step.activity[name].synaptic_events += delivered * op.size
     return out
+
+
+def _count_sent_synops(sim: Simulator, layer: str, sent: int, step) -> None:
+    """The synaptic ops of `sent` spikes of `layer`, booked in the timestep they are sent: on
+    every core of every neuron layer its synapses feed."""
+    g = sim.graph
+    for syn in (n for n in g.consumers(layer) if type(g.op(n)) is ops.IntDense):
+        targets = [n for n in g.consumers(syn) if g.op(n).traits.neurons]
+        for core in (c for target in targets for c in sim.chip.layer_cores[target]):
+            step.count(core.index, synaptic_ops=sent * (core.hi - core.lo))
+        if targets:
+            step.activity[syn].synaptic_events += sent * g.op(syn).size
 
 
 def _neurons(sim: Simulator, name: str, op, xs, step) -> np.ndarray:
@@ -237,6 +254,8 @@ def _neurons(sim: Simulator, name: str, op, xs, step) -> np.ndarray:
     act = step.activity[name]
     act.neuron_updates += s_new.size
     act.spikes += int(s_new.sum())
+    if sim.count_at_send:
+        _count_sent_synops(sim, name, int(s_new.sum()), step)
     return s_new
 
 

@@ -45,6 +45,13 @@ class EnergyTable:
     source: str
     costs: dict
     estimate: bool = False
+    describes: tuple = ()  # the chips the table was measured or published for
+
+    def estimate_for(self, chip: str) -> bool:
+        """Whether figures priced by this table are an estimate for `chip`: the table is one,
+        or it describes another chip (a table prices events; any Loihi-family graph takes
+        any table, labelled)."""
+        return self.estimate or chip not in self.describes
 
 
 DAVIES2018 = EnergyTable("davies2018", "Davies et al. 2018, IEEE Micro, Table 2 (Loihi 1)", {
@@ -55,7 +62,7 @@ DAVIES2018 = EnergyTable("davies2018", "Davies et al. 2018, IEEE Micro, Table 2 
     "hops_ew": EventCost(3.0, 4.1),
     "hops_ns": EventCost(4.0, 6.5),
     "barrier_syncs": EventCost(0.0, 465.0),
-})
+}, describes=("loihi1",))
 
 SANAFE = EnergyTable("sanafe", "SANA-FE, Boyle et al. 2025, IEEE TCAD, arch/loihi.yaml "
                                "(silicon-calibrated Loihi 1)", {
@@ -67,15 +74,18 @@ SANAFE = EnergyTable("sanafe", "SANA-FE, Boyle et al. 2025, IEEE TCAD, arch/loih
     "hops_ew": EventCost(3.0, 4.1),
     "hops_ns": EventCost(4.2, 6.5),
     "barrier_syncs": EventCost(0.0, 465.0),  # Davies et al. 2018, Table 2
-})
+}, describes=("loihi1",))
 
 LOIHI2_ESTIMATE = EnergyTable("loihi2-estimate", "estimate: the Loihi 1 figures of Davies et "
                               "al. 2018 Table 2; Intel publishes no Loihi 2 per-op table",
-                              DAVIES2018.costs, estimate=True)
+                              DAVIES2018.costs, estimate=True, describes=("loihi2",))
 
 TABLES = {t.name: t for t in (DAVIES2018, SANAFE, LOIHI2_ESTIMATE)}
 DEFAULT_TABLE = {"loihi1": "davies2018", "loihi2": "loihi2-estimate"}
-TABLES_FOR = {"loihi1": ("davies2018", "sanafe"), "loihi2": ("loihi2-estimate",)}
+# every table prices the events of any Loihi-family chip; one that describes another chip (or is
+# an estimate) is labelled so in each report (EnergyTable.estimate_for)
+TABLES_FOR = {"loihi1": ("davies2018", "sanafe", "loihi2-estimate"),
+              "loihi2": ("loihi2-estimate", "davies2018", "sanafe")}
 
 # Host <-> chip transfers: no published per-message figure; a plainly labelled estimate of a
 # 32-bit word over the chip's parallel I/O at 10 pJ/bit and 10 ns per word.
@@ -116,6 +126,7 @@ def inference_cost(total: dict, per_core: list[dict], timesteps: int, table: Ene
     energy = sum(by_category.values())
     return {
         "table": table.name, "table_source": table.source, "estimate": table.estimate,
+        "describes": list(table.describes),
         "energy_per_inference_j": energy, "energy_by_category_j": by_category,
         "time_per_timestep_s": step_ns * 1e-9, "timesteps": timesteps,
         "latency_per_inference_s": latency,

@@ -68,3 +68,20 @@ def test_excluded_pairs_fail_loudly_not_silently(kind):
     for backend in [b for b, k in EXCLUDED if k == kind]:
         with pytest.raises(Exception, match="integer graph"):
             backends.run(backend, verify(case.build()), np.array([case.obs]))
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("timing, window, synops, spikes", [("aligned", "extend", 3, 5),
+                                                            ("hardware", "truncate", 3, 4),
+                                                            ("hardware", "extend", 4, 6)])
+def test_every_spike_sent_is_booked_its_synaptic_ops(timing, window, synops, spikes, engine):
+    """Hand-computed on int_two_layers: layer 1 spikes in every timestep (3 in aligned timing
+    and truncate, 4 when the window extends by one), each spike one synaptic op on the single
+    neuron of layer 2. Hardware timing books them when sent, as Loihi (and SANA-FE) does: the
+    spike of the last timestep is never delivered, its synaptic work is still done. Spikes:
+    layer 2 fires at t = 0, 2 (aligned), t = 1 (truncate), t = 1, 3 (extend)."""
+    graph = verify(HARDWARE_CASES["extend"].build())
+    sim = Simulator(graph, profile_of(graph), timing=timing, window=window)
+    result = sim.run(np.array([HARDWARE_CASES["extend"].obs]), (), engine=engine)
+    assert result.hardware["total"]["synaptic_ops"] == synops
+    assert result.hardware["total"]["spikes"] == spikes

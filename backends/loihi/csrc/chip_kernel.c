@@ -62,6 +62,7 @@ static void __attribute__((noinline)) add_row(int32_t *restrict acc, const int8_
 
 typedef struct {
     int n_layers, n_syn, n_prog, n_ro, ring;
+    int count_at_send;      /* synaptic ops booked when a spike is sent (hardware timing) */
     const int64_t *layers, *cores, *inputs, *syns, *program, *readouts;
     const int8_t *weights;
     const int64_t *biases, *thresholds;
@@ -76,6 +77,15 @@ typedef struct {            /* one drone's state */
     int32_t *acc;
     int64_t *current;       /* the layer being updated: its summed input */
 } Drone;
+
+/* n_spk delivered (or sent) spikes x the neurons of each destination core of synapse s */
+static void count_synops(const Net *net, const int64_t *s, int64_t n_spk, int64_t *counters) {
+    const int64_t *dst = net->layers + s[S_DST] * L_FIELDS;
+    for (int64_t c = 0; c < dst[L_NCORE]; c++) {
+        const int64_t *core = net->cores + (dst[L_CORE0] + c) * C_FIELDS;
+        counters[(dst[L_CORE0] + c) * K_FIELDS + K_SYN] += n_spk * (core[C_HI] - core[C_LO]);
+    }
+}
 
 static void synapse_step(const Net *net, int k, int t, const int64_t *layer_off,
                          const int64_t *syn_off, Drone *d, int64_t *counters) {
@@ -95,11 +105,7 @@ static void synapse_step(const Net *net, int k, int t, const int64_t *layer_off,
     const int64_t *bias = net->biases + s[S_B];
     for (int64_t i = 0; i < width; i++)
         out[i] = wrap_bits(shift_by(d->acc[i], (int)s[S_SHIFT]) + bias[i], (int)s[S_BITS]);
-    for (int64_t c = 0; c < dst[L_NCORE]; c++) {
-        const int64_t *core = net->cores + (dst[L_CORE0] + c) * C_FIELDS;
-        counters[(dst[L_CORE0] + c) * K_FIELDS + K_SYN] +=
-            (int64_t)n_spk * (core[C_HI] - core[C_LO]);
-    }
+    if (!net->count_at_send) count_synops(net, s, n_spk, counters);
 }
 
 /* The layer's input current: held currents and synapse outputs summed (int64). */
@@ -177,6 +183,10 @@ static void layer_step(const Net *net, int l, int t, const int64_t *layer_off,
         k[K_NS] += spikes * core[C_NS];
     }
     d->count[slot * net->n_layers + l] = n_spk;
+    if (net->count_at_send)
+        for (int k = 0; k < net->n_syn; k++)
+            if (net->syns[k * S_FIELDS + S_SRC] == l)
+                count_synops(net, net->syns + k * S_FIELDS, n_spk, counters);
 }
 
 /* Copies one timestep's spikes and membranes of every neuron into the traces. */
@@ -190,14 +200,14 @@ static void record_timestep(const Drone *d, int slot, int64_t total, uint8_t *tr
  * (batch x ro_total) int64 are written; counters (n_cores x K_FIELDS) are accumulated; the
  * traces, when given, are written. */
 int chip_run(int batch, int timesteps, int readout_from, int n_layers, int n_syn, int n_prog,
-             int n_ro, int ring, int n_cores, const int64_t *layers, const int64_t *cores,
+             int n_ro, int ring, int n_cores, int count_at_send, const int64_t *layers, const int64_t *cores,
              const int64_t *inputs, const int64_t *syns, const int64_t *program,
              const int64_t *readouts, const int8_t *weights, const int64_t *biases,
              const int64_t *thresholds, const int64_t *held, const int64_t *held_off,
              int64_t held_total, int64_t *counts, int64_t ro_total, int64_t *counters,
              uint8_t *trace_s, int64_t *trace_v) {
-    Net net = {n_layers, n_syn, n_prog, n_ro, ring, layers, cores, inputs, syns, program,
-               readouts, weights, biases, thresholds};
+    Net net = {n_layers, n_syn, n_prog, n_ro, ring, count_at_send, layers, cores, inputs, syns,
+               program, readouts, weights, biases, thresholds};
     int64_t layer_off[n_layers + 1], syn_off[n_syn + 1];
     layer_off[0] = 0;
     for (int l = 0; l < n_layers; l++) layer_off[l + 1] = layer_off[l] + layers[l * L_FIELDS];
