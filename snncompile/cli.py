@@ -73,14 +73,21 @@ def _add_bench(sub) -> None:
     p.set_defaults(func=_cmd_bench)
 
 def _cmd_train(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
     from snncompile.training.train import PPOSettings, train
 
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise SnnCompileError(f"--out {args.out}: a file; give a folder for the run")
+    energy = _energy_options(args)  # every refusal before any note or file
     rollout = PPOSettings().n_envs * PPOSettings().n_steps
     if args.timesteps % rollout:
         whole = -(-args.timesteps // rollout) * rollout
         print(f"note: PPO collects whole rollouts of {rollout:,} steps (100 envs x 1000), so "
               f"--timesteps {args.timesteps:,} trains {whole:,}", file=sys.stderr)
-    energy = _energy_options(args)
+    if energy.weight and args.impl == "fused":
+        print("note: energy-aware training runs the actor on the snnTorch path (the cost "
+              "needs the hidden layers' surrogate gradients)", file=sys.stderr)
     train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed, resume=args.resume,
           implementation=args.impl, start=args.start, energy=energy)
 
@@ -88,17 +95,16 @@ def _cmd_train(args: argparse.Namespace) -> None:
 def _energy_options(args: argparse.Namespace):
     from pathlib import Path
 
-    from snncompile.training.train import EnergyOptions
+    from snncompile.training.train import EnergyOptions, check_init
 
     if args.energy_weight and args.policy != "snn":
         raise SnnCompileError("--energy-weight applies to spiking policies (--policy snn)")
     if args.energy_target != "loihi2" and not args.energy_weight:
         raise SnnCompileError("--energy-target needs --energy-weight")
-    if args.init is not None and not Path(args.init).is_file():
-        raise SnnCompileError(f"--init {args.init}: no such policy zip")
-    if args.energy_weight and args.impl == "fused":
-        print("note: energy-aware training runs the actor on the snnTorch path (the cost "
-              "needs the hidden layers' surrogate gradients)", file=sys.stderr)
+    if args.init is not None:
+        if not Path(args.init).is_file():
+            raise SnnCompileError(f"--init {args.init}: no such policy zip")
+        check_init(args.init, args.policy, args.cycles)
     return EnergyOptions(args.energy_weight, args.energy_target, args.init)
 
 
@@ -159,6 +165,11 @@ def _positive_float(text: str) -> float:
     if not 0 < value < float("inf"):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
     return value
+
+
+def _a(word: str) -> str:
+    """The word with its indefinite article."""
+    return ("an " if word[:1] in "aeiou" else "a ") + word
 
 
 def _non_negative_float(text: str) -> float:
@@ -600,7 +611,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
     from snncompile.flight.evaluate import load_sb3_policy
 
     if _file_kind(args.against) != "policy":
-        raise SnnCompileError(f"--against {args.against}: a {_file_kind(args.against)} file; "
+        raise SnnCompileError(f"--against {args.against}: {_a(_file_kind(args.against))} file; "
                               "check compares a graph with the policy zip it came from")
     graph, model = _load_graph(args.file), load_sb3_policy(args.against)
     _check_same_policy(args, graph)
@@ -777,12 +788,14 @@ def _cmd_mcu(args: argparse.Namespace) -> int:
         print(f"instructions per control step: mean {r['instructions_per_step']:,.0f} "
               f"(min {r['instructions_min']:,.0f}, max {r['instructions_max']:,.0f}), worst case "
               f"{r['instructions_worst_case']:,.0f} (every neuron spiking)")
-        print(f"at 480 MHz, CPI {r['cpi_assumed']}: mean {r['est_latency_s'] * 1e6:.1f} us "
-              f"(max {r['max_control_hz']:,.0f} Hz), worst case "
+        print(f"at 480 MHz, CPI {r['cpi_assumed']}: the mean step {r['est_latency_s'] * 1e6:.1f} "
+              f"us (control up to {r['max_control_hz']:,.0f} Hz), the slowest measured step "
+              f"{r['control_hz_at_max']:,.0f} Hz, the worst case "
               f"{r['worst_case_latency_s'] * 1e6:.1f} us (guaranteed "
               f"{r['guaranteed_control_hz']:,.0f} Hz); "
               f"{100 * r['worst_case_cpu_fraction_at_control_hz']:.2f} % CPU at "
-              f"{r['control_hz']:.0f} Hz in the worst case")
+              f"{r['control_hz']:.0f} Hz in the worst case; "
+              f"{r['energy_per_inference_j'] * 1e6:.1f} uJ per mean inference")
         print(f"{r['verdict']}" + (": " + "; ".join(r["problems"]) if r["problems"] else ""))
     return 0 if result["verdict"] == "PASS" else 1
 
@@ -937,6 +950,10 @@ def main(argv: list[str] | None = None) -> int:
             code = args.func(args)
     except SnnCompileError as err:
         print(f"snncompile: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # a path the user gave: exists, is a file, cannot be written, ...
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"snncompile: error: {where}{err.strerror or err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("snncompile: interrupted", file=sys.stderr)

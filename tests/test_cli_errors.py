@@ -283,3 +283,16 @@ def test_check_against_a_graph_says_it_needs_the_policy(tmp_path, capsys):
     assert capsys.readouterr().err.strip() == (f"snncompile: error: --against {graph}: a graph "
                                                "file; check compares a graph with the policy zip "
                                                "it came from")
+
+
+@pytest.mark.parametrize("argv, named", [
+    (["train", "--policy", "ann", "--timesteps", "100", "--out", "README.md"],
+     "--out README.md: a file; give a folder for the run"),
+    (["demo", "--episodes", "1", "--out", "/proc/no/such/folder"],
+     "/proc/no: No such file or directory")])
+def test_a_path_the_system_refuses_is_a_one_line_error(capsys, argv, named):
+    """Paths the user gives that cannot be used (issue 19: FileExistsError and
+    FileNotFoundError tracebacks) end as one line naming the path, exit 2."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"snncompile: error: {named}"]

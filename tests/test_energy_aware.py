@@ -94,7 +94,8 @@ def test_init_starts_from_the_policys_parameters_and_checks_its_kind(tmp_path):
     model = train("snn", 10, 256, tmp_path / "ft", settings=TINY,
                   energy=EnergyOptions(init=str(SHIPPED_C10)))
     assert model.num_timesteps == 256
-    with pytest.raises(SnnCompileError, match="a snn policy of C = 10, not the snn of C = 5"):
+    with pytest.raises(SnnCompileError, match="an SNN policy of C = 10, not an SNN policy of "
+                                              "C = 5 as asked for"):
         train("snn", 5, 256, tmp_path / "bad", settings=TINY,
               energy=EnergyOptions(init=str(SHIPPED_C10)))
 
@@ -103,6 +104,9 @@ def test_init_starts_from_the_policys_parameters_and_checks_its_kind(tmp_path):
     (["--policy", "ann", "--energy-weight", "1e-4"], "applies to spiking policies"),
     (["--policy", "snn", "--energy-target", "cortex-m7"], "--energy-target needs"),
     (["--policy", "snn", "--init", "no/such.zip"], "--init no/such.zip: no such policy zip"),
+    (["--policy", "snn", "--init", "README.md"], "--init README.md: not a policy zip"),
+    (["--policy", "snn", "--cycles", "5", "--init", str(SHIPPED_C10)],
+     "an SNN policy of C = 10, not an SNN policy of C = 5"),
     (["--policy", "snn", "--energy-weight", "-1"], "must be a number >= 0, got -1")])
 def test_energy_options_are_checked(tmp_path, capsys, argv, message):
     code = None
@@ -110,5 +114,6 @@ def test_energy_options_are_checked(tmp_path, capsys, argv, message):
         code = main(["train", *argv, "--timesteps", "100", "--out", str(tmp_path / "o")])
     except SystemExit as stop:
         code = stop.code
-    assert code == 2 and message in capsys.readouterr().err
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and message in err[-1] and not any(e.startswith("note") for e in err)
     assert not (tmp_path / "o").exists()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import signal
 import time
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -82,16 +83,35 @@ class EnergyOptions:
                 else None, "init": self.init}
 
 
+def _policy_kwargs(path: str) -> dict:
+    """policy_kwargs of an SB3 zip, read as plain JSON (nothing unpickled), or a named error."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return json.loads(zf.read("data")).get("policy_kwargs", {})
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError):
+        raise SnnCompileError(f"--init {path}: not a policy zip (an SB3 PPO .zip with its "
+                              "'data')") from None
+
+
+def _describe(kind: str, cycles: int | None) -> str:
+    return "an ANN policy" if kind == "ann" else f"an SNN policy of C = {cycles}"
+
+
+def check_init(init: str, kind: str, cycles: int) -> None:
+    """The policy zip `init` is of the kind and cycle count asked for (checked before any
+    file is written)."""
+    kwargs = _policy_kwargs(init)
+    found = ("snn", kwargs["cycles"]) if "cycles" in kwargs else ("ann", None)
+    wanted = (kind, cycles if kind == "snn" else None)
+    if found != wanted:
+        raise SnnCompileError(f"--init {init}: {_describe(*found)}, not {_describe(*wanted)} as "
+                              "asked for")
+
+
 def _initialized(model: PPO, init: str, kind: str, cycles: int) -> PPO:
     """model with the parameters of the policy zip `init` (same kind and cycle count)."""
-    source = load_ppo(init)
-    kwargs = source.policy_kwargs
-    if ("cycles" in kwargs) != (kind == "snn") or (kind == "snn" and kwargs["cycles"] != cycles):
-        raise SnnCompileError(f"--init {init}: a {'snn' if 'cycles' in kwargs else 'ann'} policy"
-                              f"{' of C = %d' % kwargs['cycles'] if 'cycles' in kwargs else ''},"
-                              f" not the {kind}{' of C = %d' % cycles if kind == 'snn' else ''} "
-                              "asked for")
-    model.policy.load_state_dict(source.policy.state_dict())
+    check_init(init, kind, cycles)
+    model.policy.load_state_dict(load_ppo(init).policy.state_dict())
     return model
 
 
@@ -153,6 +173,8 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     out = Path(out)
     if energy.weight and kind != "snn":
         raise SnnCompileError("--energy-weight applies to spiking policies (--policy snn)")
+    if energy.init and not resume:
+        check_init(energy.init, kind, cycles)
     out.mkdir(parents=True, exist_ok=True)
     run = {"policy": kind, "cycles": cycles if kind == "snn" else None, "start": start}
     if energy.weight or energy.init:
