@@ -498,7 +498,22 @@ def _check_flyable(path: str, graph) -> None:
     if sizes != (20, 4):
         raise SnnCompileError(f"{path}: graph maps {sizes[0]} inputs to {sizes[1]} outputs "
                               f"({graph.output_node()!r}); integer targets calibrate in flight, "
-                              "which needs 20 -> 4")
+                              "which needs 20 -> 4, or on observations you give with "
+                              "--calibration FILE.npy")
+
+
+def _calibration_file(path: str, graph):
+    """Calibration observations from a .npy file (no pickles), shape (N, inputs), finite."""
+    import numpy as np
+
+    from snncompile.integer.report import checked_calibration
+
+    try:
+        obs = np.load(path, allow_pickle=False)
+    except (OSError, ValueError):
+        raise SnnCompileError(f"--calibration {path}: not a .npy array (one saved with "
+                              "numpy.save, no pickled objects)") from None
+    return checked_calibration(obs, graph.op(graph.input_node()).size, f"--calibration {path}")
 
 
 def _compile_integer(graph, profile, args, out) -> None:
@@ -510,9 +525,15 @@ def _compile_integer(graph, profile, args, out) -> None:
 
     report_path = _output(str(out.with_name(out.stem + ".report.json")), args.policy)
     approx = _parse_approx(args.allow_approx)
-    _check_flyable(args.policy, graph)
-    obs = calibration_observations(numpy_ref.make_controller(graph),
-                                   args.calibrate_episodes or 50)
+    if args.calibration is not None:
+        if args.calibrate_episodes:
+            raise SnnCompileError("--calibration and --calibrate-episodes exclude each other: "
+                                  "observations come from the file or from flight")
+        obs = _calibration_file(args.calibration, graph)
+    else:
+        _check_flyable(args.policy, graph)
+        obs = calibration_observations(numpy_ref.make_controller(graph),
+                                       args.calibrate_episodes or 50)
     int_graph, report = quant_report.compile_integer(graph, profile, obs, approx, numpy_ref.run)
     serialize.save(int_graph, out)
     try:  # the graph and its report are a pair: both or neither
@@ -527,6 +548,7 @@ def _compile_integer(graph, profile, args, out) -> None:
 
 def _float_only_options(args) -> None:
     given = [flag for flag, value in (("--calibrate-episodes", args.calibrate_episodes),
+                                      ("--calibration", args.calibration),
                                       ("--allow-approx", args.allow_approx)) if value]
     if given:
         raise SnnCompileError(f"{', '.join(given)} applies to integer targets (loihi1, loihi2, "
@@ -581,6 +603,9 @@ def _add_compile(sub) -> None:
                    help="float, cortex-m7-float, or an integer target: loihi1, loihi2, cortex-m7")
     p.add_argument("--calibrate-episodes", type=_positive, default=None,
                    help="integer targets: episodes flown to calibrate current ranges (50)")
+    p.add_argument("--calibration", default=None, metavar="FILE.npy",
+                   help="integer targets: calibrate on these observations, an array "
+                        "(observations, inputs), instead of flying (any network)")
     p.add_argument("--allow-approx", action="append", metavar="reset=zero",
                    help="approximate semantics the target lacks (e.g. Loihi 1's reset)")
     p.add_argument("--json", action="store_true", help="print the quantization report as JSON")
@@ -951,6 +976,11 @@ def main(argv: list[str] | None = None) -> int:
     except SnnCompileError as err:
         print(f"snncompile: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader stopped (`| head`): no message, the shell's status
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except OSError as err:  # a path the user gave: exists, is a file, cannot be written, ...
         where = f"{err.filename}: " if err.filename else ""
         print(f"snncompile: error: {where}{err.strerror or err}", file=sys.stderr)

@@ -296,3 +296,60 @@ def test_a_path_the_system_refuses_is_a_one_line_error(capsys, argv, named):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"snncompile: error: {named}"]
+
+
+def _own_network(path):
+    """A 10 -> 32 -> 16 -> 2 spiking float graph of a user's own task (not the quadcopter)."""
+    from snncompile.ir import ops, serialize
+    from snncompile.ir.graph import Graph
+    from snncompile.lower.builders import policy_attrs
+
+    rng = np.random.default_rng(0)
+    graph = Graph(policy_attrs(5, 10, 2, {"kind": "snn", "network": "actor", "file": "own"}))
+    graph.add("obs", ops.Input(10))
+    graph.add("fc1", ops.Dense(rng.normal(0, 0.5, (32, 10)), rng.normal(0.2, 0.1, 32)), "obs")
+    graph.add("lif1", ops.LIF(32, 0.9, 1.0), "fc1")
+    graph.add("fc2", ops.Dense(rng.normal(0, 0.4, (16, 32)), rng.normal(0.1, 0.1, 16)), "lif1")
+    graph.add("lif2", ops.LIF(16, 0.9, 1.0), "fc2")
+    graph.add("rate", ops.RateReadout(16), "lif2")
+    graph.add("head", ops.Dense(rng.normal(0, 0.5, (2, 16)), np.zeros(2)), "rate")
+    graph.add("action", ops.Output(2), "head")
+    return serialize.save(graph, path)
+
+
+@pytest.mark.parametrize("target", ["loihi2", "cortex-m7"])
+def test_an_own_network_compiles_with_a_calibration_file_and_runs_bit_exact(tmp_path, capsys,
+                                                                           target):
+    """Issue 19: a 10-input network compiles for an integer target from the CLI with
+    --calibration FILE.npy, and numpy-int, loihi (loihi2) and c agree bit for bit."""
+    from snncompile import backends
+    from snncompile.ir import serialize
+
+    own = _own_network(tmp_path / "own.snn")
+    rng = np.random.default_rng(1)
+    np.save(tmp_path / "cal.npy", rng.normal(0, 1, (500, 10)))
+    out = tmp_path / f"own_{target}.snn"
+    assert main(["compile", str(own), "--target", target, "-o", str(out), "--calibration",
+                 str(tmp_path / "cal.npy")]) == 0
+    assert "warning" not in capsys.readouterr().err
+    graph, obs = serialize.load(out), rng.normal(0, 1.5, (300, 10))
+    reference = backends.run("numpy-int", graph, obs).outputs
+    for name in ["c"] + (["loihi"] if target == "loihi2" else []):
+        assert backends.run(name, graph, obs).outputs.tobytes() == reference.tobytes(), name
+
+
+def test_calibration_files_are_checked_and_degenerate_ones_warned_of(tmp_path, capsys):
+    own = _own_network(tmp_path / "own.snn")
+    np.save(tmp_path / "zeros.npy", np.zeros((8, 10)))
+    np.save(tmp_path / "wide.npy", np.zeros((8, 11)))
+    (tmp_path / "text.npy").write_text("not an array")
+    base = ["compile", str(own), "--target", "loihi2", "-o", str(tmp_path / "g.snn")]
+    assert main(base + ["--calibration", str(tmp_path / "zeros.npy")]) == 0
+    err = capsys.readouterr().err
+    assert "warning: only 8 calibration observations (at least 100 advised)" in err
+    assert "warning: the calibration observations are all zero" in err
+    for name, message in (("wide.npy", "must be an array (observations, 10), got shape (8, 11)"),
+                          ("text.npy", "not a .npy array"), ("none.npy", "not a .npy array")):
+        target = tmp_path / f"bad_{name}.snn"
+        assert main(base[:-1] + [str(target), "--calibration", str(tmp_path / name)]) == 2
+        assert message in capsys.readouterr().err and not target.exists()

@@ -5,24 +5,77 @@ backend; the calibration observations come from flight (flight.evaluate)."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
+from snncompile.errors import SnnCompileError
 from snncompile.integer.design_rules import check_design_rules
 from snncompile.integer.placement import place
 from snncompile.integer.quantize import quantize
 from snncompile.integer.targets import TargetProfile
 
+MIN_CALIBRATION = 100  # observations: fewer leave the current ranges to chance
+MAX_SATURATED_SHARE = 0.01  # of a layer's values saturated or wrapped on its own calibration
+
+
+def checked_calibration(obs, n_inputs: int, source: str = "calibration") -> np.ndarray:
+    """Calibration observations as a finite float64 (N, n_inputs) array, or a named error."""
+    obs = np.asarray(obs, dtype=np.float64)
+    if obs.ndim != 2 or obs.shape[1] != n_inputs or obs.shape[0] == 0:
+        raise SnnCompileError(f"{source}: calibration must be an array (observations, "
+                              f"{n_inputs}), got shape {obs.shape}")
+    if not np.isfinite(obs).all():
+        raise SnnCompileError(f"{source}: calibration holds NaN or infinite values")
+    return obs
+
+
+def calibration_warnings(obs: np.ndarray) -> list[str]:
+    """What makes a calibration set a poor guide to the current ranges."""
+    found = []
+    if obs.shape[0] < MIN_CALIBRATION:
+        found.append(f"only {obs.shape[0]} calibration observations (at least "
+                     f"{MIN_CALIBRATION} advised): the ranges may not cover flight")
+    if not np.any(obs):
+        found.append("the calibration observations are all zero: layer 1's range is its bias "
+                     "alone")
+    elif obs.shape[0] > 1 and np.all(obs.max(axis=0) == obs.min(axis=0)):
+        found.append("the calibration observations are all the same: no input varies")
+    return found
+
+
+def _saturation_warnings(report: dict, int_graph) -> list[str]:
+    """Layers whose values saturate or wrap in more than MAX_SATURATED_SHARE of the cases, per
+    observation and cycle, on their own calibration."""
+    found = []
+    for layer in report["layers"]:
+        events = layer.get("saturations", 0) + layer.get("wraps", 0)
+        node = layer["node"] if layer["node"] in int_graph else None
+        size = int_graph.op(node).size if node else 1
+        values = report["calibration_observations"] * size * int_graph.cycles
+        if events > MAX_SATURATED_SHARE * values:
+            found.append(f"node {layer['node']!r}: {events} saturated or wrapped values on its "
+                         f"own calibration ({100 * events / values:.1f} % > "
+                         f"{100 * MAX_SATURATED_SHARE:.0f} %)")
+    return found
+
 
 def compile_integer(graph, profile: TargetProfile, obs: np.ndarray, allow_approx: dict, run):
     """quantize + design rules + report; run(graph, obs) -> Result is the interpreter to use.
+    Warns (UserWarning) about a degenerate calibration set and heavy saturation; the report
+    lists the same under "warnings".
 
     Returns (integer graph, report dict)."""
+    obs = checked_calibration(obs, graph.op(graph.input_node()).size)
     int_graph, layers, notes = quantize(graph, profile, obs, allow_approx)
     int_graph = place(int_graph, profile)
     cores = check_design_rules(int_graph, profile)
     report = build_report(profile.name, layers, notes, cores, lambda o: run(graph, o),
                           lambda o: run(int_graph, o), obs)
     report["placement"] = int_graph.attrs["placement"]
+    report["warnings"] = calibration_warnings(obs) + _saturation_warnings(report, int_graph)
+    for message in report["warnings"]:
+        warnings.warn(message, stacklevel=2)
     return int_graph, report
 
 
