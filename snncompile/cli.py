@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+import time
 import warnings
 
 from snncompile.errors import SnnCompileError
@@ -79,6 +81,9 @@ def _cmd_train(args: argparse.Namespace) -> None:
 
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise SnnCompileError(f"--out {args.out}: a file; give a folder for the run")
+    if args.policy == "ann" and args.cycles is not None:
+        raise SnnCompileError("--cycles applies to --policy snn (the ANN runs once per step)")
+    args.cycles = args.cycles or 10
     energy = _energy_options(args)  # every refusal before any note or file
     rollout = PPOSettings().n_envs * PPOSettings().n_steps
     if args.timesteps % rollout:
@@ -88,8 +93,28 @@ def _cmd_train(args: argparse.Namespace) -> None:
     if energy.weight and args.impl == "fused":
         print("note: energy-aware training runs the actor on the snnTorch path (the cost "
               "needs the hidden layers' surrogate gradients)", file=sys.stderr)
-    train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed, resume=args.resume,
-          implementation=args.impl, start=args.start, energy=energy)
+    started = time.monotonic()
+    model = train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed,
+                  resume=args.resume, implementation=args.impl, start=args.start, energy=energy)
+    return _train_summary(args, model, time.monotonic() - started)
+
+
+def _train_summary(args: argparse.Namespace, model, seconds: float) -> int:
+    """What a run ended with: where best.zip is and its reward; 130 when it was stopped."""
+    import json as json_module
+    from pathlib import Path
+
+    state = json_module.loads((Path(args.out) / "train_state.json").read_text())
+    done, best = model.num_timesteps, state["best_reward"]
+    best_text = f"best rollout reward {best:.2f} in {Path(args.out) / 'best.zip'}" \
+        if best != float("-inf") else "no episode finished yet (no best.zip)"
+    if done < args.timesteps:
+        print(f"stopped at {done:,} of {args.timesteps:,} steps; {best_text}; checkpoint "
+              f"{Path(args.out) / 'last.zip'}: run the same command with --resume to continue",
+              file=sys.stderr)
+        return 130
+    print(f"trained to {done:,} steps ({seconds / 60:.1f} min this run); {best_text}")
+    return 0
 
 
 def _energy_options(args: argparse.Namespace):
@@ -112,7 +137,8 @@ def _add_train(sub) -> None:
     p = sub.add_parser("train", help="PPO training with the paper's settings")
     p.add_argument("--policy", choices=["snn", "ann"], required=True,
                    help="spiking actor-critic (snnTorch LIF) or the paper's ANN baseline")
-    p.add_argument("--cycles", type=_positive, default=10, help="SNN cycles per control step")
+    p.add_argument("--cycles", type=_positive, default=None,
+                   help="SNN cycles per control step (10)")
     p.add_argument("--timesteps", type=_positive_steps, required=True,
                    help="total env steps, e.g. 2e7")
     p.add_argument("--out", required=True, help="output folder")
@@ -148,7 +174,7 @@ def _positive_steps(text: str) -> float:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a number of steps, got {text!r}") from None
-    if value < 1 or value != int(value):
+    if not math.isfinite(value) or value < 1 or value != int(value):
         raise argparse.ArgumentTypeError(f"must be a positive whole number, got {text}")
     if value > MAX_STEPS:
         raise argparse.ArgumentTypeError(f"{text} steps is beyond {MAX_STEPS:.0e} (the paper "
@@ -294,14 +320,25 @@ def _output(path: str, *inputs: str):
     return out
 
 
+def _whole_number(text: str) -> int | None:
+    """A whole number written 1000 or 1e3 (as --timesteps takes it), else None."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        number = float(text)
+    except ValueError:
+        return None
+    return int(number) if math.isfinite(number) and number == int(number) else None
+
+
 def _integer_at_least(minimum: int, label: str):
-    """argparse type: an integer >= minimum; the message says `label` ("positive", ...)."""
+    """argparse type: an integer >= minimum (1000 or 1e3); the message says `label`."""
     def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a {label} integer, got {text!r}") \
-                from None
+        value = _whole_number(text)
+        if value is None:
+            raise argparse.ArgumentTypeError(f"must be a {label} integer, got {text!r}")
         if value < minimum:
             raise argparse.ArgumentTypeError(f"must be a {label} integer, got {value}")
         return value
@@ -521,10 +558,12 @@ def _compile_integer(graph, profile, args, out) -> None:
     from snncompile.backends import numpy_ref
     from snncompile.flight.evaluate import calibration_observations
     from snncompile.integer import report as quant_report
+    from snncompile.integer.quantize import check_resets
     from snncompile.ir import serialize
 
     report_path = _output(str(out.with_name(out.stem + ".report.json")), args.policy)
     approx = _parse_approx(args.allow_approx)
+    check_resets(graph, profile, approx)  # before calibrating: a refusal takes no flight
     if args.calibration is not None:
         if args.calibrate_episodes:
             raise SnnCompileError("--calibration and --calibrate-episodes exclude each other: "
@@ -941,6 +980,13 @@ class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+class _Parser(argparse.ArgumentParser):
+    """Errors in one line (the usage is one --help away), exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 class _Subcommands(argparse._SubParsersAction):
     """Every subcommand shows its defaults in --help."""
 
@@ -954,7 +1000,7 @@ def build_parser() -> argparse.ArgumentParser:
     """All subcommands; each module adds its own."""
     from snncompile import __version__
 
-    parser = argparse.ArgumentParser(prog="snncompile", description=DESCRIPTION)
+    parser = _Parser(prog="snncompile", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"snncompile {__version__}")
     parser.register("action", "parsers", _Subcommands)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

@@ -353,3 +353,59 @@ def test_calibration_files_are_checked_and_degenerate_ones_warned_of(tmp_path, c
         target = tmp_path / f"bad_{name}.snn"
         assert main(base[:-1] + [str(target), "--calibration", str(tmp_path / name)]) == 2
         assert message in capsys.readouterr().err and not target.exists()
+
+
+def test_counts_parse_like_steps_and_argparse_errors_are_one_line(capsys):
+    """Issue 19: --episodes 1e3 was refused while --timesteps 2e7 was accepted; nan gave
+    "invalid _positive_steps value"; argparse errors printed the usage first."""
+    from snncompile.cli import _positive
+
+    assert _positive("1e3") == 1000 and _positive("7") == 7
+    for bad in ("1.5", "nan", "inf", "x"):
+        with pytest.raises(Exception, match="must be a positive integer"):
+            _positive(bad)
+    for argv, message in ((["eval", "x.zip", "--episodes", "1.5"], "--episodes: must be a"),
+                          (["train", "--policy", "snn", "--timesteps", "nan", "--out", "o"],
+                           "must be a positive whole number, got nan")):
+        with pytest.raises(SystemExit) as stop:
+            main(argv)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert stop.value.code == 2 and len(err) == 1 and message in err[0], err
+
+
+def test_train_refuses_cycles_for_the_ann_and_says_how_a_run_ended(tmp_path, capsys):
+    assert main(["train", "--policy", "ann", "--cycles", "5", "--timesteps", "100", "--out",
+                 str(tmp_path / "a")]) == 2
+    assert "--cycles applies to --policy snn" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()
+    import argparse
+
+    from snncompile.cli import _train_summary
+    from snncompile.training.train import PPOSettings, train
+
+    tiny, run = PPOSettings(n_envs=4, n_steps=64, batch_size=128, n_epochs=1), tmp_path / "run"
+    model = train("ann", 1, 256, run, settings=tiny)
+    args = argparse.Namespace(out=str(run), timesteps=256)
+    assert _train_summary(args, model, 60.0) == 0
+    assert "trained to 256 steps (1.0 min this run); best rollout reward" in \
+        capsys.readouterr().out
+    before = {p.name: p.stat().st_mtime_ns for p in run.iterdir()}
+    train("ann", 1, 256, run, resume=True, settings=tiny)  # already done: nothing touched
+    assert "already trained 256 steps (>= 256); nothing to do" in capsys.readouterr().err
+    assert {p.name: p.stat().st_mtime_ns for p in run.iterdir()} == before
+    args.timesteps = 512  # a run stopped early (Ctrl-C or SIGTERM) ends with 130
+    assert _train_summary(args, model, 1.0) == 130
+    assert "stopped at 256 of 512 steps" in capsys.readouterr().err
+
+
+def test_a_reset_the_target_lacks_is_refused_before_calibration_flight(tmp_path, capsys,
+                                                                       monkeypatch):
+    from snncompile.flight import evaluate
+
+    def no_flight(*args, **kwargs):
+        raise AssertionError("calibration flew before the reset check")
+
+    monkeypatch.setattr(evaluate, "calibration_observations", no_flight)
+    assert main(["compile", "examples/policies/snn_c5.zip", "--target", "loihi1", "-o",
+                 str(tmp_path / "l1.snn")]) == 2
+    assert "pass --allow-approx reset=zero" in capsys.readouterr().err

@@ -110,7 +110,7 @@ def run_qemu(elf: Path) -> dict:
 def _checked_folder(folder: Path) -> None:
     if folder.is_file():
         raise SnnCompileError(f"{folder}: a file; mcu takes the folder emit-c wrote "
-                              f"(snncompile emit-c {folder} -o DIR, then snncompile mcu DIR)")
+                              "(snncompile emit-c GRAPH.snn -o DIR, then snncompile mcu DIR)")
     if not folder.is_dir():
         raise SnnCompileError(f"{folder}: no such folder (write one with snncompile emit-c "
                               f"GRAPH -o {folder})")

@@ -137,6 +137,15 @@ def _reset_mode(name: str, op: ops.LIF, profile: TargetProfile, allow: dict, not
                 f" pass --allow-approx reset={profile.reset_modes[0]} to approximate it")
 
 
+def check_resets(graph: Graph, profile: TargetProfile, allow_approx: dict | None = None) -> None:
+    """Fail before any calibration on a reset mode the target lacks and no approximation
+    allows (quantize would fail there later)."""
+    for name in graph.neuron_nodes():
+        op = graph.op(name)
+        if hasattr(op, "reset"):
+            _reset_mode(name, op, profile, dict(allow_approx or {}), [])
+
+
 def _fitting_shift(name: str, weight: np.ndarray, scale: np.ndarray, profile) -> int:
     """Smallest shift k with round(W * scale / 2^k) inside the weight range: a further input
     of a neuron layer lands in that layer's membrane units."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import signal
+import sys
 import time
 import zipfile
 from dataclasses import asdict, dataclass
@@ -182,6 +183,10 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     env = QuadVecEnv(settings.n_envs, seed=seed, randomize_params=True, start=start)
     model, best = _load_or_create(kind, cycles, env, seed, settings, implementation, out, resume,
                                   run, energy)
+    if model.num_timesteps >= timesteps:  # nothing to do: leave the run's files as they are
+        print(f"{out}: already trained {model.num_timesteps:,} steps (>= {timesteps:,}); "
+              "nothing to do (give a larger --timesteps to continue)", file=sys.stderr)
+        return model
     _keep_earlier_log(out, model.num_timesteps)
     model.set_logger(configure(str(out), ["csv", "tensorboard"]))
     done = model.num_timesteps
