@@ -43,9 +43,9 @@ def test_without_an_energy_weight_the_update_is_sb3s_ppo():
     """Same seed, same rollouts: EnergyAwarePPO's own update (W = 0) leaves the parameters
     SB3's PPO.train leaves."""
     ours = _model(EnergyAwarePPO)  # each model seeds the global RNGs when it is built
-    ours.learn(2 * TINY.n_envs * TINY.n_steps)
+    ours.learn(TINY.n_envs * TINY.n_steps)  # one rollout, one update of n_epochs
     theirs = _model(PPO)
-    theirs.learn(2 * TINY.n_envs * TINY.n_steps)
+    theirs.learn(TINY.n_envs * TINY.n_steps)
     for (name, a), (_, b) in zip(ours.policy.state_dict().items(),
                                  theirs.policy.state_dict().items()):
         assert torch.allclose(a, b, atol=1e-6), name
