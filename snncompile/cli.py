@@ -752,6 +752,7 @@ def _cmd_nir(args: argparse.Namespace) -> None:
     from snncompile.ir import nir_io, serialize
 
     out = _output(args.output, args.file)
+    _no_other_kind(out, "nir" if args.action == "export" else "graph")
     if args.action == "export":
         if args.cycles or args.reset or args.reset_timing:
             raise SnnCompileError("--cycles, --reset and --reset-timing apply to nir import")
@@ -769,6 +770,18 @@ def _cmd_nir(args: argparse.Namespace) -> None:
                                   reset_timing=args.reset_timing)
         serialize.save(graph, out)
     print(f"wrote {out}")
+
+
+def _no_other_kind(out, writes: str) -> None:
+    """-o must not name (or replace) a file of another kind: nir export writes NIR, import a
+    graph (issue 19: `nir export g.snn -o other.snn` overwrote a graph with NIR content)."""
+    names = {"nir": "a NIR file (.nir)", "graph": "a graph (.snn)"}
+    if EXTENSIONS.get(out.suffix.lower(), writes) != writes:
+        raise SnnCompileError(f"-o {out}: this writes {names[writes]}; the name says "
+                              f"{out.suffix}")
+    if out.exists() and _file_kind(str(out)) not in (writes, "unknown"):
+        raise SnnCompileError(f"-o {out}: an existing {_file_kind(str(out))} file; this writes "
+                              f"{names[writes]}, so choose another name")
 
 
 def _add_nir(sub) -> None:

@@ -409,3 +409,24 @@ def test_a_reset_the_target_lacks_is_refused_before_calibration_flight(tmp_path,
     assert main(["compile", "examples/policies/snn_c5.zip", "--target", "loihi1", "-o",
                  str(tmp_path / "l1.snn")]) == 2
     assert "pass --allow-approx reset=zero" in capsys.readouterr().err
+
+
+def test_nir_never_writes_over_a_file_of_another_kind(tmp_path, capsys):
+    """Issue 19: `nir export g.snn -o other.snn` replaced a graph with NIR content under a .snn
+    name, `nir import x.nir -o back.nir` likewise."""
+    own = _own_network(tmp_path / "own.snn")
+    keep = tmp_path / "other.snn"
+    keep.write_bytes(own.read_bytes())
+    assert main(["nir", "export", str(own), "-o", str(keep)]) == 2
+    assert "this writes a NIR file (.nir); the name says .snn" in capsys.readouterr().err
+    assert keep.read_bytes() == own.read_bytes()
+    nir_file = tmp_path / "g.nir"
+    assert main(["nir", "export", str(own), "-o", str(nir_file)]) == 0
+    graph_named_nir = tmp_path / "back.nir"
+    assert main(["nir", "import", str(nir_file), "-o", str(graph_named_nir)]) == 2
+    assert not graph_named_nir.exists()
+    renamed = tmp_path / "graph.bin"
+    renamed.write_bytes(own.read_bytes())  # a graph under a neutral name is still a graph
+    assert main(["nir", "export", str(own), "-o", str(renamed)]) == 2
+    assert "an existing graph file" in capsys.readouterr().err
+    assert renamed.read_bytes() == own.read_bytes()
