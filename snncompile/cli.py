@@ -1045,7 +1045,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"snncompile: error: {where}{err.strerror or err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("snncompile: interrupted", file=sys.stderr)
+        print("\nsnncompile: interrupted", file=sys.stderr)  # after any progress bar
         return 130
     return int(code or 0)
 

@@ -1,6 +1,7 @@
 """Mistakes a user makes get one-line errors (exit 2), and nothing is left half-written."""
 
 import json
+import sys
 import zipfile
 from pathlib import Path
 
@@ -430,3 +431,16 @@ def test_nir_never_writes_over_a_file_of_another_kind(tmp_path, capsys):
     assert main(["nir", "export", str(own), "-o", str(renamed)]) == 2
     assert "an existing graph file" in capsys.readouterr().err
     assert renamed.read_bytes() == own.read_bytes()
+
+
+def test_an_interrupt_ends_on_a_line_of_its_own_with_130(capsys, monkeypatch):
+    """Issue 19: the interrupt message was glued to the progress bar's line."""
+    import snncompile.cli as cli
+
+    def interrupted(args):
+        sys.stderr.write("flying:  40%|####      | 2/5")  # a progress bar, no newline
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_cmd_show", interrupted)
+    assert main(["show", "tests/golden/snn_c10_loihi2.v1.snn"]) == 130
+    assert capsys.readouterr().err.endswith("2/5\nsnncompile: interrupted\n")
