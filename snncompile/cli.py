@@ -101,10 +101,9 @@ def _cmd_train(args: argparse.Namespace) -> None:
 
 def _train_summary(args: argparse.Namespace, model, seconds: float) -> int:
     """What a run ended with: where best.zip is and its reward; 130 when it was stopped."""
-    import json as json_module
     from pathlib import Path
 
-    state = json_module.loads((Path(args.out) / "train_state.json").read_text())
+    state = json.loads((Path(args.out) / "train_state.json").read_text())
     done, best = model.num_timesteps, state["best_reward"]
     best_text = f"best rollout reward {best:.2f} in {Path(args.out) / 'best.zip'}" \
         if best != float("-inf") else "no episode finished yet (no best.zip)"

@@ -34,10 +34,6 @@ def _c_name(node: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in node)
 
 
-def _padded(size: int) -> int:
-    return mcu_layout.padded(size)
-
-
 def _wrap32(values: np.ndarray) -> np.ndarray:
     """Values modulo 2^32 as int32 (a 32-bit current's arithmetic is modulo 2^32)."""
     return ((np.asarray(values, np.int64) + (1 << 31)) % (1 << 32) - (1 << 31)).astype(np.int64)
@@ -127,7 +123,8 @@ class _Emitter:
         """The node's value array, padded to a multiple of 8 (the 32-bit kernels' block); the
         padding stays zero."""
         self.types[node] = ctype
-        self.unit.state.append(f"static {ctype} {self.value(node)}[{_padded(self.size(node))}];\n")
+        width = mcu_layout.padded(self.size(node))
+        self.unit.state.append(f"static {ctype} {self.value(node)}[{width}];\n")
 
     def _ctype(self, node: str) -> str:
         return self.types[node]
@@ -205,7 +202,7 @@ class _Emitter:
     def _spike_dense32(self, node: str, op, edge, group: list) -> None:
         """32-bit currents (the MCU targets): bias, then the shifted row of every spiking input
         added modulo 2^32 (rows padded to the value array's multiple of 8)."""
-        n, width = _c_name(node), _padded(op.size)
+        n, width = _c_name(node), mcu_layout.padded(op.size)
         rows = np.zeros((op.input_size, width), dtype=np.int64)
         rows[:, :op.size] = _wrap32(op.weight.T.astype(np.int64) << op.shift)
         bias = np.zeros(width, dtype=np.int64)
@@ -251,7 +248,7 @@ class _Emitter:
         # spikes trips gcc's -Warray-bounds)
         self.unit.state += [f"static int32_t mem_{n}[{size}];\n",
                             f"static uint8_t spk_{n}[{size}];\n",
-                            f"static {index} list_{n}[{_padded(size)}];\n",
+                            f"static {index} list_{n}[{mcu_layout.padded(size)}];\n",
                             f"static int count_{n};\n", self._trace_arrays(n, size)]
         self.unit.reset += [f"    memset(mem_{n}, 0, sizeof mem_{n});\n",
                             f"    memset(spk_{n}, 0, sizeof spk_{n});\n", f"    count_{n} = 0;\n"]
@@ -280,7 +277,7 @@ class _Emitter:
     def _lif32(self, node: str, op, group: list) -> None:
         """snn_lif32_layer: the state is the pending part of the next update (see the runtime
         header), the spikes a list; traced builds copy the membranes out."""
-        n, size, width = _c_name(node), op.size, _padded(op.size)
+        n, size, width = _c_name(node), op.size, mcu_layout.padded(op.size)
         neg_thr = np.full(width, -(1 << 31), dtype=np.int64)  # padding never spikes
         neg_thr[:size] = -op.threshold.astype(np.int64)
         self.unit.data.append(_array("int32_t", f"neg_thr_{n}", neg_thr))
@@ -371,7 +368,7 @@ class _Emitter:
         cuba = "i" in op.traits.state  # a current-based neuron keeps its synaptic current
         self.unit.state += [f"static float mem_{n}[{size}];\n",
                             f"static uint8_t spk_{n}[{size}];\n",
-                            f"static {index} list_{n}[{_padded(size)}];\n",
+                            f"static {index} list_{n}[{mcu_layout.padded(size)}];\n",
                             f"static int count_{n};\n",
                             *([f"static float cur_{n}[{size}];\n"] if cuba else []),
                             self._trace_arrays(n, size, "float")]

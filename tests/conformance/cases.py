@@ -88,19 +88,25 @@ def _int_three_neurons() -> Graph:
     return graph
 
 
-def _int_two_layers() -> Graph:
-    """Layer 1 (threshold 16, beta 0) spikes every cycle on a current of 48; its synapses (100)
-    drive layer 2 (threshold 90, d = 2048): the case of the chip's timing modes."""
-    graph = Graph({"cycles": 3})
+def _int_chain(cycles: int, lif1, synapses, lif2) -> Graph:
+    """x -> HostDense (w = 1) -> Quantize (64) -> lif1 -> synapses -> lif2 -> counts -> head."""
+    graph = Graph({"cycles": cycles})
     graph.add("x", ops.Input(1))
     graph.add("fc", ops.HostDense(np.ones((1, 1), np.float32), np.zeros(1, np.float32)), "x")
     graph.add("q", ops.Quantize(_one(64.0), 24), "fc")
-    graph.add("lif1", ops.IntLIF(np.array([16]), 4096, "subtract", 24), "q")
-    graph.add("fc2", ops.IntDense(np.array([[100]], np.int8), np.zeros(1, np.int64), 0, 24),
-              "lif1")
-    graph.add("lif", ops.IntLIF(np.array([90]), 2048, "subtract", 24), "fc2")
-    _int_head(graph, "lif", 3)
+    graph.add("lif1", lif1, "q")
+    graph.add("fc2", synapses, "lif1")
+    graph.add("lif", lif2, "fc2")
+    _int_head(graph, "lif", cycles)
     return graph
+
+
+def _int_two_layers() -> Graph:
+    """Layer 1 (threshold 16, beta 0) spikes every cycle on a current of 48; its synapses (100)
+    drive layer 2 (threshold 90, d = 2048): the case of the chip's timing modes."""
+    return _int_chain(3, ops.IntLIF(np.array([16]), 4096, "subtract", 24),
+                      ops.IntDense(np.array([[100]], np.int8), np.zeros(1, np.int64), 0, 24),
+                      ops.IntLIF(np.array([90]), 2048, "subtract", 24))
 
 
 def _dense_relu() -> Graph:
@@ -114,16 +120,9 @@ def _dense_relu() -> Graph:
 
 def _int_wrap() -> Graph:
     """Layer 1 spikes every other cycle; its synapses (100 << 1 = 200) wrap at 8 bits to -56."""
-    graph = Graph({"cycles": 4})
-    graph.add("x", ops.Input(1))
-    graph.add("fc", ops.HostDense(np.ones((1, 1), np.float32), np.zeros(1, np.float32)), "x")
-    graph.add("q", ops.Quantize(_one(64.0), 24), "fc")
-    graph.add("lif1", ops.IntLIF(np.array([32]), 4096, "subtract", 24), "q")
-    graph.add("fc2", ops.IntDense(np.array([[100]], np.int8), np.zeros(1, np.int64), 1, 8),
-              "lif1")
-    graph.add("lif", ops.IntLIF(np.array([1000]), 0, "zero", 24), "fc2")
-    _int_head(graph, "lif", 4)
-    return graph
+    return _int_chain(4, ops.IntLIF(np.array([32]), 4096, "subtract", 24),
+                      ops.IntDense(np.array([[100]], np.int8), np.zeros(1, np.int64), 1, 8),
+                      ops.IntLIF(np.array([1000]), 0, "zero", 24))
 
 
 BETA_HALF = dict(beta=0.5, threshold=1.0)
