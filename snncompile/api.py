@@ -70,6 +70,23 @@ def load_graph(path: str | Path):
     return serialize.load(path)
 
 
+def task_of(path: str | Path, env: str | None = None, env_kwargs: str | None = None,
+            graph=None):
+    """The task a policy zip or graph flies: `env` (with `env_kwargs` JSON) when given, else
+    the one recorded in the file (a zip's task entry, a graph's attrs["task"]), else the
+    quadcopter. `graph`: the file's graph when it is loaded already."""
+    from snncompile.task import parse_task, task_from_json
+
+    if env is not None or env_kwargs is not None:
+        return parse_task(env, env_kwargs)
+    if graph is None and file_kind(path) == "policy":
+        from snncompile.lower.sb3 import read_task_record
+
+        return task_from_json(read_task_record(Path(path)), str(path))
+    graph = graph if graph is not None else load_graph(path)
+    return task_from_json(graph.attrs.get("task"), str(path))
+
+
 def compile_graph(graph, target: str, calibration: np.ndarray, allow_approx: dict | None = None,
                   out: str | Path | None = None):
     """(integer graph, quantization report) for `target`, calibrated on `calibration`

@@ -77,25 +77,30 @@ def _add_bench(sub) -> None:
 def _cmd_train(args: argparse.Namespace) -> None:
     from pathlib import Path
 
-    from snncompile.training.train import PPOSettings, train
+    from snncompile.training.train import ppo_settings, train
 
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise SnnCompileError(f"--out {args.out}: a file; give a folder for the run")
     if args.policy == "ann" and args.cycles is not None:
         raise SnnCompileError("--cycles applies to --policy snn (the ANN runs once per step)")
     args.cycles = args.cycles or 10
+    task = _task(args)
+    _quad_only(args, task, "--start")
     energy = _energy_options(args)  # every refusal before any note or file
-    rollout = PPOSettings().n_envs * PPOSettings().n_steps
+    settings = ppo_settings(task, _json_object(args.ppo, "--ppo"))
+    rollout = settings.n_envs * settings.n_steps
     if args.timesteps % rollout:
         whole = -(-args.timesteps // rollout) * rollout
-        print(f"note: PPO collects whole rollouts of {rollout:,} steps (100 envs x 1000), so "
-              f"--timesteps {args.timesteps:,} trains {whole:,}", file=sys.stderr)
+        print(f"note: PPO collects whole rollouts of {rollout:,} steps ({settings.n_envs} envs "
+              f"x {settings.n_steps}), so --timesteps {args.timesteps:,} trains {whole:,}",
+              file=sys.stderr)
     if energy.weight and args.impl == "fused":
         print("note: energy-aware training runs the actor on the snnTorch path (the cost "
               "needs the hidden layers' surrogate gradients)", file=sys.stderr)
     started = time.monotonic()
     model = train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed,
-                  resume=args.resume, implementation=args.impl, start=args.start, energy=energy)
+                  resume=args.resume, implementation=args.impl, start=args.start or "paper",
+                  energy=energy, settings=settings, task=task)
     return _train_summary(args, model, time.monotonic() - started)
 
 
@@ -154,8 +159,13 @@ def _add_train(sub) -> None:
                    help="SNN forward pass: fused (fast; the same numbers as snnTorch up to a "
                         "spike flip within 1e-5 of threshold, `check` measures it) or "
                         "snnTorch's Leaky")
-    p.add_argument("--start", choices=["paper", "gate"], default="paper",
-                   help="episode start mode (paper: the paper's wide box)")
+    p.add_argument("--start", choices=["paper", "gate"], default=None,
+                   help="quadcopter: episode start mode (paper, the default: the paper's wide "
+                        "box)")
+    _add_env_options(p)
+    p.add_argument("--ppo", default=None, metavar="JSON",
+                   help="PPO settings to override, e.g. '{\"learning_rate\": 3e-4}' (defaults: "
+                        "the paper's for the quadcopter, RL Zoo's Pendulum-v1 PPO otherwise)")
     p.add_argument("--energy-weight", type=_non_negative_float, default=0.0,
                    help="W: add W x the actor's estimated cost per inference (nJ) on "
                         "--energy-target to the PPO loss (0: off)")
@@ -219,13 +229,59 @@ def _non_negative_float(text: str) -> float:
 SEED_HELP = "seed of the episodes (drawn from numpy's SeedSequence(seed))"
 
 
+def _add_env_options(p) -> None:
+    p.add_argument("--env", default=None, metavar="ID",
+                   help="a gymnasium env with Box observations and actions: a registered id "
+                        "(Pendulum-v1) or module:Class (default: the file's own task, else the "
+                        "quadcopter)")
+    p.add_argument("--env-kwargs", default=None, metavar="JSON",
+                   help="keyword arguments for --env, a JSON object")
+
+
+def _task(args: argparse.Namespace, path: str | None = None, graph=None):
+    """The task of --env / --env-kwargs, else the one `path` records, else the quadcopter."""
+    from snncompile.api import task_of
+    from snncompile.task import parse_task
+
+    if path is None:
+        return parse_task(args.env, args.env_kwargs)
+    return task_of(path, args.env, args.env_kwargs, graph)
+
+
+def _describe_task(task) -> dict:
+    from snncompile.task import describe
+
+    return describe(task)
+
+
+def _quad_only(args: argparse.Namespace, task, *flags: str) -> None:
+    """--dr and --start shape the quadcopter's episodes; other tasks refuse them."""
+    given = [f for f in flags if getattr(args, f.lstrip("-").replace("-", "_"), None)]
+    if given and not task.is_quad:
+        raise SnnCompileError(f"{', '.join(given)} applies to the quadcopter, not {task.env}")
+
+
+def _json_object(text: str | None, flag: str) -> dict:
+    if text is None:
+        return {}
+    try:
+        value = json.loads(text)
+    except ValueError as err:
+        raise SnnCompileError(f"{flag} {text!r}: not JSON ({err})") from None
+    if not isinstance(value, dict):
+        raise SnnCompileError(f"{flag} {text!r}: expected a JSON object")
+    return value
+
+
 def _deterministic(args: argparse.Namespace) -> bool:
     """--deterministic (the default) or --stochastic; neither given leaves the attribute unset."""
     return getattr(args, "deterministic", True)
 
 
-def _controller(args: argparse.Namespace, graph=None):
-    """Torch policy (SB3 zip) or a compiled graph (`graph`, else loaded) on a backend."""
+def _controller(args: argparse.Namespace, graph=None, task=None):
+    """Torch policy (SB3 zip) or a compiled graph (`graph`, else loaded) on a backend, for
+    `task` (else the file's)."""
+    task = task if task is not None else _task(args, args.policy, graph)
     from snncompile.flight.evaluate import load_sb3_policy, torch_controller
 
     chip_options = {"timing": args.timing, "window": args.window,
@@ -241,7 +297,8 @@ def _controller(args: argparse.Namespace, graph=None):
             import torch
 
             torch.manual_seed(args.seed)
-        return torch_controller(load_sb3_policy(args.policy), _deterministic(args)), "torch"
+        return (torch_controller(load_sb3_policy(args.policy, task), _deterministic(args)),
+                "torch")
     if args.backend == "torch":
         raise SnnCompileError(f"{args.policy}: --backend torch needs a policy zip")
     if not _deterministic(args):
@@ -250,10 +307,7 @@ def _controller(args: argparse.Namespace, graph=None):
 
     graph = graph if graph is not None else _load_graph(args.policy)
     name = args.backend or "numpy"
-    sizes = (graph.op(graph.input_node()).size, graph.op(graph.output_node()).size)
-    if sizes != (20, 4):
-        raise SnnCompileError(f"{args.policy}: graph maps {sizes[0]} inputs to {sizes[1]} "
-                              f"outputs ({graph.output_node()!r}); flying needs 20 -> 4")
+    _check_sizes(args.policy, graph, task, "flying")
     if name != "loihi":
         if given:
             raise SnnCompileError(f"{', '.join(given)} applies to --backend loihi only")
@@ -263,6 +317,18 @@ def _controller(args: argparse.Namespace, graph=None):
     if args.energy_table:  # refused before flying, not after
         controller.report(args.energy_table)
     return controller, name
+
+
+def _check_sizes(path: str, graph, task, doing: str, instead: str = "") -> None:
+    """The graph maps the task's observations to its actions."""
+    from snncompile.flight.evaluate import task_sizes
+
+    sizes = (graph.op(graph.input_node()).size, graph.op(graph.output_node()).size)
+    wanted = task_sizes(task)
+    if sizes != wanted:
+        raise SnnCompileError(f"{path}: graph maps {sizes[0]} inputs to {sizes[1]} outputs "
+                              f"({graph.output_node()!r}); {doing} {task.env} needs "
+                              f"{wanted[0]} -> {wanted[1]}{instead}")
 
 
 def _file_kind(path: str) -> str:
@@ -327,22 +393,29 @@ _cycles = _integer_at_least(1, "positive", 4096, "cycles per control step")
 _episodes = _integer_at_least(1, "positive", 1_000_000, "episodes")
 
 
-def _fly(args: argparse.Namespace, controller, backend: str) -> dict:
+def _fly(args: argparse.Namespace, controller, backend: str, task) -> dict:
     from snncompile.flight.evaluate import fly_episodes, summarize
 
+    _quad_only(args, task, "--dr", "--start")
     stats, _ = fly_episodes(controller, args.episodes, seed=args.seed, randomize=args.dr,
-                            start=args.start, progress=not args.json)
+                            start=args.start or "paper", progress=not args.json, task=task)
     table = summarize(stats)
     table.update(policy=str(args.policy), backend=backend, seed=args.seed,
-                 deterministic=_deterministic(args), domain_randomization=args.dr, start=args.start)
+                 deterministic=_deterministic(args))
+    if task.is_quad:
+        table.update(domain_randomization=args.dr, start=args.start or "paper")
+    else:
+        table.update(env=task.env, env_kwargs=task.kwargs)
     if hasattr(controller, "report"):
         table["hardware"] = controller.report(args.energy_table)
     return table
 
 
 def _cmd_eval(args: argparse.Namespace) -> None:
-    controller, backend = _controller(args)
-    table = _fly(args, controller, backend)
+    task = _task(args, args.policy)
+    _quad_only(args, task, "--dr", "--start")  # before any compile or flight
+    controller, backend = _controller(args, task=task)
+    table = _fly(args, controller, backend, task)
     if args.json:
         print(json.dumps(table, indent=2))
     else:
@@ -398,11 +471,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                               "delays every layer hop, so its actions differ by design")
     if args.window is not None and args.timing != "hardware":  # before any compile
         raise SnnCompileError("--window applies to --timing hardware")
-    graph = _simulated_graph(args)
-    controller, _ = _controller(args, graph)
+    task = _task(args, args.policy)
+    _quad_only(args, task, "--dr", "--start")
+    graph = _simulated_graph(args, task)
+    controller, _ = _controller(args, graph, task)
     if args.verify:
         controller = _Lockstep(controller, backends.controller_factory("numpy-int")(graph))
-    table = _fly(args, controller, "loihi")
+    table = _fly(args, controller, "loihi", task)
     hw = table.pop("hardware")
     summary = {k: hw[k] for k in ("energy_per_inference_j", "latency_per_inference_s",
                                   "synops_per_inference", "spikes_per_inference",
@@ -428,15 +503,22 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _print_table(table: dict) -> None:
-    keys = ("episodes", "mean_reward", "sem_reward", "std_reward", "max_reward", "mean_length",
-            "mean_speed", "max_speed", "mean_gates")
-    print(f"{'':>12} {'all':>10} {'crashed':>10} {'successful':>10}")
+    """The metrics the task has (return and length always; the quadcopter's speeds and gates;
+    the groups and rates of the episodes' crashes or successes where they report them)."""
+    keys = [k for k in ("episodes", "mean_reward", "sem_reward", "std_reward", "max_reward",
+                        "mean_length", "mean_speed", "max_speed", "mean_gates") if k in table]
+    groups = [g for g in ("crashed", "successful", "unsuccessful") if g in table]
+    print(f"{'':>12} {'all':>10} " + " ".join(f"{g:>10}" for g in groups))
     for key in keys:
-        row = [table.get(key), table["crashed"].get(key), table["successful"].get(key)]
+        row = [table.get(key)] + [table[g].get(key) for g in groups]
         print(f"{key:>12} " + " ".join(f"{v:>10.2f}" if v is not None else f"{'-':>10}"
                                          for v in row))
-    print(f"{'crash rate':>12} {table['crash_rate']:>9.1f}% +- {table['crash_rate_se']:.1f} "
-          "(standard error, normal approximation; sem_reward: the mean reward's)")
+    for key, label in (("crash_rate", "crash rate"), ("success_rate", "success rate")):
+        if key in table:
+            print(f"{label:>12} {table[key]:>9.1f}% +- {table[key + '_se']:.1f} "
+                  "(standard error, normal approximation; sem_reward: the mean reward's)")
+    if "crash_rate" not in table and "success_rate" not in table:
+        print(f"{'ended':>12} {table['end_reasons']} (the env reports no success or crash)")
 
 
 def _add_eval(sub) -> None:
@@ -455,9 +537,11 @@ def _add_eval(sub) -> None:
     group.add_argument("--stochastic", dest="deterministic", action="store_false",
                        default=argparse.SUPPRESS,
                        help="sample actions from the PPO policy's distribution")
-    p.add_argument("--dr", action="store_true", help="domain randomization on")
-    p.add_argument("--start", choices=["paper", "gate"], default="paper",
-                   help="episode start: the paper's wide box, or in front of a gate")
+    p.add_argument("--dr", action="store_true", help="quadcopter: domain randomization on")
+    p.add_argument("--start", choices=["paper", "gate"], default=None,
+                   help="quadcopter: episode start, the paper's wide box (default) or in front "
+                        "of a gate")
+    _add_env_options(p)
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     _add_chip_options(p)
     p.set_defaults(func=_cmd_eval)
@@ -476,7 +560,7 @@ def _add_chip_options(p) -> None:
                         "the outputs stay on chip as compartments (as SANA-FE counts them)")
 
 
-def _simulated_graph(args: argparse.Namespace):
+def _simulated_graph(args: argparse.Namespace, task):
     """The graph to fly: a compiled .snn (its own target), or a policy zip compiled for
     --target in memory (calibrated on 50 episodes, as compile does)."""
     if _file_kind(args.policy) != "policy":
@@ -495,7 +579,8 @@ def _simulated_graph(args: argparse.Namespace):
                               "spiking ones (the ANN's targets: cortex-m7, cortex-m7-float)")
     print(f"note: compiling {args.policy} for {target} (50 calibration episodes"
           f"{', reset approximated by zero' if target == 'loihi1' else ''})", file=sys.stderr)
-    obs = calibration_observations(numpy_ref.make_controller(graph), 50)
+    _check_sizes(args.policy, graph, task, "calibrating in")
+    obs = calibration_observations(numpy_ref.make_controller(graph), 50, task=task)
     approx = {"reset": "zero"} if target == "loihi1" else None
     return compile_graph(graph, target, obs, approx)[0]
 
@@ -510,9 +595,11 @@ def _add_simulate(sub) -> None:
                         "the reset by zero)")
     p.add_argument("--episodes", type=_episodes, default=100, help="episodes to fly")
     p.add_argument("--seed", type=_non_negative, default=0, help=SEED_HELP)
-    p.add_argument("--dr", action="store_true", help="domain randomization on")
-    p.add_argument("--start", choices=["paper", "gate"], default="paper",
-                   help="episode start: the paper's wide box, or in front of a gate")
+    p.add_argument("--dr", action="store_true", help="quadcopter: domain randomization on")
+    p.add_argument("--start", choices=["paper", "gate"], default=None,
+                   help="quadcopter: episode start, the paper's wide box (default) or in front "
+                        "of a gate")
+    _add_env_options(p)
     p.add_argument("--verify", action="store_true",
                    help="check every step's actions against numpy-int, bit for bit (exit 1 on "
                         "a mismatch)")
@@ -540,15 +627,6 @@ def _written(args, paths: list) -> None:
     """Say what was written: on stdout, or on stderr when stdout carries JSON."""
     line = "wrote " + ", ".join(str(p) for p in paths)
     print(line, file=sys.stderr if args.json else sys.stdout)
-
-
-def _check_flyable(path: str, graph) -> None:
-    sizes = (graph.op(graph.input_node()).size, graph.op(graph.output_node()).size)
-    if sizes != (20, 4):
-        raise SnnCompileError(f"{path}: graph maps {sizes[0]} inputs to {sizes[1]} outputs "
-                              f"({graph.output_node()!r}); integer targets calibrate in flight, "
-                              "which needs 20 -> 4, or on observations you give with "
-                              "--calibration FILE.npy")
 
 
 def _calibration_file(path: str, graph):
@@ -580,13 +658,27 @@ def _compile_integer(graph, profile, args, out) -> None:
                                   "observations come from the file or from flight")
         obs = _calibration_file(args.calibration, graph)
     else:
-        _check_flyable(args.policy, graph)
+        task = _task(args, args.policy, graph)
+        _check_sizes(args.policy, graph, task, "calibrating in flight in",
+                     ", or observations you give with --calibration FILE.npy")
         obs = calibration_observations(numpy_ref.make_controller(graph),
-                                       args.calibrate_episodes or 50)
+                                       args.calibrate_episodes or 50, task=task)
     int_graph, report = quant_report.compile_integer(graph, profile, obs, approx, numpy_ref.run)
     written = write_pair(int_graph, report, out)  # both or neither
     print(json.dumps(report, indent=2) if args.json else quant_report.format_report(report))
     _written(args, written)
+
+
+def _with_task(graph, args: argparse.Namespace):
+    """The graph recording the task --env names (the flights of eval and simulate default to
+    it); without --env, the graph as it is."""
+    if args.env is None and args.env_kwargs is None:
+        return graph
+    task = _task(args)
+    attrs = {k: v for k, v in graph.attrs.items() if k != "task"}
+    if not task.is_quad:
+        attrs["task"] = task.as_json()
+    return graph.map_ops(lambda name, op: op, attrs)
 
 
 def _float_only_options(args) -> None:
@@ -618,6 +710,7 @@ def _cmd_compile(args: argparse.Namespace) -> None:
     if graph.nodes_where(lambda op: op.traits.integer):
         raise SnnCompileError(f"{args.policy}: already an integer graph (target "
                               f"{graph.attrs.get('target')}); compile the float graph")
+    graph = _with_task(graph, args)
     if integer:
         return _compile_integer(graph, profile, args, out)
     _float_only_options(args)
@@ -651,6 +744,7 @@ def _add_compile(sub) -> None:
                         "(observations, inputs), instead of flying (any network)")
     p.add_argument("--allow-approx", action="append", metavar="reset=zero",
                    help="approximate semantics the target lacks (e.g. Loihi 1's reset)")
+    _add_env_options(p)
     p.add_argument("--json", action="store_true", help="print the quantization report as JSON")
     p.add_argument("--critic", action="store_true", help="also write the value network (_critic)")
     p.set_defaults(func=_cmd_compile)
@@ -695,9 +789,10 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if _file_kind(args.against) != "policy":
         raise SnnCompileError(f"--against {args.against}: {_a(_file_kind(args.against))} file; "
                               "check compares a graph with the policy zip it came from")
-    graph, model = _load_graph(args.file), load_sb3_policy(args.against)
+    task = _task(args, args.against)
+    graph, model = _load_graph(args.file), load_sb3_policy(args.against, task)
     _check_same_policy(args, graph)
-    obs = check.recorded_observations(model, args.observations, args.seed, not args.json)
+    obs = check.recorded_observations(model, args.observations, args.seed, not args.json, task)
     dtype = {"numpy": "float64", "numpy-f32": "float32"}[args.backend]
     report = {"file": args.file, "against": args.against, "backend": args.backend,
               "open_loop": check.open_loop(
@@ -705,7 +800,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if args.episodes:
         controller = backends.controller_factory(args.backend)(graph)
         report["closed_loop"] = check.closed_loop(model, controller, args.episodes, args.seed,
-                                                  not args.json)
+                                                  not args.json, task)
     lines = check.verdict(report)
     report["verdict"] = "PASS" if all(line.startswith("PASS") for line in lines) else "FAIL"
     report["verdict_lines"] = lines
@@ -736,8 +831,10 @@ def _check_summary(report: dict) -> str:
                      f"{sp['first_flips_near_threshold']} of them explained (near threshold)")
     if "closed_loop" in report:
         cl = report["closed_loop"]
-        lines.append(f"closed loop: crash rate diff {cl['crash_rate_diff_points']:+.2f} points, "
-                     f"mean reward rel diff {100 * cl['mean_reward_rel_diff']:.2f} %")
+        crash = f"crash rate diff {cl['crash_rate_diff_points']:+.2f} points, " \
+            if "crash_rate_diff_points" in cl else ""
+        lines.append(f"closed loop: {crash}mean reward rel diff "
+                     f"{100 * cl['mean_reward_rel_diff']:.2f} %")
     return "\n".join(lines)
 
 
@@ -756,6 +853,7 @@ def _add_check(sub) -> None:
                    help="closed-loop episodes (0: skip)")
     p.add_argument("--seed", type=_non_negative, default=0, help=SEED_HELP)
     p.add_argument("--json", action="store_true", help="print the verdict and figures as JSON")
+    _add_env_options(p)
     p.set_defaults(func=_cmd_check)
 
 
@@ -1040,16 +1138,20 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
     if min(cycles) < 1 or max(cycles) > 256:
         raise SnnCompileError(f"--cycles {args.cycles!r}: cycle counts must be 1 to 256 (what "
                               "the fused training kernels run)")
+    task = _task(args)
+    if not task.is_quad:
+        _describe_task(task)  # the env is made once here: a bad --env fails before training
     cost = estimate(cycles, args.seeds, int(args.timesteps), Path(args.out))
     hours = cost["hours_on_2_cores"]
     took = f"{hours:.1f} h" if hours >= 1 else f"{hours * 60:.0f} min" if hours >= 1 / 60 \
         else "under a minute"
     runs = f"{cost['runs']} run{'s' if cost['runs'] != 1 else ''}"
-    print(f"sweep: {runs}, {cost['steps_to_train']:,} training steps to do: about "
-          f"{took} on a 2-core machine (plus the flights); Ctrl-C stops at a checkpoint and "
-          "the same command resumes", file=sys.stderr)
+    took = f": about {took} on a 2-core machine (plus the flights)" if task.is_quad else \
+        " (no time estimate: the fitted rates are the quadcopter's)"
+    print(f"sweep: {runs}, {cost['steps_to_train']:,} training steps to do{took}; Ctrl-C "
+          "stops at a checkpoint and the same command resumes", file=sys.stderr)
     written = sweep(cycles, args.seeds, int(args.timesteps), Path(args.out), args.episodes,
-                    args.ray, args.tau, args.common_hz, not args.no_hardware)
+                    args.ray, args.tau, args.common_hz, not args.no_hardware, task)
     print(written[1].read_text())
     print("wrote " + ", ".join(str(p) for p in written))
 
@@ -1074,6 +1176,7 @@ def _add_sweep(sub) -> None:
                    help="frequency-constrained: the common control rate (paper: 333, 500)")
     p.add_argument("--no-hardware", action="store_true",
                    help="skip the Cortex-M7 (QEMU) and Loihi 2 figures")
+    _add_env_options(p)
     p.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="run the tasks on a Ray cluster (or 'local'); pip install "
                         "snncompile[ray]")

@@ -62,8 +62,8 @@ def test_eval_refuses_a_critic_graph(policy_zips, tmp_path, capsys):
     main(["compile", str(policy_zips["snn"]), "-o", str(tmp_path / "p.snn"), "--critic"])
     capsys.readouterr()
     assert main(["eval", str(tmp_path / "p_critic.snn"), "--episodes", "2"]) == 2
-    assert "graph maps 20 inputs to 1 outputs ('value'); flying needs 20 -> 4" in \
-        capsys.readouterr().err
+    assert ("graph maps 20 inputs to 1 outputs ('value'); flying snncompile/QuadGates-v0 needs "
+            "20 -> 4") in capsys.readouterr().err
 
 
 def test_bench_train_keeps_the_best_of_interleaved_runs(monkeypatch):
@@ -154,7 +154,7 @@ def test_sweep_trains_evaluates_and_resumes(tmp_path, capsys, monkeypatch):
     # the targets' rates: 1 / latency, capped at the paper's 500 Hz (the training is reused)
     figures = {"cortex_m7": {"latency_s": 1 / 300, "energy_j": 2e-5, "max_control_hz": 300.0},
                "loihi2": {"latency_s": 4e-5, "energy_j": 5e-7, "max_control_hz": 25_000.0}}
-    monkeypatch.setattr(sweep, "_hardware", lambda graph, cycles: figures)
+    monkeypatch.setattr(sweep, "_hardware", lambda graph, cycles, env_task=None: figures)
     assert main(argv) == 0
     conditions = json.loads(result.read_text())["conditions"]
     assert conditions["C backend on Cortex-M7"]["control_hz"] == 300.0

@@ -11,6 +11,9 @@ to the control period, under these conditions:
   the Loihi 2 simulator, capped at RATE_CAP_HZ (the paper's highest commanded rate, 500 Hz,
   Tables 3 and 5); flights at the same rate are flown once;
 - "frequency-constrained": one common control rate for every C (the paper's Table 5).
+Another gymnasium task (`--env`) trains with its PPO settings and flies at its own control rate
+("env rate": rates other than the env's cannot be set from outside), with the targets' latency
+and energy beside it.
 Every (C, seed) task writes its result.json atomically, so an interrupted sweep continues where
 it stopped; with `ray` the tasks run as Ray tasks (a cluster's address, or "local")."""
 
@@ -27,11 +30,14 @@ import numpy as np
 from snncompile.atomic import write_text
 from snncompile.errors import SnnCompileError
 from snncompile.flight.evaluate import fly_episodes, summarize
+from snncompile.task import QUAD_ID, task_from_json
 
 PAPER_TAU = 850.0  # network cycles per second on the paper's STM32H743 (Table 3: 806-852)
 RATE_CAP_HZ = 500.0  # the paper's highest commanded control rate (Tables 3 and 5)
 TARGET_CONDITIONS = {"cortex_m7": "C backend on Cortex-M7", "loihi2": "Loihi 2 simulator"}
 FLIGHT_KEYS = ("mean_reward", "crash_rate", "mean_gates", "mean_speed")
+GYM_FLIGHT_KEYS = ("mean_reward", "mean_length", "crash_rate", "success_rate")  # where present
+ENV_RATE = "env rate"
 
 
 @dataclass(frozen=True)
@@ -46,20 +52,38 @@ class Task:
     tau: float = PAPER_TAU
     common_hz: float = 333.0
     hardware: bool = True
+    env: str = QUAD_ID
+    env_kwargs: str = "{}"  # JSON (plain fields: the task travels to Ray workers as it is)
 
     @property
     def folder(self) -> Path:
         return Path(self.out) / f"c{self.cycles}_s{self.seed}"
 
+    @property
+    def task(self):
+        return task_from_json({"env": self.env, "env_kwargs": json.loads(self.env_kwargs)},
+                              "sweep")
+
+
+def _record(task: Task) -> dict:
+    """The task as result.json stores it (quadcopter runs without the env fields, as results
+    from before tasks have them, so they are read back, not redone)."""
+    record = asdict(task)
+    if task.env == QUAD_ID:
+        del record["env"], record["env_kwargs"]
+    return record
+
 
 def _trained(task: Task) -> Path:
     """best.zip of the task's run, training or resuming it up to task.timesteps."""
-    from snncompile.training.train import train
+    from snncompile.training.train import ppo_settings, train
 
     state = task.folder / "train_state.json"
     if _steps_done(state) < task.timesteps:
+        options = {} if task.task.is_quad else {"task": task.task,
+                                                "settings": ppo_settings(task.task)}
         train("snn", task.cycles, task.timesteps, task.folder, seed=task.seed,
-              resume=(task.folder / "last.zip").exists())
+              resume=(task.folder / "last.zip").exists(), **options)
     done = _steps_done(state)
     if done < task.timesteps:  # interrupted (Ctrl-C stops training at a checkpoint)
         print(f"{task.folder}: training stopped at {done:,} of {task.timesteps:,} steps; run "
@@ -74,14 +98,18 @@ def _steps_done(state: Path) -> int:
     return json.loads(state.read_text())["num_timesteps"] if state.exists() else 0
 
 
-def _fly(graph, episodes: int, hz: float) -> dict:
+def _fly(graph, episodes: int, hz: float, env_task=None) -> dict:
     from snncompile.backends import numpy_ref
 
-    table = summarize(fly_episodes(numpy_ref.make_controller(graph), episodes, dt=1.0 / hz)[0])
-    return {"control_hz": hz, **{k: table[k] for k in FLIGHT_KEYS}}
+    controller = numpy_ref.make_controller(graph)
+    if env_task is None or env_task.is_quad:
+        table = summarize(fly_episodes(controller, episodes, dt=1.0 / hz)[0])
+        return {"control_hz": hz, **{k: table[k] for k in FLIGHT_KEYS}}
+    table = summarize(fly_episodes(controller, episodes, task=env_task)[0])
+    return {"control_hz": hz, **{k: table[k] for k in GYM_FLIGHT_KEYS if k in table}}
 
 
-def _hardware(graph, cycles: int) -> dict:
+def _hardware(graph, cycles: int, env_task=None) -> dict:
     """Instructions per step on the emulated Cortex-M7 and latency on simulated Loihi 2."""
     from snncompile.backends import numpy_ref
     from snncompile.backends.c import mcu
@@ -92,7 +120,8 @@ def _hardware(graph, cycles: int) -> dict:
     from snncompile.integer.quantize import quantize
     from snncompile.integer.targets import CORTEX_M7, LOIHI2
 
-    calibration = calibration_observations(numpy_ref.make_controller(graph), 10)
+    calibration = calibration_observations(numpy_ref.make_controller(graph), 10,
+                                           **({"task": env_task} if env_task else {}))
     figures = {}
     if not mcu.missing_tools():
         m7 = quantize(graph, CORTEX_M7, calibration)[0]
@@ -130,9 +159,11 @@ def run_task(task: Task) -> dict:
     result_file = task.folder / "result.json"
     if result_file.exists():
         done = json.loads(result_file.read_text())
-        if done.get("task") == asdict(task):
+        if done.get("task") == _record(task):
             return done  # the same task finished earlier: read back, not redone
     graph = lower_sb3_zip(_trained(task))
+    if not task.task.is_quad:
+        return _run_env_task(task, graph)
     hardware = _hardware(graph, task.cycles) if task.hardware else {}
     rates = {"100 Hz": 100.0, "inference-constrained": task.tau / task.cycles,
              **{TARGET_CONDITIONS[k]: min(v["max_control_hz"], RATE_CAP_HZ)
@@ -142,9 +173,19 @@ def run_task(task: Task) -> dict:
     for rate in rates.values():
         if rate not in flown:
             flown[rate] = _fly(graph, task.episodes, rate)
-    result = {"task": asdict(task), "hardware": hardware, "training": _training(task),
+    result = {"task": _record(task), "hardware": hardware, "training": _training(task),
               "conditions": {name: flown[rate] for name, rate in rates.items()}}
     write_text(result_file, json.dumps(result, indent=2) + "\n")
+    return result
+
+
+def _run_env_task(task: Task, graph) -> dict:
+    """Another task's run: flown at the env's own rate, the targets' figures beside it."""
+    hardware = _hardware(graph, task.cycles, task.task) if task.hardware else {}
+    flight = _fly(graph, task.episodes, 1.0 / graph.attrs["control_period_s"], task.task)
+    result = {"task": _record(task), "hardware": hardware, "training": _training(task),
+              "conditions": {ENV_RATE: flight}}
+    write_text(task.folder / "result.json", json.dumps(result, indent=2) + "\n")
     return result
 
 
@@ -189,7 +230,7 @@ def aggregate(results: list[dict]) -> dict:
         for condition, first in runs[0]["conditions"].items():
             row["conditions"][condition] = {"control_hz": first["control_hz"], **{
                 k: _mean_std([run["conditions"][condition][k] for run in runs])
-                for k in FLIGHT_KEYS}}
+                for k in first if k != "control_hz"}}
         for target, first in runs[0].get("hardware", {}).items():
             row["hardware"][target] = {k: _mean_std([run["hardware"][target][k] for run in runs])
                                        for k in ("latency_s", "energy_j", "max_control_hz")}
@@ -198,6 +239,11 @@ def aggregate(results: list[dict]) -> dict:
 
 
 def _cell(c: dict) -> str:
+    if "mean_gates" not in c:  # another task: return / length / its rates, where it has them
+        rates = "".join(f" / {c[k][0]:.0f} % {k.split('_')[0]}" for k in ("crash_rate",
+                                                                        "success_rate") if k in c)
+        return (f"{c['mean_reward'][0]:.1f} +- {c['mean_reward'][1]:.1f} / length "
+                f"{c['mean_length'][0]:.0f}{rates} at {c['control_hz']:.0f} Hz")
     return (f"{c['mean_reward'][0]:.1f} +- {c['mean_reward'][1]:.1f} / "
             f"{c['mean_gates'][0]:.1f} / {c['mean_speed'][0]:.2f} / "
             f"{c['crash_rate'][0]:.0f} % at {c['control_hz']:.0f} Hz")
@@ -239,8 +285,18 @@ def plot(table: dict, path: Path) -> Path:
     rows = [table[str(c)] for c in cycles]
     fig, grid = plt.subplots(2, 3, figsize=(15, 8))
     axes, legend_ax = grid.ravel()[:5], grid.ravel()[5]
-    for ax, key, label in zip(axes, ("mean_reward", "mean_gates", "mean_speed"),
-                              ("mean reward", "gates per episode", "mean speed (m/s)")):
+    first = next(iter(rows[0]["conditions"].values()))
+    panels = (("mean_reward", "mean_gates", "mean_speed") if "mean_gates" in first else
+              ("mean_reward", "mean_length", "success_rate" if "success_rate" in first
+               else "crash_rate"))
+    labels = {"mean_reward": "mean reward", "mean_gates": "gates per episode",
+              "mean_speed": "mean speed (m/s)", "mean_length": "episode length (steps)",
+              "success_rate": "success rate (%)", "crash_rate": "crash rate (%)"}
+    for ax, key in zip(axes, panels):
+        if key not in first:
+            ax.axis("off")
+            continue
+        label = labels[key]
         conditions = list(rows[0]["conditions"])
         for k, condition in enumerate(conditions):
             values = [r["conditions"][condition] for r in rows]
@@ -293,9 +349,12 @@ def estimate(cycles: list[int], seeds: int, timesteps: int, out: Path) -> dict:
 
 def sweep(cycles: list[int], seeds: int, timesteps: int, out: Path, episodes: int = 100,
           ray_address: str | None = None, tau: float = PAPER_TAU, common_hz: float = 333.0,
-          hardware: bool = True) -> list[Path]:
-    """Run (or continue) the study; returns the files written."""
-    tasks = [Task(c, s, timesteps, str(out), episodes, tau, common_hz, hardware)
+          hardware: bool = True, env_task=None) -> list[Path]:
+    """Run (or continue) the study (on the quadcopter, or `env_task`); returns the files
+    written."""
+    env = {} if env_task is None or env_task.is_quad else {"env": env_task.env,
+                                                           "env_kwargs": env_task.kwargs_json}
+    tasks = [Task(c, s, timesteps, str(out), episodes, tau, common_hz, hardware, **env)
              for c in cycles for s in range(seeds)]
     table = aggregate(_run_all(tasks, ray_address))
     written = [write_text(out / "sweep.json", json.dumps(table, indent=2) + "\n"),

@@ -21,6 +21,7 @@ import torch
 
 from snncompile.errors import SnnCompileError
 from snncompile.flight.evaluate import fly_episodes, summarize, torch_controller
+from snncompile.task import QUAD, Task
 from snncompile.training.policies.trace import record_layers
 
 NEAR_THRESHOLD = 1e-5  # a flip is explained when the reference membrane is this close to thr
@@ -50,14 +51,15 @@ def using(model, implementation: str):
         model.policy.set_implementation(before)
 
 
-def recorded_observations(model, count: int, seed: int, progress: bool = False) -> np.ndarray:
+def recorded_observations(model, count: int, seed: int, progress: bool = False,
+                          task: Task = QUAD) -> np.ndarray:
     """`count` observations seen while the torch policy flies (deterministic, nominal params;
     a spiking policy flies its snnTorch reference path)."""
     chunks, total, episode_seed = [], 0, seed
     with using(model, REFERENCE):
         while total < count:
             _, obs = fly_episodes(torch_controller(model), 200, seed=episode_seed,
-                                  record_obs=count, progress=progress)
+                                  record_obs=count, progress=progress, task=task)
             chunks.append(obs)
             total += obs.shape[0]
             episode_seed += 200
@@ -227,12 +229,19 @@ def verdict(report: dict) -> list[str]:
         lines.append(_fused_line(fused, ol["observations"]))
     cl = report.get("closed_loop")
     if cl:
-        ok = abs(cl["crash_rate_diff_points"]) <= CLOSED_LOOP_TOLERANCE["crash_rate_diff_points"] \
-            and cl["mean_reward_rel_diff"] <= CLOSED_LOOP_TOLERANCE["mean_reward_rel_diff"]
-        lines.append(("PASS" if ok else "FAIL") + f": closed loop, crash rate diff "
-                     f"{cl['crash_rate_diff_points']:+.2f} points (<= 1), mean reward rel diff "
-                     f"{100 * cl['mean_reward_rel_diff']:.2f} % (<= 1 %)")
+        lines.append(_closed_loop_line(cl))
     return lines
+
+
+def _closed_loop_line(cl: dict) -> str:
+    ok = cl["mean_reward_rel_diff"] <= CLOSED_LOOP_TOLERANCE["mean_reward_rel_diff"]
+    crash = ""
+    if "crash_rate_diff_points" in cl:
+        ok = ok and abs(cl["crash_rate_diff_points"]) <= \
+            CLOSED_LOOP_TOLERANCE["crash_rate_diff_points"]
+        crash = f" crash rate diff {cl['crash_rate_diff_points']:+.2f} points (<= 1),"
+    return (("PASS" if ok else "FAIL") + f": closed loop,{crash} mean reward rel diff "
+            f"{100 * cl['mean_reward_rel_diff']:.2f} % (<= 1 %)")
 
 
 def _fused_line(fused: dict, observations: int) -> str:
@@ -252,16 +261,18 @@ def _fused_line(fused: dict, observations: int) -> str:
 
 
 def closed_loop(model, backend_controller, episodes: int, seed: int,
-                progress: bool = False) -> dict:
+                progress: bool = False, task: Task = QUAD) -> dict:
     """Table 1 metrics of torch (a spiking policy's snnTorch reference path) and backend over
     the same seeded episodes, and differences."""
     with using(model, REFERENCE):
         torch_table = summarize(fly_episodes(torch_controller(model), episodes, seed=seed,
-                                             progress=progress)[0])
+                                             progress=progress, task=task)[0])
     backend_table = summarize(fly_episodes(backend_controller, episodes, seed=seed,
-                                           progress=progress)[0])
+                                           progress=progress, task=task)[0])
     rel = abs(backend_table["mean_reward"] - torch_table["mean_reward"])
     rel /= max(abs(torch_table["mean_reward"]), 1e-9)
-    return {"episodes": episodes, "torch": torch_table, "backend": backend_table,
-            "crash_rate_diff_points": backend_table["crash_rate"] - torch_table["crash_rate"],
-            "mean_reward_rel_diff": rel}
+    report = {"episodes": episodes, "torch": torch_table, "backend": backend_table,
+              "mean_reward_rel_diff": rel}
+    if "crash_rate" in torch_table:  # a task that reports no crashes has no crash rate
+        report["crash_rate_diff_points"] = backend_table["crash_rate"] - torch_table["crash_rate"]
+    return report

@@ -3,7 +3,8 @@
 A controller is any callable mapping observations (N, 20) float32 to actions (N, 4); torch
 policies, the numpy reference and later backends all plug in here. Metrics follow the paper's
 Table 1, split into crashed and successful episodes (an episode is successful when it reaches
-the time limit)."""
+the time limit). Given another `task` (snncompile/task.py), the same functions fly a gymnasium
+env instead (flight/gym_flight.py) and summarize the columns it has."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import numpy as np
 from snncompile.errors import SnnCompileError
 from snncompile.quad import dynamics as dyn
 from snncompile.quad.core import EpisodeStats, QuadBatch
+from snncompile.task import QUAD, Task
 
 Controller = Callable[[np.ndarray], np.ndarray]
 CRASH_REASONS = ("ground", "out_of_box", "missed_gate", "rate_limit")
@@ -31,7 +33,7 @@ def episode_seeds(seed: int, episodes: int) -> list[int]:
 
 def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize: bool = False,
                  start: str = "paper", record_obs: int = 0, progress: bool = False,
-                 dt: float = 0.01) -> tuple[list[EpisodeStats], np.ndarray]:
+                 dt: float = 0.01, task: Task = QUAD) -> tuple[list, np.ndarray]:
     """Fly `episodes` episodes at once (drone i seeded with episode_seeds(seed, episodes)[i],
     one episode each).
 
@@ -39,21 +41,22 @@ def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize
     in flight (for calibration and conformance checks). A controller with a `set_active(mask)`
     method is told, before each step, which drones are still flying (chip counters count only
     those). progress=True shows a bar of finished episodes. dt: the control period (s); the
-    episodes last 12 s whatever it is."""
+    episodes last 12 s whatever it is. Another task flies its gymnasium env (randomize, start
+    and dt are the quadcopter's)."""
+    if not task.is_quad:
+        from snncompile.flight.gym_flight import fly_gym
+
+        return fly_gym(controller, task, episodes, seed, record_obs, progress)
     bar = _progress_bar(episodes) if progress else None
     core = QuadBatch(episodes, randomize_params=randomize, start=start, dt=dt)
     core.seed(episode_seeds(seed, episodes))
     obs = core.reset_all()
     active = np.ones(episodes, dtype=bool)
     results: list[EpisodeStats | None] = [None] * episodes
-    recorded, n_recorded = [], 0
+    recorder = ObservationRecorder(record_obs)
     while active.any():
-        if n_recorded < record_obs:
-            recorded.append(obs[active].copy())
-            n_recorded += recorded[-1].shape[0]
-        if hasattr(controller, "set_active"):
-            controller.set_active(active.copy())
-        actions = np.asarray(controller(obs.copy()), dtype=np.float64)
+        recorder.add(obs, active)
+        actions = np.asarray(act(controller, obs, active), dtype=np.float64)
         reasons = core.step(actions)
         for k in np.flatnonzero(active & (reasons != dyn.RUNNING)):
             results[k] = core.episode_stats(k)
@@ -64,8 +67,32 @@ def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize
         core.states[~active, 0:3] = (0.0, 0.0, -1.0)
     if bar is not None:
         bar.close()
-    seen = np.concatenate(recorded)[:record_obs] if recorded else np.zeros((0, dyn.OBS_SIZE))
-    return results, seen
+    return results, recorder.observations(dyn.OBS_SIZE)
+
+
+class ObservationRecorder:
+    """Up to `limit` observations of the drones (or envs) still flying, in flight order."""
+
+    def __init__(self, limit: int):
+        self.limit, self.chunks, self.count = limit, [], 0
+
+    def add(self, obs: np.ndarray, active: np.ndarray) -> None:
+        if self.count < self.limit:
+            self.chunks.append(obs[active].copy())
+            self.count += self.chunks[-1].shape[0]
+
+    def observations(self, width: int) -> np.ndarray:
+        if not self.chunks:
+            return np.zeros((0, width), np.float32)
+        return np.concatenate(self.chunks)[:self.limit]
+
+
+def act(controller: Controller, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """The controller's actions for all rows; one with `set_active(mask)` is told first which
+    are still flying (chip counters count only those)."""
+    if hasattr(controller, "set_active"):
+        controller.set_active(active.copy())
+    return controller(obs.copy())
 
 
 def _progress_bar(episodes: int):
@@ -74,7 +101,8 @@ def _progress_bar(episodes: int):
     return tqdm(total=episodes, unit="episode", desc="flying", leave=False)
 
 
-def _group(stats: list[EpisodeStats]) -> dict:
+def group_returns(stats: list) -> dict:
+    """Episodes, mean / std / max return and its standard error, mean length (any task)."""
     if not stats:
         return {"episodes": 0}
     r = np.array([s.episode_return for s in stats])
@@ -84,30 +112,45 @@ def _group(stats: list[EpisodeStats]) -> dict:
     return {"episodes": len(stats), "mean_reward": float(r.mean()), "std_reward": float(r.std()),
             "sem_reward": sem,
             "max_reward": float(r.max()),
-            "mean_length": float(np.mean([s.length for s in stats])),
-            "mean_speed": float(np.mean([s.mean_speed for s in stats])),
-            "max_speed": float(np.max([s.max_speed for s in stats])),
-            "mean_gates": float(np.mean([s.gates_passed for s in stats]))}
+            "mean_length": float(np.mean([s.length for s in stats]))}
 
 
-def summarize(stats: list[EpisodeStats]) -> dict:
+def _group(stats: list[EpisodeStats]) -> dict:
+    table = group_returns(stats)
+    if stats:
+        table.update(mean_speed=float(np.mean([s.mean_speed for s in stats])),
+                     max_speed=float(np.max([s.max_speed for s in stats])),
+                     mean_gates=float(np.mean([s.gates_passed for s in stats])))
+    return table
+
+
+def rate_with_se(count: int, total: int) -> tuple[float, float]:
+    """A percentage and its standard error in points: a binomial proportion's (normal
+    approximation: 0 at a rate of 0 or 100 %, where it says little for few episodes)."""
+    rate = count / total
+    return 100.0 * rate, 100.0 * float(np.sqrt(rate * (1.0 - rate) / total))
+
+
+def summarize(stats: list) -> dict:
     """Table 1 metrics over all episodes plus `crashed` and `successful` groups, with the
-    standard errors of the mean reward and of the crash rate (percentage points)."""
+    standard errors of the mean reward and of the crash rate (percentage points). Episodes of
+    another task: summarize_gym's columns."""
+    if stats and not isinstance(stats[0], EpisodeStats):
+        from snncompile.flight.gym_flight import summarize_gym
+
+        return summarize_gym(stats)
     crashed = [s for s in stats if s.end_reason in CRASH_REASONS]
     successful = [s for s in stats if s.end_reason not in CRASH_REASONS]
     table = _group(stats)
-    table["crash_rate"] = 100.0 * len(crashed) / len(stats)
-    rate = len(crashed) / len(stats)  # its standard error: a binomial proportion's (normal
-    # approximation: 0 at a rate of 0 or 100 %, where it says little for few episodes)
-    table["crash_rate_se"] = 100.0 * float(np.sqrt(rate * (1.0 - rate) / len(stats)))
+    table["crash_rate"], table["crash_rate_se"] = rate_with_se(len(crashed), len(stats))
     table["end_reasons"] = {r: sum(s.end_reason == r for s in stats)
                             for r in (*CRASH_REASONS, "time_limit")}
     table["crashed"], table["successful"] = _group(crashed), _group(successful)
     return table
 
 
-def load_sb3_policy(path: str | Path):
-    """PPO model from an SB3 zip made by `snncompile train`, with one-line errors.
+def load_sb3_policy(path: str | Path, task: Task = QUAD):
+    """PPO model from an SB3 zip made by `snncompile train` for `task`, with one-line errors.
 
     Trusted files only: SB3 unpickles parts of the zip (compile reads zips safely instead)."""
     from snncompile.training.policies import load_ppo
@@ -121,16 +164,28 @@ def load_sb3_policy(path: str | Path):
         model = load_ppo(path)
     except Exception as err:  # SB3 raises many types for broken zips
         raise SnnCompileError(f"{path}: cannot load policy ({type(err).__name__}: {err})") from None
-    _check_spaces(path, model)
+    _check_spaces(path, model, task)
     return model
 
 
-def _check_spaces(path: Path, model) -> None:
+def task_sizes(task: Task) -> tuple[int, int]:
+    """(observation size, action size) of the task's env."""
+    if task.is_quad:
+        return dyn.OBS_SIZE, dyn.ACTION_SIZE
+    from snncompile.task import make_env
+
+    env = make_env(task)
+    env.close()
+    return env.observation_space.shape[0], env.action_space.shape[0]
+
+
+def _check_spaces(path: Path, model, task: Task) -> None:
     obs_shape, act_shape = model.observation_space.shape, model.action_space.shape
-    if obs_shape != (dyn.OBS_SIZE,) or act_shape != (dyn.ACTION_SIZE,):
+    obs_size, act_size = task_sizes(task)
+    if obs_shape != (obs_size,) or act_shape != (act_size,):
         raise SnnCompileError(f"{path}: policy expects observations {obs_shape} and actions "
-                              f"{act_shape}, the env has ({dyn.OBS_SIZE},) and "
-                              f"({dyn.ACTION_SIZE},)")
+                              f"{act_shape}, the env {task.env} has ({obs_size},) and "
+                              f"({act_size},)")
 
 
 def torch_controller(model, deterministic: bool = True) -> Controller:
@@ -142,9 +197,9 @@ def torch_controller(model, deterministic: bool = True) -> Controller:
 
 
 def calibration_observations(float_controller, episodes: int, count: int = 5000,
-                             seed: int = 10_000) -> np.ndarray:
+                             seed: int = 10_000, task: Task = QUAD) -> np.ndarray:
     """Observations from flying the float graph (nominal parameters, seeds apart from eval's)."""
-    _, obs = fly_episodes(float_controller, episodes, seed=seed, record_obs=count)
+    _, obs = fly_episodes(float_controller, episodes, seed=seed, record_obs=count, task=task)
     return obs
 
 

@@ -23,6 +23,23 @@ NETWORKS = {"actor": ("actor", "policy_net", "action_net", "action"),
             "critic": ("critic", "value_net", "value_net", "value")}
 
 
+def read_task_record(path: Path) -> dict | None:
+    """The task record `snncompile train` writes into its zips (snncompile/task.py: env id,
+    kwargs, sizes, bounds, control period, layout), plain JSON; None in zips from before."""
+    from snncompile.task import ZIP_ENTRY
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            if ZIP_ENTRY not in zf.namelist():
+                return None
+            record = json.loads(zf.read(ZIP_ENTRY))
+    except (zipfile.BadZipFile, OSError, ValueError) as err:
+        raise SnnCompileError(f"{path}: unreadable task record ({err})") from None
+    if not isinstance(record, dict) or not isinstance(record.get("env"), str):
+        raise SnnCompileError(f"{path}: task record {ZIP_ENTRY} lacks an 'env'")
+    return record
+
+
 def read_sb3_zip(path: Path) -> tuple[dict, dict]:
     """(data JSON, state dict of numpy arrays) from the zip; one-line errors naming the file."""
     if not path.is_file():
@@ -103,20 +120,33 @@ def lower_sb3_zip(path: str | Path, network: str = "actor"):
         _check_inputs(path, layers, obs_size)
         lif = {"beta": float(kwargs["beta"]), "threshold": float(kwargs["threshold"]),
                "reset": "subtract", "reset_timing": "delayed"}
-        attrs = _task_layout(policy_attrs(kwargs["cycles"], obs_size, head[0].shape[0], source))
+        attrs = _task_layout(policy_attrs(kwargs["cycles"], obs_size, head[0].shape[0], source),
+                             read_task_record(path))
         return spiking_mlp(layers, head, lif, attrs, output)
     layers = [_weights(path, state, f"mlp_extractor.{ann_key}.{2 * i}") for i in range(n_layers)]
     _check_inputs(path, layers, obs_size)
-    attrs = _task_layout(policy_attrs(1, obs_size, head[0].shape[0], source))
+    attrs = _task_layout(policy_attrs(1, obs_size, head[0].shape[0], source),
+                         read_task_record(path))
     return relu_mlp(layers, head, attrs, output)
 
 
-def _task_layout(attrs: dict) -> dict:
-    """`snncompile train` policies fly the gate-racing task: its observation and (for actors)
-    action layout, with units, go into the graph (the emitted C header documents them)."""
+def _task_layout(attrs: dict, record: dict | None) -> dict:
+    """The task's observation and (for actors) action layout, with units, go into the graph
+    (the emitted C header documents them), with its control period; another task than the
+    quadcopter is recorded as attrs["task"] (its env id and kwargs) for the flights."""
     from snncompile.quad import layout
+    from snncompile.task import QUAD_ID
 
-    if attrs["obs_size"] != 20:
-        return attrs
-    attrs = dict(attrs, obs_layout=list(layout.OBSERVATION))
-    return dict(attrs, action_layout=list(layout.ACTION)) if "action_map" in attrs else attrs
+    if record is None or record["env"] == QUAD_ID:
+        if attrs["obs_size"] != 20:
+            return attrs
+        attrs = dict(attrs, obs_layout=list(layout.OBSERVATION))
+        return dict(attrs, action_layout=list(layout.ACTION)) if "action_map" in attrs \
+            else attrs
+    attrs = dict(attrs, task={"env": record["env"], "env_kwargs": record.get("env_kwargs", {})},
+                 control_period_s=float(record.get("control_period_s", attrs["control_period_s"])),
+                 obs_layout=list(record.get("obs_layout", [])))
+    if "action_map" in attrs:
+        attrs.update(action_map="the env applies low + (clip(a, -1, 1) + 1) (high - low) / 2",
+                     action_layout=list(record.get("action_layout", [])))
+    return attrs

@@ -9,6 +9,7 @@ train_state.json (what --resume needs).
 from __future__ import annotations
 
 import json
+import math
 import signal
 import sys
 import time
@@ -23,6 +24,7 @@ from tqdm import tqdm
 
 from snncompile.errors import SnnCompileError
 from snncompile.quad.vecenv import QuadVecEnv
+from snncompile.task import QUAD, ZIP_ENTRY, Task, describe, make_env, unit_actions
 from snncompile.training.policies import load_ppo
 from snncompile.training.policies.ann import AnnActorCriticPolicy
 from snncompile.training.policies.spiking import SpikingActorCriticPolicy
@@ -46,6 +48,55 @@ class PPOSettings:
     ent_coef: float = 0.0
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
+    use_sde: bool = False
+    sde_sample_freq: int = -1
+
+
+# Other gymnasium tasks: RL Baselines3 Zoo's tuned PPO for Pendulum-v1 (rl-baselines3-zoo,
+# hyperparams/ppo.yml: 4 envs x 1024 steps, gamma 0.9, lr 1e-3, gSDE resampled every 4 steps),
+# a start that suits classic control; `train --ppo JSON` overrides any field.
+GYM_SETTINGS = PPOSettings(n_envs=4, n_steps=1024, batch_size=64, n_epochs=10, gamma=0.9,
+                           learning_rate=1e-3, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
+                           use_sde=True, sde_sample_freq=4)
+
+
+def ppo_settings(task: Task, overrides: dict | None = None) -> PPOSettings:
+    """The task's PPO settings (the paper's for the quadcopter) with `overrides` applied."""
+    from dataclasses import fields, replace
+
+    base = PPOSettings() if task.is_quad else GYM_SETTINGS
+    kinds = {f.name: f.type for f in fields(PPOSettings)}
+    for key, value in (overrides or {}).items():
+        if key not in kinds:
+            raise SnnCompileError(f"--ppo: unknown setting {key!r}; settings: "
+                                  f"{', '.join(kinds)}")
+        if not _fits(value, kinds[key], key):
+            wanted = "a positive integer" if key in _COUNTS else _KIND_TEXT[kinds[key]]
+            raise SnnCompileError(f"--ppo: {key} must be {wanted}, got {value!r}")
+    return replace(base, **(overrides or {}))
+
+
+_COUNTS = ("n_envs", "n_steps", "batch_size", "n_epochs")
+_KIND_TEXT = {"bool": "true or false", "int": "an integer", "float": "a finite number"}
+
+
+def _fits(value, kind: str, key: str) -> bool:
+    if kind == "bool" or isinstance(value, bool):
+        return kind == "bool" and isinstance(value, bool)
+    if kind == "int":
+        return isinstance(value, int) and (value > 0 or key not in _COUNTS)
+    return isinstance(value, (int, float)) and math.isfinite(value)
+
+
+def training_env(task: Task, settings: PPOSettings, seed: int, start: str = "paper"):
+    """The SB3 VecEnv of the task: the batched quadcopter (domain randomization on, paper
+    Sec. 2.6), or n_envs copies of a gymnasium env taking actions in [-1, 1] (SB3's
+    DummyVecEnv with a Monitor each)."""
+    if task.is_quad:
+        return QuadVecEnv(settings.n_envs, seed=seed, randomize_params=True, start=start)
+    from stable_baselines3.common.env_util import make_vec_env
+
+    return make_vec_env(lambda: unit_actions(make_env(task)), n_envs=settings.n_envs, seed=seed)
 
 
 def policy_spec(kind: str, cycles: int, implementation: str = "fused"):
@@ -146,7 +197,7 @@ class TrainingMonitor(BaseCallback):
         self.logger.record("time/env_steps_per_s", rate)
         if rewards and mean > self.best_reward:
             self.best_reward = mean
-            _save_atomically(self.model, self.out / "best.zip")
+            _save_atomically(self.model, self.out / "best.zip", self.run)
         if self.num_timesteps >= self.next_checkpoint:
             save_checkpoint(self.model, self.out, self.best_reward, self.run)
             self.next_checkpoint += CHECKPOINT_EVERY
@@ -158,7 +209,7 @@ class TrainingMonitor(BaseCallback):
 def save_checkpoint(model: PPO, out: Path, best_reward: float, run: dict) -> None:
     """last.zip plus the JSON --resume reads (steps, best reward, and the run's policy, cycles
     and start mode); written to temporary names first, then renamed."""
-    _save_atomically(model, out / "last.zip")
+    _save_atomically(model, out / "last.zip", run)
     state = {"num_timesteps": int(model.num_timesteps), "best_reward": best_reward, "run": run}
     (out / "train_state.tmp.json").write_text(json.dumps(state))
     (out / "train_state.tmp.json").replace(out / "train_state.json")
@@ -166,11 +217,13 @@ def save_checkpoint(model: PPO, out: Path, best_reward: float, run: dict) -> Non
 
 def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0,
           resume: bool = False, implementation: str = "fused", settings=PPOSettings(),
-          start: str = "paper", energy: EnergyOptions = EnergyOptions()) -> PPO:
+          start: str = "paper", energy: EnergyOptions = EnergyOptions(),
+          task: Task = QUAD) -> PPO:
     """Train (or resume) a policy until `timesteps` total env steps; returns the model.
 
     Domain randomization is on (paper Sec. 2.6); `start` picks the episode start mode;
-    `energy` adds the energy term (SNN only) and may start from a policy's parameters."""
+    `energy` adds the energy term (SNN only) and may start from a policy's parameters; `task`:
+    the env (its PPO settings come in `settings`, see ppo_settings)."""
     out = Path(out)
     if energy.weight and kind != "snn":
         raise SnnCompileError("--energy-weight applies to spiking policies (--policy snn)")
@@ -180,7 +233,9 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     run = {"policy": kind, "cycles": cycles if kind == "snn" else None, "start": start}
     if energy.weight or energy.init:
         run.update(energy.as_run())
-    env = QuadVecEnv(settings.n_envs, seed=seed, randomize_params=True, start=start)
+    if not task.is_quad:  # quadcopter runs keep the keys they resumed with before tasks
+        run["task"] = describe(task)
+    env = training_env(task, settings, seed, start)
     model, best = _load_or_create(kind, cycles, env, seed, settings, implementation, out, resume,
                                   run, energy)
     if model.num_timesteps >= timesteps:  # nothing to do: leave the run's files as they are
@@ -227,10 +282,14 @@ def _stop_handler(monitor: TrainingMonitor):
     return handle
 
 
-def _save_atomically(model: PPO, path: Path) -> None:
-    """model.save to a temporary name, then rename: a reader never sees half a zip."""
+def _save_atomically(model: PPO, path: Path, run: dict) -> None:
+    """model.save to a temporary name, then rename: a reader never sees half a zip. The zip
+    also holds the task's record (ZIP_ENTRY, plain JSON: lowering and eval read the env from
+    it; SB3 ignores the entry)."""
     tmp = path.with_name(path.stem + ".tmp.zip")
     model.save(tmp)
+    with zipfile.ZipFile(tmp, "a") as zf:
+        zf.writestr(ZIP_ENTRY, json.dumps(run.get("task") or describe(QUAD)))
     tmp.replace(path)
 
 
