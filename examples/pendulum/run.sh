@@ -1,11 +1,11 @@
 #!/bin/sh
-# The Pendulum-v1 worked example: the shipped SNN C = 10 (examples/policies/snn_c10_pendulum.zip,
+# The Pendulum-v1 worked example: the shipped SNN C = 10 (examples/pendulum/pendulum_snn_c10.zip,
 # trained by `snncompile train --policy snn --cycles 10 --timesteps 3e5 --env Pendulum-v1
 # --out examples/pendulum/snn_c10`) compiled for loihi2 and cortex-m7 and flown 100 episodes on
 # every backend; writes examples/pendulum/*.json. Run from the repository root.
 set -e
 S=${SNNCOMPILE:-.venv/bin/snncompile}
-P=examples/policies/snn_c10_pendulum.zip
+P=examples/pendulum/pendulum_snn_c10.zip
 D=examples/pendulum
 $S eval $P --episodes 100 --json > $D/eval_torch.json
 $S compile $P --target loihi2 -o $D/pendulum_loihi2.snn > /dev/null
