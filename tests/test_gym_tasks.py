@@ -192,3 +192,15 @@ def test_task_options_are_refused_in_one_line(argv, message, capsys, tmp_path, m
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1 and not (tmp_path / "x").exists()
+
+
+def test_sweep_trains_and_flies_another_task_at_its_own_rate(tmp_path, capsys):
+    """One C on Pendulum-v1: one PPO rollout (4 envs x 1024 steps, its default settings), then
+    the float graph flown at the env's rate, 1 / dt = 20 Hz."""
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--cycles", "2", "--seeds", "1", "--timesteps", "4096", "--episodes",
+                 "2", "--no-hardware", "--env", "Pendulum-v1", "--out", str(out)]) == 0
+    row = json.loads((out / "sweep.json").read_text())["2"]["conditions"]["env rate"]
+    assert row["control_hz"] == pytest.approx(20.0) and row["mean_length"] == [200.0, 0.0]
+    assert "length 200 at 20 Hz" in (out / "sweep.md").read_text()
+    assert "no time estimate" in capsys.readouterr().err
