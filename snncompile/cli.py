@@ -498,7 +498,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if args.verify:
             v = summary["verify"]
             print(f"{v['verdict']}: {v['steps'] - v['mismatched_steps']} of {v['steps']} "
-                  "drone-steps bit-identical to numpy-int")
+                  f"{'drone' if task.is_quad else 'env'}-steps bit-identical to numpy-int")
     return 1 if failed else 0
 
 

@@ -2,13 +2,15 @@
 
 Run once, on the code BEFORE a refactor: the golden test then pins every shipped policy's actions
 (float64, float32 and each integer target) bit for bit. Re-running it after a change would
-defeat its purpose; do so only when a policy is re-shipped, and say so in the commit.
+defeat its purpose; do so only when a policy is re-shipped, and say so in the commit. A newly
+shipped policy gets its entries with --add NAME, which leaves every other entry as it is.
 
-    python tests/golden/make_golden.py
+    python tests/golden/make_golden.py [--add NAME]
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -27,9 +29,14 @@ OBSERVATIONS = 256
 INT_TARGETS = {"loihi1": {"reset": "zero"}, "loihi2": {}, "cortex-m7": {}}
 
 
-def main() -> None:
+def main(only: list[str] | None = None) -> None:
     golden = {}
-    for path in sorted(POLICIES.glob("*.zip")):
+    if only:  # keep what is pinned; add the named policies' entries
+        with np.load(HERE / "shipped_actions.npz") as data:
+            golden = {k: data[k] for k in data.files if k.split("/")[0] not in only}
+    paths = [POLICIES / f"{name}.zip" for name in only] if only else \
+        sorted(POLICIES.glob("*.zip"))
+    for path in paths:
         obs = recorded_observations(load_sb3_policy(path), OBSERVATIONS, seed=7)
         graph = lower_sb3_zip(path)
         golden[f"{path.stem}/obs"] = obs
@@ -46,4 +53,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[2:] if sys.argv[1:2] == ["--add"] else None)
