@@ -74,17 +74,24 @@ def task_of(path: str | Path, env: str | None = None, env_kwargs: str | None = N
             graph=None):
     """The task a policy zip or graph flies: `env` (with `env_kwargs` JSON) when given, else
     the one recorded in the file (a zip's task entry, a graph's attrs["task"]), else the
-    quadcopter. `graph`: the file's graph when it is loaded already."""
+    quadcopter; `env_kwargs` alone applies to the file's env. `graph`: the file's graph when
+    it is loaded already."""
     from snncompile.task import parse_task, task_from_json
 
-    if env is not None or env_kwargs is not None:
+    if env is not None:
         return parse_task(env, env_kwargs)
     if graph is None and file_kind(path) == "policy":
         from snncompile.lower.sb3 import read_task_record
 
-        return task_from_json(read_task_record(Path(path)), str(path))
-    graph = graph if graph is not None else load_graph(path)
-    return task_from_json(graph.attrs.get("task"), str(path))
+        recorded = task_from_json(read_task_record(Path(path)), str(path))
+    else:
+        graph = graph if graph is not None else load_graph(path)
+        recorded = task_from_json(graph.attrs.get("task"), str(path))
+    if env_kwargs is None:
+        return recorded
+    if recorded.is_quad:
+        raise SnnCompileError(f"--env-kwargs: {path} flies the quadcopter, which takes none")
+    return parse_task(recorded.env, env_kwargs)
 
 
 def compile_graph(graph, target: str, calibration: np.ndarray, allow_approx: dict | None = None,

@@ -84,9 +84,9 @@ def _cmd_train(args: argparse.Namespace) -> None:
     if args.policy == "ann" and args.cycles is not None:
         raise SnnCompileError("--cycles applies to --policy snn (the ANN runs once per step)")
     args.cycles = args.cycles or 10
-    task = _task(args)
+    task = _train_task(args)
     _quad_only(args, task, "--start")
-    energy = _energy_options(args)  # every refusal before any note or file
+    energy = _energy_options(args, task)  # every refusal before any note or file
     settings = ppo_settings(task, _json_object(args.ppo, "--ppo"))
     rollout = settings.n_envs * settings.n_steps
     if args.timesteps % rollout:
@@ -128,9 +128,38 @@ def _train_summary(args: argparse.Namespace, model, seconds: float) -> int:
     return 0
 
 
-def _energy_options(args: argparse.Namespace):
+def _train_task(args: argparse.Namespace):
+    """--env, else the task of the run resumed (its train_state.json) or of the --init zip,
+    else the quadcopter."""
     from pathlib import Path
 
+    from snncompile.task import task_from_json
+
+    state = Path(args.out) / "train_state.json"
+    if args.env is None and args.resume and state.is_file():
+        try:
+            record = json.loads(state.read_text()).get("run", {}).get("task")
+        except ValueError:
+            raise SnnCompileError(f"{state}: not JSON (a damaged run)") from None
+        if args.env_kwargs is not None:
+            if record is None:
+                raise SnnCompileError("--env-kwargs: this run trains the quadcopter, which "
+                                      "takes none")
+            args.env = record["env"]
+            return _task(args)
+        task = task_from_json(record, str(state))
+        _task(argparse.Namespace(env=task.env, env_kwargs=task.kwargs_json))  # made once
+        return task
+    if args.env is None and args.init is not None and Path(args.init).is_file() \
+            and _file_kind(args.init) == "policy":  # else check_init names the problem
+        return _task(args, args.init)
+    return _task(args)
+
+
+def _energy_options(args: argparse.Namespace, task):
+    from pathlib import Path
+
+    from snncompile.flight.evaluate import task_sizes
     from snncompile.training.train import EnergyOptions, check_init
 
     if args.energy_weight and args.policy != "snn":
@@ -140,7 +169,7 @@ def _energy_options(args: argparse.Namespace):
     if args.init is not None:
         if not Path(args.init).is_file():
             raise SnnCompileError(f"--init {args.init}: no such policy zip")
-        check_init(args.init, args.policy, args.cycles)
+        check_init(args.init, args.policy, args.cycles, task_sizes(task))
     return EnergyOptions(args.energy_weight, args.energy_target, args.init)
 
 
@@ -162,7 +191,7 @@ def _add_train(sub) -> None:
     p.add_argument("--start", choices=["paper", "gate"], default=None,
                    help="quadcopter: episode start mode (paper, the default: the paper's wide "
                         "box)")
-    _add_env_options(p)
+    _add_env_options(p, "the task of the run resumed or of --init, else the quadcopter")
     p.add_argument("--ppo", default=None, metavar="JSON",
                    help="PPO settings to override, e.g. '{\"learning_rate\": 3e-4}' (defaults: "
                         "the paper's for the quadcopter, RL Zoo's Pendulum-v1 PPO otherwise)")
@@ -229,23 +258,32 @@ def _non_negative_float(text: str) -> float:
 SEED_HELP = "seed of the episodes (drawn from numpy's SeedSequence(seed))"
 
 
-def _add_env_options(p) -> None:
+def _add_env_options(p, default: str = "the file's own task, else the quadcopter") -> None:
     p.add_argument("--env", default=None, metavar="ID",
                    help="a gymnasium env with Box observations and actions: a registered id "
-                        "(Pendulum-v1) or module:Class (default: the file's own task, else the "
-                        "quadcopter)")
+                        "(Pendulum-v1), module:Class (importable), or quad for the quadcopter "
+                        f"(default: {default})")
     p.add_argument("--env-kwargs", default=None, metavar="JSON",
-                   help="keyword arguments for --env, a JSON object")
+                   help="keyword arguments for the env, a JSON object")
 
 
 def _task(args: argparse.Namespace, path: str | None = None, graph=None):
-    """The task of --env / --env-kwargs, else the one `path` records, else the quadcopter."""
+    """The task of --env / --env-kwargs, else the one `path` records, else the quadcopter;
+    its env made, reset and stepped once (a refusal names the file the task came from)."""
     from snncompile.api import task_of
-    from snncompile.task import parse_task
+    from snncompile.task import check_task, parse_task
 
     if path is None:
-        return parse_task(args.env, args.env_kwargs)
-    return task_of(path, args.env, args.env_kwargs, graph)
+        task = parse_task(args.env, args.env_kwargs)
+    else:
+        task = task_of(path, args.env, args.env_kwargs, graph)
+    try:
+        check_task(task)
+    except SnnCompileError as err:
+        if path is None or args.env is not None:
+            raise
+        raise SnnCompileError(f"{path}: its recorded task: {err}") from None
+    return task
 
 
 def _describe_task(task) -> dict:
@@ -674,7 +712,8 @@ def _with_task(graph, args: argparse.Namespace):
     it); without --env, the graph as it is."""
     if args.env is None and args.env_kwargs is None:
         return graph
-    task = _task(args)
+    task = _task(args, args.policy, graph)
+    _check_sizes(args.policy, graph, task, "flying")  # before anything is written
     attrs = {k: v for k, v in graph.attrs.items() if k != "task"}
     if not task.is_quad:
         attrs["task"] = task.as_json()
@@ -1176,7 +1215,8 @@ def _add_sweep(sub) -> None:
                    help="frequency-constrained: the common control rate (paper: 333, 500)")
     p.add_argument("--no-hardware", action="store_true",
                    help="skip the Cortex-M7 (QEMU) and Loihi 2 figures")
-    _add_env_options(p)
+    _add_env_options(p, "the quadcopter; another env trains with its PPO settings and flies at "
+                        "its own rate only")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="run the tasks on a Ray cluster (or 'local'); pip install "
                         "snncompile[ray]")
@@ -1212,9 +1252,9 @@ def _cmd_frontier(args: argparse.Namespace) -> None:
     points = [Point(w, args.cycles, args.init, int(args.timesteps), args.out, args.episodes,
                     args.energy_target, not args.no_train) for w in sorted(weights)]
     if args.no_train:
-        missing = [p for p in points if p.weight and not (p.folder / "best.zip").is_file()]
+        missing = [p for p in points if p.weight and not (p.folder / "last.zip").is_file()]
         for point in missing:
-            print(f"note: {point.folder}: no best.zip; W = {point.weight:g} left out "
+            print(f"note: {point.folder}: no last.zip; W = {point.weight:g} left out "
                   "(--no-train)", file=sys.stderr)
         points = [p for p in points if p not in missing]
     written = frontier(points, Path(args.ann), Path(args.out) / "frontier", args.ray)
@@ -1238,7 +1278,7 @@ def _add_frontier(sub) -> None:
     p.add_argument("--timesteps", type=_positive_steps, default=2e7,
                    help="training steps per run (runs resume up to it)")
     p.add_argument("--no-train", action="store_true",
-                   help="measure each run's best.zip as it stands (steps reported)")
+                   help="measure each run's last.zip as it stands (steps reported)")
     p.add_argument("--episodes", type=_episodes, default=100, help="episodes per point")
     p.add_argument("--out", default="runs", help="folder of the runs; results in OUT/frontier")
     p.add_argument("--ray", default=None, metavar="ADDRESS",

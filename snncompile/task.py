@@ -23,6 +23,7 @@ from snncompile.errors import SnnCompileError
 QUAD_ID = "snncompile/QuadGates-v0"
 ZIP_ENTRY = "snncompile_task.json"  # written into policy zips by `snncompile train`
 DEFAULT_CONTROL_PERIOD_S = 0.01  # for envs that state no dt (nor render_fps): 100 Hz
+DEFAULT_EPISODE_STEPS = 1000  # for envs without a time limit of their own (TimeLimit)
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ def parse_task(env: str | None, kwargs_text: str | None = None) -> Task:
     kwargs = {}
     if kwargs_text is not None:
         try:
-            kwargs = json.loads(kwargs_text)
+            kwargs = json.loads(kwargs_text, parse_constant=_refuse_constant)
         except ValueError as err:
             raise SnnCompileError(f"--env-kwargs {kwargs_text!r}: not JSON ({err})") from None
         if not isinstance(kwargs, dict):
@@ -68,6 +69,10 @@ def parse_task(env: str | None, kwargs_text: str | None = None) -> Task:
     if env in ("quad", QUAD_ID) and kwargs:
         raise SnnCompileError(f"--env-kwargs: the quadcopter ({QUAD_ID}) takes none")
     return QUAD if env in ("quad", QUAD_ID) else Task(env, json.dumps(kwargs, sort_keys=True))
+
+
+def _refuse_constant(name: str):
+    raise ValueError(f"{name} is not a number an env can take")
 
 
 def task_from_json(data: dict | None, where: str) -> Task:
@@ -81,7 +86,8 @@ def task_from_json(data: dict | None, where: str) -> Task:
 
 
 def make_env(task: Task):
-    """One gymnasium env of the task, its spaces checked (flat Box observations and actions)."""
+    """One gymnasium env of the task, its spaces checked (flat Box observations and actions);
+    an env without a time limit of its own ends its episodes after DEFAULT_EPISODE_STEPS."""
     import gymnasium as gym
 
     if task.is_quad:
@@ -91,12 +97,34 @@ def make_env(task: Task):
     except SnnCompileError:
         raise
     except gym.error.Error as err:
-        raise SnnCompileError(f"--env {task.env}: {err}") from None
+        raise SnnCompileError(f"env {task.env}: {err}") from None
     except Exception as err:  # an env's constructor can raise anything for bad kwargs
-        raise SnnCompileError(f"--env {task.label()}: cannot make the env "
+        raise SnnCompileError(f"env {task.label()}: cannot make the env "
                               f"({type(err).__name__}: {err})") from None
+    if not isinstance(env, gym.Env):
+        raise SnnCompileError(f"env {task.env}: made a {type(env).__name__}, not a gymnasium "
+                              "Env")
     _check_spaces(task, env)
+    if env.spec is None or env.spec.max_episode_steps is None:
+        env = gym.wrappers.TimeLimit(env, DEFAULT_EPISODE_STEPS)
     return env
+
+
+def check_task(task: Task) -> None:
+    """The task's env can be made, reset and stepped once (a kwarg of the wrong type often
+    fails only in step): a one-line error here instead of a traceback mid-flight."""
+    if task.is_quad:
+        return
+    env = make_env(task)
+    try:
+        env.reset(seed=0)
+        space = env.action_space
+        env.step(np.clip(np.zeros(space.shape), space.low, space.high).astype(space.dtype))
+    except Exception as err:
+        raise SnnCompileError(f"env {task.label()}: cannot reset and step it "
+                              f"({type(err).__name__}: {err})") from None
+    finally:
+        env.close()
 
 
 def _construct(task: Task):
@@ -108,10 +136,12 @@ def _construct(task: Task):
     try:
         module = importlib.import_module(module_name)
     except ImportError as err:
-        raise SnnCompileError(f"--env {task.env}: cannot import {module_name} ({err})") from None
+        raise SnnCompileError(f"env {task.env}: cannot import {module_name} ({err}; a module "
+                              "of your own must be importable: on PYTHONPATH or installed)") \
+            from None
     cls = getattr(module, class_name, None)
     if cls is None:
-        raise SnnCompileError(f"--env {task.env}: module {module_name} has no {class_name}")
+        raise SnnCompileError(f"env {task.env}: module {module_name} has no {class_name}")
     return cls(**task.kwargs)
 
 
@@ -121,7 +151,7 @@ def _check_spaces(task: Task, env) -> None:
     for what, space in (("observation", env.observation_space), ("action", env.action_space)):
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
             env.close()
-            raise SnnCompileError(f"--env {task.env}: its {what} space is {space}; snncompile "
+            raise SnnCompileError(f"env {task.env}: its {what} space is {space}; snncompile "
                                   "trains and flies flat Box observations and Box actions")
 
 

@@ -81,7 +81,7 @@ def test_actions_are_mapped_onto_the_env_bounds_by_hand():
 @pytest.mark.parametrize("env, kwargs, message", [
     ("CartPole-v1", None, "its action space is Discrete(2); snncompile trains and flies flat "
                           "Box observations and Box actions"),
-    ("NoSuchEnv-v0", None, "--env NoSuchEnv-v0: Environment `NoSuchEnv` doesn't exist."),
+    ("NoSuchEnv-v0", None, "env NoSuchEnv-v0: Environment `NoSuchEnv` doesn't exist."),
     ("tests.toy_envs:Missing", None, "module tests.toy_envs has no Missing"),
     ("no_such_module:Env", None, "cannot import no_such_module"),
     ("Pendulum-v1", '{"gravity": 1}', "cannot make the env (TypeError:"),
@@ -204,3 +204,71 @@ def test_sweep_trains_and_flies_another_task_at_its_own_rate(tmp_path, capsys):
     assert row["control_hz"] == pytest.approx(20.0) and row["mean_length"] == [200.0, 0.0]
     assert "length 200 at 20 Hz" in (out / "sweep.md").read_text()
     assert "no time estimate" in capsys.readouterr().err
+
+
+# What a new-user trial of the --env commands found (each refused in one line, exit 2, with
+# nothing written; or now working as a user expects)
+
+def test_an_env_without_a_time_limit_ends_its_episodes_after_the_default_steps():
+    from snncompile.task import DEFAULT_EPISODE_STEPS
+
+    task = parse_task("gymnasium.envs.classic_control.pendulum:PendulumEnv")  # no TimeLimit
+    episodes, _ = fly_episodes(constant(0.0), 1, task=task)
+    assert episodes[0].length == DEFAULT_EPISODE_STEPS and episodes[0].end_reason == "time_limit"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--policy", "snn", "--timesteps", "256", "--out", "run", "--env", "CartPole-v1"],
+     "env CartPole-v1: its action space is Discrete(2)"),
+    (["train", "--policy", "snn", "--timesteps", "256", "--out", "run", "--env", "Pendulum-v1",
+      "--init", "INIT"], "--init INIT: a policy of 20 observations and 4 actions; the task "
+                         "has 3 and 1"),
+    (["train", "--policy", "snn", "--timesteps", "256", "--out", "run", "--env", "Pendulum-v1",
+      "--ppo", '{"learning_rate": -1}'], "--ppo: learning_rate must be a finite number above 0"),
+    (["train", "--policy", "snn", "--timesteps", "256", "--out", "run", "--env", "Pendulum-v1",
+      "--ppo", '{"gamma": 1.5}'], "--ppo: gamma must be a finite number in [0, 1], got 1.5"),
+    (["train", "--policy", "snn", "--timesteps", "256", "--out", "run", "--env", "Pendulum-v1",
+      "--env-kwargs", '{"g": "x"}'], "env Pendulum-v1 {\"g\": \"x\"}: cannot reset and step it"),
+    (["eval", "INIT", "--env", "os:getcwd"], "env os:getcwd: made a str, not a gymnasium Env"),
+    (["eval", "INIT", "--env", "Pendulum-v1", "--env-kwargs", '{"g": NaN}'],
+     "NaN is not a number an env can take"),
+])
+def test_trial_refusals(argv, message, tmp_path, monkeypatch, capsys):
+    init = str(__import__("pathlib").Path("examples/policies/snn_c10.zip").resolve())
+    monkeypatch.chdir(tmp_path)
+    assert main([init if a == "INIT" else a for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert message.replace("INIT", init) in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []  # no run folder, nothing half-written
+
+
+def test_compile_refuses_an_env_the_graph_cannot_fly(pendulum_run, tmp_path, capsys):
+    out = tmp_path / "o.snn"
+    assert main(["compile", str(pendulum_run / "last.zip"), "--target", "float", "--env",
+                 "MountainCarContinuous-v0", "-o", str(out)]) == 2
+    assert "graph maps 3 inputs to 1 outputs" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_sweep_refuses_a_run_folder_trained_on_another_env(tmp_path, capsys):
+    run = tmp_path / "sweep" / "c2_s0"
+    run.mkdir(parents=True)
+    (run / "train_state.json").write_text(json.dumps({"num_timesteps": 4096, "run": {
+        "policy": "snn", "cycles": 2, "task": {"env": "Pendulum-v1", "env_kwargs": {}}}}))
+    assert main(["sweep", "--cycles", "2", "--seeds", "1", "--timesteps", "4096", "--episodes",
+                 "1", "--no-hardware", "--out", str(tmp_path / "sweep")]) == 2
+    assert "a run trained on Pendulum-v1, not snncompile/QuadGates-v0; give another --out" in \
+        capsys.readouterr().err
+    assert sorted(p.name for p in run.iterdir()) == ["train_state.json"]
+
+
+def test_env_kwargs_alone_apply_to_the_files_env_and_resume_keeps_the_runs_env(
+        pendulum_run, capsys):
+    capsys.readouterr()
+    assert main(["eval", str(pendulum_run / "last.zip"), "--env-kwargs", '{"g": 5.0}',
+                 "--episodes", "1", "--json"]) == 0
+    table = json.loads(capsys.readouterr().out)
+    assert (table["env"], table["env_kwargs"]) == ("Pendulum-v1", {"g": 5.0})
+    assert main(["train", "--policy", "snn", "--cycles", "4", "--timesteps", "384", "--ppo",
+                 TINY_PPO, "--out", str(pendulum_run), "--resume"]) == 0  # no --env given
+    state = json.loads((pendulum_run / "train_state.json").read_text())
+    assert state["num_timesteps"] == 384 and state["run"]["task"]["env"] == "Pendulum-v1"

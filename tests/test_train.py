@@ -37,7 +37,9 @@ def test_train_refuses_to_overwrite_and_to_resume_nothing(tmp_path):
 def test_resume_refuses_another_start_mode_or_cycle_count(tmp_path):
     train("snn", 2, 256, tmp_path / "a", settings=TINY, start="gate")
     state = json.loads((tmp_path / "a" / "train_state.json").read_text())
-    assert state["run"] == {"policy": "snn", "cycles": 2, "start": "gate"}
+    assert {k: state["run"][k] for k in ("policy", "cycles", "start")} == \
+        {"policy": "snn", "cycles": 2, "start": "gate"}
+    assert state["run"]["ppo"]["n_envs"] == TINY.n_envs  # settings off the paper's: recorded
     with pytest.raises(SnnCompileError, match="train_state.json: this run was trained with "
                                               "start='gate'.*got start='paper'"):
         train("snn", 2, 512, tmp_path / "a", resume=True, settings=TINY)

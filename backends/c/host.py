@@ -132,16 +132,19 @@ def make_controller(graph):
 
 def selftest_cases(graph, count: int = 32, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(observations as float32, the reference's actions): recorded in flight when the graph
-    flies the quadcopter (20 -> 4), seeded normal observations otherwise."""
+    flies its task (the one it records, else the quadcopter: 20 -> 4), seeded normal
+    observations otherwise."""
     from snncompile import backends
+    from snncompile.task import task_from_json
 
     reference = reference_name(graph)
     n_obs = graph.op(graph.input_node()).size
-    if (n_obs, graph.op(graph.output_node()).size) == (20, 4):
+    task = task_from_json(graph.attrs.get("task"), "graph")
+    if not task.is_quad or (n_obs, graph.op(graph.output_node()).size) == (20, 4):
         from snncompile.flight.evaluate import fly_episodes
 
         _, seen = fly_episodes(backends.controller_factory(reference)(graph), 4, seed=seed,
-                               record_obs=4000)
+                               record_obs=4000, task=task)
         obs = seen[np.linspace(0, len(seen) - 1, count).astype(int)]
     else:
         obs = np.random.default_rng(seed).normal(0, 1, (count, n_obs))

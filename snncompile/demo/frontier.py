@@ -26,7 +26,8 @@ from snncompile.atomic import write_text
 from snncompile.errors import SnnCompileError
 
 MCU_SELFTEST_STEPS = 32  # as `snncompile mcu` measures by default
-MEASURE_METHOD = 2  # bumped when what a point's figures mean changes (cached points re-measured)
+CHIP_SAMPLE = 500  # in-flight observations the loihi2 figures are measured on
+MEASURE_METHOD = 3  # bumped when what a point's figures mean changes (cached points re-measured)
 
 
 def weight_tag(weight: float) -> str:
@@ -54,17 +55,20 @@ class Point:
         return Path(self.out) / f"snn_c{self.cycles}_energy_w{weight_tag(self.weight)}"
 
     def policy(self) -> Path:
-        """The point's policy: the init policy for W = 0, else its run's best.zip (trained
-        or resumed up to `timesteps` when `train`)."""
+        """The point's policy: the init policy for W = 0, else its run's last checkpoint,
+        last.zip (trained or resumed up to `timesteps` when `train`). Not best.zip: that is
+        the best rollout reward, and an energy-aware run starts from a policy that already
+        flies well, so its best reward is often an early checkpoint that has not yet become
+        cheaper (W = 3e-4's best.zip was from 1.2 M of 4.1 M steps)."""
         if self.weight == 0:
             return Path(self.init)
         if self.train:
             _train(self)
-        best = self.folder / "best.zip"
-        if not best.is_file():
-            raise SnnCompileError(f"{self.folder}: no best.zip yet (train it, or drop W = "
+        last = self.folder / "last.zip"
+        if not last.is_file():
+            raise SnnCompileError(f"{self.folder}: no last.zip yet (train it, or drop W = "
                                   f"{self.weight:g})")
-        return best
+        return last
 
 
 def _check_run(point: Point) -> None:
@@ -127,14 +131,27 @@ def policy_figures(policy: Path, episodes: int) -> dict:
     calibration = calibration_observations(numpy_ref.make_controller(graph), 50)
     return {"flight": {k: table[k] for k in ("mean_reward", "sem_reward", "crash_rate",
                                              "crash_rate_se")},
-            "loihi2": _loihi2(graph, calibration), "cortex_m7": mcu_figures(graph, calibration)}
+            "loihi2": _loihi2(graph, calibration, whole_flights(graph)),
+            "cortex_m7": mcu_figures(graph, calibration)}
 
 
-def _loihi2(graph, calibration: np.ndarray) -> dict:
+def whole_flights(graph, episodes: int = 50, count: int = CHIP_SAMPLE) -> np.ndarray:
+    """`count` observations spread evenly over every step of `episodes` flights of the float
+    graph (calibration's 5,000 are the flights' first second, 50 drones x 100 steps, when
+    activity is highest: an energy-aware policy's cruise would go unmeasured)."""
+    from snncompile.backends import numpy_ref
+    from snncompile.flight.evaluate import fly_episodes
+
+    _, seen = fly_episodes(numpy_ref.make_controller(graph), episodes, seed=10_000,
+                           record_obs=10**9)
+    return seen[np.linspace(0, len(seen) - 1, min(count, len(seen))).astype(int)]
+
+
+def _loihi2(graph, calibration: np.ndarray, sample: np.ndarray) -> dict:
     from snncompile.api import chip_cost, compile_graph
 
     int_graph, _ = compile_graph(graph, "loihi2", calibration)
-    report = chip_cost(int_graph, calibration[::10], timing="hardware")  # across the flights
+    report = chip_cost(int_graph, sample, timing="hardware")
     return {"synops": report["synops_per_inference"], "spikes": report["spikes_per_inference"],
             "energy_j": report["energy_per_inference_j"],
             "latency_s": report["latency_per_inference_s"], "table": report["energy"]["table"]}
@@ -302,7 +319,7 @@ def frontier(points: list[Point], ann: Path, out: Path, ray_address: str | None 
     """Measure every point and the ANN; write frontier.json, .md and .png into `out`."""
     if not points:
         raise SnnCompileError("no point to measure (with --no-train only weights whose run "
-                              "has a best.zip count)")
+                              "has a last.zip count)")
     results = run_points(points, ray_address)
     baseline = ann_baseline(ann, points[0].episodes)
     out.mkdir(parents=True, exist_ok=True)

@@ -79,6 +79,7 @@ def _trained(task: Task) -> Path:
     from snncompile.training.train import ppo_settings, train
 
     state = task.folder / "train_state.json"
+    _check_run_task(task, state)
     if _steps_done(state) < task.timesteps:
         options = {} if task.task.is_quad else {"task": task.task,
                                                 "settings": ppo_settings(task.task)}
@@ -92,6 +93,16 @@ def _trained(task: Task) -> Path:
     best = task.folder / "best.zip"
     # no episode finished before the run's last rollout ended: its last checkpoint then
     return best if best.is_file() else task.folder / "last.zip"
+
+
+def _check_run_task(task: Task, state: Path) -> None:
+    """A run folder trained on another env than the sweep's is refused, not reused."""
+    if not state.exists():
+        return
+    found = task_from_json(json.loads(state.read_text()).get("run", {}).get("task"), str(state))
+    if found != task.task:
+        raise SnnCompileError(f"{task.folder}: a run trained on {found.label()}, not "
+                              f"{task.task.label()}; give another --out")
 
 
 def _steps_done(state: Path) -> int:
@@ -249,6 +260,14 @@ def _cell(c: dict) -> str:
             f"{c['crash_rate'][0]:.0f} % at {c['control_hz']:.0f} Hz")
 
 
+def _flight_columns(table: dict) -> str:
+    first = next(iter(next(iter(table.values()))["conditions"].values())) if table else {}
+    if "mean_gates" in first or not first:
+        return "gates / mean speed (m/s) / crash rate"
+    return "episode length" + "".join(f" / {k.split('_')[0]} rate" for k in (
+        "crash_rate", "success_rate") if k in first)
+
+
 def markdown(table: dict, timesteps: int, episodes: int) -> str:
     conditions = list(next(iter(table.values()))["conditions"]) if table else []
     targets = [t for t in TARGET_CONDITIONS if any(t in r["hardware"] for r in table.values())]
@@ -258,7 +277,7 @@ def markdown(table: dict, timesteps: int, episodes: int) -> str:
     lines = [f"# Cycle study: {steps} training steps per run, {episodes} episodes per flight\n",
              "Training: best rollout reward and converged reward (mean of the last 10 % of the "
              "steps, the paper's Fig. 5 measure; +- std over seeds). Flights: mean reward +- "
-             "std over seeds / gates / mean speed (m/s) / crash rate, at the control rate "
+             f"std over seeds / {_flight_columns(table)}, at the control rate "
              "flown. Targets: latency per inference (us) and the highest control rate (capped "
              f"at {RATE_CAP_HZ:.0f} Hz when flown).\n",
              "| C | seeds | training: best / converged | " + " | ".join(

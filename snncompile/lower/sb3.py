@@ -63,6 +63,16 @@ def read_sb3_zip(path: Path) -> tuple[dict, dict]:
     return data, arrays
 
 
+def space_sizes(path: Path) -> tuple[int, int]:
+    """(observation size, action size) of a policy zip, read from its plain JSON."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data"))
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError):
+        raise SnnCompileError(f"{path}: not a stable-baselines3 zip with its 'data'") from None
+    return _space_sizes(path, data)
+
+
 def _space_sizes(path: Path, data: dict) -> tuple[int, int]:
     """(observation size, action size) from the zip's plain JSON space shapes (flat spaces)."""
     sizes = []

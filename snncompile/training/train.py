@@ -72,6 +72,10 @@ def ppo_settings(task: Task, overrides: dict | None = None) -> PPOSettings:
                                   f"{', '.join(kinds)}")
         if not _fits(value, kinds[key], key):
             wanted = "a positive integer" if key in _COUNTS else _KIND_TEXT[kinds[key]]
+            if key in _RANGES:
+                low, high = _RANGES[key]
+                wanted += f" in [{low:g}, {high:g}]" if low > 1e-12 or low <= 0 \
+                    else " above 0"
             raise SnnCompileError(f"--ppo: {key} must be {wanted}, got {value!r}")
     return replace(base, **(overrides or {}))
 
@@ -80,12 +84,22 @@ _COUNTS = ("n_envs", "n_steps", "batch_size", "n_epochs")
 _KIND_TEXT = {"bool": "true or false", "int": "an integer", "float": "a finite number"}
 
 
+# ranges PPO's settings must lie in (else SB3 or torch fails mid-run, or trains nonsense)
+_RANGES = {"gamma": (0.0, 1.0), "gae_lambda": (0.0, 1.0), "clip_range": (1e-12, math.inf),
+           "learning_rate": (1e-12, math.inf), "max_grad_norm": (1e-12, math.inf),
+           "ent_coef": (0.0, math.inf), "vf_coef": (0.0, math.inf), "batch_size": (2, math.inf),
+           "sde_sample_freq": (-1, math.inf)}
+
+
 def _fits(value, kind: str, key: str) -> bool:
     if kind == "bool" or isinstance(value, bool):
         return kind == "bool" and isinstance(value, bool)
-    if kind == "int":
-        return isinstance(value, int) and (value > 0 or key not in _COUNTS)
-    return isinstance(value, (int, float)) and math.isfinite(value)
+    if kind == "int" and not (isinstance(value, int) and (value > 0 or key not in _COUNTS)):
+        return False
+    if not (isinstance(value, (int, float)) and math.isfinite(value)):
+        return False
+    low, high = _RANGES.get(key, (-math.inf, math.inf))
+    return low <= value <= high
 
 
 def training_env(task: Task, settings: PPOSettings, seed: int, start: str = "paper"):
@@ -149,15 +163,27 @@ def _describe(kind: str, cycles: int | None) -> str:
     return "an ANN policy" if kind == "ann" else f"an SNN policy of C = {cycles}"
 
 
-def check_init(init: str, kind: str, cycles: int) -> None:
-    """The policy zip `init` is of the kind and cycle count asked for (checked before any
-    file is written)."""
+def check_init(init: str, kind: str, cycles: int, sizes: tuple | None = None) -> None:
+    """The policy zip `init` is of the kind and cycle count asked for, and maps the task's
+    (observation, action) `sizes` (checked before any file is written)."""
+    from snncompile.lower.sb3 import space_sizes
+
     kwargs = _policy_kwargs(init)
     found = ("snn", kwargs["cycles"]) if "cycles" in kwargs else ("ann", None)
     wanted = (kind, cycles if kind == "snn" else None)
     if found != wanted:
         raise SnnCompileError(f"--init {init}: {_describe(*found)}, not {_describe(*wanted)} as "
                               "asked for")
+    if sizes is not None and space_sizes(Path(init)) != tuple(sizes):
+        have = space_sizes(Path(init))
+        raise SnnCompileError(f"--init {init}: a policy of {have[0]} observations and {have[1]} "
+                              f"actions; the task has {sizes[0]} and {sizes[1]}")
+
+
+def _changed_settings(task: Task, settings: PPOSettings) -> dict:
+    """The settings that differ from the task's defaults (the --ppo overrides in effect)."""
+    base = asdict(PPOSettings() if task.is_quad else GYM_SETTINGS)
+    return {k: v for k, v in asdict(settings).items() if v != base[k]}
 
 
 def _initialized(model: PPO, init: str, kind: str, cycles: int) -> PPO:
@@ -227,17 +253,23 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     out = Path(out)
     if energy.weight and kind != "snn":
         raise SnnCompileError("--energy-weight applies to spiking policies (--policy snn)")
+    description = describe(task)
     if energy.init and not resume:
-        check_init(energy.init, kind, cycles)
-    out.mkdir(parents=True, exist_ok=True)
+        check_init(energy.init, kind, cycles, (description["obs_size"],
+                                               description["action_size"]))
     run = {"policy": kind, "cycles": cycles if kind == "snn" else None, "start": start}
     if energy.weight or energy.init:
         run.update(energy.as_run())
     if not task.is_quad:  # quadcopter runs keep the keys they resumed with before tasks
-        run["task"] = describe(task)
+        del run["start"]
+        run["task"] = description
+    changed = _changed_settings(task, settings)
+    if changed:  # recorded, so that --resume continues with the same settings
+        run["ppo"] = changed
     env = training_env(task, settings, seed, start)
     model, best = _load_or_create(kind, cycles, env, seed, settings, implementation, out, resume,
                                   run, energy)
+    out.mkdir(parents=True, exist_ok=True)  # only now: a refused run leaves no folder
     if model.num_timesteps >= timesteps:  # nothing to do: leave the run's files as they are
         print(f"{out}: already trained {model.num_timesteps:,} steps (>= {timesteps:,}); "
               "nothing to do (give a larger --timesteps to continue)", file=sys.stderr)
@@ -265,8 +297,16 @@ def _check_same_run(path: Path, saved: dict | None, requested: dict) -> None:
     would silently splice two runs into one curve."""
     for key, value in (saved or {}).items():
         if requested.get(key) != value:
-            raise SnnCompileError(f"{path}: this run was trained with {key}={value!r}; resume it "
-                                  f"with the same (got {key}={requested.get(key)!r})")
+            raise SnnCompileError(f"{path}: this run was trained with {key}={_short(value)}; "
+                                  f"resume it with the same (got {key}="
+                                  f"{_short(requested.get(key))})")
+
+
+def _short(value) -> str:
+    """A run field as the resume error names it (a task by its id and kwargs)."""
+    if isinstance(value, dict) and "env" in value:
+        return f"{value['env']} {json.dumps(value.get('env_kwargs', {}))}"
+    return repr(value)
 
 
 def _stop_handler(monitor: TrainingMonitor):
