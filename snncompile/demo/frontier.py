@@ -294,9 +294,10 @@ def plot(results: list[dict], ann: dict, path: Path) -> Path:
                 label="SNN (mean instructions)")
     for ax, xs, rs in ((chip, energy, results),
                        (m7, [r["cortex_m7"].get("instructions") for r in measured], measured)):
-        for x, r in zip(xs, rs):
+        for k, (x, r) in enumerate(zip(xs, rs)):  # labels above and below in turn: no overlap
             ax.annotate(f"W={r['point']['weight']:g}", (x, r["flight"]["mean_reward"]),
-                        textcoords="offset points", xytext=(5, 5), fontsize=8)
+                        textcoords="offset points", xytext=(6, 6 if k % 2 else -12),
+                        fontsize=8)
     if "instructions" in ann["cortex_m7"]:
         m7.errorbar([ann["cortex_m7"]["instructions"]], [ann["flight"]["mean_reward"]],
                     yerr=[ann["flight"]["sem_reward"] or 0.0], fmt="D", color="k", capsize=3,
