@@ -206,7 +206,7 @@ def test_check_names_the_observation_and_the_torch_path_that_disagrees(
     changed) fails check, naming the observation and the paths that disagree."""
     _, path, seen = trained[SEEDS[2]]
     monkeypatch.setattr(compare, "recorded_observations",  # check's flight, shortened
-                        lambda model, count, seed, progress=False: seen[:count])
+                        lambda model, count, seed, progress=False, task=None: seen[:count])
     graph = tmp_path / "snn.snn"
     assert main(["compile", str(path), "-o", str(graph)]) == 0
     victim = 123
