@@ -88,11 +88,11 @@ def _cmd_train(args: argparse.Namespace) -> None:
     _quad_only(args, task, "--start")
     energy = _energy_options(args, task)  # every refusal before any note or file
     settings = ppo_settings(task, _json_object(args.ppo, "--ppo"))
-    rollout = settings.n_envs * settings.n_steps
-    if args.timesteps % rollout:
-        whole = -(-args.timesteps // rollout) * rollout
+    rollout, done = settings.n_envs * settings.n_steps, _steps_done(args)
+    if done < args.timesteps and (args.timesteps - done) % rollout:
+        whole = done + -(-(args.timesteps - done) // rollout) * rollout
         print(f"note: PPO collects whole rollouts of {rollout:,} steps ({settings.n_envs} envs "
-              f"x {settings.n_steps}), so --timesteps {args.timesteps:,} trains {whole:,}",
+              f"x {settings.n_steps}), so --timesteps {args.timesteps:,} trains to {whole:,}",
               file=sys.stderr)
     if energy.weight and args.impl == "fused":
         print("note: energy-aware training runs the actor on the snnTorch path (the cost "
@@ -126,6 +126,17 @@ def _train_summary(args: argparse.Namespace, model, seconds: float) -> int:
     if not args.json:
         print(f"trained to {done:,} steps ({seconds / 60:.1f} min this run); {best_text}")
     return 0
+
+
+def _steps_done(args: argparse.Namespace) -> int:
+    """Steps a run resumed has done already (0 for a new run or an unreadable state)."""
+    from pathlib import Path
+
+    state = Path(args.out) / "train_state.json"
+    try:
+        return int(json.loads(state.read_text())["num_timesteps"]) if args.resume else 0
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
 
 
 def _train_task(args: argparse.Namespace):

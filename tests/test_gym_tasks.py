@@ -268,7 +268,8 @@ def test_env_kwargs_alone_apply_to_the_files_env_and_resume_keeps_the_runs_env(
                  "--episodes", "1", "--json"]) == 0
     table = json.loads(capsys.readouterr().out)
     assert (table["env"], table["env_kwargs"]) == ("Pendulum-v1", {"g": 5.0})
-    assert main(["train", "--policy", "snn", "--cycles", "4", "--timesteps", "384", "--ppo",
+    assert main(["train", "--policy", "snn", "--cycles", "4", "--timesteps", "300", "--ppo",
                  TINY_PPO, "--out", str(pendulum_run), "--resume"]) == 0  # no --env given
+    assert "so --timesteps 300 trains to 384" in capsys.readouterr().err  # 256 + one rollout
     state = json.loads((pendulum_run / "train_state.json").read_text())
     assert state["num_timesteps"] == 384 and state["run"]["task"]["env"] == "Pendulum-v1"
