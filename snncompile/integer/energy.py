@@ -43,13 +43,18 @@ CHIP_COUNTERS = COUNTERS[:-1]  # counted per core and timestep; host messages pe
 
 @dataclass(frozen=True)
 class EventCost:
-    """Energy (pJ) and time (ns) of one event. `stage`: the part of a core whose time it
-    takes ("core": all of a core's events in series; "neuron" / "message": SANA-FE's two
-    stages; "transit": time on the network, on no core)."""
+    """Energy (pJ) and time (ns) of one event, the one cost record of every target (a Loihi
+    table's events, the MCU's CPU cycle). `stage`: the part of a core whose time it takes
+    ("core": all of a core's events in series; "neuron" / "message": SANA-FE's two stages;
+    "transit": time on the network, on no core). `source` and `estimate` (no measured or
+    published figure for this target) where the record stands alone, outside a table that
+    carries them."""
 
     energy_pj: float
     time_ns: float
     stage: str = "core"
+    source: str = ""
+    estimate: bool = False
 
 
 @dataclass(frozen=True)

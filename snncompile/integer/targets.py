@@ -18,17 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from snncompile.errors import SnnCompileError
-
-
-@dataclass(frozen=True)
-class EnergyEntry:
-    """Energy (pJ) and time (ns) of one event kind, with its source; estimate=True if no
-    measured or published figure exists for this target."""
-
-    energy_pj: float
-    time_ns: float
-    source: str
-    estimate: bool = False
+from snncompile.integer.energy import EventCost
 
 
 @dataclass(frozen=True)
@@ -84,9 +74,9 @@ CORTEX_M7 = TargetProfile(
     neurons_per_core=1 << 20, input_axons_per_core=1 << 20, output_axons_per_core=1 << 20,
     synapse_memory_bits=128 * 1024 * 8, cores_per_chip=1, core_per_layer=False,
     first_layer_on="mcu-fpu", int8_ann=True, sources=("ST", "Horowitz", "CMSIS-NN"),
-    energy={"cpu_cycle": EnergyEntry(850.0, 1e9 / 480e6,
-                                     "estimate: 0.35-0.5 W at 480 MHz, 0.7-1.0 nJ per cycle "
-                                     "(ST DS12110 to be checked)", True)},
+    energy={"cpu_cycle": EventCost(850.0, 1e9 / 480e6, "core",
+                                   "estimate: 0.35-0.5 W at 480 MHz, 0.7-1.0 nJ per cycle "
+                                   "(ST DS12110 to be checked)", True)},
     notes="STM32H743: 2 MB flash, 1 MB RAM (128 KB DTCM holds weights and state); int8 "
           "weights with per-channel scales, int32 state; layer 1 in float32 on the FPU [ST]. "
           "ANNs: int8 activations and weights, int32 accumulators, SMLAD kernels [CMSIS-NN].")
