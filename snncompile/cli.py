@@ -1054,7 +1054,9 @@ def _verify_default(graph) -> str:
     """The backends that must agree bit for bit on this graph."""
     if not graph.nodes_where(lambda op: op.traits.integer):
         return "numpy-f32-seq,c"  # the C's float32 follows numpy-f32-seq's order
-    return "numpy-int,loihi,c" if graph.attrs.get("target") in ("loihi1", "loihi2") \
+    from snncompile.integer.targets import family
+
+    return "numpy-int,loihi,c" if graph.attrs.get("target") in family("loihi") \
         else "numpy-int,c"
 
 

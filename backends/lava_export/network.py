@@ -24,11 +24,12 @@ import numpy as np
 
 from snncompile.backends.lava_export import limits as lv
 from snncompile.errors import SnnCompileError
+from snncompile.integer.targets import family
 from snncompile.ir import fixedpoint as fx
 from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 
-CHIP_TARGETS = (None, "loihi1", "loihi2")  # None: a hand-built integer graph of no target
+CHIP_TARGETS = (None, *family("loihi"))  # None: a hand-built integer graph of no target
 
 
 class LavaExportError(SnnCompileError):

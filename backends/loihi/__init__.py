@@ -9,9 +9,9 @@ import numpy as np
 from snncompile.backends.loihi.sim import Simulator
 from snncompile.errors import SnnCompileError
 from snncompile.integer import energy
-from snncompile.integer.targets import TargetProfile, get_profile
+from snncompile.integer.targets import TargetProfile, family, get_profile
 
-CHIP_TARGETS = ("loihi1", "loihi2")
+CHIP_TARGETS = family("loihi")  # the profiles whose chip this backend simulates
 
 
 def profile_of(graph, target: str | None = None):

@@ -122,7 +122,7 @@ class Demo:
         result = numpy_ref.run(int_graph, run.probe, record=())
         self._add(run.name, "numpy-int", target, numpy_ref.make_int_controller(int_graph),
                   result.outputs, float_actions)
-        if target.startswith("loihi"):
+        if get_profile(target).family == "loihi":
             for timing in ("aligned", "hardware"):
                 self._loihi(run, int_graph, target, timing, result.outputs, float_actions)
         else:

@@ -27,6 +27,7 @@ class TargetProfile:
 
     name: str
     integer: bool
+    family: str = "loihi"  # what kind of chip: "loihi" (a neuromorphic mesh) or "cortex-m"
     weight_bits: int = 8
     weight_exp_range: tuple = (-8, 7)  # power-of-two weight scale exponents allowed
     per_channel_weights: bool = False
@@ -69,7 +70,8 @@ LOIHI2 = TargetProfile(
           "core is not published; 128 KB (Loihi 1) is assumed.")
 
 CORTEX_M7 = TargetProfile(
-    name="cortex-m7", integer=True, per_channel_weights=True, current_bits=32, v_bits=32,
+    name="cortex-m7", integer=True, family="cortex-m", per_channel_weights=True,
+    current_bits=32, v_bits=32,
     input_shift=8, threshold_shift=0, threshold_mant_bits=30, bias_mant_bits=32, bias_exp_bits=0,
     neurons_per_core=1 << 20, input_axons_per_core=1 << 20, output_axons_per_core=1 << 20,
     synapse_memory_bits=128 * 1024 * 8, cores_per_chip=1, core_per_layer=False,
@@ -82,7 +84,8 @@ CORTEX_M7 = TargetProfile(
           "ANNs: int8 activations and weights, int32 accumulators, SMLAD kernels [CMSIS-NN].")
 
 CORTEX_M7_FLOAT = TargetProfile(
-    name="cortex-m7-float", integer=False, weight_bits=32, per_channel_weights=False,
+    name="cortex-m7-float", integer=False, family="cortex-m", weight_bits=32,
+    per_channel_weights=False,
     current_bits=32, v_bits=32, input_shift=0, threshold_shift=0, cores_per_chip=1,
     core_per_layer=False,
     neurons_per_core=1 << 20, input_axons_per_core=1 << 20, output_axons_per_core=1 << 20,
@@ -91,6 +94,12 @@ CORTEX_M7_FLOAT = TargetProfile(
     notes="float32 throughout on the FPU (fpv5-d16), as the paper's deployment [ST].")
 
 PROFILES = {p.name: p for p in (LOIHI1, LOIHI2, CORTEX_M7, CORTEX_M7_FLOAT)}
+
+
+def family(name: str) -> tuple:
+    """The names of the profiles of one family, in PROFILES order ("loihi": the chips the
+    loihi backend simulates)."""
+    return tuple(p.name for p in PROFILES.values() if p.family == name)
 
 
 def get_profile(name: str) -> TargetProfile:
