@@ -94,7 +94,8 @@ def inference_report(sim: Simulator, total: dict, per_core: list, critical_ns: d
     target = sim.chip.profile.name
     if table is not None:
         energy.get_table(table)  # an unknown name is a named error
-    names = dict.fromkeys([table or energy.DEFAULT_TABLE[target], *energy.TABLES_FOR[target]])
+    own = sim.chip.profile.energy_tables
+    names = dict.fromkeys([table or own[0], *own])
     costs = {name: energy.inference_cost(per_inference, critical_ns[name] / n,
                                          sim.timesteps, energy.get_table(name),
                                          control_period_s, sim.chip.tiles)

@@ -115,13 +115,13 @@ def energy(runs: dict, out: Path) -> Path:
 def _loihi_costs(runs: dict, own_table_only: bool = False):
     """(label, cost) for each policy, Loihi target and table (or only the target's own
     table), aligned timing."""
-    from snncompile.integer.energy import DEFAULT_TABLE
+    from snncompile.integer.targets import get_profile
 
     for name, run in runs.items():
         for (target, timing), report in run.loihi_reports.items():
             if timing == "aligned":
                 for table, cost in report["energy_by_table"].items():
-                    if not own_table_only or table == DEFAULT_TABLE[target]:
+                    if not own_table_only or table == get_profile(target).energy_tables[0]:
                         yield f"{name}\n{target}\n{table}", cost
 
 

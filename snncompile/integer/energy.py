@@ -106,11 +106,9 @@ LOIHI2_ESTIMATE = EnergyTable("loihi2-estimate", "estimate: the Loihi 1 figures 
                               estimate=True, describes=("loihi2",))
 
 TABLES = {t.name: t for t in (DAVIES2018, SANAFE, LOIHI2_ESTIMATE)}
-DEFAULT_TABLE = {"loihi1": "davies2018", "loihi2": "loihi2-estimate"}
-# every table prices the events of any Loihi-family chip; one that describes another chip (or is
+# which tables price which chip, its own first: TargetProfile.energy_tables (targets.py); every
+# table prices the events of any Loihi-family chip, and one that describes another chip (or is
 # an estimate) is labelled so in each report (EnergyTable.estimate_for)
-TABLES_FOR = {"loihi1": ("davies2018", "sanafe", "loihi2-estimate"),
-              "loihi2": ("loihi2-estimate", "davies2018", "sanafe")}
 
 # Host <-> chip transfers: no published per-message figure; a plainly labelled estimate of a
 # 32-bit word over the chip's parallel I/O at 10 pJ/bit and 10 ns per word.

@@ -52,11 +52,15 @@ class TargetProfile:
     int8_ann: bool = False  # ANNs (Dense, ReLU) compile to int8 ops (TFLite/CMSIS-NN scheme)
     sources: tuple = ()
     energy: dict = field(default_factory=dict)
+    # the per-event tables of integer/energy.py that price this chip's events, its own first
+    # (every table prices any Loihi-family chip; one that describes another is labelled)
+    energy_tables: tuple = ()
     notes: str = ""
 
 
 LOIHI1 = TargetProfile(
     name="loihi1", integer=True, reset_modes=("zero",), graded_spikes=False,
+    energy_tables=("davies2018", "sanafe", "loihi2-estimate"),
     sources=("Davies18", "Lava", "SANAFE"),  # per-event energy tables: integer/energy.py
     notes="Loihi 1 resets v to 0 on a spike: no subtract reset [Davies18, Lava]. 128 cores, "
           "1024 compartments, 4096 in/out axons, 128 KB synapse memory per core [Davies18].")
@@ -64,6 +68,7 @@ LOIHI1 = TargetProfile(
 LOIHI2 = TargetProfile(
     name="loihi2", integer=True, reset_modes=("subtract", "zero"), graded_spikes=True,
     neurons_per_core=8192, synapse_memory_bits=128 * 1024 * 8, first_layer_on="embedded-x86",
+    energy_tables=("loihi2-estimate", "davies2018", "sanafe"),
     sources=("Intel21",),
     notes="Programmable (microcode) neurons allow subtract reset; graded spikes up to 24 bits; "
           "8192 neurons per core, 128 cores, 6 embedded x86 cores [Intel21]. Synapse memory per "

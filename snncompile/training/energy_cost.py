@@ -23,7 +23,7 @@ import torch
 
 from snncompile.errors import SnnCompileError
 from snncompile.integer import energy
-from snncompile.integer.targets import CORTEX_M7
+from snncompile.integer.targets import CORTEX_M7, LOIHI2
 
 # The C backend's 32-bit kernels on the emulated Cortex-M7: one least-squares fit over the 64
 # self-test steps of the shipped integer SNNs C = 10 and C = 5 (python examples/mcu_table.py,
@@ -49,7 +49,7 @@ def spike_cost(target: str, hidden: tuple) -> SpikeCost:
     """The per-spike costs of a spiking actor with these hidden widths on `target`."""
     fan_outs = [*hidden[1:], 0]  # the last layer feeds the readout (host or the MCU's head)
     if target == "loihi2":
-        costs = energy.get_table(energy.DEFAULT_TABLE["loihi2"]).costs
+        costs = energy.get_table(LOIHI2.energy_tables[0]).costs
         synop, message = costs["synaptic_ops"].energy_pj, costs["messages_in_tile"].energy_pj
         per = [(f * synop + message) * 1e-3 if f else 0.0 for f in fan_outs]
     elif target == "cortex-m7":
