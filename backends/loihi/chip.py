@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from snncompile.errors import SnnCompileError
 from snncompile.integer.placement import place
-from snncompile.integer.targets import TargetProfile
+from snncompile.integer.targets import TargetProfile, family
 from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 
@@ -60,7 +60,7 @@ class Chip:
             graph = place(graph, profile)
         if not profile.core_per_layer:
             raise SnnCompileError(f"target {profile.name} is not a neuromorphic chip; the "
-                                  "loihi backend takes loihi1 or loihi2 graphs")
+                                  f"loihi backend takes {' or '.join(family('loihi'))} graphs")
         self.profile = profile
         self.cores = [self._core(seg, profile) for seg in graph.attrs["placement"]["cores"]]
         self.layer_cores = {}

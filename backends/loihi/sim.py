@@ -32,6 +32,7 @@ from snncompile.backends.result import Activity, Result, check_record
 from snncompile.errors import SnnCompileError
 from snncompile.integer import energy
 from snncompile.integer.energy import CHIP_COUNTERS, COUNTERS
+from snncompile.integer.targets import family
 from snncompile.ir import fixedpoint as fx
 from snncompile.ir import ops
 from snncompile.ir.graph import Graph
@@ -303,15 +304,18 @@ def _choose_kernel(sim: Simulator):
     return (None, packed) if isinstance(packed, str) else (packed, None)
 
 
+CHIPS = " or ".join(family("loihi"))  # "loihi1 or loihi2", as the messages name them
+
+
 def _require_chip_graph(graph: Graph) -> None:
     floats = graph.nodes_where(lambda op: not op.traits.integer and op.traits.role == "")
     if floats:
         raise SnnCompileError(f"the loihi backend runs integer graphs (compile a spiking graph "
-                              f"with --target loihi1 or loihi2); node {floats[0]!r} is a float op")
+                              f"with --target {CHIPS}); node {floats[0]!r} is a float op")
     foreign = graph.nodes_where(lambda op: type(op) not in HOST_OPS and type(op) not in CHIP_OPS)
     if foreign:
         raise SnnCompileError(f"{graph.line(foreign[0])}: no form on the chip or its host (the "
-                              "loihi backend runs spiking integer graphs for loihi1 or loihi2)")
+                              f"loihi backend runs spiking integer graphs for {CHIPS})")
 
 
 def _book_output_compartments(sim: Simulator, counts: np.ndarray) -> None:
