@@ -129,12 +129,12 @@ def _train_summary(args: argparse.Namespace, model, seconds: float) -> int:
 
 
 def _steps_done(args: argparse.Namespace) -> int:
-    """Steps a run resumed has done already (0 for a new run or an unreadable state)."""
-    from pathlib import Path
+    """Steps a run resumed has done already (0 for a new run; a damaged state is train's to
+    name)."""
+    from snncompile.training.train import steps_done
 
-    state = Path(args.out) / "train_state.json"
     try:
-        return int(json.loads(state.read_text())["num_timesteps"]) if args.resume else 0
+        return steps_done(args.out) if args.resume else 0
     except (OSError, ValueError, KeyError, TypeError):
         return 0
 
@@ -144,7 +144,7 @@ def _train_task(args: argparse.Namespace):
     else the quadcopter."""
     from pathlib import Path
 
-    from snncompile.task import task_from_json
+    from snncompile.task import check_task, task_from_json
 
     state = Path(args.out) / "train_state.json"
     if args.env is None and args.resume and state.is_file():
@@ -159,7 +159,7 @@ def _train_task(args: argparse.Namespace):
             args.env = record["env"]
             return _task(args)
         task = task_from_json(record, str(state))
-        _task(argparse.Namespace(env=task.env, env_kwargs=task.kwargs_json))  # made once
+        check_task(task)
         return task
     if args.env is None and args.init is not None and Path(args.init).is_file() \
             and _file_kind(args.init) == "policy":  # else check_init names the problem
@@ -295,12 +295,6 @@ def _task(args: argparse.Namespace, path: str | None = None, graph=None):
             raise
         raise SnnCompileError(f"{path}: its recorded task: {err}") from None
     return task
-
-
-def _describe_task(task) -> dict:
-    from snncompile.task import describe
-
-    return describe(task)
 
 
 def _quad_only(args: argparse.Namespace, task, *flags: str) -> None:
@@ -445,7 +439,6 @@ _episodes = _integer_at_least(1, "positive", 1_000_000, "episodes")
 def _fly(args: argparse.Namespace, controller, backend: str, task) -> dict:
     from snncompile.flight.evaluate import fly_episodes, summarize
 
-    _quad_only(args, task, "--dr", "--start")
     stats, _ = fly_episodes(controller, args.episodes, seed=args.seed, randomize=args.dr,
                             start=args.start or "paper", progress=not args.json, task=task)
     table = summarize(stats)
@@ -1190,9 +1183,7 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
     if min(cycles) < 1 or max(cycles) > 256:
         raise SnnCompileError(f"--cycles {args.cycles!r}: cycle counts must be 1 to 256 (what "
                               "the fused training kernels run)")
-    task = _task(args)
-    if not task.is_quad:
-        _describe_task(task)  # the env is made once here: a bad --env fails before training
+    task = _task(args)  # the env made and stepped once: a bad --env fails before training
     cost = estimate(cycles, args.seeds, int(args.timesteps), Path(args.out))
     hours = cost["hours_on_2_cores"]
     took = f"{hours:.1f} h" if hours >= 1 else f"{hours * 60:.0f} min" if hours >= 1 / 60 \

@@ -16,6 +16,7 @@ import importlib
 import json
 from dataclasses import dataclass
 
+import gymnasium as gym  # loaded already: `import snncompile` registers the quadcopter's id
 import numpy as np
 
 from snncompile.errors import SnnCompileError
@@ -88,8 +89,6 @@ def task_from_json(data: dict | None, where: str) -> Task:
 def make_env(task: Task):
     """One gymnasium env of the task, its spaces checked (flat Box observations and actions);
     an env without a time limit of its own ends its episodes after DEFAULT_EPISODE_STEPS."""
-    import gymnasium as gym
-
     if task.is_quad:
         import snncompile.quad  # noqa: F401  (registers the id)
     try:
@@ -128,8 +127,6 @@ def check_task(task: Task) -> None:
 
 
 def _construct(task: Task):
-    import gymnasium as gym
-
     if ":" not in task.env:
         return gym.make(task.env, **task.kwargs)
     module_name, _, class_name = task.env.partition(":")
@@ -146,8 +143,6 @@ def _construct(task: Task):
 
 
 def _check_spaces(task: Task, env) -> None:
-    import gymnasium as gym
-
     for what, space in (("observation", env.observation_space), ("action", env.action_space)):
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
             env.close()
@@ -165,24 +160,18 @@ def env_actions(actions: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.nd
     return np.where(bounded, scaled, actions)
 
 
-def unit_actions(env):
-    """env wrapped so that it takes actions in [-1, 1] (training: SB3 clips to this space)."""
-    import gymnasium as gym
+class UnitActions(gym.ActionWrapper):
+    """An env taking actions in [-1, 1], mapped onto its own bounds by env_actions (training:
+    SB3 clips its actions to this space)."""
 
-    low, high = env.action_space.low.astype(np.float64), env.action_space.high.astype(np.float64)
+    def __init__(self, env):
+        super().__init__(env)
+        self.low = env.action_space.low.astype(np.float64)
+        self.high = env.action_space.high.astype(np.float64)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=self.low.shape, dtype=np.float32)
 
-    class UnitActions(gym.ActionWrapper):
-        """Actions in [-1, 1] mapped onto the wrapped env's bounds by env_actions."""
-
-        def __init__(self, inner):
-            super().__init__(inner)
-            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=low.shape, dtype=np.float32)
-
-        def action(self, action):
-            return env_actions(action, low, high).astype(inner_dtype)
-
-    inner_dtype = env.action_space.dtype
-    return UnitActions(env)
+    def action(self, action):
+        return env_actions(action, self.low, self.high).astype(self.env.action_space.dtype)
 
 
 def control_period_s(env) -> float:

@@ -85,11 +85,9 @@ def _check_run(point: Point) -> None:
 
 
 def _train(point: Point) -> None:
-    from snncompile.training.train import EnergyOptions, train
+    from snncompile.training.train import EnergyOptions, steps_done, train
 
-    state = point.folder / "train_state.json"
-    done = json.loads(state.read_text())["num_timesteps"] if state.exists() else 0
-    if done < point.timesteps:
+    if steps_done(point.folder) < point.timesteps:
         train("snn", point.cycles, point.timesteps, point.folder,
               resume=(point.folder / "last.zip").exists(),
               energy=EnergyOptions(point.weight, point.target, point.init))
@@ -114,10 +112,9 @@ def measure(point: Point) -> dict:
 
 
 def _steps(point: Point) -> int:
-    state = point.folder / "train_state.json"
-    if point.weight == 0 or not state.exists():
-        return 0
-    return json.loads(state.read_text())["num_timesteps"]
+    from snncompile.training.train import steps_done
+
+    return 0 if point.weight == 0 else steps_done(point.folder)
 
 
 def policy_figures(policy: Path, episodes: int) -> dict:

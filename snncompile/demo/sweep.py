@@ -76,16 +76,16 @@ def _record(task: Task) -> dict:
 
 def _trained(task: Task) -> Path:
     """best.zip of the task's run, training or resuming it up to task.timesteps."""
-    from snncompile.training.train import ppo_settings, train
+    from snncompile.training.train import ppo_settings, steps_done, train
 
     state = task.folder / "train_state.json"
     _check_run_task(task, state)
-    if _steps_done(state) < task.timesteps:
+    if steps_done(task.folder) < task.timesteps:
         options = {} if task.task.is_quad else {"task": task.task,
                                                 "settings": ppo_settings(task.task)}
         train("snn", task.cycles, task.timesteps, task.folder, seed=task.seed,
               resume=(task.folder / "last.zip").exists(), **options)
-    done = _steps_done(state)
+    done = steps_done(task.folder)
     if done < task.timesteps:  # interrupted (Ctrl-C stops training at a checkpoint)
         print(f"{task.folder}: training stopped at {done:,} of {task.timesteps:,} steps; run "
               "the sweep again to resume it", file=sys.stderr)
@@ -103,10 +103,6 @@ def _check_run_task(task: Task, state: Path) -> None:
     if found != task.task:
         raise SnnCompileError(f"{task.folder}: a run trained on {found.label()}, not "
                               f"{task.task.label()}; give another --out")
-
-
-def _steps_done(state: Path) -> int:
-    return json.loads(state.read_text())["num_timesteps"] if state.exists() else 0
 
 
 def _fly(graph, episodes: int, hz: float, env_task=None) -> dict:
@@ -157,10 +153,11 @@ def _training(task: Task) -> dict:
     """The run's best rollout reward and converged reward (mean over the last 10 % of its
     steps, the paper's Fig. 5 measure)."""
     from snncompile.training.curves import run_summary
+    from snncompile.training.train import steps_done
 
     summary = run_summary(task.folder / "progress.csv", None)
     return {"best_reward": summary["best"], "converged_reward": summary["converged"],
-            "steps": _steps_done(task.folder / "train_state.json")}
+            "steps": steps_done(task.folder)}
 
 
 def run_task(task: Task) -> dict:
@@ -359,7 +356,9 @@ ENV_STEP_S, CYCLE_S = 20.5e-6, 6.3e-6
 def estimate(cycles: list[int], seeds: int, timesteps: int, out: Path) -> dict:
     """Training steps still to do (runs already in `out` count what they did) and their time
     on a 2-core machine by the fitted rate above."""
-    todo = {c: sum(max(0, timesteps - _steps_done(out / f"c{c}_s{s}" / "train_state.json"))
+    from snncompile.training.train import steps_done
+
+    todo = {c: sum(max(0, timesteps - steps_done(out / f"c{c}_s{s}"))
                    for s in range(seeds)) for c in cycles}
     seconds = sum(steps * (ENV_STEP_S + c * CYCLE_S) for c, steps in todo.items())
     return {"runs": len(cycles) * seeds, "steps_to_train": sum(todo.values()),

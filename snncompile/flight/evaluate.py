@@ -8,6 +8,7 @@ env instead (flight/gym_flight.py) and summarize the columns it has."""
 
 from __future__ import annotations
 
+import functools
 import zipfile
 from pathlib import Path
 from typing import Callable
@@ -168,8 +169,9 @@ def load_sb3_policy(path: str | Path, task: Task = QUAD):
     return model
 
 
+@functools.lru_cache(maxsize=16)
 def task_sizes(task: Task) -> tuple[int, int]:
-    """(observation size, action size) of the task's env."""
+    """(observation size, action size) of the task's env (made once per task)."""
     if task.is_quad:
         return dyn.OBS_SIZE, dyn.ACTION_SIZE
     from snncompile.task import make_env

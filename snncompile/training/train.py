@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from snncompile.errors import SnnCompileError
 from snncompile.quad.vecenv import QuadVecEnv
-from snncompile.task import QUAD, ZIP_ENTRY, Task, describe, make_env, unit_actions
+from snncompile.task import QUAD, ZIP_ENTRY, Task, UnitActions, describe, make_env
 from snncompile.training.policies import load_ppo
 from snncompile.training.policies.ann import AnnActorCriticPolicy
 from snncompile.training.policies.spiking import SpikingActorCriticPolicy
@@ -61,45 +61,39 @@ GYM_SETTINGS = PPOSettings(n_envs=4, n_steps=1024, batch_size=64, n_epochs=10, g
 
 
 def ppo_settings(task: Task, overrides: dict | None = None) -> PPOSettings:
-    """The task's PPO settings (the paper's for the quadcopter) with `overrides` applied."""
+    """The task's PPO settings (the paper's for the quadcopter) with `overrides` applied, each
+    checked against its rule (else SB3 or torch fails mid-run, or trains nonsense)."""
     from dataclasses import fields, replace
 
-    base = PPOSettings() if task.is_quad else GYM_SETTINGS
-    kinds = {f.name: f.type for f in fields(PPOSettings)}
+    names = [f.name for f in fields(PPOSettings)]
     for key, value in (overrides or {}).items():
-        if key not in kinds:
-            raise SnnCompileError(f"--ppo: unknown setting {key!r}; settings: "
-                                  f"{', '.join(kinds)}")
-        if not _fits(value, kinds[key], key):
-            wanted = "a positive integer" if key in _COUNTS else _KIND_TEXT[kinds[key]]
-            if key in _RANGES:
-                low, high = _RANGES[key]
-                wanted += f" in [{low:g}, {high:g}]" if low > 1e-12 or low <= 0 \
-                    else " above 0"
+        if key not in names:
+            raise SnnCompileError(f"--ppo: unknown setting {key!r}; settings: {', '.join(names)}")
+        holds, wanted = _RULES[key]
+        if not holds(value):
             raise SnnCompileError(f"--ppo: {key} must be {wanted}, got {value!r}")
-    return replace(base, **(overrides or {}))
+    return replace(PPOSettings() if task.is_quad else GYM_SETTINGS, **(overrides or {}))
 
 
-_COUNTS = ("n_envs", "n_steps", "batch_size", "n_epochs")
-_KIND_TEXT = {"bool": "true or false", "int": "an integer", "float": "a finite number"}
+def _integer(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
-# ranges PPO's settings must lie in (else SB3 or torch fails mid-run, or trains nonsense)
-_RANGES = {"gamma": (0.0, 1.0), "gae_lambda": (0.0, 1.0), "clip_range": (1e-12, math.inf),
-           "learning_rate": (1e-12, math.inf), "max_grad_norm": (1e-12, math.inf),
-           "ent_coef": (0.0, math.inf), "vf_coef": (0.0, math.inf), "batch_size": (2, math.inf),
-           "sde_sample_freq": (-1, math.inf)}
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) \
+        and math.isfinite(value)
 
 
-def _fits(value, kind: str, key: str) -> bool:
-    if kind == "bool" or isinstance(value, bool):
-        return kind == "bool" and isinstance(value, bool)
-    if kind == "int" and not (isinstance(value, int) and (value > 0 or key not in _COUNTS)):
-        return False
-    if not (isinstance(value, (int, float)) and math.isfinite(value)):
-        return False
-    low, high = _RANGES.get(key, (-math.inf, math.inf))
-    return low <= value <= high
+_COUNT = (lambda v: _integer(v) and v > 0, "a positive integer")
+_FRACTION = (lambda v: _number(v) and 0 <= v <= 1, "a finite number in [0, 1]")
+_POSITIVE = (lambda v: _number(v) and v > 0, "a finite number above 0")
+_NON_NEGATIVE = (lambda v: _number(v) and v >= 0, "a finite number, 0 or more")
+_RULES = {"n_envs": _COUNT, "n_steps": _COUNT, "n_epochs": _COUNT,
+          "batch_size": (lambda v: _integer(v) and v >= 2, "a positive integer, 2 or more"),
+          "gamma": _FRACTION, "gae_lambda": _FRACTION, "learning_rate": _POSITIVE,
+          "clip_range": _POSITIVE, "max_grad_norm": _POSITIVE, "ent_coef": _NON_NEGATIVE,
+          "vf_coef": _NON_NEGATIVE, "use_sde": (lambda v: isinstance(v, bool), "true or false"),
+          "sde_sample_freq": (lambda v: _integer(v) and v >= -1, "an integer, -1 or more")}
 
 
 def training_env(task: Task, settings: PPOSettings, seed: int, start: str = "paper"):
@@ -110,7 +104,7 @@ def training_env(task: Task, settings: PPOSettings, seed: int, start: str = "pap
         return QuadVecEnv(settings.n_envs, seed=seed, randomize_params=True, start=start)
     from stable_baselines3.common.env_util import make_vec_env
 
-    return make_vec_env(lambda: unit_actions(make_env(task)), n_envs=settings.n_envs, seed=seed)
+    return make_vec_env(lambda: UnitActions(make_env(task)), n_envs=settings.n_envs, seed=seed)
 
 
 def policy_spec(kind: str, cycles: int, implementation: str = "fused"):
@@ -230,6 +224,12 @@ class TrainingMonitor(BaseCallback):
 
     def _on_training_end(self) -> None:
         self.bar.close()
+
+
+def steps_done(out: Path) -> int:
+    """Env steps the run in `out` has trained (its train_state.json; 0 for no run yet)."""
+    state = Path(out) / "train_state.json"
+    return json.loads(state.read_text())["num_timesteps"] if state.exists() else 0
 
 
 def save_checkpoint(model: PPO, out: Path, best_reward: float, run: dict) -> None:
