@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from snncompile.backends.result import Activity, Result, check_record
+from snncompile.backends.result import Activity, Result, check_inputs, check_record
 from snncompile.errors import SnnCompileError
 from snncompile.ir import fixedpoint as fx
 from snncompile.ir import ops
@@ -175,16 +175,35 @@ class Interpreter(Executor):
         self.traced = [n for n in self.plan.cycle if n in spiking]
 
     def run(self, obs: np.ndarray, record=("spikes",)) -> Result:
-        """Outputs and trace for a batch of observations (B, obs_size)."""
+        """Outputs and trace for a batch of observations (B, obs_size), each on fresh state
+        (the held-input inference of one control step)."""
+        result = self.run_stream(np.asarray(obs)[:, None, :], record)
+        result.outputs = result.outputs[:, 0]
+        return result
+
+    def run_inputs(self, inputs: np.ndarray, record=("spikes",)) -> Result:
+        """run() for (B, in) observations, run_stream() for (B, T, in) streams
+        (backends.result.check_inputs)."""
+        x = check_inputs(self.graph, inputs)
+        return self.run(x, record) if x.ndim == 2 else self.run_stream(x, record)
+
+    def run_stream(self, stream: np.ndarray, record=("spikes",)) -> Result:
+        """Outputs (B, T, out) for a batch of input streams (B, T, obs_size): one control step
+        per timestep (the graph's C cycles each), every state carried from one to the next;
+        the trace has T x C cycles."""
         record = check_record(record)
-        run = _Run(self.graph, np.asarray(obs, dtype=self.dtype), self.dtype, self.plan.keep)
+        stream = np.asarray(stream, dtype=self.dtype)
+        run = _Run(self.graph, stream[:, 0], self.dtype, self.plan.keep)
         if self.sequential:
             for state in run.state.values():
                 state["sequential"] = True
         run.trace = {n: ([], []) for n in self.traced}
-        self.execute(run, self.plan.loop_count)
+        outputs = []
+        output = self.graph.output_node()
+        self.execute_stream(run, stream.transpose(1, 0, 2), self.plan.loop_count,
+                            lambda k, r: outputs.append(r.values[output]))
         result = run.result
-        result.outputs = run.values[self.graph.output_node()]
+        result.outputs = np.stack(outputs, axis=1)
         if "spikes" in record:
             result.spikes = {n: np.stack(s) for n, (s, _) in run.trace.items()}
         if "membranes" in record:
@@ -212,22 +231,22 @@ def run(graph: Graph, obs: np.ndarray, dtype=np.float64, membranes: bool = False
     """One-shot convenience: Interpreter(graph, dtype).run(obs); membranes=True adds them to
     the record."""
     record = ("spikes", "membranes") if membranes else ("spikes",) if record is None else record
-    return Interpreter(graph, dtype).run(obs, record)
+    return Interpreter(graph, dtype).run_inputs(obs, record)
 
 
 def run_float64(graph: Graph, obs: np.ndarray, record=()) -> Result:
     """The registry's `numpy` runner (float64 reference)."""
-    return Interpreter(graph, np.float64).run(obs, record)
+    return Interpreter(graph, np.float64).run_inputs(obs, record)
 
 
 def run_float32(graph: Graph, obs: np.ndarray, record=()) -> Result:
     """The registry's `numpy-f32` runner (the torch policies' precision)."""
-    return Interpreter(graph, np.float32).run(obs, record)
+    return Interpreter(graph, np.float32).run_inputs(obs, record)
 
 
 def run_float32_sequential(graph: Graph, obs: np.ndarray, record=()) -> Result:
     """The registry's `numpy-f32-seq` runner: float32 in a fixed operation order."""
-    return Interpreter(graph, np.float32, sequential=True).run(obs, record)
+    return Interpreter(graph, np.float32, sequential=True).run_inputs(obs, record)
 
 
 def make_float32_sequential_controller(graph: Graph):
@@ -239,7 +258,7 @@ def make_float32_sequential_controller(graph: Graph):
 def run_integer(graph: Graph, obs: np.ndarray, record=()) -> Result:
     """The registry's `numpy-int` runner: integer graphs, bit-exact fixedpoint semantics."""
     _require_integer(graph)
-    return Interpreter(graph, np.float64).run(obs, record)
+    return Interpreter(graph, np.float64).run_inputs(obs, record)
 
 
 def _require_integer(graph: Graph) -> None:

@@ -38,6 +38,37 @@ class Result:
     hardware: dict = field(default_factory=dict)
 
 
+def check_inputs(graph, inputs) -> np.ndarray:
+    """The inputs of a run as an array: (B, in) observations, one control step each on fresh
+    state, or (B, T, in) streams, state carried over the T steps; SnnCompileError naming the
+    shape and the input node otherwise."""
+    from snncompile.errors import SnnCompileError
+
+    x = np.asarray(inputs)
+    name = graph.input_node()
+    size = graph.op(name).size
+    if x.ndim not in (2, 3) or x.shape[-1] != size or 0 in x.shape:
+        raise SnnCompileError(f"input of shape {x.shape}: the graph's input node {name!r} takes "
+                              f"{size} values: give (B, {size}) observations or (B, T, {size}) "
+                              "streams")
+    if not np.issubdtype(x.dtype, np.number) or not np.all(np.isfinite(x)):
+        raise SnnCompileError(f"input of shape {x.shape}: values must be finite numbers")
+    return x
+
+
+STREAM_BACKENDS = ("numpy", "numpy-f32", "numpy-f32-seq", "numpy-int")
+
+
+def refuse_streams(backend: str, inputs) -> None:
+    """A backend that runs one control step on fresh state names what it cannot run."""
+    from snncompile.errors import SnnCompileError
+
+    if np.ndim(inputs) == 3:
+        raise SnnCompileError(f"backend {backend} runs (B, in) observations on fresh state; "
+                              f"streams (B, T, in) with state carried run on "
+                              f"{', '.join(STREAM_BACKENDS)} so far")
+
+
 def check_record(record) -> tuple[str, ...]:
     """The record request as a tuple; ValueError naming an unknown item."""
     record = tuple(record or ())

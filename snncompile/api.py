@@ -165,6 +165,24 @@ def verify_backends(graph, obs: np.ndarray, backends=VERIFY_BACKENDS) -> dict:
             "verdict": "PASS" if passed else "FAIL"}
 
 
+def run_graph(graph, inputs: np.ndarray, backend: str | None = None, out=None):
+    """Any graph on one backend (default: numpy-int for an integer graph, numpy otherwise):
+    (B, in) observations, one control step each on fresh state, or (B, T, in) streams with
+    every state carried over the T steps. Returns the backend's Result; with `out`, its
+    outputs ((B, out) or (B, T, out)) are saved there as .npy, atomically."""
+    from snncompile import backends as registry
+    from snncompile.atomic import atomic_path
+    from snncompile.backends.result import check_inputs
+
+    integer = bool(graph.nodes_where(lambda op: op.traits.integer))
+    name = backend or ("numpy-int" if integer else "numpy")
+    result = registry.run(name, graph, check_inputs(graph, inputs))
+    if out is not None:
+        with atomic_path(out) as tmp, open(tmp, "wb") as handle:
+            np.save(handle, result.outputs)
+    return result
+
+
 def _bit_difference(out: np.ndarray, reference: np.ndarray) -> dict:
     ours, theirs = np.asarray(out, np.float64), np.asarray(reference, np.float64)
     bits = ours.view(np.uint64) != theirs.view(np.uint64)  # equal NaNs are equal bits

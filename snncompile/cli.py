@@ -928,8 +928,10 @@ def _cmd_nir(args: argparse.Namespace) -> None:
     out = _output(args.output, args.file)
     _no_other_kind(out, "nir" if args.action == "export" else "graph")
     if args.action == "export":
-        if args.cycles or args.reset or args.reset_timing:
-            raise SnnCompileError("--cycles, --reset and --reset-timing apply to nir import")
+        if args.cycles or args.reset or args.reset_timing or args.convention or args.dt or \
+                args.discretization:
+            raise SnnCompileError("--cycles, --reset, --reset-timing, --convention, --dt and "
+                                  "--discretization apply to nir import")
         graph = _load_graph(args.file)
         nir_io.export_nir(graph, out, snntorch=args.snntorch)
         if args.snntorch:
@@ -941,7 +943,8 @@ def _cmd_nir(args: argparse.Namespace) -> None:
         if args.snntorch:
             raise SnnCompileError("--snntorch applies to nir export")
         graph = nir_io.import_nir(args.file, cycles=args.cycles, reset=args.reset,
-                                  reset_timing=args.reset_timing)
+                                  reset_timing=args.reset_timing, convention=args.convention,
+                                  dt=args.dt, discretization=args.discretization)
         serialize.save(graph, out)
     if args.json:
         return print(json.dumps({"wrote": str(out), "action": args.action,
@@ -965,19 +968,31 @@ def _no_other_kind(out, writes: str) -> None:
 
 
 def _add_nir(sub) -> None:
+    from snncompile.ir.nir_conventions import CONVENTIONS, DISCRETIZATIONS
+
     p = sub.add_parser("nir", help="NIR export / import (lossless for snncompile graphs)")
     p.add_argument("action", choices=["export", "import"],
                    help="export: graph -> NIR file; import: NIR file -> graph")
     p.add_argument("file", help="graph to export, or NIR file to import")
     p.add_argument("-o", "--output", required=True, help="file to write (.nir or .snn)")
+    p.add_argument("--convention", choices=list(CONVENTIONS), default=None,
+                   help="import without snncompile metadata: how the file's framework "
+                        "discretizes NIR's neurons (default nir: NIR's ODEs, forward Euler, "
+                        "reset to v_reset, one timestep per input; snntorch: snnTorch's "
+                        "export, rate-decoded over --cycles)")
+    p.add_argument("--dt", type=float, default=None,
+                   help="import, nir and norse conventions: the time step in seconds "
+                        "(defaults: nir 1e-4, the NIR paper's; norse 1e-3, Norse's from_nir)")
+    p.add_argument("--discretization", choices=list(DISCRETIZATIONS), default=None,
+                   help="import, nir and norse conventions: euler (default) or exact")
     p.add_argument("--cycles", type=_cycles, default=None,
                    help="import: cycles per control step (overrides the file's; required "
-                        "for a spiking file without snncompile metadata)")
+                        "for a spiking file in the snntorch convention)")
     p.add_argument("--reset", choices=["zero", "subtract", "none"], default=None,
-                   help="import without snncompile metadata: reset mode (default snnTorch "
+                   help="import, snntorch convention: reset mode (default snnTorch "
                         "Leaky's: subtract)")
     p.add_argument("--reset-timing", choices=["delayed", "immediate"], default=None,
-                   help="import without snncompile metadata: reset timing (delayed)")
+                   help="import, snntorch convention: reset timing (delayed)")
     p.add_argument("--snntorch", action="store_true",
                    help="export: the subset snnTorch's import_from_nir reads (no readout "
                         "node, no metadata; average the outputs over the C steps)")
@@ -1098,6 +1113,47 @@ def _add_verify(sub) -> None:
                         "for loihi graphs, numpy-int,c for cortex-m7, numpy-f32-seq,c for float)")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON")
     p.set_defaults(func=_cmd_verify)
+
+
+def _cmd_run(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from snncompile.api import load_array, run_graph
+
+    graph = _load_graph(args.file)
+    out = Path(args.output)
+    if out.suffix.lower() != ".npy":
+        raise SnnCompileError(f"-o {out}: the outputs are written as a .npy array; name it .npy")
+    if out.resolve() == Path(args.input).resolve():
+        raise SnnCompileError(f"-o {out}: would overwrite the input {args.input}")
+    inputs = load_array(args.input, "--input")
+    try:
+        result = run_graph(graph, inputs, args.backend, out)
+    except OSError as err:
+        raise SnnCompileError(f"-o {out}: cannot write ({err.strerror or err})") from None
+    spikes = {n: int(a.spikes) for n, a in result.activity.items() if a.neuron_updates}
+    summary = {"wrote": str(out), "outputs_shape": list(result.outputs.shape),
+               "stream": inputs.ndim == 3, "spikes": spikes}
+    print(json.dumps(summary, indent=2) if args.json else
+          f"wrote {out}: outputs {tuple(result.outputs.shape)}"
+          + (" (one row per timestep: state carried)" if inputs.ndim == 3 else ""))
+
+
+def _add_run(sub) -> None:
+    from snncompile.backends import BACKENDS
+
+    p = sub.add_parser("run", help="any graph on one backend: observations (B, in) or "
+                                   "streams (B, T, in), outputs saved as .npy")
+    p.add_argument("file", help=".snn graph (or a policy zip, its float graph)")
+    p.add_argument("--input", required=True, metavar="X.npy",
+                   help="(B, in): one control step per row on fresh state; (B, T, in): "
+                        "streams, every state carried from one timestep to the next")
+    p.add_argument("-o", "--output", required=True, metavar="Y.npy",
+                   help="the outputs, (B, out) or (B, T, out)")
+    p.add_argument("--backend", choices=list(BACKENDS), default=None,
+                   help="default: numpy-int for an integer graph, numpy otherwise")
+    p.add_argument("--json", action="store_true", help="print what was written as JSON")
+    p.set_defaults(func=_cmd_run)
 
 
 def _cmd_lava(args: argparse.Namespace) -> None:
@@ -1331,6 +1387,7 @@ def _add_all(sub) -> None:
     _add_simulate(sub)
     _add_emit_c(sub)
     _add_verify(sub)
+    _add_run(sub)
     _add_lava(sub)
     _add_mcu(sub)
     _add_demo(sub)

@@ -42,7 +42,8 @@ def own(tmp_path_factory):
 
 def _import_and_compile(own) -> None:
     """The user's steps: nir import with the cycle count, compile from the calibration file."""
-    assert main(["nir", "import", str(own / "mine.nir"), "--cycles", "5", "-o",
+    assert main(["nir", "import", str(own / "mine.nir"), "--convention", "snntorch",
+                 "--cycles", "5", "-o",
                  str(own / "mine.snn")]) == 0
     for target in ("loihi2", "cortex-m7"):
         assert main(["compile", str(own / "mine.snn"), "--target", target, "--calibration",

@@ -124,7 +124,8 @@ def test_options_are_never_silently_ignored(float_graph, tmp_path, capsys):
                  str(tmp_path / "x.snn")]) == 2
     assert main(["compile", SNN, "--calibrate-episodes", "3", "-o", str(tmp_path / "y.snn")]) == 2
     lines = [line for line in _error(capsys) if "error" in line]
-    assert "reset and reset_timing apply only to files without it" in lines[0]
+    assert "reset, reset_timing, convention, dt and discretization apply only to files " \
+        "without it" in lines[0]
     assert "unknown reset mode 'bogus'" in lines[1]
     assert "--calibrate-episodes applies to integer targets" in lines[2]
 

@@ -159,7 +159,8 @@ def test_snntorch_nir_export_imports_and_flies_the_same(tmp_path, build):
     nir.write(tmp_path / "snntorch.nir", export_to_nir(model, torch.randn(1, 6),
                                                       ignore_dims=[0]))
     with pytest.warns(NirAssumptionWarning, match="one-step delays closing recurrent loops"):
-        graph = import_nir(tmp_path / "snntorch.nir", cycles=20, reset="subtract")
+        graph = import_nir(tmp_path / "snntorch.nir", cycles=20, reset="subtract",
+                           convention="snntorch")
     x = np.random.default_rng(2).normal(0, 1.5, (40, 6))
     _, _, out = snntorch_run(build(), x, 20)
     np.testing.assert_allclose(numpy_ref.run(graph, x).outputs, out, atol=1e-5)

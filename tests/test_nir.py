@@ -51,12 +51,13 @@ def test_snntorch_convention_import_warns_about_assumptions(tmp_path):
     path = _snntorch_style_file(tmp_path / "snntorch.nir")
     with pytest.warns(NirAssumptionWarning, match="reset='subtract', reset_timing='delayed' "
                                                   r"\(snnTorch Leaky's defaults"):
-        graph = import_nir(path, cycles=5)
+        graph = import_nir(path, cycles=5, convention="snntorch")
     lif = graph.op("lif")
     assert lif.beta == pytest.approx(0.9, abs=1e-12) and lif.reset == "subtract"
     with pytest.warns(NirAssumptionWarning, match=r"reset='zero', reset_timing='delayed' "
                                                   r"\(as given\)"):
-        assert import_nir(path, cycles=5, reset="zero").op("lif").reset == "zero"
+        assert import_nir(path, cycles=5, reset="zero",
+                          convention="snntorch").op("lif").reset == "zero"
     assert graph.cycles == 5 and "rate" in graph.nodes()
 
 
@@ -113,12 +114,13 @@ def test_snntorch_exported_file_imports(tmp_path):
     nir.write(tmp_path / "snntorch.nir", export_to_nir(exportable, torch.randn(1, 6),
                                                       ignore_dims=[0]))
     with pytest.warns(NirAssumptionWarning, match="snnTorch Leaky's defaults"):
-        graph = import_nir(tmp_path / "snntorch.nir", cycles=4)  # snnTorch's defaults: subtract
+        graph = import_nir(tmp_path / "snntorch.nir", cycles=4,  # snnTorch's defaults
+                           convention="snntorch")
     assert len(graph.neuron_nodes()) == 2
     assert {graph.op(n).reset for n in graph.neuron_nodes()} == {"subtract"}
     with pytest.raises(SnnCompileError, match="does not say how many cycles make one control "
                                               r"step: give cycles \(nir import --cycles C\)"):
-        import_nir(tmp_path / "snntorch.nir")
+        import_nir(tmp_path / "snntorch.nir", convention="snntorch")
     from snncompile.lower import lower_sequential
 
     ours = lower_sequential(net, obs_size=6, cycles=4)
@@ -177,7 +179,10 @@ def test_nir_semantics_the_convention_cannot_express_are_refused(tmp_path):
     nir.write(path, nir.NIRGraph(nodes=nodes, edges=[("input", "fc"), ("fc", "lif"),
                                                      ("lif", "output")]))
     with pytest.raises(SnnCompileError, match="node 'lif': v_leak must be 0"):
-        import_nir(path, cycles=1)
+        import_nir(path, cycles=1, convention="snntorch")
+    with pytest.raises(SnnCompileError, match="node 'lif' v_leak 0.5: a non-zero leak potential "
+                                              "is not supported"):
+        import_nir(path)
 
 
 def test_numpy_scalar_fields_serialize(tmp_path):

@@ -482,8 +482,12 @@ class _Emitter:
                      f"scale_{n}[i]);\n")
 
     def output(self, node: str, op: ops.Output, group: list) -> None:
-        group.append(f"    for (int i = 0; i < {op.size}; i++) action[i] = "
-                     f"{self.value(self.g.source(node))}[i];\n")
+        """action <- the output's source; a neuron layer's value is its spikes (a network
+        with no readout outputs the spikes of its last cycle, as the executor does)."""
+        source = self.g.source(node)
+        value = f"spk_{_c_name(source)}" if self.g.op(source).traits.neurons else \
+            self.value(source)
+        group.append(f"    for (int i = 0; i < {op.size}; i++) action[i] = {value}[i];\n")
 
 
 def _single_precision_injection(op: ops.Quantize) -> bool:

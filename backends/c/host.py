@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from snncompile.backends.c.emit import RUNTIME_HEADER, emit_c
-from snncompile.backends.result import Activity, Result, check_record
+from snncompile.backends.result import Activity, Result, check_record, refuse_streams
 from snncompile.cbuild import build_library, cache_dir, compiler, first_error
 from snncompile.errors import SnnCompileError
 
@@ -122,6 +122,7 @@ def reference_name(graph) -> str:
 
 def run(graph, obs, record=()):
     """The registry's `c` runner."""
+    refuse_streams("c", obs)
     return _policy_for(id(graph), graph).run(obs, record)
 
 

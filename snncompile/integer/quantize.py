@@ -256,7 +256,15 @@ class _Builder:
 
     def neurons(self, name: str, op) -> None:
         if op.reset_timing != "delayed":
-            _fail(name, "integer LIFs implement the delayed reset only (snnTorch's default)")
+            if op.reset != "zero":
+                _fail(name, "integer LIFs implement the delayed reset only (snnTorch's "
+                            "default); an immediate reset is exact in integers only for the "
+                            "reset to zero")
+            # v[t+1] = beta * 0 + I either way: the same spikes and membranes, except the
+            # membrane of a spiking cycle itself (0 after an immediate reset)
+            self.notes.append(f"{name}: the immediate reset to zero runs as the delayed one "
+                              "(exact: the same spikes; the membrane of a spiking cycle reads "
+                              "before its reset)")
         if name not in self.scale:
             _fail(name, "integer targets take neuron layers fed by a Dense")
         reset = _reset_mode(name, op, self.profile, self.allow, self.notes)

@@ -9,6 +9,11 @@ delay lines take the cycle's values and the readouts accumulate their input (whe
 counts_readout(t): every cycle, except the chip's first ones in its extended hardware window).
 What a node computes is the hook evaluate(name, run). The delay lines (DelayLines) and the
 readouts' accumulation live here only.
+
+Executor.execute_stream(run, inputs, cycles, collect): a stream, one control step per input
+(a timestep of a NIR network, a control step of a stateful controller), every state and delay
+line carried from one step to the next; only the readouts restart counting at each step. The
+held-input inference of one observation is the one-step case on fresh state.
 """
 
 from __future__ import annotations
@@ -22,7 +27,8 @@ from snncompile.ir.schedule import schedule
 
 class DelayLines:
     """What each delayed source had in earlier cycles: its last `keep` values (Schedule.keep).
-    A read reaching before the control step's first cycle gives zeros(source)."""
+    A read reaching before the first cycle of the run (a control step, or a stream's first
+    step) gives zeros(source)."""
 
     def __init__(self, keep: dict[str, int], zeros: Callable):
         self.keep, self.zeros = keep, zeros
@@ -68,6 +74,22 @@ class Executor:
             if self.counts_readout(t):
                 self.accumulate_readouts(run)
         self.evaluate_all(self.plan.step, run)
+
+    def execute_stream(self, run: Run, inputs, cycles: int, collect: Callable) -> None:
+        """One control step per item of `inputs` on the carried state of `run`; after each,
+        collect(k, run) takes step k's values."""
+        source = self.graph.input_node()
+        for k, x in enumerate(inputs):
+            run.values[source] = x
+            if k:
+                self.restart_readouts(run)
+            self.execute(run, cycles)
+            collect(k, run)
+
+    def restart_readouts(self, run: Run) -> None:
+        """A new control step: each readout counts from zero again (its rate is per step)."""
+        for r in self.plan.readouts:
+            run.state[r]["sum"] = run.state[r]["sum"] * 0
 
     def evaluate_all(self, names, run: Run) -> None:
         for name in names:

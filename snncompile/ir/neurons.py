@@ -325,14 +325,17 @@ def _lif_to_nir(op: LIF, meta: dict, nir, tau, dt):
 
 
 def _lif_from_nir(importer, name: str, node) -> LIF:
-    threshold = importer.uniform(name, "v_threshold", node.v_threshold)
-    importer.convention(name, node, "tau" if hasattr(node, "tau") else None)
+    size, threshold = int(np.size(node.v_threshold)), \
+        importer.uniform(name, "v_threshold", node.v_threshold)
+    if importer.convention.stream:  # NIR's ODE, discretized (snncompile.ir.nir_conventions)
+        beta = importer.membrane(name, node)
+        return LIF(size, beta, threshold, *importer.stream_reset(name, node, "immediate"))
+    importer.convention_check(name, node, "tau" if hasattr(node, "tau") else None)
     beta = 1.0
     if hasattr(node, "tau"):  # snnTorch convention: tau = dt / (1 - beta), r = 1/(1 - beta)
         beta = 1.0 - importer.dt / importer.uniform(name, "tau", node.tau)
     importer.assumed.add(f"reset={importer.reset!r}, reset_timing={importer.reset_timing!r}")
-    return LIF(int(np.size(node.v_threshold)), beta, threshold, importer.reset,
-               importer.reset_timing)
+    return LIF(size, beta, threshold, importer.reset, importer.reset_timing)
 
 
 LIF_KIND = NeuronKind(
@@ -384,9 +387,15 @@ def _cuba_to_nir(op: CubaLIF, meta: dict, nir, tau, dt):
 
 
 def _cuba_from_nir(importer, name: str, node) -> CubaLIF:
+    size, threshold = int(np.size(node.v_threshold)), \
+        importer.uniform(name, "v_threshold", node.v_threshold)
+    if importer.convention.stream:  # NIR's ODEs, discretized (snncompile.ir.nir_conventions)
+        alpha, beta = importer.synaptic_membrane(name, node)
+        reset, _ = importer.stream_reset(name, node, "delayed")
+        return CubaLIF(size, alpha, beta, threshold, reset)
     if importer.reset_timing != "delayed":
         importer.refuse(name, "(CubaLIF): only the delayed reset is supported")
-    importer.convention(name, node, "tau_mem")
+    importer.convention_check(name, node, "tau_mem")
     tau_syn = importer.uniform(name, "tau_syn", node.tau_syn)
     w_in = importer.uniform(name, "w_in", node.w_in)
     if not np.isclose(w_in, tau_syn / importer.dt):
@@ -395,8 +404,7 @@ def _cuba_from_nir(importer, name: str, node) -> CubaLIF:
     alpha = 1.0 - importer.dt / tau_syn
     beta = 1.0 - importer.dt / importer.uniform(name, "tau_mem", node.tau_mem)
     importer.assumed.add(f"reset={importer.reset!r}, reset_timing='delayed'")
-    return CubaLIF(int(np.size(node.v_threshold)), alpha, beta,
-                   importer.uniform(name, "v_threshold", node.v_threshold), importer.reset)
+    return CubaLIF(size, alpha, beta, threshold, importer.reset)
 
 
 CUBA_KIND = NeuronKind(

@@ -22,6 +22,7 @@ import numpy as np
 
 from snncompile.atomic import atomic_path
 from snncompile.errors import SnnCompileError
+from snncompile.ir import nir_conventions as conventions
 from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 from snncompile.ir.lint import verify
@@ -126,9 +127,12 @@ def _node_meta(node) -> dict | None:
 class _Importer:
     """Turns NIR nodes into IR ops, remembering which semantics it had to assume."""
 
-    def __init__(self, path: Path, dt: float, reset: str, reset_timing: str):
-        self.path, self.dt, self.reset, self.reset_timing = path, dt, reset, reset_timing
+    def __init__(self, path: Path, convention, dt: float, discretization: str, reset: str,
+                 reset_timing: str):
+        self.path, self.convention, self.dt = path, convention, dt
+        self.discretization, self.reset, self.reset_timing = discretization, reset, reset_timing
         self.assumed: set[str] = set()
+        self.gains: dict[str, np.ndarray] = {}  # neuron node -> its input gain g, per neuron
 
     def op(self, name: str, node):
         meta = _node_meta(node)
@@ -172,7 +176,49 @@ class _Importer:
     def refuse(self, name: str, message: str):
         raise SnnCompileError(f"{self.path}: node {name!r} {message}")
 
-    def convention(self, name: str, node, tau_field: str | None) -> None:
+    def membrane(self, name: str, node) -> float:
+        """A LIF's or IF's beta (one per layer); its input gain joins self.gains."""
+        self.no_leak(name, node)
+        conv, size = self.convention, np.size(node.v_threshold)
+        r = _array(node.r, size) if conv.lif_uses_r else np.ones(size)
+        if hasattr(node, "tau"):
+            tau = _array(node.tau, size)
+            self.gains[name] = conventions.input_gain(tau, r, self.dt, self.discretization)
+            return self.uniform(name, "tau", conventions.leak(tau, self.dt, self.discretization))
+        self.gains[name] = r * self.dt if conv.if_uses_dt else r
+        return 1.0
+
+    def synaptic_membrane(self, name: str, node) -> tuple[float, float]:
+        """A CubaLIF's (alpha, beta); its input gain (membrane's r times synapse's w_in
+        gains) joins self.gains."""
+        if self.convention.cuba_current == "previous":
+            self.refuse(name, f"(CubaLIF): in {self.discretization} integration of NIR's ODEs "
+                              "the membrane reads the previous step's synaptic current, which "
+                              "snncompile's CubaLIF (this step's current) does not compute; "
+                              "--convention norse reads it as Norse does (this step's current)")
+        self.no_leak(name, node)
+        size, d = np.size(node.v_threshold), self.discretization
+        tau_syn, tau_mem = _array(node.tau_syn, size), _array(node.tau_mem, size)
+        self.gains[name] = conventions.input_gain(tau_mem, _array(node.r, size), self.dt, d) * \
+            conventions.input_gain(tau_syn, _array(node.w_in, size), self.dt, d)
+        return (self.uniform(name, "tau_syn", conventions.leak(tau_syn, self.dt, d)),
+                self.uniform(name, "tau_mem", conventions.leak(tau_mem, self.dt, d)))
+
+    def no_leak(self, name: str, node) -> None:
+        values = np.asarray(getattr(node, "v_leak", 0.0))
+        if np.any(values != 0):
+            self.refuse(name, f"v_leak {values.reshape(-1)[0]:g}: a non-zero leak potential is "
+                              "not supported (snncompile's neurons leak towards 0)")
+
+    def stream_reset(self, name: str, node, timing: str) -> tuple[str, str]:
+        """NIR's reset v <- v_reset, per layer: v_reset 0 is the reset "zero"."""
+        values = np.asarray(getattr(node, "v_reset", 0.0))
+        if np.any(values != 0):
+            self.refuse(name, f"v_reset {values.reshape(-1)[0]:g}: a non-zero reset potential "
+                              "is not supported (snncompile's neurons reset to 0)")
+        return "zero", timing
+
+    def convention_check(self, name: str, node, tau_field: str | None) -> None:
         """Refuse what the snnTorch convention cannot express: a leak or reset potential,
         or an input gain r other than tau / dt (1 for IF)."""
         for field in ("v_leak", "v_reset"):
@@ -188,6 +234,11 @@ class _Importer:
                                   f"({'tau / dt' if tau_field else 'IF'}: snnTorch's convention)")
 
 
+def _array(values, size: int) -> np.ndarray:
+    """A NIR field as one float64 value per neuron (a scalar broadcast)."""
+    return np.broadcast_to(np.asarray(values, dtype=np.float64).reshape(-1), (size,)).copy()
+
+
 def _uniform(path: Path, name: str, field: str, values) -> float:
     values = np.asarray(values, dtype=np.float64).reshape(-1)
     if not np.all(values == values[0]):
@@ -197,37 +248,79 @@ def _uniform(path: Path, name: str, field: str, values) -> float:
 
 
 def import_nir(path: str | Path, cycles: int | None = None, reset: str | None = None,
-               reset_timing: str | None = None) -> Graph:
+               reset_timing: str | None = None, convention: str | None = None,
+               dt: float | None = None, discretization: str | None = None) -> Graph:
     """Read a NIR file into a verified graph.
 
-    Files written by export_nir come back exactly. A file without that metadata (e.g. from
-    snnTorch's export_to_nir) is read in snnTorch's convention: dt = 1e-4, snnTorch Leaky's
-    defaults for what NIR cannot say (reset_mechanism "subtract", reset_delay=True: reset
-    "subtract", reset_timing "delayed"; `reset` / `reset_timing` override them), a rate readout
-    after the last neuron layer, a one-step delay closing each recurrent loop; a
-    NirAssumptionWarning lists what was assumed. Such a file does not say how many cycles make
-    one control step: a spiking one needs `cycles`."""
+    Files written by export_nir come back exactly. A file without that metadata is read in a
+    named convention (snncompile.ir.nir_conventions; default "nir", NIR's own semantics):
+    "nir" and "norse" discretize the ODEs with time step `dt` (`discretization` "euler" or
+    "exact"), reset each layer to its v_reset and run one timestep per input (a stream:
+    backends take (B, T, in)); "snntorch" reads snnTorch's export (dt = 1e-4) with snnTorch
+    Leaky's defaults for what NIR cannot say (reset "subtract", reset_timing "delayed";
+    `reset` / `reset_timing` override them), a rate readout after the last neuron layer and
+    `cycles` held cycles per control step. Recurrent loops get a one-step delay on the edge
+    from the neuron into the loop's weights. A NirAssumptionWarning states what was assumed."""
     path = Path(path)
     nir_graph = _read(path)
     graph_meta = json.loads((nir_graph.metadata or {}).get(META_KEY, "null") or "null")
-    if graph_meta is not None and (reset or reset_timing):
-        raise SnnCompileError(f"{path}: states its own reset semantics (snncompile metadata); "
-                              "reset and reset_timing apply only to files without it")
+    if graph_meta is not None:
+        _refuse_options_for_own_file(path, reset, reset_timing, convention, dt, discretization)
+        return verify(_build(nir_graph, path, _Importer(path, conventions.SNNTORCH,
+                                                         graph_meta["dt"], "euler", None,
+                                                         None), graph_meta, cycles))
+    conv = _convention(path, convention)
     spiking = _has_neurons(nir_graph)
-    if graph_meta is None and spiking and cycles is None:
-        raise SnnCompileError(f"{path}: no snncompile metadata, so the file does not say how "
-                              "many cycles make one control step: give cycles (nir import "
-                              "--cycles C)")
-    importer = _Importer(path, graph_meta["dt"] if graph_meta else NIR_DT,
+    _check_options(path, conv, spiking, cycles, reset, reset_timing, dt, discretization)
+    importer = _Importer(path, conv, float(dt or conv.dt), discretization or conv.discretization,
                          reset or SNNTORCH_RESET, reset_timing or "delayed")
-    graph = _build(nir_graph, path, importer, graph_meta, cycles)
-    if graph_meta is None:
-        warnings.warn(f"{path}: no snncompile metadata; {_assumptions(importer, reset, spiking)}"
-                      f", cycles={graph.cycles}", NirAssumptionWarning, stacklevel=2)
+    graph = _build(nir_graph, path, importer, None, cycles)
+    warnings.warn(f"{path}: no snncompile metadata; {_assumptions(importer, reset, spiking)}"
+                  f", cycles={graph.cycles}", NirAssumptionWarning, stacklevel=2)
     return verify(graph)
 
 
 SNNTORCH_RESET = "subtract"  # snnTorch Leaky / Synaptic default reset_mechanism
+
+
+def _convention(path: Path, name: str | None):
+    if name is None:
+        return conventions.NIR
+    if name not in conventions.CONVENTIONS:
+        raise SnnCompileError(f"{path}: unknown convention {name!r}; known: "
+                              f"{', '.join(conventions.CONVENTIONS)}")
+    return conventions.CONVENTIONS[name]
+
+
+def _refuse_options_for_own_file(path: Path, *given) -> None:
+    if any(value is not None for value in given):
+        raise SnnCompileError(f"{path}: states its own semantics (snncompile metadata); reset, "
+                              "reset_timing, convention, dt and discretization apply only to "
+                              "files without it")
+
+
+def _check_options(path: Path, conv, spiking: bool, cycles, reset, reset_timing, dt,
+                   discretization) -> None:
+    """Refuse options the convention does not take, so that none is silently ignored."""
+    if conv.stream and (reset or reset_timing):
+        raise SnnCompileError(f"{path}: convention {conv.name!r} resets each layer to its own "
+                              "v_reset; reset and reset_timing apply to the snntorch convention")
+    if conv.stream and cycles not in (None, 1):
+        raise SnnCompileError(f"{path}: convention {conv.name!r} runs one timestep per input "
+                              f"(give (B, T, in) streams), not {cycles} held cycles; cycles "
+                              "apply to the snntorch convention")
+    if not conv.stream and spiking and cycles is None:
+        raise SnnCompileError(f"{path}: the snntorch convention does not say how many cycles "
+                              "make one control step: give cycles (nir import --cycles C)")
+    if discretization is not None and discretization not in conventions.DISCRETIZATIONS:
+        raise SnnCompileError(f"{path}: unknown discretization {discretization!r}; known: "
+                              f"{', '.join(conventions.DISCRETIZATIONS)}")
+    if not conv.stream and (dt is not None or discretization not in (None, "euler")):
+        raise SnnCompileError(f"{path}: the snntorch convention fixes dt = 1e-4 and forward "
+                              "Euler (snnTorch's exporter); dt and discretization apply to the "
+                              "nir and norse conventions")
+    if dt is not None and not (np.isfinite(dt) and dt > 0):
+        raise SnnCompileError(f"{path}: dt must be a positive time step in seconds, got {dt}")
 
 
 def _has_neurons(nir_graph) -> bool:
@@ -239,13 +332,19 @@ def _has_neurons(nir_graph) -> bool:
 
 def _assumptions(importer, reset: str | None, spiking: bool) -> str:
     """What a file without metadata was read as, in words."""
+    conv = importer.convention
     if not spiking:
         return f"assumed dt={importer.dt}; no neuron layers (a non-spiking network)"
+    said = conventions.describe(conv, importer.dt, importer.discretization)
+    if conv.stream:
+        return (f"{said}; each layer resets to its v_reset (0: reset 'zero'), input gains "
+                "folded into the weights feeding each layer, one-step delays closing recurrent "
+                "loops")
     taken = "as given" if reset else "snnTorch Leaky's defaults reset_mechanism='subtract', " \
         "reset_delay=True; a file for snnTorch's import_from_nir, which builds reset to zero, " \
         "needs reset='zero'"
-    return (f"assumed dt={importer.dt}, {', '.join(sorted(importer.assumed))} ({taken}), a "
-            "rate readout after the last neuron layer, one-step delays closing recurrent loops")
+    return (f"{said}; {', '.join(sorted(importer.assumed))} ({taken}), a rate readout after "
+            "the last neuron layer, one-step delays closing recurrent loops")
 
 
 def _read(path: Path):
@@ -264,7 +363,10 @@ def _read(path: Path):
 
 def _build(nir_graph, path: Path, importer: _Importer, graph_meta, cycles) -> Graph:
     if graph_meta is None:  # cycles checked by import_nir (1 for a non-spiking network)
-        attrs = {"cycles": int(cycles or 1), "source": {"kind": "nir", "file": path.name}}
+        conv = importer.convention
+        attrs = {"cycles": int(cycles or 1), "source": {
+            "kind": "nir", "file": path.name, "convention": conv.name, "dt": importer.dt,
+            "discretization": importer.discretization}}
     else:
         attrs = dict(graph_meta["attrs"], **({"cycles": int(cycles)} if cycles else {}))
     graph, names = Graph(attrs), {}
@@ -279,7 +381,31 @@ def _build(nir_graph, path: Path, importer: _Importer, graph_meta, cycles) -> Gr
     for target, inputs in _inputs(nir_graph, names).items():
         for source, delay in inputs:
             graph.connect(source, target, delay)
-    return graph if graph_meta is not None else _with_readout(graph)
+    if graph_meta is not None:
+        return graph
+    graph = _fold_gains(graph, importer)
+    return graph if importer.convention.stream else _with_readout(graph)
+
+
+def _fold_gains(graph: Graph, importer: _Importer) -> Graph:
+    """Each neuron layer's input gain g into the Dense feeding it (W <- g W, b <- g b): the
+    Dense must feed that layer only. Gains of exactly 1 leave the graph as it is."""
+    scaled = {}
+    for neuron, gain in importer.gains.items():
+        if np.all(gain == 1.0):
+            continue
+        for source in graph.inputs(neuron):
+            if not isinstance(graph.op(source), ops.Dense) or graph.consumers(source) != [neuron]:
+                importer.refuse(neuron, f"has input gain {gain.reshape(-1)[0]:g} (dt r / tau) "
+                                        f"but its input {source!r} is not a Dense feeding it "
+                                        "alone, so the gain has no weights to go into")
+            scaled[source] = gain
+
+    def fold(name: str, op):
+        g = scaled.get(name)
+        return op if g is None else ops.Dense(op.weight * g[:, None], op.bias * g)
+
+    return graph.map_ops(fold)
 
 
 def _inputs(nir_graph, names: dict) -> dict[str, list]:
@@ -289,24 +415,38 @@ def _inputs(nir_graph, names: dict) -> dict[str, list]:
     if all(m is not None and "inputs" in m for m in metas.values()):
         return {t: [(i["node"], int(i["delay"])) for i in m["inputs"]] for t, m in metas.items()}
     edges = [(names[u], names[v]) for u, v in nir_graph.edges]
-    back = _back_edges(nir_graph, names, edges)
+    loop_of = _loops(edges)
+    back = _back_edges(nir_graph, names, edges, loop_of)
     found: dict[str, list] = {}
     for u, v in edges:
         found.setdefault(v, []).append((u, 1 if (u, v) in back else 0))
-    return found
+
+    def recurrent(target: str, source: str) -> bool:
+        return target in loop_of and loop_of.get(source) == loop_of[target]
+
+    # a node's inputs from outside its loop first, then those closing it (the file's order
+    # says nothing: the Braille files list the recurrent input of lif1 before fc1)
+    return {v: sorted(inputs, key=lambda item: recurrent(v, item[0]))
+            for v, inputs in found.items()}
 
 
-def _back_edges(nir_graph, names: dict, edges: list) -> set:
+def _loops(edges: list) -> dict:
+    """Node -> the index of the loop (strongly connected group of 2+ nodes) it is on."""
+    import networkx as nx
+
+    loop_of = {}
+    for k, group in enumerate(nx.strongly_connected_components(nx.DiGraph(edges))):
+        loop_of.update({n: k for n in group} if len(group) > 1 else {})
+    return loop_of
+
+
+def _back_edges(nir_graph, names: dict, edges: list, loop_of: dict) -> set:
     """Edges from a neuron layer to a non-neuron node on a common loop: the loop's one-step
     delay (a neuron feeding a neuron directly has no weights to delay)."""
-    import networkx as nx
     import nir
 
     neurons = {names[n] for n, node in nir_graph.nodes.items()
                if isinstance(node, _neuron_types(nir))}
-    loop_of = {}
-    for k, group in enumerate(nx.strongly_connected_components(nx.DiGraph(edges))):
-        loop_of.update({n: k for n in group} if len(group) > 1 else {})
     return {(u, v) for u, v in edges if u in neurons and v not in neurons
             and u in loop_of and loop_of.get(v) == loop_of[u]}
 

@@ -1,0 +1,84 @@
+"""How a NIR file's continuous-time neurons become snncompile's discrete ops, per framework.
+
+NIR states neurons as ODEs and carries no time step, integrator or reset mode (NIR,
+nir/ir/neuron.py):
+    LIF:     tau dv/dt = (v_leak - v) + r I;  spike when v > v_threshold, then v <- v_reset
+    IF:      dv/dt = r I;  spike and reset as LIF
+    CubaLIF: tau_syn dI/dt = -I + w_in S;  tau_mem dv/dt = (v_leak - v) + r I;  as LIF
+Each framework discretizes them its own way. A Convention says, with its source, how: the
+time step it assumes, the integrator, how it applies r and w_in, and whether the network runs
+one timestep per input (a stream) or is rate-decoded over C cycles with held input
+(snnTorch's policies). One timestep of the file is one cycle of the graph.
+
+The discrete forms below are exactly snncompile's LIF and CubaLIF ops
+(v[t] = beta v[t-1] + I[t]; CubaLIF: i[t] = alpha i[t-1] + I[t], v[t] = beta v[t-1] + i[t])
+with a per-neuron input gain g folded into the weights that feed the neuron (I = g W x):
+- "euler" (NIR's reference implementations, Norse's LIFBox): beta = 1 - dt/tau,
+  g = r dt/tau; IF: beta = 1, g = r dt.
+- "exact" (the exact solution for an input held over the step): beta = exp(-dt/tau),
+  g = r (1 - exp(-dt/tau)); IF as euler.
+A reset to v_reset = 0 is snncompile's reset "zero" ("immediate" for LIF: the membrane of a
+spiking step is 0, as NIR sets it; CubaLIF's delayed zero reset gives the same spikes and the
+same membranes except in the spiking step itself, where NIR already shows v_reset).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+DISCRETIZATIONS = ("euler", "exact")
+
+
+@dataclass(frozen=True)
+class Convention:
+    """One framework's reading of a NIR file (see the module docstring)."""
+
+    name: str
+    source: str  # where the convention is read from
+    dt: float  # the time step assumed when the user gives none
+    discretization: str  # "euler" or "exact" (default; the user may choose)
+    lif_uses_r: bool  # False: the framework ignores a LIF's or IF's r (Norse)
+    if_uses_dt: bool  # IF: v += r dt I (NIR's ODE) or v += I (Norse's IAF)
+    cuba_current: str  # CubaLIF's membrane reads "updated" (this step's) or "previous" current
+    stream: bool  # one timestep per input (True) or rate-decoded held input over C cycles
+    dt_note: str = ""
+
+
+NIR = Convention(
+    name="nir", source="NIR's ODEs (nir/ir/neuron.py), forward Euler as NIR's reference "
+    "implementations (paper/03_rnn/extras/debug_CubaLIF/nir_reference_impl.py)",
+    dt=1e-4, discretization="euler", lif_uses_r=True, if_uses_dt=True, cuba_current="previous",
+    stream=True, dt_note="the NIR paper's time step")
+NORSE = Convention(
+    name="norse", source="Norse's from_nir (norse/torch/utils/import_nir.py: LIFBoxCell, "
+    "IAFCell; a CubaLIF as w_in x -> LIBox synapse -> r I -> LIFBox, reset_value)",
+    dt=1e-3, discretization="euler", lif_uses_r=False, if_uses_dt=False, cuba_current="updated",
+    stream=True, dt_note="Norse's from_nir default; the NIR paper's files use 1e-4")
+SNNTORCH = Convention(
+    name="snntorch", source="snnTorch's export_to_nir (dt = 1e-4, tau = dt / (1 - beta), "
+    "r = tau / dt) read with snnTorch Leaky's defaults", dt=1e-4, discretization="euler",
+    lif_uses_r=True, if_uses_dt=False, cuba_current="updated", stream=False,
+    dt_note="snnTorch's export time step")
+CONVENTIONS = {c.name: c for c in (NIR, NORSE, SNNTORCH)}
+
+
+def leak(tau: np.ndarray, dt: float, discretization: str) -> np.ndarray:
+    """The per-step decay of a state with time constant tau."""
+    return np.exp(-dt / tau) if discretization == "exact" else 1.0 - dt / tau
+
+
+def input_gain(tau: np.ndarray, r: np.ndarray, dt: float, discretization: str) -> np.ndarray:
+    """g with v[t] = beta v[t-1] + g I[t] for tau dv/dt = -v + r I."""
+    return r * (1.0 - leak(tau, dt, discretization))
+
+
+def describe(convention: Convention, dt: float, discretization: str) -> str:
+    """The assumptions of an import, in words (printed once)."""
+    stated = f"dt={dt:g}" + (f" ({convention.dt_note})" if dt == convention.dt and
+                             convention.dt_note else "")
+    run = "one timestep per input (a stream: state carried)" if convention.stream else \
+        "held input rate-decoded over the C cycles"
+    return (f"convention {convention.name!r} ({convention.source}): {stated}, {discretization} "
+            f"integration, {run}")

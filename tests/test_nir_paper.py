@@ -1,0 +1,114 @@
+"""The NIR paper's networks (tests/nir_paper, from github neuromorphs/NIR paper/) against
+the paper's published traces: outside oracles, not this project's numbers."""
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("nir", reason="needs the nir package")
+
+from snncompile import api, backends  # noqa: E402
+from snncompile.errors import SnnCompileError  # noqa: E402
+from snncompile.ir.nir_io import NirAssumptionWarning, import_nir  # noqa: E402
+
+PAPER = Path(__file__).parent / "nir_paper"
+INTEGER_TARGETS = ("loihi1", "loihi2", "cortex-m7", "spinnaker2")
+
+
+def _trace(name: str) -> np.ndarray:
+    """A platform's csv: columns input, v, spike, one row per timestep."""
+    return np.loadtxt(PAPER / f"lif_{name}.csv", delimiter=",")
+
+
+def _lif(**options):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NirAssumptionWarning)
+        return import_nir(PAPER / "lif_norse.nir", **options)
+
+
+def _spike_steps(outputs: np.ndarray) -> list:
+    return np.nonzero(outputs[0, :, 0])[0].tolist()
+
+
+def test_lif_norse_spikes_when_the_exact_solution_does_and_follows_norses_membrane():
+    exact, norse = _trace("exact"), _trace("norse")
+    stream = exact[None, :, :1]
+    result = backends.run("numpy", _lif(), stream, record=("spikes", "membranes"))
+    assert _spike_steps(result.outputs) == np.nonzero(exact[:, 2])[0].tolist() \
+        == [460, 510, 710, 760]
+    # Norse's trace is the same forward Euler, written in float32
+    np.testing.assert_allclose(result.membranes["1"][:, 0, 0], norse[:, 1], rtol=0, atol=1e-6)
+
+
+def test_the_exact_discretization_also_spikes_with_the_exact_solution():
+    stream = _trace("exact")[None, :, :1]
+    outputs = backends.run("numpy", _lif(discretization="exact"), stream).outputs
+    assert _spike_steps(outputs) == [460, 510, 710, 760]
+
+
+def test_lif_norse_on_every_integer_target_spikes_within_a_timestep_of_numpy():
+    stream = _trace("exact")[None, :, :1]
+    graph = _lif()
+    float_steps = np.array(_spike_steps(backends.run("numpy", graph, stream).outputs))
+    found = {}
+    for target in INTEGER_TARGETS:
+        int_graph, _ = api.compile_graph(graph, target, stream[0])
+        steps = np.array(_spike_steps(backends.run("numpy-int", int_graph, stream).outputs))
+        assert len(steps) == len(float_steps) and np.all(np.abs(steps - float_steps) <= 1), target
+        found[target] = steps.tolist()
+    assert len({tuple(v) for v in found.values()}) == 1  # the integer targets agree
+
+
+def test_the_norse_convention_needs_the_papers_dt_to_compute_the_papers_neuron():
+    """Norse's from_nir defaults to dt = 1e-3: the neuron then leaks 10x faster per step and
+    spikes elsewhere, as Norse itself would compute it without dt=1e-4."""
+    stream = _trace("exact")[None, :, :1]
+    at_paper_dt = backends.run("numpy", _lif(convention="norse", dt=1e-4), stream).outputs
+    assert _spike_steps(at_paper_dt) == [460, 510, 710, 760]
+    at_norse_default = _lif(convention="norse")
+    assert at_norse_default.op("1").beta == pytest.approx(1 - 1e-3 * 400)
+
+
+def test_an_import_states_its_convention_once():
+    with pytest.warns(NirAssumptionWarning) as caught:
+        import_nir(PAPER / "lif_norse.nir")
+    (warning,) = caught
+    text = str(warning.message)
+    assert "convention 'nir'" in text and "dt=0.0001 (the NIR paper's time step)" in text
+    assert "euler integration" in text and "resets to its v_reset" in text
+
+
+@pytest.mark.parametrize("options, message", [
+    (dict(cycles=5), "runs one timestep per input"),
+    (dict(reset="subtract"), "resets each layer to its own v_reset"),
+    (dict(convention="sinabs"), "unknown convention 'sinabs'"),
+    (dict(discretization="rk4"), "unknown discretization 'rk4'"),
+    (dict(dt=-1.0), "dt must be a positive time step"),
+    (dict(convention="snntorch", cycles=4, dt=1e-3), "the snntorch convention fixes dt"),
+])
+def test_options_a_convention_does_not_take_are_refused(options, message):
+    with pytest.raises(SnnCompileError, match=message):
+        _lif(**options)
+
+
+def test_braille_cubalif_is_refused_in_nirs_forward_euler_and_imported_as_norse_reads_it():
+    """NIR's forward Euler (its reference implementation) feeds the membrane the previous
+    step's synaptic current, which snncompile's CubaLIF does not compute: refused, never
+    approximated. Norse's from_nir feeds it this step's current: imported, the recurrent
+    file's edge order notwithstanding (the feed-forward input comes first)."""
+    path = PAPER / "braille_noDelay_bias_zero.nir"
+    with pytest.raises(SnnCompileError, match="node 'lif1.lif' \\(CubaLIF\\): in euler "
+                                              "integration of NIR's ODEs the membrane reads"):
+        import_nir(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NirAssumptionWarning)
+        graph = import_nir(path, convention="norse", dt=1e-4)
+    assert [(e.source, e.delay) for e in graph.input_edges("lif1.lif")] == \
+        [("fc1", 0), ("lif1.w_rec", 0)]
+    assert graph.input_edges("lif1.w_rec")[0].delay == 1
+    assert {graph.op(n).reset for n in graph.neuron_nodes()} == {"zero"}
+    stream = np.random.default_rng(0).uniform(0, 1, (2, 256, 12)) < 0.1
+    outputs = backends.run("numpy", graph, stream.astype(float)).outputs
+    assert outputs.shape == (2, 256, 7)

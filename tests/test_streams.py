@@ -1,0 +1,123 @@
+"""Streams: a graph over (B, T, in) inputs with every state carried from one timestep to the
+next. Oracles: trajectories computed by hand, and the held-input inference of one step."""
+
+import json
+
+import numpy as np
+import pytest
+
+from snncompile import api, backends
+from snncompile.backends import numpy_ref
+from snncompile.cli import main
+from snncompile.errors import SnnCompileError
+from snncompile.ir import ops
+from snncompile.ir.graph import Graph
+from tests.graphs import small_snn
+
+
+def _one_lif(cycles=1, readout=False, reset="zero", timing="immediate") -> Graph:
+    """x -> Dense(1x1, weight 1) -> LIF(beta 0.5, threshold 1) -> output."""
+    graph = Graph({"cycles": cycles})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.Dense(np.ones((1, 1)), np.zeros(1)), "x")
+    graph.add("lif", ops.LIF(1, 0.5, 1.0, reset, timing), "fc")
+    last = graph.add("rate", ops.RateReadout(1), "lif") if readout else "lif"
+    graph.add("y", ops.Output(1), last)
+    return graph
+
+
+def test_a_stream_carries_the_membrane_from_one_timestep_to_the_next():
+    """By hand, v[t] = 0.5 v[t-1] + x[t], spike when v > 1, then v = 0:
+    x = 0.8, 0.8, 0, 1.2, 0.3  ->  v = 0.8, 1.2 (spike, 0), 0, 1.2 (spike, 0), 0.3."""
+    stream = np.array([0.8, 0.8, 0.0, 1.2, 0.3])[None, :, None]
+    result = numpy_ref.run(_one_lif(), stream, membranes=True)
+    assert result.outputs.shape == (1, 5, 1)
+    assert result.outputs[0, :, 0].tolist() == [0, 1, 0, 1, 0]
+    np.testing.assert_allclose(result.membranes["lif"][:, 0, 0], [0.8, 0, 0, 0, 0.3])
+    # each timestep alone, on fresh state, never reaches the threshold at 0.8
+    assert numpy_ref.run(_one_lif(), stream[0]).outputs[:, 0].tolist() == [0, 0, 0, 1, 0]
+
+
+def test_the_rate_readout_restarts_at_every_control_step_while_the_membrane_carries():
+    """C = 2 cycles per control step, input held within a step. By hand (delayed subtract
+    reset, v[t] = 0.5 v[t-1] + x - s[t-1]):
+    step 1, x = 0.7: v = 0.7, 0.35 + 0.7 = 1.05 (spike)                  -> rate 1/2
+    step 2, x = 0.2: v = 0.525 + 0.2 - 1 = -0.275, -0.1375 + 0.2 = 0.0625 -> rate 0
+    step 3, x = 1.0: v = 1.03125 (spike), 0.515625 + 1 - 1 = 0.515625    -> rate 1/2"""
+    graph = _one_lif(cycles=2, readout=True, reset="subtract", timing="delayed")
+    stream = np.array([0.7, 0.2, 1.0])[None, :, None]
+    result = numpy_ref.run(graph, stream, membranes=True)
+    assert result.outputs[0, :, 0].tolist() == [0.5, 0.0, 0.5]
+    np.testing.assert_allclose(result.membranes["lif"][:, 0, 0],
+                               [0.7, 1.05, -0.275, 0.0625, 1.03125, 0.515625])
+
+
+def test_held_inference_is_the_one_step_stream_bit_for_bit():
+    graph = small_snn(cycles=5)
+    obs = np.random.default_rng(0).standard_normal((40, 6))
+    held = backends.run("numpy", graph, obs)
+    stream = backends.run("numpy", graph, obs[:, None, :])
+    assert np.array_equal(held.outputs, stream.outputs[:, 0])
+
+
+def test_every_numpy_backend_and_the_integer_graph_take_streams():
+    graph = _one_lif()
+    stream = np.random.default_rng(1).uniform(0, 1, (3, 50, 1))
+    float_out = {name: backends.run(name, graph, stream).outputs
+                 for name in ("numpy", "numpy-f32", "numpy-f32-seq")}
+    assert all(out.shape == (3, 50, 1) for out in float_out.values())
+    int_graph, _ = api.compile_graph(graph, "loihi2", stream.reshape(-1, 1))
+    int_out = backends.run("numpy-int", int_graph, stream).outputs
+    assert int_out.shape == (3, 50, 1) and 0 < int_out.sum() < 150
+    # the integer graph spikes within one timestep of the float one, spike by spike
+    for row in range(3):
+        ours = np.nonzero(float_out["numpy"][row, :, 0])[0]
+        theirs = np.nonzero(int_out[row, :, 0])[0]
+        assert len(ours) == len(theirs) and np.all(np.abs(ours - theirs) <= 1)
+
+
+def test_backends_without_streams_refuse_them_in_one_line():
+    calibration = np.random.default_rng(2).uniform(0, 1, (200, 1))
+    int_graph, _ = api.compile_graph(_one_lif(), "loihi2", calibration)
+    for name in ("loihi", "c"):
+        with pytest.raises(SnnCompileError, match=f"backend {name} runs \\(B, in\\) observations"):
+            backends.run(name, int_graph, np.zeros((1, 5, 1)))
+
+
+@pytest.mark.parametrize("shape", [(3, 256, 2), (4,), (2, 3, 4, 1), (0, 1)])
+def test_inputs_of_the_wrong_shape_are_named(shape):
+    with pytest.raises(SnnCompileError, match=r"the graph's input node 'x' takes 1 values: "
+                                              r"give \(B, 1\) observations or \(B, T, 1\)"):
+        backends.run("numpy", _one_lif(), np.zeros(shape))
+
+
+def test_run_writes_the_outputs_of_any_graph(tmp_path, capsys):
+    from snncompile.ir import serialize
+
+    graph = serialize.save(_one_lif(), tmp_path / "g.snn")
+    np.save(tmp_path / "x.npy", np.array([0.8, 0.8, 0.0, 1.2, 0.3])[None, :, None])
+    assert main(["run", str(graph), "--input", str(tmp_path / "x.npy"), "-o",
+                 str(tmp_path / "y.npy"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["outputs_shape"] == [1, 5, 1] and summary["stream"]
+    assert summary["spikes"] == {"lif": 2}
+    assert np.load(tmp_path / "y.npy")[0, :, 0].tolist() == [0, 1, 0, 1, 0]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--input", "{d}/missing.npy", "-o", "{d}/y.npy"], "--input {d}/missing.npy: no such file"),
+    (["--input", "{d}/wide.npy", "-o", "{d}/y.npy"], "input of shape (1, 5, 3)"),
+    (["--input", "{d}/x.npy", "-o", "{d}/y.txt"], "name it .npy"),
+    (["--input", "{d}/x.npy", "-o", "{d}/x.npy"], "would overwrite the input"),
+])
+def test_run_refuses_bad_input_in_one_line_and_writes_nothing(tmp_path, capsys, args, message):
+    from snncompile.ir import serialize
+
+    graph = serialize.save(_one_lif(), tmp_path / "g.snn")
+    np.save(tmp_path / "x.npy", np.zeros((1, 5, 1)))
+    np.save(tmp_path / "wide.npy", np.zeros((1, 5, 3)))
+    argv = ["run", str(graph)] + [a.format(d=tmp_path) for a in args]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message.format(d=tmp_path) in err[0]
+    assert not (tmp_path / "y.npy").exists() and not (tmp_path / "y.txt").exists()
