@@ -17,6 +17,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q torch==2.13.0
 	$(PY) -m pip install -q -e '.[test]'
+	# Norse (an outside oracle of tests/test_nir_paper.py) without its dependencies: they would
+	# replace the CPU torch pin with a CUDA build
+	$(PY) -m pip install -q --no-deps norse==1.1.0
 	touch $(STAMP)
 
 .venv-lava/.installed:

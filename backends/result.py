@@ -51,22 +51,9 @@ def check_inputs(graph, inputs) -> np.ndarray:
         raise SnnCompileError(f"input of shape {x.shape}: the graph's input node {name!r} takes "
                               f"{size} values: give (B, {size}) observations or (B, T, {size}) "
                               "streams")
-    if not np.issubdtype(x.dtype, np.number) or not np.all(np.isfinite(x)):
-        raise SnnCompileError(f"input of shape {x.shape}: values must be finite numbers")
+    if x.dtype.kind not in "fiub":  # NaN and +-inf are inputs too (fixedpoint.inject)
+        raise SnnCompileError(f"input of shape {x.shape}: holds {x.dtype} values, not numbers")
     return x
-
-
-STREAM_BACKENDS = ("numpy", "numpy-f32", "numpy-f32-seq", "numpy-int")
-
-
-def refuse_streams(backend: str, inputs) -> None:
-    """A backend that runs one control step on fresh state names what it cannot run."""
-    from snncompile.errors import SnnCompileError
-
-    if np.ndim(inputs) == 3:
-        raise SnnCompileError(f"backend {backend} runs (B, in) observations on fresh state; "
-                              f"streams (B, T, in) with state carried run on "
-                              f"{', '.join(STREAM_BACKENDS)} so far")
 
 
 def check_record(record) -> tuple[str, ...]:

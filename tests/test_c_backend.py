@@ -230,22 +230,6 @@ def test_host_library_matches_the_reference_on_random_graphs(seed):
     assert HostPolicy(graph).step_batch(obs).tobytes() == ref.tobytes()
 
 
-def test_a_delay_the_emitter_cannot_express_is_refused():
-    from snncompile.ir import ops
-    from snncompile.ir.graph import Graph
-
-    graph = Graph({"cycles": 4})
-    graph.add("x", ops.Input(1))
-    graph.add("fc", ops.Dense(np.ones((1, 1)), np.zeros(1)), "x")
-    graph.add("lif1", ops.LIF(1, 0.5, 1.0), "fc")
-    graph.add("fc2", ops.Dense(np.ones((1, 1)), np.zeros(1)), "lif1")
-    graph.add("lif2", ops.LIF(1, 0.5, 1.0), [("fc2", 2)])
-    graph.add("rate", ops.RateReadout(1), "lif2")
-    graph.add("y", ops.Output(1), "rate")
-    with pytest.raises(SnnCompileError, match="delays only on the spike edges into synapses"):
-        emit_c(graph, np.zeros((0, 1)), np.zeros((0, 1)))
-
-
 def test_an_op_the_emitter_lacks_is_named():
     from dataclasses import dataclass
 

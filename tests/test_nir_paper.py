@@ -105,10 +105,78 @@ def test_braille_cubalif_is_refused_in_nirs_forward_euler_and_imported_as_norse_
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NirAssumptionWarning)
         graph = import_nir(path, convention="norse", dt=1e-4)
+    # the loop's weights have a bias: their previous output closes it (nirtorch's executor)
     assert [(e.source, e.delay) for e in graph.input_edges("lif1.lif")] == \
-        [("fc1", 0), ("lif1.w_rec", 0)]
-    assert graph.input_edges("lif1.w_rec")[0].delay == 1
+        [("fc1", 0), ("lif1.w_rec", 1)]
+    assert graph.input_edges("lif1.w_rec")[0].delay == 0
     assert {graph.op(n).reset for n in graph.neuron_nodes()} == {"zero"}
     stream = np.random.default_rng(0).uniform(0, 1, (2, 256, 12)) < 0.1
     outputs = backends.run("numpy", graph, stream.astype(float)).outputs
     assert outputs.shape == (2, 256, 7)
+
+
+def _braille(name: str):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NirAssumptionWarning)
+        return import_nir(PAPER / f"{name}.nir", convention="norse", dt=1e-4)
+
+
+def _braille_streams(count: int = 20, seed: int = 0) -> np.ndarray:
+    """Seeded spike streams of the Braille input's shape: 12 taxels x 256 timesteps."""
+    return (np.random.default_rng(seed).uniform(0, 1, (count, 256, 12)) < 0.1).astype(float)
+
+
+@pytest.mark.parametrize("target", ["loihi1", "loihi2", "cortex-m7"])
+def test_braille_zero_reset_compiles_and_every_integer_backend_agrees_bit_for_bit(target):
+    """numpy-int (the integer semantics' definition) is the reference: the chip model in both
+    engines and the emitted C equal it on every output of every timestep."""
+    from snncompile.backends.loihi.sim import Simulator
+
+    streams = _braille_streams()
+    graph = _braille("braille_noDelay_bias_zero")
+    int_graph, _ = api.compile_graph(graph, target, streams.reshape(-1, 12))
+    reference = backends.run("numpy-int", int_graph, streams).outputs
+    assert reference.shape == (20, 256, 7) and 0.01 < reference.mean() < 0.9
+    assert np.array_equal(backends.run("c", int_graph, streams).outputs, reference)
+    if target != "cortex-m7":
+        sim = Simulator(int_graph, target)
+        for engine in ("kernel", "model"):
+            assert np.array_equal(sim.run(streams, (), engine=engine).outputs, reference)
+
+
+def _norse_run(name: str, streams: np.ndarray) -> dict:
+    """Norse's own run of the file (norse.torch.from_nir, dt = 1e-4, its default reset to
+    v_reset), timestep by timestep: outputs, lif1's spikes and its membrane after reset."""
+    import nir
+    import norse.torch
+    import torch
+
+    module = norse.torch.from_nir(nir.read(PAPER / f"{name}.nir"), dt=1e-4)
+    state, outputs, spikes, membranes = None, [], [], []
+    with torch.no_grad():
+        for t in range(streams.shape[1]):
+            out, state = module(torch.as_tensor(streams[:, t], dtype=torch.float32), state)
+            outputs.append(out.numpy().copy())
+            spikes.append(state.cache["lif1_lif"].numpy().copy())
+            membranes.append(state.state["lif1_lif"][0][1].v.numpy().copy())
+    return {"outputs": np.stack(outputs, axis=1), "spikes": np.stack(spikes),
+            "membranes": np.stack(membranes)}
+
+
+def test_braille_zero_reset_equals_norses_own_run_of_the_file():
+    """Oracle: Norse 1.1.0 running the same file on the same 20 seeded 256-step streams.
+    Spikes of lif1 and of the output layer equal at every timestep; lif1's membrane (after
+    reset, as Norse keeps it) within 1e-5 relative: Norse computes in float32, whose
+    resolution at the largest membranes here (~150) is 1.5e-5."""
+    pytest.importorskip("norse", reason="needs the norse package (make test installs "
+                                        "norse==1.1.0 --no-deps)")
+    streams = _braille_streams()
+    theirs = _norse_run("braille_noDelay_bias_zero", streams)
+    ours = backends.run("numpy", _braille("braille_noDelay_bias_zero"), streams,
+                        record=("spikes", "membranes"))
+    spikes = ours.spikes["lif1.lif"]
+    assert spikes.sum() > 1000 and ours.outputs.sum() > 1000  # both layers fire
+    assert np.array_equal(spikes, theirs["spikes"])
+    assert np.array_equal(ours.outputs, theirs["outputs"])
+    after_reset = ours.membranes["lif1.lif"] * (1 - spikes)
+    np.testing.assert_allclose(after_reset, theirs["membranes"], rtol=1e-5, atol=1e-5)

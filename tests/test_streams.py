@@ -76,12 +76,22 @@ def test_every_numpy_backend_and_the_integer_graph_take_streams():
         assert len(ours) == len(theirs) and np.all(np.abs(ours - theirs) <= 1)
 
 
-def test_backends_without_streams_refuse_them_in_one_line():
+def test_every_integer_backend_carries_a_stream_bit_for_bit():
+    """numpy-int is the oracle (the integer semantics' definition); the chip model in both
+    engines and the emitted C must equal it on every timestep of every stream."""
+    from snncompile.backends.loihi.sim import Simulator
+
     calibration = np.random.default_rng(2).uniform(0, 1, (200, 1))
     int_graph, _ = api.compile_graph(_one_lif(), "loihi2", calibration)
-    for name in ("loihi", "c"):
-        with pytest.raises(SnnCompileError, match=f"backend {name} runs \\(B, in\\) observations"):
-            backends.run(name, int_graph, np.zeros((1, 5, 1)))
+    stream = np.random.default_rng(3).uniform(0, 1, (4, 60, 1))
+    reference = backends.run("numpy-int", int_graph, stream).outputs
+    assert 10 < reference.sum() < 200
+    sim = Simulator(int_graph, "loihi2")
+    for engine in ("kernel", "model"):
+        assert np.array_equal(sim.run(stream, (), engine=engine).outputs, reference), engine
+    assert np.array_equal(backends.run("c", int_graph, stream).outputs, reference)
+    with pytest.raises(SnnCompileError, match="backend c records traces of one control step"):
+        backends.run("c", int_graph, stream, record=("spikes",))
 
 
 @pytest.mark.parametrize("shape", [(3, 256, 2), (4,), (2, 3, 4, 1), (0, 1)])

@@ -9,9 +9,12 @@ snncompile/ir/fixedpoint.py function for function. Numbers are written exactly (
 floats, integers in the narrowest C type that holds them). Each op type has one emitter; an op
 without one is a named error.
 
-API (prefix `snn_policy` by default): `_reset()`, `_step(obs, action)`, `_step_batch(n, obs,
-action)`, `_selftest()` (embedded observations against the reference's actions; returns the
-number of mismatching actions), and with -DSNN_COUNTERS `_counters(out)`: spikes, synops.
+API (prefix `snn_policy` by default): `_reset()` (every state to zero), `_advance(obs,
+action)` (one control step on the state the previous call left: a stream's next input or a
+stateful controller's next step), `_step(obs, action)` (reset, then advance: one held-input
+inference), `_stream(steps, obs, action)`, `_step_batch(n, obs, action)`, `_selftest()`
+(embedded observations against the reference's actions; returns the number of mismatching
+actions), and with -DSNN_COUNTERS `_counters(out)`: spikes, synops.
 """
 
 from __future__ import annotations
@@ -109,7 +112,8 @@ class _Unit:
     functions: list = field(default_factory=list)  # neuron kinds' C definitions, once each
     data: list = field(default_factory=list)
     state: list = field(default_factory=list)
-    reset: list = field(default_factory=list)
+    reset: list = field(default_factory=list)  # every state: a stream's start
+    restart: list = field(default_factory=list)  # the readouts' counts: every control step
     held: list = field(default_factory=list)
     cycle: list = field(default_factory=list)
     end_cycle: list = field(default_factory=list)
@@ -180,9 +184,9 @@ class _Emitter:
         n = _c_name(node)
         if not delay:
             return f"list_{n}", f"count_{n}"
-        keep = self.keep[node]  # t + keep - delay >= 0: no negative index before cycle `delay`
-        slot = f"((t + {keep - delay}) % {keep})"
-        return f"hist_{n}[{slot}]", f"(t >= {delay} ? hist_count_{n}[{slot}] : 0)"
+        keep = self.keep[node]  # the ring's next write is head: `delay` cycles ago is behind it
+        slot = f"((head_{n} + {keep - delay}) % {keep})"
+        return f"hist_{n}[{slot}]", f"(filled_{n} >= {delay} ? hist_count_{n}[{slot}] : 0)"
 
     def int_dense(self, node: str, op: ops.IntDense, group: list) -> None:
         edge = self.g.input_edges(node)[0]
@@ -245,14 +249,37 @@ class _Emitter:
             f"            {self.value(node)}[i] = ({self._ctype(node)})snn_dense_out(acc[i], "
             f"{op.shift}, b_{n}[i], {op.current_bits});\n    }}\n")
 
-    def _no_delayed_inputs(self, node: str) -> None:
-        delayed = [e.source for e in self.g.input_edges(node) if e.delay]
-        if delayed:
-            raise SnnCompileError(f"{self.g.line(node)}: the C emitter takes delays only on the "
-                                  f"spike edges into synapses (delayed input {delayed[0]!r})")
+    def _input_terms(self, node: str, cast: str = "") -> str:
+        """A neuron layer's current I[t] as a C expression of `i`: its inputs in port order,
+        a delayed one read from its value history (zero before the stream's first cycles)."""
+        terms = []
+        for e in self.g.input_edges(node):
+            if not e.delay:
+                terms.append(f"{cast}{self.value(e.source)}[i]")
+                continue
+            v, keep = f"vhist_{_c_name(e.source)}", self.keep[e.source]
+            self._value_history(e.source)
+            terms.append(f"(vfilled_{_c_name(e.source)} >= {e.delay} ? {cast}{v}"
+                         f"[(vhead_{_c_name(e.source)} + {keep - e.delay}) % {keep}][i] : 0)")
+        return " + ".join(terms)
+
+    def _value_history(self, node: str) -> None:
+        """The last `keep` cycles of a node's value array (a delayed value edge), once."""
+        n, keep, size = _c_name(node), self.keep[node], self.g.op(node).size
+        if f"static int vhead_{n}" in "".join(self.unit.state):
+            return
+        op = self.g.op(node)  # its value array's type (declared when its own emitter runs)
+        ctype = "float" if not op.traits.integer else \
+            "int32_t" if getattr(op, "current_bits", 64) <= 32 else "int64_t"
+        self.unit.state += [f"static {ctype} vhist_{n}[{keep}][{size}];\n",
+                            f"static int vhead_{n}, vfilled_{n};\n"]
+        self.unit.reset.append(f"    vhead_{n} = 0;\n    vfilled_{n} = 0;\n")
+        self.unit.end_cycle.append(
+            f"    memcpy(vhist_{n}[vhead_{n}], {self.value(node)}, sizeof vhist_{n}[0]);\n"
+            f"    vhead_{n} = (vhead_{n} + 1) % {keep};\n"
+            f"    if (vfilled_{n} < {keep}) vfilled_{n}++;\n")
 
     def neurons(self, node: str, op, group: list) -> None:
-        self._no_delayed_inputs(node)
         n, size = _c_name(node), op.size
         if max(ops.state_widths(op).values()) > 32 or np.abs(op.threshold).max() >= (1 << 31):
             raise SnnCompileError(f"{self.g.line(node)}: the C emitter keeps states in 32 bits; "
@@ -269,7 +296,7 @@ class _Emitter:
                             f"static int count_{n};\n", self._trace_arrays(n, size)]
         self.unit.reset += [f"    memset(mem_{n}, 0, sizeof mem_{n});\n",
                             f"    memset(spk_{n}, 0, sizeof spk_{n});\n", f"    count_{n} = 0;\n"]
-        inputs = " + ".join(f"(int64_t){self.value(s)}[i]" for s in self.g.inputs(node))
+        inputs = self._input_terms(node, "(int64_t)")
         step = self._neuron_call(node, op)
         group.append(f"    count_{n} = 0;\n    for (int i = 0; i < {size}; i++) {{\n"
                      f"        const int64_t current = {inputs};\n"
@@ -287,7 +314,9 @@ class _Emitter:
         """The 32-bit LIF kernel: a plain LIF with a 32-bit membrane fed by one 32-bit current,
         thresholds in [0, 2^31)."""
         inputs = self.g.inputs(node)
+        delayed = any(e.delay for e in self.g.input_edges(node))
         return (kind_of(op).c_int.layer_kernel == "lif32" and op.v_bits == 32 and len(inputs) == 1
+                and not delayed
                 and self._ctype(inputs[0]) == "int32_t"
                 and 0 <= int(op.threshold.min()) and int(op.threshold.max()) < (1 << 31))
 
@@ -346,10 +375,14 @@ class _Emitter:
         n, keep, size = _c_name(node), self.keep[node], self.g.op(node).size
         index = _index_type(size)
         self.unit.state += [f"static {index} hist_{n}[{keep}][{size}];\n",
-                            f"static int hist_count_{n}[{keep}];\n"]
+                            f"static int hist_count_{n}[{keep}];\n",
+                            f"static int head_{n}, filled_{n}; /* cycles kept: at most {keep} */\n"]
+        self.unit.reset.append(f"    head_{n} = 0;\n    filled_{n} = 0;\n")
         self.unit.end_cycle.append(
-            f"    memcpy(hist_{n}[t % {keep}], list_{n}, sizeof hist_{n}[0]);\n"
-            f"    hist_count_{n}[t % {keep}] = count_{n};\n")
+            f"    memcpy(hist_{n}[head_{n}], list_{n}, sizeof hist_{n}[0]);\n"
+            f"    hist_count_{n}[head_{n}] = count_{n};\n"
+            f"    head_{n} = (head_{n} + 1) % {keep};\n"
+            f"    if (filled_{n} < {keep}) filled_{n}++;\n")
 
     # ---- float ops (float32, fixed order, no FMA: numpy-f32-seq) ----
     def dense(self, node: str, op: ops.Dense, group: list) -> None:
@@ -383,7 +416,6 @@ class _Emitter:
                      f"        {self.value(node)}[i] = {src}[i] > 0.0f ? {src}[i] : 0.0f;\n")
 
     def float_neurons(self, node: str, op, group: list) -> None:
-        self._no_delayed_inputs(node)
         n, size = _c_name(node), op.size
         index = _index_type(size)
         extra = self._c_step(kind_of(op).c_float).state  # the kind's further float arrays
@@ -397,7 +429,7 @@ class _Emitter:
                             f"    memset(spk_{n}, 0, sizeof spk_{n});\n", f"    count_{n} = 0;\n",
                             f"    memset({self.value(node)}, 0, sizeof {self.value(node)});\n",
                             *[f"    memset({var}_{n}, 0, sizeof {var}_{n});\n" for var in extra]]
-        inputs = " + ".join(f"{self.value(s)}[i]" for s in self.g.inputs(node))
+        inputs = self._input_terms(node)
         group.append(f"    count_{n} = 0;\n    for (int i = 0; i < {size}; i++) {{\n"
                      f"        const float current = {inputs};\n"
                      f"        const int s = {self._float_neuron_call(n, op)};\n"
@@ -424,7 +456,7 @@ class _Emitter:
         src, n = _c_name(self.g.source(node)), _c_name(node)
         self.declare(node, "float")
         self.unit.state.append(f"static float sum_{n}[{op.size}];\n")
-        self.unit.reset.append(f"    memset(sum_{n}, 0, sizeof sum_{n});\n")
+        self.unit.restart.append(f"    memset(sum_{n}, 0, sizeof sum_{n});\n")
         self.unit.end_cycle.append(f"    for (int i = 0; i < {op.size}; i++) sum_{n}[i] = "
                                    f"sum_{n}[i] + (float)spk_{src}[i];\n")
         group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
@@ -434,7 +466,7 @@ class _Emitter:
     def readout(self, node: str, op: ops.IntRateReadout, group: list) -> None:
         src = _c_name(self.g.source(node))
         self.declare(node, "int64_t")
-        self.unit.reset.append(f"    memset({self.value(node)}, 0, sizeof {self.value(node)});\n")
+        self.unit.restart.append(f"    memset({self.value(node)}, 0, sizeof {self.value(node)});\n")
         self.unit.end_cycle.append(f"    for (int q = 0; q < count_{src}; q++) "
                                    f"{self.value(node)}[list_{src}[q]] += 1;\n")
 
@@ -485,9 +517,13 @@ class _Emitter:
         """action <- the output's source; a neuron layer's value is its spikes (a network
         with no readout outputs the spikes of its last cycle, as the executor does)."""
         source = self.g.source(node)
-        value = f"spk_{_c_name(source)}" if self.g.op(source).traits.neurons else \
-            self.value(source)
-        group.append(f"    for (int i = 0; i < {op.size}; i++) action[i] = {value}[i];\n")
+        if self.g.op(source).traits.neurons:  # its spike list (every kind and kernel keeps one)
+            n = _c_name(source)
+            group.append(f"    for (int i = 0; i < {op.size}; i++) action[i] = 0.0;\n"
+                         f"    for (int q = 0; q < count_{n}; q++) action[list_{n}[q]] = 1.0;\n")
+            return
+        group.append(f"    for (int i = 0; i < {op.size}; i++) action[i] = "
+                     f"{self.value(source)}[i];\n")
 
 
 def _single_precision_injection(op: ops.Quantize) -> bool:
@@ -568,8 +604,13 @@ def _header(prefix: str, n_obs: int, n_act: int, cycles: int, io: str) -> str:
             f"#ifndef {guard}\n#define {guard}\n\n"
             f"#include <stdint.h>\n\n#define SNN_N_OBS {n_obs}\n#define SNN_N_ACT {n_act}\n"
             f"#define SNN_CYCLES {cycles}\n\n"
-            f"void {prefix}_reset(void);\n"
+            f"void {prefix}_reset(void);            /* every state to zero: a stream starts */\n"
+            f"/* one control step on the state the last call left (a stream's next input) */\n"
+            f"void {prefix}_advance(const float obs[SNN_N_OBS], double action[SNN_N_ACT]);\n"
+            f"/* one control step on fresh state: reset, then advance */\n"
             f"void {prefix}_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]);\n"
+            f"/* reset, then `steps` advances: obs[steps][N_OBS] -> action[steps][N_ACT] */\n"
+            f"void {prefix}_stream(int steps, const float *obs, double *action);\n"
             f"void {prefix}_step_batch(int n, const float *obs, double *action);\n"
             f"int {prefix}_selftest(void);           /* mismatching actions: 0 is a pass */\n"
             f"int {prefix}_selftest_count(void);\n"
@@ -586,12 +627,17 @@ def _source(em: _Emitter, prefix: str, obs: np.ndarray, expected: np.ndarray) ->
              "#define SNN_COUNT(counter, n) ((counter) += (n))\n#else\n"
              "#define SNN_COUNT(counter, n) ((void)0)\n#endif\n\n",
              *u.functions, *u.data, "\n", *u.state, "\n",
-             f"void {prefix}_reset(void) {{\n", *u.reset, "}\n\n",
-             f"void {prefix}_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {{\n",
-             f"    {obs_name} = obs;\n", *u.held, f"    {prefix}_reset();\n",
+             f"void {prefix}_reset(void) {{\n", *u.reset, *u.restart, "}\n\n",
+             f"void {prefix}_advance(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) "
+             "{\n", f"    {obs_name} = obs;\n", *u.held, *u.restart,
              "    for (int t = 0; t < SNN_CYCLES; t++) {\n",
              *[_indent(block) for block in u.cycle + u.end_cycle],
              "    }\n", *u.step, "}\n\n",
+             f"void {prefix}_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {{\n",
+             f"    {prefix}_reset();\n    {prefix}_advance(obs, action);\n}}\n\n",
+             f"void {prefix}_stream(int steps, const float *obs, double *action) {{\n"
+             f"    {prefix}_reset();\n    for (int k = 0; k < steps; k++)\n"
+             f"        {prefix}_advance(obs + k * SNN_N_OBS, action + k * SNN_N_ACT);\n}}\n\n",
              f"void {prefix}_step_batch(int n, const float *obs, double *action) {{\n"
              f"    for (int k = 0; k < n; k++)\n"
              f"        {prefix}_step(obs + k * SNN_N_OBS, action + k * SNN_N_ACT);\n}}\n\n",

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from snncompile.backends.c.emit import RUNTIME_HEADER, emit_c
-from snncompile.backends.result import Activity, Result, check_record, refuse_streams
+from snncompile.backends.result import Activity, Result, check_record
 from snncompile.cbuild import build_library, cache_dir, compiler, first_error
 from snncompile.errors import SnnCompileError
 
@@ -73,6 +73,18 @@ class HostPolicy:
                                        ctypes.c_void_p(out.ctypes.data))
         return out
 
+    def stream(self, streams: np.ndarray) -> np.ndarray:
+        """Outputs (B, T, out) of input streams (B, T, in): per stream, reset and one
+        advance per timestep (the state carried from call to call)."""
+        streams = np.ascontiguousarray(streams, dtype=np.float32)
+        batch, steps = streams.shape[:2]
+        out = np.zeros((batch, steps, self.n_act), np.float64)
+        for b in range(batch):
+            self.lib.snn_policy_stream(ctypes.c_int(steps),
+                                       ctypes.c_void_p(streams[b].ctypes.data),
+                                       ctypes.c_void_p(out[b].ctypes.data))
+        return out
+
     def selftest(self) -> int:
         return int(self.lib.snn_policy_selftest())
 
@@ -122,8 +134,13 @@ def reference_name(graph) -> str:
 
 def run(graph, obs, record=()):
     """The registry's `c` runner."""
-    refuse_streams("c", obs)
-    return _policy_for(id(graph), graph).run(obs, record)
+    policy = _policy_for(id(graph), graph)
+    if np.ndim(obs) == 3:
+        if check_record(record):
+            raise SnnCompileError("backend c records traces of one control step; run streams "
+                                  "without a record (their outputs), or trace them on numpy-int")
+        return Result(outputs=policy.stream(obs))
+    return policy.run(obs, record)
 
 
 def make_controller(graph):

@@ -7,7 +7,6 @@ from __future__ import annotations
 import numpy as np
 
 from snncompile.backends.loihi.sim import Simulator
-from snncompile.backends.result import refuse_streams
 from snncompile.errors import SnnCompileError
 from snncompile.integer import energy
 from snncompile.integer.targets import TargetProfile, get_profile, in_words, mesh_chips
@@ -32,7 +31,6 @@ def profile_of(graph, target: str | None = None):
 
 def run(graph, obs, record=()):
     """The registry's `loihi` runner: aligned timing, bit-exact to numpy-int."""
-    refuse_streams("loihi", obs)
     return Simulator(graph, profile_of(graph)).run(obs, record)
 
 

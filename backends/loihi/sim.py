@@ -123,7 +123,10 @@ class Simulator(Executor):
         self.timesteps = self.cycles + extra
         self.readout_from = extra  # the readout counts timesteps readout_from .. timesteps - 1
         super().__init__(self.graph)  # the plan and input edges of the graph as simulated
-        self.on_chip = set(self.plan.cycle)
+        # the cycle group's synapses and compartments; an output reading a layer's spikes
+        # every timestep (a network without a rate readout) is the host's
+        self.on_chip = {n for n in self.plan.cycle if type(self.graph.op(n)) in CHIP_OPS}
+        self.streaming = False
         self.timing, self.window = timing, window
         # Loihi does a spike's synaptic work in the timestep it is sent (SANA-FE models it so):
         # in hardware timing a spike sent in the last timestep still costs its synaptic ops
@@ -149,50 +152,93 @@ class Simulator(Executor):
             raise SnnCompileError(f"the chip kernel cannot run this graph: {self.kernel_reason}")
         if engine != "model" and self.kernel is not None:
             return self._run_native(obs, record)
+        if obs.ndim == 3:
+            return self.run_stream(obs, record)
         step = _Step(self, obs)
         step.host_messages(self.plan.held)
         self.execute(step, self.timesteps)
         return step.result(record)
 
+    def run_stream(self, stream: np.ndarray, record=("spikes",)) -> Result:
+        """Outputs (B, T, out) for input streams (B, T, in), every compartment, synaptic
+        current and spike in flight carried from one input to the next. Each input runs the
+        graph's C timesteps whatever the window: in hardware timing a spike reaches each
+        deeper layer a timestep later, so the outputs lag by up to depth - 1 timesteps, as on
+        the chip (the NIR paper's Loihi trace of its LIF spikes a timestep after the others)."""
+        step = _Step(self, stream[:, 0])
+        outputs = []
+        output = self.graph.output_node()
+        self.execute_stream(step, stream.transpose(1, 0, 2), self.cycles,
+                            lambda k, run: outputs.append(run.values[output]))
+        result = step.result(record)
+        result.outputs = np.stack(outputs, axis=1)
+        result.hardware["steps"] = stream.shape[1]
+        return result
+
     # ---- the executor's hooks ----
     def evaluate(self, name: str, step) -> np.ndarray:
         return self._on_chip(name, step) if name in self.on_chip else self._host(name, step)
+
+    def start_step(self, k: int, step) -> None:
+        step.host_messages(self.plan.held)
 
     def end_cycle(self, t: int, step) -> None:
         step.end_timestep()
 
     def counts_readout(self, t: int) -> bool:
-        return t >= self.readout_from
+        return t >= self.readout_from or self.streaming
 
     def _checked(self, obs) -> np.ndarray:
         """Observations as a (B, n) float64 array, or a named error. NaN and +-inf are
         allowed: the host's injection gives them one defined current (fixedpoint.inject)."""
         obs = np.asarray(obs, dtype=np.float64)
         n = self.graph.op(self.graph.input_node()).size
-        if obs.ndim != 2 or obs.shape[1] != n:
-            raise SnnCompileError(f"observations must be an array (batch, {n}), got shape "
-                                  f"{obs.shape}")
+        if obs.ndim not in (2, 3) or obs.shape[-1] != n or 0 in obs.shape:
+            raise SnnCompileError(f"observations must be an array (batch, {n}) or streams "
+                                  f"(batch, timesteps, {n}), got shape {obs.shape}")
+        self.streaming = obs.ndim == 3
         return obs
 
-    def _run_native(self, obs: np.ndarray, record: tuple = ()) -> Result:
-        step = _Step(self, obs)
-        self.evaluate_all(self.plan.held, step)
-        step.host_messages(self.plan.held)
-        counts, traces = sim_native.run(self.kernel, self,
-                                        [step.values[n] for n in self.kernel.held_nodes],
-                                        obs.shape[0], record, fold=step.fold_timesteps)
+    def _run_native(self, inputs: np.ndarray, record: tuple = ()) -> Result:
+        """The kernel over (B, in) observations (one step of self.timesteps) or (B, T, in)
+        streams (T steps of C timesteps, state carried); the host's ops run here, step by
+        step, before (the held group) and after (the step group) the kernel's timesteps."""
+        stream = inputs.ndim == 3
+        steps = inputs.transpose(1, 0, 2) if stream else inputs[None]
+        step = _Step(self, steps[0])
+        held = {n: [] for n in self.kernel.held_nodes}
+        for x in steps:
+            step.values[self.graph.input_node()] = x
+            self.evaluate_all(self.plan.held, step)
+            step.host_messages(self.plan.held)
+            for n in held:
+                held[n].append(step.values[n])
+        counts, traces = sim_native.run(
+            self.kernel, self, [np.stack(v, axis=1) for v in held.values()], inputs.shape[0],
+            record, fold=step.fold_timesteps, timesteps=self.cycles if stream else None)
+        outputs = [self._after_kernel(step, counts[:, k]) for k in range(len(steps))]
+        step.per_core_activity(self.chip)
+        result = step.result(())
+        result.outputs = np.stack(outputs, axis=1) if stream else outputs[0]
+        # the kernel counts per core: per-node activity is kept for the neuron layers only
+        result.activity = {n: a for n, a in result.activity.items() if n in self.chip.layer_cores}
+        result.spikes, result.membranes = traces.get("spikes", {}), traces.get("membranes", {})
+        if stream:
+            result.hardware["steps"] = len(steps)
+        return result
+
+    def _after_kernel(self, step, counts: np.ndarray) -> np.ndarray:
+        """One step's outputs from its readout counts (B, ro_total): the step group on the
+        host, or, with no readout, the output layer's spikes of the step's last timestep."""
+        if not self.plan.readouts:
+            return counts[:, :self.graph.op(self.graph.output_node()).size]
         offset = 0
         for r in self.plan.readouts:
             size = self.graph.op(r).size
             step.values[r] = counts[:, offset:offset + size]
             offset += size
         self.evaluate_all([n for n in self.plan.step if n not in self.plan.readouts], step)
-        step.per_core_activity(self.chip)
-        result = step.result(())
-        # the kernel counts per core: per-node activity is kept for the neuron layers only
-        result.activity = {n: a for n, a in result.activity.items() if n in self.chip.layer_cores}
-        result.spikes, result.membranes = traces.get("spikes", {}), traces.get("membranes", {})
-        return result
+        return step.values[self.graph.output_node()]
 
     def _host(self, name: str, step) -> np.ndarray:
         op = self.graph.op(name)
@@ -339,7 +385,7 @@ class _Step(Run):
         self.totals = np.zeros((len(sim.chip.cores), len(CHIP_COUNTERS)), np.int64)
         self.critical_ns = dict.fromkeys(energy.TABLES, 0.0)
         self.trace = {n: ([], []) for n in sim.plan.cycle if g.op(n).traits.neurons}
-        self.batch = batch
+        self.batch, self.host = batch, 0
 
     def routes_of(self, layer: str, core: int) -> list:
         return self.sim.routes_by.get((core, layer), [])
@@ -362,10 +408,15 @@ class _Step(Run):
         return [dict(zip(COUNTERS, row.tolist() + [0])) for row in self.totals]
 
     def host_messages(self, held: tuple) -> None:
-        """Bias writes of the injected layer-1 current, once per control step per drone."""
-        g = self.sim.graph
+        """One control step's host traffic per drone: bias writes of the injected layer-1
+        current, reads of the readouts' counters (or, with no readout, of the output layer's
+        spikes at every timestep)."""
+        sim, g = self.sim, self.sim.graph
         injected = [n for n in held if any(g.op(c).traits.neurons for c in g.consumers(n))]
-        self.host = self.batch * sum(g.op(n).size for n in injected)
+        read = sim.chip.output_cores or sim.plan.readouts
+        reads = sum(g.op(r).size for r in read) if read else \
+            g.op(g.output_node()).size * sim.timesteps
+        self.host += self.batch * (sum(g.op(n).size for n in injected) + reads)
 
     def per_core_activity(self, chip: Chip) -> None:
         """Per-layer spikes and neuron updates from the kernel's per-core counters."""
@@ -388,16 +439,14 @@ class _Step(Run):
         if self.timestep_counts:  # the Python model's timesteps
             self.fold_timesteps(np.stack(self.timestep_counts, axis=1))
             self.timestep_counts = []
-        read = self.sim.chip.output_cores or self.sim.plan.readouts
-        readout_reads = self.batch * sum(g.op(r).size for r in read)
-        out = Result(outputs=self.values[g.output_node()], activity=self.activity)
+        out = Result(outputs=self.values.get(g.output_node()), activity=self.activity)
         if "spikes" in record:
             out.spikes = {n: np.stack(s) for n, (s, _) in self.trace.items()}
         if "membranes" in record:
             out.membranes = {n: np.stack(m) for n, (_, m) in self.trace.items()}
         per_core = self.per_core
         total = {k: sum(core[k] for core in per_core) for k in COUNTERS}
-        total["host_messages"] = self.host + readout_reads
+        total["host_messages"] = self.host
         out.hardware = {"per_core": per_core, "total": total, "batch": self.batch,
                         "timesteps": self.sim.timesteps, "timing": self.sim.timing,
                         "window": self.sim.window, "readout": self.sim.readout,

@@ -134,6 +134,7 @@ class Packed:
     held_sizes: list
     readouts: list
     n_cores: int
+    n_program: int
 
 
 def _i64(rows) -> np.ndarray:
@@ -150,7 +151,7 @@ def pack(sim) -> Packed | str:
     """Tables for the kernel, or why this graph needs the Python model."""
     g, plan = sim.graph, sim.plan
     layers = [n for n in plan.cycle if g.op(n).traits.neurons]
-    synapses = [n for n in plan.cycle if not g.op(n).traits.neurons]
+    synapses = [n for n in plan.cycle if not g.op(n).traits.neurons and n in sim.on_chip]
     reason = _unsupported(g, plan, layers, synapses)
     if reason:
         return reason
@@ -167,8 +168,8 @@ def pack(sim) -> Packed | str:
                      len(edges), len(params)])
         params += _template_params(op) if code >= FIRST_TEMPLATED else []
         thresholds += op.threshold.astype(np.int64).tolist()
-        inputs += [[0, held_nodes.index(e.source)] if e.source in plan.held else
-                   [1, synapses.index(e.source)] for e in edges]
+        inputs += [[0, held_nodes.index(e.source), 0] if e.source in plan.held else
+                   [1, synapses.index(e.source), e.delay] for e in edges]
     for core in sim.chip.cores:
         cores.append([core.lo, core.hi, *_route_totals(sim, core.node, core.index)])
     weights, biases, syn_rows = [], [], []
@@ -181,13 +182,13 @@ def pack(sim) -> Packed | str:
         weights.append(np.ascontiguousarray(op.weight.T.astype(np.int8)).reshape(-1))
         biases.append(op.bias.astype(np.int64))
     readouts, offset = [], 0
-    for r in plan.readouts:
+    for r in _read_layers(g, plan):
         readouts.append([layers.index(g.source(r)), offset])
         offset += g.op(r).size
     program = [[1, layers.index(n)] if n in layers else [0, synapses.index(n)]
-               for n in plan.cycle]
+               for n in plan.cycle if n in sim.on_chip]
     ring = max([2] + [keep + 1 for keep in plan.keep.values()])  # the delay lines' length
-    tables = {"layers": _i64(rows), "cores": _i64(cores), "inputs": _i64(inputs or [[0, 0]]),
+    tables = {"layers": _i64(rows), "cores": _i64(cores), "inputs": _i64(inputs or [[0, 0, 0]]),
               "syns": _i64(syn_rows or [[0] * 7]), "program": _i64(program),
               "readouts": _i64(readouts or [[0, 0]]),
               "weights": np.concatenate(weights or [np.zeros(1, np.int8)]),
@@ -195,7 +196,16 @@ def pack(sim) -> Packed | str:
               "thresholds": _i64(thresholds), "params": _i64(params or [0]), "ring": ring,
               "n_syn": len(synapses), "n_ro": len(readouts), "ro_total": offset}
     return Packed(layers, tables, held_nodes, [g.op(n).size for n in held_nodes],
-                  list(plan.readouts), len(sim.chip.cores))
+                  list(plan.readouts), len(sim.chip.cores), len(program))
+
+
+def _read_layers(g, plan) -> list:
+    """The nodes whose source layer's spikes the kernel counts: the rate readouts, or, in a
+    network without one, the output reading a layer (its spikes of the last timestep)."""
+    if plan.readouts:
+        return list(plan.readouts)
+    output = g.output_node()
+    return [output] if g.op(g.source(output)).traits.neurons else []
 
 
 def _kernel_row(op) -> tuple:
@@ -230,6 +240,9 @@ def _templated_reason(name: str, op) -> str | None:
 
 
 def _unsupported(g, plan, layers, synapses) -> str | None:
+    for name in (n for n in plan.cycle if n not in layers and n not in synapses):
+        if g.op(name).traits.role != "output":
+            return f"{name}: a host op inside the timestep loop"
     for name in synapses:
         op, edges = g.op(name), g.input_edges(name)
         if type(op) is not ops.IntDense or not g.op(edges[0].source).traits.neurons:
@@ -244,8 +257,9 @@ def _unsupported(g, plan, layers, synapses) -> str | None:
         if reason:
             return reason
         for e in g.input_edges(name):
-            if e.delay or (e.source not in plan.held and e.source not in synapses):
-                return f"{name}: inputs must be held currents or synapses, without delay"
+            if e.source in plan.held and not e.delay or e.source in synapses:
+                continue
+            return f"{name}: inputs must be held currents (without delay) or synapses"
     return None
 
 
@@ -258,12 +272,15 @@ def _call(lib, packed: Packed, sim, held: np.ndarray, counts: np.ndarray,
                                              t["biases"], t["thresholds"], t["params"], held,
                                              held_off)]
     ptr = [ctypes.c_void_p(x.ctypes.data) for x in p]
+    batch, steps, timesteps = held.shape[0], held.shape[1], counters.shape[1] // held.shape[1]
+    # no rate readout: the output layer's spikes of each step's last timestep
+    readout_from = sim.readout_from if packed.readouts else timesteps - 1
     status = lib.chip_run(
-        ctypes.c_int(held.shape[0]), ctypes.c_int(sim.timesteps), ctypes.c_int(sim.readout_from),
-        ctypes.c_int(len(packed.layers)), ctypes.c_int(t["n_syn"]),
-        ctypes.c_int(len(sim.plan.cycle)), ctypes.c_int(t["n_ro"]), ctypes.c_int(t["ring"]),
+        ctypes.c_int(batch), ctypes.c_int(steps), ctypes.c_int(timesteps),
+        ctypes.c_int(readout_from), ctypes.c_int(len(packed.layers)), ctypes.c_int(t["n_syn"]),
+        ctypes.c_int(packed.n_program), ctypes.c_int(t["n_ro"]), ctypes.c_int(t["ring"]),
         ctypes.c_int(packed.n_cores), ctypes.c_int(int(sim.count_at_send)), *ptr,
-        ctypes.c_int64(held.shape[1]),
+        ctypes.c_int64(held.shape[2]),
         ctypes.c_void_p(counts.ctypes.data), ctypes.c_int64(t["ro_total"]),
         ctypes.c_void_p(counters.ctypes.data),
         *[ctypes.c_void_p(None if x is None else x.ctypes.data) for x in traces])
@@ -280,19 +297,24 @@ COUNTER_BYTES = 64 << 20  # per chunk of drones: the per-timestep counters stay 
 
 
 def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int, record: tuple = (),
-        fold=None) -> tuple[np.ndarray, dict]:
-    """(readout counts (B, ro_total) int64, traces); the counters of every drone, timestep and
-    core (rows, timesteps, n_cores, CHIP_COUNTERS) int64 go to `fold` chunk by chunk (at most
-    COUNTER_BYTES each). The traces, for what `record` names, are {"spikes" | "membranes":
-    {layer: (timesteps, B, n)}} as the Python model records them."""
-    held = np.ascontiguousarray(np.concatenate(held_values, axis=1).astype(np.int64)) \
-        if held_values else np.zeros((batch, 1), np.int64)
-    counts = np.zeros((batch, max(packed.tables["ro_total"], 1)), np.int64)
+        fold=None, timesteps: int | None = None) -> tuple[np.ndarray, dict]:
+    """(readout counts (B, steps, ro_total) int64, traces). held_values: per held node, its
+    injected currents (B, steps, n), one control step per entry of axis 1, the state carried
+    from step to step; each step runs `timesteps` (default sim.timesteps). The counters of
+    every drone, timestep and core (rows, steps x timesteps, n_cores, CHIP_COUNTERS) int64 go to
+    `fold` chunk by chunk (at most COUNTER_BYTES each). The traces, for what `record` names,
+    are {"spikes" | "membranes": {layer: (steps x timesteps, B, n)}} as the Python model
+    records them."""
+    timesteps = timesteps or sim.timesteps
+    steps = held_values[0].shape[1] if held_values else 1
+    held = np.ascontiguousarray(np.concatenate(held_values, axis=2).astype(np.int64)) \
+        if held_values else np.zeros((batch, steps, 1), np.int64)
+    counts = np.zeros((batch, steps, max(packed.tables["ro_total"], 1)), np.int64)
     total = sum(sim.graph.op(n).size for n in packed.layers)
-    trace_s = np.zeros((batch, sim.timesteps, total), np.uint8) if "spikes" in record else None
-    trace_v = np.zeros((batch, sim.timesteps, total), np.int64) if "membranes" in record \
-        else None
-    shape = (sim.timesteps, packed.n_cores, len(CHIP_COUNTERS))
+    span = steps * timesteps
+    trace_s = np.zeros((batch, span, total), np.uint8) if "spikes" in record else None
+    trace_v = np.zeros((batch, span, total), np.int64) if "membranes" in record else None
+    shape = (span, packed.n_cores, len(CHIP_COUNTERS))
     rows = max(1, COUNTER_BYTES // (8 * int(np.prod(shape))))
     for lo in range(0, batch, rows):
         hi = min(batch, lo + rows)

@@ -83,6 +83,7 @@ class Executor:
             run.values[source] = x
             if k:
                 self.restart_readouts(run)
+            self.start_step(k, run)
             self.execute(run, cycles)
             collect(k, run)
 
@@ -107,6 +108,9 @@ class Executor:
     def evaluate(self, name: str, run: Run):
         """The value of node `name` in this run."""
         raise NotImplementedError
+
+    def start_step(self, k: int, run: Run) -> None:
+        """Before step k of a stream (its input is in place, its held nodes not yet run)."""
 
     def end_cycle(self, t: int, run: Run) -> None:
         """After the nodes of cycle t, before the delay lines and readouts take its values."""

@@ -44,6 +44,9 @@ class Convention:
     cuba_current: str  # CubaLIF's membrane reads "updated" (this step's) or "previous" current
     stream: bool  # one timestep per input (True) or rate-decoded held input over C cycles
     dt_note: str = ""
+    # a recurrent loop reads its weights' output of the previous step (no bias at the first
+    # step), not the weights of the previous step's spikes (nirtorch's GraphExecutor)
+    loop_reads_previous_output: bool = False
 
 
 NIR = Convention(
@@ -55,7 +58,8 @@ NORSE = Convention(
     name="norse", source="Norse's from_nir (norse/torch/utils/import_nir.py: LIFBoxCell, "
     "IAFCell; a CubaLIF as w_in x -> LIBox synapse -> r I -> LIFBox, reset_value)",
     dt=1e-3, discretization="euler", lif_uses_r=False, if_uses_dt=False, cuba_current="updated",
-    stream=True, dt_note="Norse's from_nir default; the NIR paper's files use 1e-4")
+    stream=True, dt_note="Norse's from_nir default; the NIR paper's files use 1e-4",
+    loop_reads_previous_output=True)
 SNNTORCH = Convention(
     name="snntorch", source="snnTorch's export_to_nir (dt = 1e-4, tau = dt / (1 - beta), "
     "r = tau / dt) read with snnTorch Leaky's defaults", dt=1e-4, discretization="euler",
@@ -80,5 +84,7 @@ def describe(convention: Convention, dt: float, discretization: str) -> str:
                              convention.dt_note else "")
     run = "one timestep per input (a stream: state carried)" if convention.stream else \
         "held input rate-decoded over the C cycles"
+    loops = "; a recurrent loop reads its weights' output of the previous step (none, not " \
+        "their bias, at the first step)" if convention.loop_reads_previous_output else ""
     return (f"convention {convention.name!r} ({convention.source}): {stated}, {discretization} "
-            f"integration, {run}")
+            f"integration, {run}{loops}")

@@ -378,7 +378,7 @@ def _build(nir_graph, path: Path, importer: _Importer, graph_meta, cycles) -> Gr
         meta = _node_meta(node)
         names[nir_name] = meta["name"] if meta else nir_name
         graph.add(names[nir_name], importer.op(nir_name, node))
-    for target, inputs in _inputs(nir_graph, names).items():
+    for target, inputs in _inputs(nir_graph, names, importer).items():
         for source, delay in inputs:
             graph.connect(source, target, delay)
     if graph_meta is not None:
@@ -408,7 +408,7 @@ def _fold_gains(graph: Graph, importer: _Importer) -> Graph:
     return graph.map_ops(fold)
 
 
-def _inputs(nir_graph, names: dict) -> dict[str, list]:
+def _inputs(nir_graph, names: dict, importer) -> dict[str, list]:
     """Per node, its inputs with delays: from our metadata, else from the edges with one-step
     delays closing recurrent loops."""
     metas = {names[n]: _node_meta(node) for n, node in nir_graph.nodes.items()}
@@ -417,6 +417,8 @@ def _inputs(nir_graph, names: dict) -> dict[str, list]:
     edges = [(names[u], names[v]) for u, v in nir_graph.edges]
     loop_of = _loops(edges)
     back = _back_edges(nir_graph, names, edges, loop_of)
+    if importer.convention.loop_reads_previous_output:
+        back = _after_the_weights(nir_graph, names, edges, back, loop_of)
     found: dict[str, list] = {}
     for u, v in edges:
         found.setdefault(v, []).append((u, 1 if (u, v) in back else 0))
@@ -449,6 +451,22 @@ def _back_edges(nir_graph, names: dict, edges: list, loop_of: dict) -> set:
                if isinstance(node, _neuron_types(nir))}
     return {(u, v) for u, v in edges if u in neurons and v not in neurons
             and u in loop_of and loop_of.get(v) == loop_of[u]}
+
+
+def _after_the_weights(nir_graph, names: dict, edges: list, back: set, loop_of: dict) -> set:
+    """The delay of a loop whose weights have a bias moved from the spikes into the weights
+    onto the weights' output (nirtorch's GraphExecutor, which runs Norse's from_nir, feeds a
+    loop the previous step's output of its closing node: nothing at the first step, not the
+    bias). Without a bias both places compute the same."""
+    nodes = {names[n]: node for n, node in nir_graph.nodes.items()}
+    moved = set()
+    for u, v in back:
+        bias = np.asarray(getattr(nodes[v], "bias", 0.0))
+        if not np.any(bias != 0):
+            moved.add((u, v))
+            continue
+        moved |= {(v, w) for x, w in edges if x == v and loop_of.get(w) == loop_of[v]}
+    return moved
 
 
 def _with_readout(graph: Graph) -> Graph:

@@ -116,6 +116,29 @@ def _int_two_layers() -> Graph:
                       ops.IntLIF(np.array([90]), 2048, "subtract", 24))
 
 
+def _value_delay(integer: bool) -> Graph:
+    """x -> lif1 -> fc2 -> lif2, lif2 reading fc2's output of two cycles before (a delayed
+    value edge, not delayed spikes), C = 4; float or integer."""
+    graph = Graph({"cycles": 4})
+    graph.add("x", ops.Input(1))
+    if integer:
+        graph.add("fc", ops.HostDense(np.ones((1, 1), np.float32), np.zeros(1, np.float32)), "x")
+        graph.add("q", ops.Quantize(_one(64.0), 24), "fc")
+        graph.add("lif1", ops.IntLIF(np.array([16]), 4096, "subtract", 24), "q")
+        graph.add("fc2", ops.IntDense(np.array([[100]], np.int8), np.zeros(1, np.int64), 0, 24),
+                  "lif1")
+        graph.add("lif", ops.IntLIF(np.array([90]), 2048, "subtract", 24), [("fc2", 2)])
+        _int_head(graph, "lif", 4)
+        return graph
+    graph.add("fc", ops.Dense(np.ones((1, 1)), np.zeros(1)), "x")
+    graph.add("lif1", ops.LIF(1, 0.5, 1.0), "fc")
+    graph.add("fc2", ops.Dense(np.ones((1, 1)), np.zeros(1)), "lif1")
+    graph.add("lif", ops.LIF(1, 0.5, 1.0), [("fc2", 2)])
+    graph.add("rate", ops.RateReadout(1), "lif")
+    graph.add("y", ops.Output(1), "rate")
+    return graph
+
+
 def _dense_relu() -> Graph:
     graph = Graph({"cycles": 1})
     graph.add("x", ops.Input(2))
@@ -199,6 +222,10 @@ FLOAT_CASES = [
         {"lif": [1.0, 1.5, 0.75, 0.875, 1.4375, 0.71875]}),
     # FloorLIF: I = 1.0 - 2 s[t-1]; after a spike 0.75 - 1 - 1 = -1.25 is floored to 0 (a LIF
     # would keep -1.25, then 0.375, and spike at t = 4 from 1.1875)
+    # lif1 (v = 0.5 v + 1.5 - s[t-1]) spikes every cycle; lif2 reads fc2 = s two cycles late:
+    # I = 0, 0, 1, 1 -> v = 0, 0, 1 (not above 1), 1.5 (spike)
+    Case("value_delay_2", lambda: _value_delay(False), (1.5,), (1 / 4,),
+         {"lif1": [1, 1, 1, 1], "lif": [0, 0, 0, 1]}, {"lif": [0, 0, 1, 1.5]}),
     Case("floor_lif_inhibited", lambda: _float_neuron(
         FloorLIF(1, reset="subtract", **BETA_HALF), 6, recurrent=(-2.0, 0.25)), (0.75,),
         (2 / 6,), {"lif": [0, 1, 0, 0, 1, 0]}, {"lif": [1.0, 1.5, 0.0, 1.0, 1.5, 0.0]}),
@@ -257,6 +284,10 @@ INT_CASES = [
     Case("int_floor_lif_inhibited", lambda: _int_neuron(
         IntFloorLIF(np.array([64]), 2048, "subtract", 24), 6, recurrent=(-120, 16)),
         (0.75,), (2 / 6,), {"lif": [0, 1, 0, 0, 1, 0]}, {"lif": [64, 96, 0, 64, 96, 0]}, True),
+    # a delayed value edge: lif1 spikes every cycle (48 - 16 r on threshold 16), fc2 = 100 s,
+    # lif2 reads it two cycles late: I = 0, 0, 100, 100 -> v = 0, 0, 100 (spike), 50 + 100 - 90
+    Case("int_value_delay_2", lambda: _value_delay(True), (0.75,), (1 / 4,),
+         {"lif1": [1, 1, 1, 1], "lif": [0, 0, 1, 0]}, {"lif": [0, 0, 100, 60]}, True),
     Case("int_two_layers", _int_two_layers, (0.75,), (2 / 3,),
          {"lif1": [1, 1, 1], "lif": [1, 0, 1]}, {"lif1": [48, 32, 32], "lif": [100, 60, 130]},
          True),
@@ -277,3 +308,29 @@ HARDWARE_CASES = {
 INT8_CASES = [Case("int8_ann", _int8_ann, (1.25, -0.8), (-1.5, 62.0), integer=True, int8=True)]
 
 CASES = FLOAT_CASES + INT_CASES + INT8_CASES
+
+# Streams: `obs` is one input per control step (T, in), `outputs` one row per step; every
+# state carries from step to step, the readouts count each step afresh. By hand:
+# - float, C = 2, v = 0.5 v + x - s[t-1] (subtract, delayed), x = 0.75, 0.25, 1:
+#   step 1: v = 0.75, 1.125 (spike); step 2: v = 0.5625 + 0.25 - 1 = -0.1875, 0.15625;
+#   step 3: v = 1.078125 (spike), 0.5390625 -> rates 1/2, 0, 1/2 (each step alone: 1/2, 0, 1/2
+#   too, but the membranes differ: only the carried ones are listed)
+# - integer, the same with scale 64 (currents 48, 16, 64; d = 2048 halves toward zero):
+#   v = 48, 72 (spike); 36 + 16 - 64 = -12, 10; 5 + 64 = 69 (spike), 34 + 64 - 64 = 34
+# - integer recurrent, C = 1, threshold 40, d = 4096 (v = I - r thr), rec = 127 s[t-1]:
+#   currents 80, 0, 0, 0 -> v = 80 (spike), 127 - 40 = 87 (spike), 87, 87: the spike of the
+#   previous step sustains it (each step alone: 1, 0, 0, 0)
+STREAM_CASES = [
+    Case("stream_lif_carried", lambda: _float_neuron(ops.LIF(1, reset="subtract", **BETA_HALF),
+                                                     2), ((0.75,), (0.25,), (1.0,)),
+         ((0.5,), (0.0,), (0.5,)), {"lif": [0, 1, 0, 0, 1, 0]},
+         {"lif": [0.75, 1.125, -0.1875, 0.15625, 1.078125, 0.5390625]}),
+    Case("int_stream_lif_carried", lambda: _int_neuron(
+        ops.IntLIF(np.array([64]), 2048, "subtract", 24), 2), ((0.75,), (0.25,), (1.0,)),
+         ((0.5,), (0.0,), (0.5,)), {"lif": [0, 1, 0, 0, 1, 0]},
+         {"lif": [48, 72, -12, 10, 69, 34]}, True),
+    Case("int_stream_recurrent_carried", lambda: _int_neuron(
+        ops.IntLIF(np.array([40]), 4096, "subtract", 24), 1, recurrent=(127, 0)),
+         ((1.25,), (0.0,), (0.0,), (0.0,)), ((1.0,), (1.0,), (1.0,), (1.0,)),
+         {"lif": [1, 1, 1, 1]}, {"lif": [80, 87, 87, 87]}, True),
+]

@@ -9,7 +9,7 @@ from snncompile.backends.loihi import profile_of
 from snncompile.backends.loihi.sim import Simulator
 from snncompile.errors import SnnCompileError
 from snncompile.ir.lint import verify
-from tests.conformance.cases import CASES, HARDWARE_CASES, INT_CASES
+from tests.conformance.cases import CASES, HARDWARE_CASES, INT_CASES, STREAM_CASES
 from tests.conformance.exclusions import EXCLUDED
 
 PAIRS = [(b, c) for b in backends.BACKENDS for c in CASES if (b, c.kind) not in EXCLUDED]
@@ -61,6 +61,45 @@ def test_hardware_timing_meets_the_hand_computed_case(window, engine):
     graph = verify(case.build())
     sim = Simulator(graph, profile_of(graph), timing="hardware", window=window)
     _check(sim.run(np.array([case.obs]), ("spikes", "membranes"), engine=engine), case)
+
+
+STREAM_PAIRS = [(b, c) for b in backends.BACKENDS for c in STREAM_CASES
+                if (b, c.kind) not in EXCLUDED]
+
+
+def test_every_backend_runs_streams():
+    assert {b for b, _ in STREAM_PAIRS} == set(backends.BACKENDS)
+
+
+@pytest.mark.parametrize("backend,case", STREAM_PAIRS,
+                         ids=[f"{b}-{c.name}" for b, c in STREAM_PAIRS])
+def test_stream_case(backend, case):
+    """One stream (1, T, in): outputs per step, and, where the backend records a stream's
+    trace (all but c), spikes and membranes over the T x C cycles."""
+    graph = verify(case.build())
+    record = () if backend == "c" else ("spikes", "membranes")
+    result = backends.run(backend, graph, np.array([case.obs]), record=record)
+    assert result.outputs.shape == (1, len(case.obs), len(case.outputs[0]))
+    assert result.outputs[0].tolist() == [pytest.approx(list(row), abs=1e-7)
+                                          for row in case.outputs]
+    for node, expected in (case.spikes.items() if record else ()):
+        assert _per_neuron(result.spikes[node], expected) == expected, node
+    for node, expected in (case.membranes.items() if record else ()):
+        assert _per_neuron(result.membranes[node], expected) == expected, node
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("case", [c for c in STREAM_CASES if c.integer],
+                         ids=[c.name for c in STREAM_CASES if c.integer])
+def test_both_chip_engines_carry_a_stream(case, engine):
+    graph = verify(case.build())
+    sim = Simulator(graph, profile_of(graph))
+    result = sim.run(np.array([case.obs]), ("spikes", "membranes"), engine=engine)
+    assert result.outputs[0].tolist() == [list(row) for row in case.outputs]
+    for node, expected in case.spikes.items():
+        assert _per_neuron(result.spikes[node], expected) == expected, node
+    for node, expected in case.membranes.items():
+        assert _per_neuron(result.membranes[node], expected) == expected, node
 
 
 # what an excluded backend's one-line refusal says

@@ -14,7 +14,7 @@
  *                         core_first, core_count, in_first, in_count, params_off]
  *   params  : per templated layer, its op's integer fields and reset code (chip_kinds.h)
  *   cores   : per core   [lo, hi, msgs, in_tile, hops_ew, hops_ns] (route totals per spike)
- *   inputs  : per layer input [kind (0 held, 1 synapse), index]
+ *   inputs  : per layer input [kind (0 held, 1 synapse), index, delay (timesteps; synapses)]
  *   syns    : per synapse [src_layer, delay, dst_layer, w_off, b_off, shift, bits]
  *   program : per step   [kind (0 synapse, 1 layer), index]
  *   readouts: per readout [layer, out_off]
@@ -80,7 +80,8 @@ typedef struct {            /* one drone's state */
     uint8_t *mask;          /* ring x total neurons: spike masks */
     int32_t *list;          /* ring x total neurons: spike lists (per layer at its offset) */
     int32_t *count;         /* ring x layers: list lengths */
-    int64_t *syn_out;       /* per synapse output, at its offset */
+    int64_t *syn_out;       /* ring x synapse outputs, each at its offset: a delayed input
+                               reads an earlier timestep's */
     int32_t *acc;
     int64_t *current;       /* the layer being updated: its summed input */
 } Drone;
@@ -101,7 +102,7 @@ static void synapse_step(const Net *net, int k, int t, const int64_t *layer_off,
     const int64_t *s = net->syns + k * S_FIELDS;
     const int64_t *dst = net->layers + s[S_DST] * L_FIELDS;
     const int64_t width = dst[L_SIZE], total = layer_off[net->n_layers];
-    int64_t *out = d->syn_out + syn_off[k];
+    int64_t *out = d->syn_out + (int64_t)(t % net->ring) * syn_off[net->n_syn] + syn_off[k];
     memset(d->acc, 0, sizeof(int32_t) * width);
     int32_t n_spk = 0;
     if (t - s[S_DELAY] >= 0) {  /* event-driven: one weight row per delivered spike */
@@ -117,15 +118,23 @@ static void synapse_step(const Net *net, int k, int t, const int64_t *layer_off,
     if (!net->count_at_send) count_synops(net, s, n_spk, counters);
 }
 
-/* The layer's input current: held currents and synapse outputs summed (int64). */
-static void layer_input(const Net *net, const int64_t *L, const int64_t *held,
+/* The layer's input current at timestep t: held currents and synapse outputs summed (int64);
+ * a delayed synapse output is the one of `delay` timesteps before (none before the first). */
+static void layer_input(const Net *net, const int64_t *L, int t, const int64_t *held,
                         const int64_t *held_off, const int64_t *syn_off, const Drone *d,
                         int64_t *current) {
     const int64_t n = L[L_SIZE];
     memset(current, 0, sizeof(int64_t) * n);
     for (int64_t q = 0; q < L[L_NIN]; q++) {
-        const int64_t *in = net->inputs + (L[L_IN0] + q) * 2;
-        const int64_t *src = in[0] == 0 ? held + held_off[in[1]] : d->syn_out + syn_off[in[1]];
+        const int64_t *in = net->inputs + (L[L_IN0] + q) * 3;
+        const int64_t *src;
+        if (in[0] == 0) {
+            src = held + held_off[in[1]];
+        } else {
+            if (t - in[2] < 0) continue;
+            const int64_t slot = (t - in[2]) % net->ring;
+            src = d->syn_out + slot * syn_off[net->n_syn] + syn_off[in[1]];
+        }
         for (int64_t i = 0; i < n; i++) current[i] += src[i];
     }
 }
@@ -206,7 +215,7 @@ static void layer_step(const Net *net, int l, int t, const int64_t *layer_off,
     const int64_t off = layer_off[l], total = layer_off[net->n_layers];
     const int slot = t % net->ring, prev = (t + net->ring - 1) % net->ring;
     int32_t n_spk = 0;
-    layer_input(net, L, held, held_off, syn_off, d, d->current);
+    layer_input(net, L, t, held, held_off, syn_off, d, d->current);
     for (int64_t c = 0; c < L[L_NCORE]; c++) {
         const int64_t *core = net->cores + (L[L_CORE0] + c) * C_FIELDS;
         int64_t *k = counters + (L[L_CORE0] + c) * K_FIELDS;
@@ -235,10 +244,13 @@ static void record_timestep(const Drone *d, int slot, int64_t total, uint8_t *tr
     if (trace_v) memcpy(trace_v, d->v, sizeof(int64_t) * (size_t)total);
 }
 
-/* Runs drones [0, batch): held (batch x held_total) int64 injected currents; readout counts
- * (batch x ro_total) int64 and counters (batch x timesteps x n_cores x K_FIELDS, zeroed by the
- * caller) are written; the traces, when given, are written. */
-int chip_run(int batch, int timesteps, int readout_from, int n_layers, int n_syn, int n_prog,
+/* Runs drones [0, batch), each over `steps` control steps of `timesteps` timesteps with its
+ * state carried from one step to the next (steps = 1: one held-input inference): held
+ * (batch x steps x held_total) int64 injected currents; readout counts (batch x steps x
+ * ro_total) int64, counting timesteps readout_from .. timesteps - 1 of each step, and counters
+ * (batch x steps * timesteps x n_cores x K_FIELDS, zeroed by the caller) are written; the
+ * traces, when given, are written (batch x steps * timesteps x neurons). */
+int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers, int n_syn, int n_prog,
              int n_ro, int ring, int n_cores, int count_at_send, const int64_t *layers, const int64_t *cores,
              const int64_t *inputs, const int64_t *syns, const int64_t *program,
              const int64_t *readouts, const int8_t *weights, const int64_t *biases,
@@ -261,41 +273,47 @@ int chip_run(int batch, int timesteps, int readout_from, int n_layers, int n_syn
     const int64_t total = layer_off[n_layers];
     Drone d = {calloc(total, 8), calloc(total, 8), calloc((size_t)ring * total, 1),
                calloc((size_t)ring * total, 4), calloc((size_t)ring * n_layers, 4),
-               calloc(syn_off[n_syn] + 1, 8), calloc(widest, 4), NULL};
+               calloc((size_t)ring * syn_off[n_syn] + 1, 8), calloc(widest, 4), NULL};
     int64_t widest_layer = 1;
     for (int l = 0; l < n_layers; l++)
         widest_layer = layers[l * L_FIELDS] > widest_layer ? layers[l * L_FIELDS] : widest_layer;
     d.current = calloc(widest_layer, 8);
     if (!d.v || !d.u || !d.mask || !d.list || !d.count || !d.syn_out || !d.acc || !d.current)
         return -1;
+    const int64_t span = (int64_t)steps * timesteps;  /* timesteps per drone */
     for (int b = 0; b < batch; b++) {
         memset(d.v, 0, total * 8);
         memset(d.u, 0, total * 8);
         memset(d.mask, 0, (size_t)ring * total);
         memset(d.count, 0, sizeof(int32_t) * ring * n_layers);
-        int64_t *out = counts + (int64_t)b * ro_total;
-        memset(out, 0, ro_total * 8);
-        for (int t = 0; t < timesteps; t++) {
-            int64_t *k = counters + ((int64_t)b * timesteps + t) * n_cores * K_FIELDS;
-            for (int p = 0; p < n_prog; p++) {
-                const int64_t kind = program[2 * p], index = program[2 * p + 1];
-                if (kind == 0)
-                    synapse_step(&net, (int)index, t, layer_off, syn_off, &d, k);
-                else
-                    layer_step(&net, (int)index, t, layer_off, held + (int64_t)b * held_total,
-                               held_off, syn_off, &d, k);
-            }
-            for (int c = 0; c < n_cores; c++) k[c * K_FIELDS + K_BAR] += 1;
-            const int slot = t % ring;
-            const int64_t at = ((int64_t)b * timesteps + t) * total;
-            record_timestep(&d, slot, total, trace_s ? trace_s + at : NULL,
-                            trace_v ? trace_v + at : NULL);
-            if (t < readout_from) continue;
-            for (int q = 0; q < n_ro; q++) {
-                const int64_t l = readouts[2 * q];
-                const uint8_t *m = d.mask + (int64_t)slot * total + layer_off[l];
-                int64_t *o = out + readouts[2 * q + 1];
-                for (int64_t i = 0; i < layers[l * L_FIELDS + L_SIZE]; i++) o[i] += m[i];
+        for (int step = 0; step < steps; step++) {
+            const int64_t row = (int64_t)b * steps + step;
+            int64_t *out = counts + row * ro_total;
+            memset(out, 0, ro_total * 8);
+            for (int local = 0; local < timesteps; local++) {
+                /* t runs on across steps: delay lines and the previous spikes carry over */
+                const int t = step * timesteps + local;
+                const int64_t at = (int64_t)b * span + t;
+                int64_t *k = counters + at * n_cores * K_FIELDS;
+                for (int p = 0; p < n_prog; p++) {
+                    const int64_t kind = program[2 * p], index = program[2 * p + 1];
+                    if (kind == 0)
+                        synapse_step(&net, (int)index, t, layer_off, syn_off, &d, k);
+                    else
+                        layer_step(&net, (int)index, t, layer_off, held + row * held_total,
+                                   held_off, syn_off, &d, k);
+                }
+                for (int c = 0; c < n_cores; c++) k[c * K_FIELDS + K_BAR] += 1;
+                const int slot = t % ring;
+                record_timestep(&d, slot, total, trace_s ? trace_s + at * total : NULL,
+                                trace_v ? trace_v + at * total : NULL);
+                if (local < readout_from) continue;
+                for (int q = 0; q < n_ro; q++) {
+                    const int64_t l = readouts[2 * q];
+                    const uint8_t *m = d.mask + (int64_t)slot * total + layer_off[l];
+                    int64_t *o = out + readouts[2 * q + 1];
+                    for (int64_t i = 0; i < layers[l * L_FIELDS + L_SIZE]; i++) o[i] += m[i];
+                }
             }
         }
     }

@@ -56,13 +56,13 @@ void snn_policy_reset(void) {
     memset(v_rate, 0, sizeof v_rate);
 }
 
-void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
+void snn_policy_advance(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     v_x = obs;
     for (int i = 0; i < 1; i++)
         v_fc[i] = snn_dense_float32(v_x, w_fc[i], b_fc[i], 1);
     for (int i = 0; i < 1; i++)
         v_q[i] = snn_inject_pow2f(v_fc[i], scale_q[i], 24);
-    snn_policy_reset();
+    memset(v_rate, 0, sizeof v_rate);
     for (int t = 0; t < SNN_CYCLES; t++) {
         count_lif = 0;
         for (int i = 0; i < 1; i++) {
@@ -89,6 +89,17 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     for (int i = 0; i < 1; i++)
         v_scale[i] = (double)v_head[i] * scale_scale[i];
     for (int i = 0; i < 1; i++) action[i] = v_scale[i];
+}
+
+void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
+    snn_policy_reset();
+    snn_policy_advance(obs, action);
+}
+
+void snn_policy_stream(int steps, const float *obs, double *action) {
+    snn_policy_reset();
+    for (int k = 0; k < steps; k++)
+        snn_policy_advance(obs + k * SNN_N_OBS, action + k * SNN_N_ACT);
 }
 
 void snn_policy_step_batch(int n, const float *obs, double *action) {

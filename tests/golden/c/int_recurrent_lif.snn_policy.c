@@ -52,6 +52,7 @@ uint8_t snn_policy_trace_spk_lif[6][1];
 #endif
 static int16_t hist_lif[1][1];
 static int hist_count_lif[1];
+static int head_lif, filled_lif; /* cycles kept: at most 1 */
 static int64_t v_rate[8];
 static int32_t v_head[8];
 static double v_scale[8];
@@ -60,22 +61,24 @@ void snn_policy_reset(void) {
     memset(mem_lif, 0, sizeof mem_lif);
     memset(spk_lif, 0, sizeof spk_lif);
     count_lif = 0;
+    head_lif = 0;
+    filled_lif = 0;
     memset(v_rate, 0, sizeof v_rate);
 }
 
-void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
+void snn_policy_advance(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     v_x = obs;
     for (int i = 0; i < 1; i++)
         v_fc[i] = snn_dense_float32(v_x, w_fc[i], b_fc[i], 1);
     for (int i = 0; i < 1; i++)
         v_q[i] = snn_inject_pow2f(v_fc[i], scale_q[i], 24);
-    snn_policy_reset();
+    memset(v_rate, 0, sizeof v_rate);
     for (int t = 0; t < SNN_CYCLES; t++) {
         {
             int32_t acc[1] = {0};
-            const int n_spikes = (t >= 1 ? hist_count_lif[((t + 0) % 1)] : 0);
+            const int n_spikes = (filled_lif >= 1 ? hist_count_lif[((head_lif + 0) % 1)] : 0);
             for (int q = 0; q < n_spikes; q++)
-                snn_add_spike_row(acc, wt_rec[hist_lif[((t + 0) % 1)][q]], 1);
+                snn_add_spike_row(acc, wt_rec[hist_lif[((head_lif + 0) % 1)][q]], 1);
             SNN_COUNT(snn_synops, (uint64_t)n_spikes * 1);
             for (int i = 0; i < 1; i++)
                 v_rec[i] = (int32_t)snn_dense_out(acc[i], 0, b_rec[i], 24);
@@ -93,8 +96,10 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     #endif
         }
         SNN_COUNT(snn_spikes, (uint64_t)count_lif);
-        memcpy(hist_lif[t % 1], list_lif, sizeof hist_lif[0]);
-        hist_count_lif[t % 1] = count_lif;
+        memcpy(hist_lif[head_lif], list_lif, sizeof hist_lif[0]);
+        hist_count_lif[head_lif] = count_lif;
+        head_lif = (head_lif + 1) % 1;
+        if (filled_lif < 1) filled_lif++;
         for (int q = 0; q < count_lif; q++) v_rate[list_lif[q]] += 1;
     }
     {
@@ -107,6 +112,17 @@ void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
     for (int i = 0; i < 1; i++)
         v_scale[i] = (double)v_head[i] * scale_scale[i];
     for (int i = 0; i < 1; i++) action[i] = v_scale[i];
+}
+
+void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
+    snn_policy_reset();
+    snn_policy_advance(obs, action);
+}
+
+void snn_policy_stream(int steps, const float *obs, double *action) {
+    snn_policy_reset();
+    for (int k = 0; k < steps; k++)
+        snn_policy_advance(obs + k * SNN_N_OBS, action + k * SNN_N_ACT);
 }
 
 void snn_policy_step_batch(int n, const float *obs, double *action) {

@@ -15,8 +15,13 @@
 #define SNN_N_ACT 1
 #define SNN_CYCLES 6
 
-void snn_policy_reset(void);
+void snn_policy_reset(void);            /* every state to zero: a stream starts */
+/* one control step on the state the last call left (a stream's next input) */
+void snn_policy_advance(const float obs[SNN_N_OBS], double action[SNN_N_ACT]);
+/* one control step on fresh state: reset, then advance */
 void snn_policy_step(const float obs[SNN_N_OBS], double action[SNN_N_ACT]);
+/* reset, then `steps` advances: obs[steps][N_OBS] -> action[steps][N_ACT] */
+void snn_policy_stream(int steps, const float *obs, double *action);
 void snn_policy_step_batch(int n, const float *obs, double *action);
 int snn_policy_selftest(void);           /* mismatching actions: 0 is a pass */
 int snn_policy_selftest_count(void);
