@@ -115,7 +115,7 @@ def test_compile_graph_writes_graph_and_report_as_a_pair_and_checks_the_calibrat
     with np.load("tests/golden/shipped_actions.npz") as data:
         obs = data["snn_c5/obs"]
     with pytest.raises(SnnCompileError, match=r"calibration: must be an array \(observations, "
-                                              r"20\), got shape \(4, 3\)"):
+                                              r"20\) or streams .*got shape \(4, 3\)"):
         api.compile_graph(graph, "loihi2", np.zeros((4, 3)))
     with pytest.raises(SnnCompileError, match="allow_approx=\\{'reset': 'zero'\\}"):
         api.compile_graph(graph, "loihi1", obs)

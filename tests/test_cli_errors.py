@@ -350,7 +350,8 @@ def test_calibration_files_are_checked_and_degenerate_ones_warned_of(tmp_path, c
     err = capsys.readouterr().err
     assert "warning: only 8 calibration observations (at least 100 advised)" in err
     assert "warning: the calibration observations are all zero" in err
-    for name, message in (("wide.npy", "must be an array (observations, 10), got shape (8, 11)"),
+    for name, message in (("wide.npy", "must be an array (observations, 10) or streams (streams, "
+                                        "timesteps, 10), got shape (8, 11)"),
                           ("text.npy", "not a .npy array"), ("none.npy", "no such file")):
         target = tmp_path / f"bad_{name}.snn"
         assert main(base[:-1] + [str(target), "--calibration", str(tmp_path / name)]) == 2

@@ -180,3 +180,24 @@ def test_braille_zero_reset_equals_norses_own_run_of_the_file():
     assert np.array_equal(ours.outputs, theirs["outputs"])
     after_reset = ours.membranes["lif1.lif"] * (1 - spikes)
     np.testing.assert_allclose(after_reset, theirs["membranes"], rtol=1e-5, atol=1e-5)
+
+
+def test_braille_stream_runs_bit_for_bit_on_the_emulated_cortex_m7(tmp_path):
+    """The emitted C's self-test on QEMU: one 48-step Braille stream, reset once, then one
+    advance per timestep, every output equal to numpy-int's (the self-test compares bits)."""
+    from snncompile.backends.c import mcu
+    from snncompile.backends.c.emit import emit_c
+    from snncompile.backends.c.host import selftest_cases, write_sources
+
+    if mcu.missing_tools():
+        pytest.skip(f"the Cortex-M7 check needs {mcu.PACKAGES}")
+    streams = _braille_streams(4)
+    int_graph, _ = api.compile_graph(_braille("braille_noDelay_bias_zero"), "cortex-m7", streams)
+    obs, expected = selftest_cases(int_graph, 48)
+    assert expected.shape == (48, 7)
+    np.testing.assert_array_equal(expected, backends.run("numpy-int", int_graph,
+                                                         obs[None].astype(float)).outputs[0])
+    write_sources(emit_c(int_graph, obs, expected), tmp_path)
+    result = mcu.report(tmp_path)
+    assert result["selftest_mismatches"] == 0 and result["verdict"] == "PASS"
+    assert len(result["instructions_each_step"]) == 48 and result["instructions_per_step"] > 0

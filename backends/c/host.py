@@ -149,14 +149,19 @@ def make_controller(graph):
 
 
 def selftest_cases(graph, count: int = 32, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """(observations as float32, the reference's actions): recorded in flight when the graph
-    flies its task (the one it records, else the quadcopter: 20 -> 4), seeded normal
-    observations otherwise."""
+    """(observations as float32, the reference's actions): one seeded stream for a graph whose
+    inputs are a stream (attrs "stream"); recorded in flight when the graph flies its task
+    (the one it records, else the quadcopter: 20 -> 4); seeded normal observations
+    otherwise."""
     from snncompile import backends
     from snncompile.task import task_from_json
 
     reference = reference_name(graph)
     n_obs = graph.op(graph.input_node()).size
+    if graph.attrs.get("stream"):  # one seeded stream, the state carried through it
+        obs = np.random.default_rng(seed).normal(0, 1, (1, count, n_obs)).astype(np.float32)
+        expected = backends.run(reference, graph, obs.astype(np.float64)).outputs[0]
+        return obs[0], np.asarray(expected, dtype=np.float64)
     task = task_from_json(graph.attrs.get("task"), "graph")
     if not task.is_quad or (n_obs, graph.op(graph.output_node()).size) == (20, 4):
         from snncompile.flight.evaluate import fly_episodes

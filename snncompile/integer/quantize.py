@@ -94,7 +94,8 @@ def _first_scale(name: str, peak: float, threshold: float, cycles: int,
                  profile: TargetProfile, gain: float = 1.0) -> float:
     """Power-of-two membrane scale of layer 1 from the calibrated current peak: the current must
     fit the injection encoding, the threshold its encoding, and a membrane integrating the peak
-    for all C cycles (beta ~ 1, at most one threshold removed per cycle) the v range. `gain`:
+    for `cycles` cycles (its horizon: C for held input; at most one threshold removed per
+    cycle) the v range. `gain`:
     how much a neuron's own synaptic current amplifies its input (1 for LIF; for CubaLIF the
     sum of alpha^k over the C cycles)."""
     inject_limit, _ = _injected_limit(profile)
@@ -222,8 +223,9 @@ class _Builder:
         currents = self.calibration @ op.weight.T.astype(np.float64) + op.bias
         peak = float(np.abs(currents).max())
         cell = self.src.op(neuron)
-        scale = _first_scale(fc, peak, cell.threshold, self.src.cycles, self.profile,
-                             kind_of(cell).input_gain(cell, self.src.cycles))
+        horizon = self.horizon(cell)
+        scale = _first_scale(fc, peak, cell.threshold, horizon, self.profile,
+                             kind_of(cell).input_gain(cell, horizon))
         self.scale[neuron] = np.full(op.size, scale)
         limit, bits = _injected_limit(self.profile)
         self.emit(fc, ops.HostDense(op.weight.astype(np.float32), op.bias.astype(np.float32)))
@@ -235,6 +237,18 @@ class _Builder:
                     range_use=peak * scale / limit)
         self.out.add(f"{fc}_inject", inject, fc)
         self.renamed[fc] = f"{fc}_inject"
+
+    def horizon(self, cell) -> int:
+        """The cycles over which a layer's state integrates its input: C for held input (every
+        state starts from zero each control step); in a stream the state carries, so a leaky
+        membrane sums up to 1 / (1 - beta) cycles of input (the geometric series), an
+        integrator (beta = 1) every cycle of the calibration."""
+        if not self.src.attrs.get("stream"):
+            return self.src.cycles
+        cycles = len(self.calibration) * self.src.cycles
+        if cell.beta >= 1.0:
+            return cycles
+        return int(min(cycles, np.ceil(1.0 / (1.0 - cell.beta))))
 
     def synapses(self, fc: str, op, neuron: str, port: int) -> None:
         p = self.profile

@@ -20,11 +20,12 @@ MAX_SATURATED_SHARE = 0.01  # of a layer's values saturated or wrapped on its ow
 
 
 def checked_calibration(obs, n_inputs: int, source: str = "calibration") -> np.ndarray:
-    """Calibration observations as a finite float64 (N, n_inputs) array, or a named error."""
+    """Calibration inputs as a finite float64 array, (N, n_inputs) observations or
+    (B, T, n_inputs) streams, or a named error."""
     obs = np.asarray(obs, dtype=np.float64)
-    if obs.ndim != 2 or obs.shape[1] != n_inputs or obs.shape[0] == 0:
-        raise SnnCompileError(f"{source}: must be an array (observations, {n_inputs}), got "
-                              f"shape {obs.shape}")
+    if obs.ndim not in (2, 3) or obs.shape[-1] != n_inputs or 0 in obs.shape:
+        raise SnnCompileError(f"{source}: must be an array (observations, {n_inputs}) or "
+                              f"streams (streams, timesteps, {n_inputs}), got shape {obs.shape}")
     if not np.isfinite(obs).all():
         raise SnnCompileError(f"{source}: calibration holds NaN or infinite values")
     return obs
@@ -66,14 +67,18 @@ def compile_integer(graph, profile: TargetProfile, obs: np.ndarray, allow_approx
     lists the same under "warnings".
 
     Returns (integer graph, report dict)."""
-    obs = checked_calibration(obs, graph.op(graph.input_node()).size)
-    int_graph, layers, notes = quantize(graph, profile, obs, allow_approx)
+    n_inputs = graph.op(graph.input_node()).size
+    runs = checked_calibration(obs, n_inputs)
+    if graph.attrs.get("stream") and runs.ndim == 2:  # a stream graph's rows are one stream
+        runs = runs[None]
+    values = runs.reshape(-1, n_inputs)  # the ranges: every input seen, whatever its step
+    int_graph, layers, notes = quantize(graph, profile, values, allow_approx)
     int_graph = place(int_graph, profile)
     cores = check_design_rules(int_graph, profile)
     report = build_report(profile.name, layers, notes, cores, lambda o: run(graph, o),
-                          lambda o: run(int_graph, o), obs)
+                          lambda o: run(int_graph, o), runs)
     report["placement"] = int_graph.attrs["placement"]
-    report["warnings"] = calibration_warnings(obs) + _saturation_warnings(report, int_graph)
+    report["warnings"] = calibration_warnings(values) + _saturation_warnings(report, int_graph)
     for message in report["warnings"]:
         warnings.warn(message, stacklevel=2)
     return int_graph, report
@@ -90,7 +95,7 @@ def build_report(target: str, layers, notes, cores, float_run, int_run, obs) -> 
         per_layer.append({"node": layer.node, "kind": layer.kind, **layer.figures, **events,
                           "cores": cores.get(layer.node)})
     error = np.abs(result.outputs - ref.outputs)
-    return {"target": target, "calibration_observations": int(obs.shape[0]),
+    return {"target": target, "calibration_observations": int(np.prod(obs.shape[:-1])),
             "approximations": list(notes), "layers": per_layer,
             "action_error": {"max": float(error.max()), "mean": float(error.mean()),
                              "p99": float(np.quantile(error, 0.99))}}

@@ -367,6 +367,8 @@ def _build(nir_graph, path: Path, importer: _Importer, graph_meta, cycles) -> Gr
         attrs = {"cycles": int(cycles or 1), "source": {
             "kind": "nir", "file": path.name, "convention": conv.name, "dt": importer.dt,
             "discretization": importer.discretization}}
+        if conv.stream:  # its inputs are a stream: one per timestep, state carried
+            attrs["stream"] = True
     else:
         attrs = dict(graph_meta["attrs"], **({"cycles": int(cycles)} if cycles else {}))
     graph, names = Graph(attrs), {}

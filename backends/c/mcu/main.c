@@ -35,9 +35,16 @@ int main(void) {
     uint32_t start = SYST_CVR;
     const uint32_t empty = elapsed_ticks(start);
     uint64_t ticks = 0;
+#if SNN_SELFTEST_STREAM
+    snn_policy_reset();  /* the self-test inputs are one stream: each step on carried state */
+#endif
     for (int k = 0; k < n; k++) {
         start = SYST_CVR;
+#if SNN_SELFTEST_STREAM
+        snn_policy_advance(snn_policy_selftest_input(k), action);
+#else
         snn_policy_step(snn_policy_selftest_input(k), action);
+#endif
         const uint32_t step_ticks = elapsed_ticks(start) - empty;
         ticks += step_ticks;
         printf("step_ticks %d %lu\n", k, (unsigned long)step_ticks);

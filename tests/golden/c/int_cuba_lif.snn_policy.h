@@ -14,6 +14,7 @@
 #define SNN_N_OBS 1
 #define SNN_N_ACT 1
 #define SNN_CYCLES 6
+#define SNN_SELFTEST_STREAM 0 /* 1: the self-test is one stream */
 
 void snn_policy_reset(void);            /* every state to zero: a stream starts */
 /* one control step on the state the last call left (a stream's next input) */
