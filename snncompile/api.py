@@ -232,5 +232,7 @@ def result_cost(graph, result, table: str | None = None) -> dict:
                               "them)")
     sim = Simulator(graph, profile_of(graph), hw["timing"], hw["window"], hw["readout"])
     period = float(graph.attrs.get("control_period_s", 0.01))
-    return inference_report(sim, hw["total"], hw["per_core"], hw["critical_ns"], hw["batch"],
-                            period, table)
+    steps = hw.get("steps", 1)  # a stream: one inference per timestep, of C chip timesteps
+    return inference_report(sim, hw["total"], hw["per_core"], hw["critical_ns"],
+                            hw["batch"] * steps, period, table,
+                            timesteps=sim.cycles if "steps" in hw else None)

@@ -507,6 +507,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from snncompile import backends
 
     args.backend = "loihi"
+    if args.input is not None:
+        return _simulate_inputs(args)
     if args.verify and args.timing == "hardware":
         raise SnnCompileError("--verify compares aligned timing with numpy-int; hardware timing "
                               "delays every layer hop, so its actions differ by design")
@@ -544,6 +546,62 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             v = summary["verify"]
             print(f"{v['verdict']}: {v['steps'] - v['mismatched_steps']} of {v['steps']} "
                   f"{'drone' if task.is_quad else 'env'}-steps bit-identical to numpy-int")
+    return 1 if failed else 0
+
+
+def _simulate_inputs(args: argparse.Namespace) -> int:
+    """simulate --input: the graph on the chip model over given inputs, no env: (B, in)
+    observations (one inference each) or (B, T, in) streams (one inference per timestep,
+    the state carried); counters, energy and latency per inference and per stream."""
+    from snncompile.api import load_array, result_cost
+    from snncompile.backends import run
+    from snncompile.backends.loihi import profile_of
+    from snncompile.backends.loihi.sim import Simulator
+    from snncompile.backends.result import check_inputs
+
+    flight_only = {"--episodes": args.episodes != 100, "--seed": args.seed != 0, "--dr": args.dr,
+                   "--start": args.start, "--env": args.env, "--env-kwargs": args.env_kwargs,
+                   "--target": args.target}
+    given = [name for name, value in flight_only.items() if value]
+    if given:
+        raise SnnCompileError(f"{', '.join(given)} apply to flight; --input runs the graph on "
+                              "the given inputs")
+    if args.verify and args.timing == "hardware":
+        raise SnnCompileError("--verify compares aligned timing with numpy-int; hardware timing "
+                              "delays every layer hop, so its outputs differ by design")
+    graph = _load_graph(args.policy)
+    inputs = check_inputs(graph, load_array(args.input, "--input"))
+    sim = Simulator(graph, profile_of(graph), args.timing or "aligned", args.window or "extend",
+                    args.readout or "host")
+    result = sim.run(inputs, ())
+    hw = result_cost(graph, result, args.energy_table)
+    steps = inputs.shape[1] if inputs.ndim == 3 else 1
+    summary = {"inputs_shape": list(inputs.shape), "inferences": hw["inferences"],
+               "energy_per_inference_j": hw["energy_per_inference_j"],
+               "latency_per_inference_s": hw["latency_per_inference_s"],
+               "energy_per_stream_j": hw["energy_per_inference_j"] * steps,
+               "latency_per_stream_s": hw["latency_per_inference_s"] * steps, "hardware": hw}
+    failed = False
+    if args.verify:
+        same = result.outputs == run("numpy-int", graph, inputs).outputs
+        rows = same.reshape(len(inputs), -1).all(axis=1)
+        failed = not rows.all()
+        summary["verify"] = {"against": "numpy-int", "mismatched_inputs": int((~rows).sum()),
+                             "verdict": "FAIL" if failed else "PASS"}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 1 if failed else 0
+    unit = "timestep" if inputs.ndim == 3 else "input"
+    print(f"{inputs.shape[0]} {'streams' if inputs.ndim == 3 else 'inputs'}"
+          + (f" of {steps} timesteps (state carried)" if inputs.ndim == 3 else ""))
+    print(_hardware_summary(hw).replace("per inference", f"per {unit}", 1))
+    if inputs.ndim == 3:
+        print(f"per stream: {summary['energy_per_stream_j'] * 1e9:.2f} nJ, "
+              f"{summary['latency_per_stream_s'] * 1e6:.2f} us")
+    if args.verify:
+        v = summary["verify"]
+        print(f"{v['verdict']}: {len(inputs) - v['mismatched_inputs']} of {len(inputs)} "
+              f"{unit.replace('timestep', 'stream')}s bit-identical to numpy-int")
     return 1 if failed else 0
 
 
@@ -653,6 +711,10 @@ def _add_simulate(sub) -> None:
     p.add_argument("--target", choices=mesh_chips(), default=None,
                    help="for a policy zip: the chip to compile for (loihi2; a reset mode the "
                         "chip lacks is approximated by its own, e.g. zero on loihi1)")
+    p.add_argument("--input", default=None, metavar="X.npy",
+                   help="no flight: run the graph on these inputs, (B, in) observations or "
+                        "(B, T, in) streams (one inference per timestep, state carried), and "
+                        "price them")
     p.add_argument("--episodes", type=_episodes, default=100, help="episodes to fly")
     p.add_argument("--seed", type=_non_negative, default=0, help=SEED_HELP)
     p.add_argument("--dr", action="store_true", help="quadcopter: domain randomization on")

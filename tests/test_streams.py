@@ -131,3 +131,25 @@ def test_run_refuses_bad_input_in_one_line_and_writes_nothing(tmp_path, capsys, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message.format(d=tmp_path) in err[0]
     assert not (tmp_path / "y.npy").exists() and not (tmp_path / "y.txt").exists()
+
+
+def test_simulate_prices_streams_per_timestep_and_per_stream_without_an_env(tmp_path, capsys):
+    """Energy and latency per timestep are the chip model's per-inference figures of a stream
+    (one inference per timestep); per stream, T times them. Oracle for the counters: the
+    hand-computable case of one LIF fed by its layer-1 current (no synapses on chip)."""
+    from snncompile.ir import serialize
+
+    calibration = np.random.default_rng(2).uniform(0, 1, (200, 1))
+    int_graph, _ = api.compile_graph(_one_lif(), "loihi2", calibration)
+    serialize.save(int_graph, tmp_path / "g.snn")
+    np.save(tmp_path / "x.npy", np.random.default_rng(3).uniform(0, 1, (2, 30, 1)))
+    argv = ["simulate", str(tmp_path / "g.snn"), "--input", str(tmp_path / "x.npy")]
+    assert main(argv + ["--verify", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["inferences"] == 60 and summary["verify"]["verdict"] == "PASS"
+    hw = summary["hardware"]
+    assert hw["timesteps_per_inference"] == 1 and hw["synops_per_inference"] == 0
+    assert hw["neuron_updates_per_inference"] == 1  # one compartment, one update a timestep
+    assert summary["energy_per_stream_j"] == pytest.approx(30 * summary["energy_per_inference_j"])
+    assert main(argv + ["--episodes", "5"]) == 2
+    assert "--episodes apply to flight" in capsys.readouterr().err

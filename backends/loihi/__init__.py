@@ -85,10 +85,13 @@ class LoihiController:
 
 
 def inference_report(sim: Simulator, total: dict, per_core: list, critical_ns: dict,
-                     inferences: int, control_period_s: float, table: str | None = None) -> dict:
+                     inferences: int, control_period_s: float, table: str | None = None,
+                     timesteps: int | None = None) -> dict:
     """Per-inference counters (NeuroBench names where they exist) and the energy model.
     `critical_ns`: per table, the critical paths of every timestep of the `inferences`
-    summed (a Result's hardware["critical_ns"])."""
+    summed (a Result's hardware["critical_ns"]); `timesteps` per inference (default the
+    simulator's: a stream runs C per input)."""
+    timesteps = timesteps or sim.timesteps
     n = max(inferences, 1)
     per_inference = {k: v / n for k, v in total.items()}
     cores = [{k: v / n for k, v in c.items()} for c in per_core]
@@ -98,7 +101,7 @@ def inference_report(sim: Simulator, total: dict, per_core: list, critical_ns: d
     own = sim.chip.profile.energy_tables
     names = dict.fromkeys([table or own[0], *own])
     costs = {name: energy.inference_cost(per_inference, critical_ns[name] / n,
-                                         sim.timesteps, energy.get_table(name),
+                                         timesteps, energy.get_table(name),
                                          control_period_s, sim.chip.tiles)
              for name in names}
     for name, cost in costs.items():  # a table of another chip is an estimate for this one
@@ -118,7 +121,7 @@ def inference_report(sim: Simulator, total: dict, per_core: list, critical_ns: d
                 "chip": "the head's outputs are compartments on chip (their messages, synaptic "
                         "ops and updates counted); the host reads them"}[sim.readout],
             "inferences": inferences, "cores_used": len(sim.chip.cores),
-            "tiles_used": sim.chip.tiles, "timesteps_per_inference": sim.timesteps,
+            "tiles_used": sim.chip.tiles, "timesteps_per_inference": timesteps,
             "synops_per_inference": per_inference.get("synaptic_ops", 0.0),
             "spikes_per_inference": per_inference.get("spikes", 0.0),
             "neuron_updates_per_inference": per_inference.get("neuron_updates_active", 0.0)
@@ -129,7 +132,7 @@ def inference_report(sim: Simulator, total: dict, per_core: list, critical_ns: d
             "neurobench": {
                 "synaptic_operations_effective_acs": per_inference.get("synaptic_ops", 0.0),
                 "activation_sparsity": 1.0 - per_inference.get("spikes", 0.0)
-                / max(neurons * sim.timesteps, 1),
+                / max(neurons * timesteps, 1),
                 "membrane_updates": updates,
                 "note": "ACs = delivered spikes x fan-out (every weight counted, zeros too); "
                         "the layer-1 current is computed once per control step on the host, "
