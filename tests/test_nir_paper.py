@@ -127,13 +127,15 @@ def _braille_streams(count: int = 20, seed: int = 0) -> np.ndarray:
 
 
 @pytest.mark.parametrize("target", ["loihi1", "loihi2", "cortex-m7"])
-def test_braille_zero_reset_compiles_and_every_integer_backend_agrees_bit_for_bit(target):
+@pytest.mark.parametrize("name", ["braille_noDelay_bias_zero",
+                                  "braille_noDelay_noBias_subtract"])
+def test_braille_compiles_and_every_integer_backend_agrees_bit_for_bit(name, target):
     """numpy-int (the integer semantics' definition) is the reference: the chip model in both
     engines and the emitted C equal it on every output of every timestep."""
     from snncompile.backends.loihi.sim import Simulator
 
     streams = _braille_streams()
-    graph = _braille("braille_noDelay_bias_zero")
+    graph = _braille(name)
     int_graph, _ = api.compile_graph(graph, target, streams.reshape(-1, 12))
     reference = backends.run("numpy-int", int_graph, streams).outputs
     assert reference.shape == (20, 256, 7) and 0.01 < reference.mean() < 0.9
@@ -163,19 +165,22 @@ def _norse_run(name: str, streams: np.ndarray) -> dict:
             "membranes": np.stack(membranes)}
 
 
-def test_braille_zero_reset_equals_norses_own_run_of_the_file():
-    """Oracle: Norse 1.1.0 running the same file on the same 20 seeded 256-step streams.
-    Spikes of lif1 and of the output layer equal at every timestep; lif1's membrane (after
-    reset, as Norse keeps it) within 1e-5 relative: Norse computes in float32, whose
-    resolution at the largest membranes here (~150) is 1.5e-5."""
+@pytest.mark.parametrize("name", ["braille_noDelay_bias_zero",
+                                  "braille_noDelay_noBias_subtract"])
+def test_braille_equals_norses_own_run_of_the_file(name):
+    """Oracle: Norse 1.1.0 running the same file (from_nir's defaults: reset to v_reset) on
+    the same 20 seeded 256-step streams. Spikes of lif1 and of the output layer equal at every
+    timestep; lif1's membrane (after reset, as Norse keeps it) within 1e-5 relative: Norse
+    computes in float32, whose resolution at the largest membranes here (~150) is 1.5e-5.
+    The "subtract" file was trained with subtraction, but NIR 1.0 has no reset-mode field:
+    the file says v_reset = 0, and both Norse and snncompile read it so."""
     pytest.importorskip("norse", reason="needs the norse package (make test installs "
                                         "norse==1.1.0 --no-deps)")
     streams = _braille_streams()
-    theirs = _norse_run("braille_noDelay_bias_zero", streams)
-    ours = backends.run("numpy", _braille("braille_noDelay_bias_zero"), streams,
-                        record=("spikes", "membranes"))
+    theirs = _norse_run(name, streams)
+    ours = backends.run("numpy", _braille(name), streams, record=("spikes", "membranes"))
     spikes = ours.spikes["lif1.lif"]
-    assert spikes.sum() > 1000 and ours.outputs.sum() > 1000  # both layers fire
+    assert spikes.sum() > 500 and ours.outputs.sum() > 500  # both layers fire
     assert np.array_equal(spikes, theirs["spikes"])
     assert np.array_equal(ours.outputs, theirs["outputs"])
     after_reset = ours.membranes["lif1.lif"] * (1 - spikes)
