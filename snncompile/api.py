@@ -143,16 +143,17 @@ def write_pair(int_graph, report: dict, out: Path) -> list[Path]:
 
 
 def verify_backends(graph, obs: np.ndarray, backends=VERIFY_BACKENDS) -> dict:
-    """Open loop: every backend on the same observations, outputs compared bit for bit with
-    the first backend's. A JSON-ready dict with a verdict (PASS when every output of every
-    backend is identical)."""
+    """Open loop: every backend on the same observations (B, in), or streams (B, T, in) with
+    the state carried, outputs compared bit for bit with the first backend's (a stream is one
+    observation: all its timesteps must agree). A JSON-ready dict with a verdict (PASS when
+    every output of every backend is identical)."""
     from snncompile import backends as registry
 
     obs = np.asarray(obs, dtype=np.float64)
     n = graph.op(graph.input_node()).size
-    if obs.ndim != 2 or obs.shape[1] != n or obs.shape[0] == 0:
-        raise SnnCompileError(f"obs: observations must be an array (observations, {n}), got "
-                              f"shape {obs.shape}")
+    if obs.ndim not in (2, 3) or obs.shape[-1] != n or 0 in obs.shape:
+        raise SnnCompileError(f"obs: observations must be an array (observations, {n}) or "
+                              f"streams (streams, timesteps, {n}), got shape {obs.shape}")
     if len(backends) < 2:
         raise SnnCompileError(f"backends: give at least two to compare, got {list(backends)}")
     outputs = {name: registry.run(name, graph, obs).outputs for name in backends}
@@ -161,7 +162,8 @@ def verify_backends(graph, obs: np.ndarray, backends=VERIFY_BACKENDS) -> dict:
                 if name != backends[0]}
     passed = all(c["mismatched_observations"] == 0 for c in compared.values())
     return {"reference": backends[0], "observations": int(obs.shape[0]),
-            "outputs": int(reference.shape[1]), "backends": compared,
+            "unit": "streams" if obs.ndim == 3 else "observations",
+            "outputs": int(reference.shape[-1]), "backends": compared,
             "verdict": "PASS" if passed else "FAIL"}
 
 
@@ -187,7 +189,8 @@ def _bit_difference(out: np.ndarray, reference: np.ndarray) -> dict:
     ours, theirs = np.asarray(out, np.float64), np.asarray(reference, np.float64)
     bits = ours.view(np.uint64) != theirs.view(np.uint64)  # equal NaNs are equal bits
     gap = np.where(bits, np.nan_to_num(np.abs(ours - theirs), nan=np.inf), 0.0)
-    return {"mismatched_observations": int(bits.any(axis=1).sum()),
+    per_row = bits.reshape(len(bits), -1).any(axis=1)  # a stream: any of its timesteps
+    return {"mismatched_observations": int(per_row.sum()),
             "max_abs_diff": float(gap.max(initial=0.0))}
 
 

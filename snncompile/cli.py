@@ -608,7 +608,8 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
 def _print_table(table: dict) -> None:
     """The metrics the task has (return and length always; the quadcopter's speeds and gates;
     the groups and rates of the episodes' crashes or successes where they report them)."""
-    keys = [k for k in ("episodes", "mean_reward", "sem_reward", "std_reward", "max_reward",
+    keys = [k for k in ("episodes", "mean_reward", "sem_reward", "std_reward", "risk_reward",
+                        "max_reward",
                         "mean_length", "mean_speed", "max_speed", "mean_gates") if k in table]
     groups = [g for g in ("crashed", "successful", "unsuccessful") if g in table]
     print(f"{'':>12} {'all':>10} " + " ".join(f"{g:>10}" for g in groups))
@@ -1136,9 +1137,11 @@ def _cmd_verify(args: argparse.Namespace) -> int:
                               f"backends of {', '.join(BACKENDS)}")
     obs = load_array(args.obs, "--obs")
     n = graph.op(graph.input_node()).size
-    if obs.ndim != 2 or obs.shape[1] != n or obs.shape[0] == 0 or obs.dtype.kind not in "fiu":
+    if obs.ndim not in (2, 3) or obs.shape[-1] != n or 0 in obs.shape or \
+            obs.dtype.kind not in "fiu":
         raise SnnCompileError(f"--obs {args.obs}: observations must be a numeric array "
-                              f"(observations, {n}), got {obs.dtype} {obs.shape}")
+                              f"(observations, {n}) or streams (streams, timesteps, {n}), got "
+                              f"{obs.dtype} {obs.shape}")
     report = verify_backends(graph, obs, names)
     print(json.dumps(report, indent=2) if args.json else _verify_lines(report))
     return 0 if report["verdict"] == "PASS" else 1
@@ -1156,10 +1159,12 @@ def _verify_default(graph) -> str:
 
 def _verify_lines(report: dict) -> str:
     lines = [f"{name} vs {report['reference']}: {c['mismatched_observations']} of "
-             f"{report['observations']} observations differ (max |diff| {c['max_abs_diff']:.3g})"
+             f"{report['observations']} {report['unit']} differ (max |diff| "
+             f"{c['max_abs_diff']:.3g})"
              for name, c in report["backends"].items()]
     verdict = (f"PASS: every backend's outputs equal {report['reference']}'s bit for bit on "
-               f"{report['observations']} observations" if report["verdict"] == "PASS" else
+               f"{report['observations']} {report['unit']}"
+               if report["verdict"] == "PASS" else
                f"FAIL: outputs differ from {report['reference']}'s (above)")
     return "\n".join(lines + [verdict])
 
@@ -1169,7 +1174,8 @@ def _add_verify(sub) -> None:
                                       "compared bit for bit (any network)")
     p.add_argument("file", help=".snn graph (or a policy zip, its float graph)")
     p.add_argument("--obs", required=True, metavar="FILE.npy",
-                   help="observations, an array (observations, inputs) saved with numpy.save")
+                   help="observations (observations, inputs) or streams (streams, timesteps, "
+                        "inputs; the state carried), an array saved with numpy.save")
     p.add_argument("--backends", default=None,
                    help="comma-separated, the first the reference (default: numpy-int,loihi,c "
                         "for loihi graphs, numpy-int,c for cortex-m7, numpy-f32-seq,c for float)")

@@ -93,7 +93,8 @@ def test_verify_refuses_observations_of_the_wrong_shape_or_kind(tmp_path, capsys
     assert main(["verify", GOLDEN_GRAPH, "--obs", str(tmp_path / "short.npy")]) == 2
     assert main(["verify", GOLDEN_GRAPH, "--obs", str(tmp_path / "text.npy")]) == 2
     first, second = capsys.readouterr().err.strip().splitlines()
-    assert "observations must be a numeric array (observations, 20), got float64 (3, 4)" in first
+    assert "observations must be a numeric array (observations, 20) or streams (streams, " \
+        "timesteps, 20), got float64 (3, 4)" in first
     assert "not a .npy array" in second
 
 

@@ -110,3 +110,18 @@ def test_check_compares_actions_as_the_env_applies_them(monkeypatch):
     assert report["max_unclipped_action_diff"] == np.abs(ours - theirs).max()
     assert report["max_action_diff"] == np.abs(ours[1, 2] - theirs[1, 2])
     assert report["unexplained_action_mismatches"] == 1  # the 2e-5 inside [-1, 1] still counts
+
+
+def test_returns_carry_neurobenchs_closed_loop_risk():
+    """NeuroBench's closed-loop figures: mean, standard deviation and risk, the mean of the
+    worst 5 % of episode returns. By hand: returns 0..99 -> the worst 5 are 0..4, risk 2.0;
+    ten episodes -> the worst one; one episode -> itself."""
+    from types import SimpleNamespace
+
+    from snncompile.flight.evaluate import group_returns, risk
+
+    episodes = [SimpleNamespace(episode_return=float(r), length=10) for r in range(100)]
+    table = group_returns(episodes)
+    assert table["risk_reward"] == 2.0 and table["mean_reward"] == 49.5
+    assert table["std_reward"] == pytest.approx(np.std(np.arange(100.0)))
+    assert risk(np.arange(10.0)[::-1]) == 0.0 and risk(np.array([3.0])) == 3.0

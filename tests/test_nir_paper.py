@@ -206,3 +206,20 @@ def test_braille_stream_runs_bit_for_bit_on_the_emulated_cortex_m7(tmp_path):
     result = mcu.report(tmp_path)
     assert result["selftest_mismatches"] == 0 and result["verdict"] == "PASS"
     assert len(result["instructions_each_step"]) == 48 and result["instructions_per_step"] > 0
+
+
+def test_the_side_by_side_script_reproduces_its_committed_table(tmp_path):
+    """examples/nir_paper.py (README's NIR paper tables) on 2 streams: the LIF spike steps
+    equal the committed examples/nir_paper.json's, every integer backend is bit-exact."""
+    import json
+
+    from tests.test_readme_commands import EXAMPLES, run_example
+
+    out = tmp_path / "nir_paper.json"
+    run_example(str(EXAMPLES / "nir_paper.py"), "--streams", "2", "--out", str(out))
+    fresh = json.loads(out.read_text())
+    committed = json.loads((EXAMPLES / "nir_paper.json").read_text())
+    assert fresh["lif"] == committed["lif"]
+    assert all(steps == [460, 510, 710, 760] for steps in fresh["lif"]["snncompile"].values())
+    for row in fresh["braille"].values():
+        assert all(all(t["bit_exact"].values()) for t in row["targets"].values())

@@ -153,3 +153,17 @@ def test_simulate_prices_streams_per_timestep_and_per_stream_without_an_env(tmp_
     assert summary["energy_per_stream_j"] == pytest.approx(30 * summary["energy_per_inference_j"])
     assert main(argv + ["--episodes", "5"]) == 2
     assert "--episodes apply to flight" in capsys.readouterr().err
+
+
+def test_verify_holds_streams_to_bit_equality_stream_by_stream(tmp_path, capsys):
+    from snncompile.ir import serialize
+
+    calibration = np.random.default_rng(2).uniform(0, 1, (200, 1))
+    int_graph, _ = api.compile_graph(_one_lif(), "loihi2", calibration)
+    serialize.save(int_graph, tmp_path / "g.snn")
+    np.save(tmp_path / "x.npy", np.random.default_rng(3).uniform(0, 1, (3, 40, 1)))
+    assert main(["verify", str(tmp_path / "g.snn"), "--obs", str(tmp_path / "x.npy"),
+                 "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["unit"] == "streams" and report["observations"] == 3
+    assert report["verdict"] == "PASS" and list(report["backends"]) == ["loihi", "c"]

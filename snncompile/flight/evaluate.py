@@ -112,9 +112,20 @@ def group_returns(stats: list) -> dict:
     # the sample std, and is undefined (None) for a single episode
     sem = float(r.std(ddof=1) / np.sqrt(len(r))) if len(r) > 1 else None
     return {"episodes": len(stats), "mean_reward": float(r.mean()), "std_reward": float(r.std()),
-            "sem_reward": sem,
+            "sem_reward": sem, "risk_reward": risk(r),
             "max_reward": float(r.max()),
             "mean_length": float(np.mean([s.length for s in stats]))}
+
+
+RISK_FRACTION = 0.05
+
+
+def risk(returns: np.ndarray) -> float:
+    """NeuroBench's closed-loop "risk" (BenchmarkClosedLoop, branch 2025_GC, beside the mean
+    and standard deviation of the episode rewards): the mean of the worst 5 % of episode
+    returns, here the worst ceil(0.05 n) of n episodes (at least one)."""
+    worst = max(1, int(np.ceil(RISK_FRACTION * len(returns))))
+    return float(np.sort(np.asarray(returns, dtype=np.float64))[:worst].mean())
 
 
 def _group(stats: list[EpisodeStats]) -> dict:
