@@ -208,3 +208,33 @@ def test_a_file_without_neurons_imports_as_a_non_spiking_network(tmp_path):
     (warning,) = caught
     assert "no neuron layers (a non-spiking network), cycles=1" in str(warning.message)
     assert "readout" not in str(warning.message) and graph.cycles == 1
+
+
+def test_snntorch_synaptic_zero_reset_is_refused_not_approximated(tmp_path):
+    """snnTorch 1.0's Synaptic with reset_mechanism="zero" computes mem = (1 - r)(beta mem +
+    syn) (_neurons/synaptic.py): the reset drops the step's input too. Oracle: snnTorch itself
+    on one neuron, against what snncompile's CubaLIF zero reset would compute by hand."""
+    import snntorch
+    import torch
+
+    cell = snntorch.Synaptic(alpha=0.5, beta=0.5, threshold=1.0, reset_mechanism="zero")
+    syn, mem = cell.init_synaptic()
+    mems = []
+    for x in (1.5, 1.0):  # spikes at step 1 (mem 1.5 > 1); step 2 resets
+        _, syn, mem = cell(torch.tensor([x]), syn, mem)
+        mems.append(float(mem[0]))
+    # ours would give (1 - 1) * 0.5 * 1.5 + (0.5 * 1.5 + 1.0) = 1.75 at step 2
+    assert mems == [1.5, 0.0]
+    n = 2
+    nodes = {"input": nir.Input(input_type={"input": np.array([2])}),
+             "fc": nir.Affine(weight=np.ones((n, 2)), bias=np.zeros(n)),
+             "lif": nir.CubaLIF(tau_syn=np.full(n, 2e-4), tau_mem=np.full(n, 2e-4),
+                                r=np.full(n, 2.0), w_in=np.full(n, 2.0), v_leak=np.zeros(n),
+                                v_threshold=np.ones(n), v_reset=np.zeros(n)),
+             "output": nir.Output(output_type={"output": np.array([n])})}
+    path = tmp_path / "synaptic.nir"
+    nir.write(path, nir.NIRGraph(nodes=nodes, edges=[("input", "fc"), ("fc", "lif"),
+                                                     ("lif", "output")]))
+    with pytest.raises(SnnCompileError, match="Synaptic reset to zero also drops the step's "
+                                              "input"):
+        import_nir(path, cycles=4, convention="snntorch", reset="zero")

@@ -395,6 +395,10 @@ def _cuba_from_nir(importer, name: str, node) -> CubaLIF:
         return CubaLIF(size, alpha, beta, threshold, reset)
     if importer.reset_timing != "delayed":
         importer.refuse(name, "(CubaLIF): only the delayed reset is supported")
+    if importer.reset == "zero":  # snnTorch 1.0, _neurons/synaptic.py: Synaptic._base_zero
+        importer.refuse(name, "(CubaLIF): snnTorch's Synaptic reset to zero also drops the "
+                              "step's input (mem = (1 - r) (beta mem + syn)), which "
+                              "snncompile's CubaLIF ((1 - r) beta v + i) does not compute")
     importer.convention_check(name, node, "tau_mem")
     tau_syn = importer.uniform(name, "tau_syn", node.tau_syn)
     w_in = importer.uniform(name, "w_in", node.w_in)
