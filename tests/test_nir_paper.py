@@ -55,9 +55,18 @@ def test_lif_norse_on_every_integer_target_spikes_within_a_timestep_of_numpy():
     found = {}
     for target in INTEGER_TARGETS:
         int_graph, _ = api.compile_graph(graph, target, stream[0])
-        steps = np.array(_spike_steps(backends.run("numpy-int", int_graph, stream).outputs))
+        reference = backends.run("numpy-int", int_graph, stream).outputs
+        steps = np.array(_spike_steps(reference))
         assert len(steps) == len(float_steps) and np.all(np.abs(steps - float_steps) <= 1), target
         found[target] = steps.tolist()
+        # every integer backend of the target equals numpy-int bit for bit
+        assert np.array_equal(backends.run("c", int_graph, stream).outputs, reference), target
+        if target != "cortex-m7":
+            from snncompile.backends.loihi.sim import Simulator
+
+            sim = Simulator(int_graph, target)
+            for engine in ("kernel", "model"):
+                assert np.array_equal(sim.run(stream, (), engine=engine).outputs, reference)
     assert len({tuple(v) for v in found.values()}) == 1  # the integer targets agree
 
 
