@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -148,6 +149,7 @@ def verify_backends(graph, obs: np.ndarray, backends=VERIFY_BACKENDS) -> dict:
     observation: all its timesteps must agree). A JSON-ready dict with a verdict (PASS when
     every output of every backend is identical)."""
     from snncompile import backends as registry
+    from snncompile.backends.result import input_warnings
 
     obs = np.asarray(obs, dtype=np.float64)
     n = graph.op(graph.input_node()).size
@@ -156,6 +158,8 @@ def verify_backends(graph, obs: np.ndarray, backends=VERIFY_BACKENDS) -> dict:
                               f"streams (streams, timesteps, {n}), got shape {obs.shape}")
     if len(backends) < 2:
         raise SnnCompileError(f"backends: give at least two to compare, got {list(backends)}")
+    for message in input_warnings(graph, obs):
+        warnings.warn(f"obs: {message}", stacklevel=2)
     outputs = {name: registry.run(name, graph, obs).outputs for name in backends}
     reference = outputs[backends[0]]
     compared = {name: _bit_difference(out, reference) for name, out in outputs.items()
@@ -167,18 +171,24 @@ def verify_backends(graph, obs: np.ndarray, backends=VERIFY_BACKENDS) -> dict:
             "verdict": "PASS" if passed else "FAIL"}
 
 
-def run_graph(graph, inputs: np.ndarray, backend: str | None = None, out=None):
+def run_graph(graph, inputs: np.ndarray, backend: str | None = None, out=None,
+              source: str = "input"):
     """Any graph on one backend (default: numpy-int for an integer graph, numpy otherwise):
     (B, in) observations, one control step each on fresh state, or (B, T, in) streams with
     every state carried over the T steps. Returns the backend's Result; with `out`, its
-    outputs ((B, out) or (B, T, out)) are saved there as .npy, atomically."""
+    outputs ((B, out) or (B, T, out)) are saved there as .npy, atomically. Inputs a user may
+    not have meant (rows into a stream graph, non-finite values) are warned about; `source`
+    names them in messages."""
     from snncompile import backends as registry
     from snncompile.atomic import atomic_path
-    from snncompile.backends.result import check_inputs
+    from snncompile.backends.result import check_inputs, input_warnings
 
     integer = bool(graph.nodes_where(lambda op: op.traits.integer))
     name = backend or ("numpy-int" if integer else "numpy")
-    result = registry.run(name, graph, check_inputs(graph, inputs))
+    x = check_inputs(graph, inputs, source)
+    for message in input_warnings(graph, x):
+        warnings.warn(f"{source}: {message}", stacklevel=2)
+    result = registry.run(name, graph, x)
     if out is not None:
         with atomic_path(out) as tmp, open(tmp, "wb") as handle:
             np.save(handle, result.outputs)

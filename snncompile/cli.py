@@ -474,9 +474,15 @@ def _hardware_summary(hw: dict) -> str:
             f"{hw['timesteps_per_inference']} timesteps): per inference "
             f"{hw['energy_per_inference_j'] * 1e9:.2f} nJ ({e['table']}{_table_label(hw)}), "
             f"{hw['latency_per_inference_s'] * 1e6:.2f} us, "
-            f"{hw['synops_per_inference']:.0f} synops, {hw['spikes_per_inference']:.0f} spikes, "
-            f"{hw['hops_per_inference']:.0f} hops; Loihi 1 shortcut (synops x 23.6 pJ) "
+            f"{_count(hw['synops_per_inference'])} synops, "
+            f"{_count(hw['spikes_per_inference'])} spikes, "
+            f"{_count(hw['hops_per_inference'])} hops; Loihi 1 shortcut (synops x 23.6 pJ) "
             f"{e['shortcut_energy_j'] * 1e9:.2f} nJ")
+
+
+def _count(x: float) -> str:
+    """A mean count: whole above 10, else three significant digits (0.004 spikes, not 0)."""
+    return f"{x:.0f}" if x >= 10 or x == 0 else f"{x:.3g}"
 
 
 class _Lockstep:
@@ -557,20 +563,24 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
     from snncompile.backends import run
     from snncompile.backends.loihi import profile_of
     from snncompile.backends.loihi.sim import Simulator
-    from snncompile.backends.result import check_inputs
+    from snncompile.backends.result import check_inputs, input_warnings
 
     flight_only = {"--episodes": args.episodes != 100, "--seed": args.seed != 0, "--dr": args.dr,
                    "--start": args.start, "--env": args.env, "--env-kwargs": args.env_kwargs,
                    "--target": args.target}
     given = [name for name, value in flight_only.items() if value]
     if given:
-        raise SnnCompileError(f"{', '.join(given)} apply to flight; --input runs the graph on "
+        verb = "apply" if len(given) > 1 else "applies"
+        raise SnnCompileError(f"{', '.join(given)} {verb} to flight; --input runs the graph on "
                               "the given inputs")
     if args.verify and args.timing == "hardware":
         raise SnnCompileError("--verify compares aligned timing with numpy-int; hardware timing "
                               "delays every layer hop, so its outputs differ by design")
     graph = _load_graph(args.policy)
-    inputs = check_inputs(graph, load_array(args.input, "--input"))
+    source = f"--input {args.input}"
+    inputs = check_inputs(graph, load_array(args.input, "--input"), source)
+    for message in input_warnings(graph, inputs):
+        warnings.warn(f"{source}: {message}", stacklevel=2)
     sim = Simulator(graph, profile_of(graph), args.timing or "aligned", args.window or "extend",
                     args.readout or "host")
     result = sim.run(inputs, ())
@@ -594,7 +604,10 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
     unit = "timestep" if inputs.ndim == 3 else "input"
     print(f"{inputs.shape[0]} {'streams' if inputs.ndim == 3 else 'inputs'}"
           + (f" of {steps} timesteps (state carried)" if inputs.ndim == 3 else ""))
-    print(_hardware_summary(hw).replace("per inference", f"per {unit}", 1))
+    line = _hardware_summary(hw).replace("per inference", f"per {unit}", 1)
+    steps_said = f"{hw['timesteps_per_inference']} timesteps)"
+    print(line.replace(steps_said, f"{hw['timesteps_per_inference']} chip timestep(s) each)",
+                       1))
     if inputs.ndim == 3:
         print(f"per stream: {summary['energy_per_stream_j'] * 1e9:.2f} nJ, "
               f"{summary['latency_per_stream_s'] * 1e6:.2f} us")
@@ -1138,7 +1151,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     obs = load_array(args.obs, "--obs")
     n = graph.op(graph.input_node()).size
     if obs.ndim not in (2, 3) or obs.shape[-1] != n or 0 in obs.shape or \
-            obs.dtype.kind not in "fiu":
+            obs.dtype.kind not in "fiub":
         raise SnnCompileError(f"--obs {args.obs}: observations must be a numeric array "
                               f"(observations, {n}) or streams (streams, timesteps, {n}), got "
                               f"{obs.dtype} {obs.shape}")
@@ -1196,7 +1209,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
         raise SnnCompileError(f"-o {out}: would overwrite the input {args.input}")
     inputs = load_array(args.input, "--input")
     try:
-        result = run_graph(graph, inputs, args.backend, out)
+        result = run_graph(graph, inputs, args.backend, out, f"--input {args.input}")
     except OSError as err:
         raise SnnCompileError(f"-o {out}: cannot write ({err.strerror or err})") from None
     spikes = {n: int(a.spikes) for n, a in result.activity.items() if a.neuron_updates}

@@ -232,3 +232,17 @@ def test_the_side_by_side_script_reproduces_its_committed_table(tmp_path):
     assert all(steps == [460, 510, 710, 760] for steps in fresh["lif"]["snncompile"].values())
     for row in fresh["braille"].values():
         assert all(all(t["bit_exact"].values()) for t in row["targets"].values())
+
+
+@pytest.mark.parametrize("options, message", [
+    (dict(convention="norse"), r"node 'lif1.lif' dt 0.001 s exceeds tau_syn 0.000222222 s: "
+                               r"forward Euler needs dt <= tau"),
+    (dict(convention="norse", dt=1e-4, discretization="exact"),
+     "Norse's from_nir integrates with forward Euler"),
+    (dict(dt=1e-300, convention="norse"), "is negligible against tau_syn"),
+])
+def test_a_time_step_the_file_cannot_be_integrated_with_is_named(options, message):
+    """Norse's own default dt (1e-3) exceeds the Braille synapse's tau_syn (2.2e-4): forward
+    Euler would give a leak 1 - dt/tau of -3.5."""
+    with pytest.raises(SnnCompileError, match=message):
+        import_nir(PAPER / "braille_noDelay_bias_zero.nir", **options)

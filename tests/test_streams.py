@@ -116,7 +116,7 @@ def test_run_writes_the_outputs_of_any_graph(tmp_path, capsys):
 
 @pytest.mark.parametrize("args, message", [
     (["--input", "{d}/missing.npy", "-o", "{d}/y.npy"], "--input {d}/missing.npy: no such file"),
-    (["--input", "{d}/wide.npy", "-o", "{d}/y.npy"], "input of shape (1, 5, 3)"),
+    (["--input", "{d}/wide.npy", "-o", "{d}/y.npy"], "--input {d}/wide.npy of shape (1, 5, 3)"),
     (["--input", "{d}/x.npy", "-o", "{d}/y.txt"], "name it .npy"),
     (["--input", "{d}/x.npy", "-o", "{d}/x.npy"], "would overwrite the input"),
 ])
@@ -152,7 +152,7 @@ def test_simulate_prices_streams_per_timestep_and_per_stream_without_an_env(tmp_
     assert hw["neuron_updates_per_inference"] == 1  # one compartment, one update a timestep
     assert summary["energy_per_stream_j"] == pytest.approx(30 * summary["energy_per_inference_j"])
     assert main(argv + ["--episodes", "5"]) == 2
-    assert "--episodes apply to flight" in capsys.readouterr().err
+    assert "--episodes applies to flight" in capsys.readouterr().err
 
 
 def test_verify_holds_streams_to_bit_equality_stream_by_stream(tmp_path, capsys):
@@ -167,3 +167,21 @@ def test_verify_holds_streams_to_bit_equality_stream_by_stream(tmp_path, capsys)
     report = json.loads(capsys.readouterr().out)
     assert report["unit"] == "streams" and report["observations"] == 3
     assert report["verdict"] == "PASS" and list(report["backends"]) == ["loihi", "c"]
+
+
+def test_rows_into_a_stream_graph_and_non_finite_inputs_are_warned_about(tmp_path, capsys):
+    """Computed, not refused (NaN has a defined integer injection), but said: a user who
+    dropped the batch axis of a stream gets independent fresh-state steps."""
+    from snncompile.ir import serialize
+
+    graph = _one_lif()
+    graph.attrs["stream"] = True
+    serialize.save(graph, tmp_path / "g.snn")
+    flat = np.array([[0.8], [0.8], [np.nan]])
+    np.save(tmp_path / "flat.npy", flat)
+    assert main(["run", str(tmp_path / "g.snn"), "--input", str(tmp_path / "flat.npy"), "-o",
+                 str(tmp_path / "y.npy")]) == 0
+    err = capsys.readouterr().err
+    assert "the graph reads streams, and (3, 1) runs 3 independent inputs on fresh state; " \
+        "one stream of them is (1, 3, 1)" in err
+    assert "the inputs hold 1 NaN or infinite values" in err

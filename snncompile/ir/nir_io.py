@@ -182,7 +182,7 @@ class _Importer:
         conv, size = self.convention, np.size(node.v_threshold)
         r = _array(node.r, size) if conv.lif_uses_r else np.ones(size)
         if hasattr(node, "tau"):
-            tau = _array(node.tau, size)
+            tau = self.time_constant(name, "tau", node.tau, size)
             self.gains[name] = conventions.input_gain(tau, r, self.dt, self.discretization)
             return self.uniform(name, "tau", conventions.leak(tau, self.dt, self.discretization))
         self.gains[name] = r * self.dt if conv.if_uses_dt else r
@@ -198,11 +198,28 @@ class _Importer:
                               "--convention norse reads it as Norse does (this step's current)")
         self.no_leak(name, node)
         size, d = np.size(node.v_threshold), self.discretization
-        tau_syn, tau_mem = _array(node.tau_syn, size), _array(node.tau_mem, size)
+        tau_syn = self.time_constant(name, "tau_syn", node.tau_syn, size)
+        tau_mem = self.time_constant(name, "tau_mem", node.tau_mem, size)
         self.gains[name] = conventions.input_gain(tau_mem, _array(node.r, size), self.dt, d) * \
             conventions.input_gain(tau_syn, _array(node.w_in, size), self.dt, d)
         return (self.uniform(name, "tau_syn", conventions.leak(tau_syn, self.dt, d)),
                 self.uniform(name, "tau_mem", conventions.leak(tau_mem, self.dt, d)))
+
+    def time_constant(self, name: str, field: str, values, size: int) -> np.ndarray:
+        """A time constant per neuron, refused where the time step cannot integrate it: forward
+        Euler needs dt <= tau (a leak 1 - dt/tau in [0, 1]); a dt too small to move the state
+        (1 - dt/tau rounds to 1) computes nothing."""
+        tau = _array(values, size)
+        where = f"{field} {tau.min():g} s"
+        if not np.all(np.isfinite(tau) & (tau > 0)):
+            self.refuse(name, f"{field} must be positive and finite, got {tau.min():g}")
+        if self.discretization == "euler" and np.any(self.dt > tau):
+            self.refuse(name, f"dt {self.dt:g} s exceeds {where}: forward Euler needs dt <= tau "
+                              f"(the NIR paper's files use dt = 1e-4: --dt 1e-4)")
+        if np.any(conventions.leak(tau, self.dt, self.discretization) == 1.0):
+            self.refuse(name, f"dt {self.dt:g} s is negligible against {where}: the state would "
+                              "never move (give the time step the network was trained with)")
+        return tau
 
     def no_leak(self, name: str, node) -> None:
         values = np.asarray(getattr(node, "v_leak", 0.0))
@@ -315,6 +332,9 @@ def _check_options(path: Path, conv, spiking: bool, cycles, reset, reset_timing,
     if discretization is not None and discretization not in conventions.DISCRETIZATIONS:
         raise SnnCompileError(f"{path}: unknown discretization {discretization!r}; known: "
                               f"{', '.join(conventions.DISCRETIZATIONS)}")
+    if conv.name == "norse" and discretization not in (None, "euler"):
+        raise SnnCompileError(f"{path}: Norse's from_nir integrates with forward Euler; "
+                              "--discretization applies to the nir convention")
     if not conv.stream and (dt is not None or discretization not in (None, "euler")):
         raise SnnCompileError(f"{path}: the snntorch convention fixes dt = 1e-4 and forward "
                               "Euler (snnTorch's exporter); dt and discretization apply to the "
