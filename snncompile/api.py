@@ -149,13 +149,9 @@ def verify_backends(graph, obs: np.ndarray, backends=VERIFY_BACKENDS) -> dict:
     observation: all its timesteps must agree). A JSON-ready dict with a verdict (PASS when
     every output of every backend is identical)."""
     from snncompile import backends as registry
-    from snncompile.backends.result import input_warnings
+    from snncompile.backends.result import check_inputs, input_warnings
 
-    obs = np.asarray(obs, dtype=np.float64)
-    n = graph.op(graph.input_node()).size
-    if obs.ndim not in (2, 3) or obs.shape[-1] != n or 0 in obs.shape:
-        raise SnnCompileError(f"obs: observations must be an array (observations, {n}) or "
-                              f"streams (streams, timesteps, {n}), got shape {obs.shape}")
+    obs = check_inputs(graph, obs, "obs").astype(np.float64)
     if len(backends) < 2:
         raise SnnCompileError(f"backends: give at least two to compare, got {list(backends)}")
     for message in input_warnings(graph, obs):
@@ -190,8 +186,11 @@ def run_graph(graph, inputs: np.ndarray, backend: str | None = None, out=None,
         warnings.warn(f"{source}: {message}", stacklevel=2)
     result = registry.run(name, graph, x)
     if out is not None:
-        with atomic_path(out) as tmp, open(tmp, "wb") as handle:
-            np.save(handle, result.outputs)
+        try:
+            with atomic_path(out) as tmp, open(tmp, "wb") as handle:
+                np.save(handle, result.outputs)
+        except OSError as err:
+            raise SnnCompileError(f"-o {out}: cannot write ({err.strerror or err})") from None
     return result
 
 
@@ -228,6 +227,10 @@ def chip_cost(graph, obs: np.ndarray, table: str | None = None, timing: str = "a
     default by target)."""
     from snncompile.backends.loihi import LoihiController
 
+    if np.ndim(obs) != 2:
+        raise SnnCompileError(f"obs: chip_cost takes observations (B, in), got shape "
+                              f"{np.shape(obs)}; for streams run backends.run('loihi', graph, "
+                              "streams) and price it with api.result_cost")
     controller = LoihiController(graph, timing, window, readout=readout)
     controller(np.asarray(obs, dtype=np.float64))
     return controller.report(table)

@@ -515,6 +515,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     args.backend = "loihi"
     if args.input is not None:
         return _simulate_inputs(args)
+    args.episodes = 100 if args.episodes is None else args.episodes
+    args.seed = 0 if args.seed is None else args.seed
     if args.verify and args.timing == "hardware":
         raise SnnCompileError("--verify compares aligned timing with numpy-int; hardware timing "
                               "delays every layer hop, so its actions differ by design")
@@ -565,9 +567,9 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
     from snncompile.backends.loihi.sim import Simulator
     from snncompile.backends.result import check_inputs, input_warnings
 
-    flight_only = {"--episodes": args.episodes != 100, "--seed": args.seed != 0, "--dr": args.dr,
-                   "--start": args.start, "--env": args.env, "--env-kwargs": args.env_kwargs,
-                   "--target": args.target}
+    flight_only = {"--episodes": args.episodes is not None, "--seed": args.seed is not None,
+                   "--dr": args.dr, "--start": args.start, "--env": args.env,
+                   "--env-kwargs": args.env_kwargs, "--target": args.target}
     given = [name for name, value in flight_only.items() if value]
     if given:
         verb = "apply" if len(given) > 1 else "applies"
@@ -576,11 +578,17 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
     if args.verify and args.timing == "hardware":
         raise SnnCompileError("--verify compares aligned timing with numpy-int; hardware timing "
                               "delays every layer hop, so its outputs differ by design")
+    if _file_kind(args.policy) == "policy":
+        raise SnnCompileError(f"{args.policy}: --input runs a compiled graph; compile the policy "
+                              "first (snncompile compile POLICY --target CHIP -o G.snn)")
     graph = _load_graph(args.policy)
     source = f"--input {args.input}"
     inputs = check_inputs(graph, load_array(args.input, "--input"), source)
     for message in input_warnings(graph, inputs):
         warnings.warn(f"{source}: {message}", stacklevel=2)
+    if args.window is not None and (args.timing != "hardware" or inputs.ndim == 3):
+        raise SnnCompileError("--window applies to --timing hardware on observations (B, in); "
+                              "a stream runs C timesteps per input")
     sim = Simulator(graph, profile_of(graph), args.timing or "aligned", args.window or "extend",
                     args.readout or "host")
     result = sim.run(inputs, ())
@@ -729,8 +737,9 @@ def _add_simulate(sub) -> None:
                    help="no flight: run the graph on these inputs, (B, in) observations or "
                         "(B, T, in) streams (one inference per timestep, state carried), and "
                         "price them")
-    p.add_argument("--episodes", type=_episodes, default=100, help="episodes to fly")
-    p.add_argument("--seed", type=_non_negative, default=0, help=SEED_HELP)
+    p.add_argument("--episodes", type=_episodes, default=None,
+                   help="episodes to fly (default 100)")
+    p.add_argument("--seed", type=_non_negative, default=None, help=SEED_HELP + " (0)")
     p.add_argument("--dr", action="store_true", help="quadcopter: domain randomization on")
     p.add_argument("--start", choices=["paper", "gate"], default=None,
                    help="quadcopter: episode start, the paper's wide box (default) or in front "
@@ -1208,10 +1217,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
     if out.resolve() == Path(args.input).resolve():
         raise SnnCompileError(f"-o {out}: would overwrite the input {args.input}")
     inputs = load_array(args.input, "--input")
-    try:
-        result = run_graph(graph, inputs, args.backend, out, f"--input {args.input}")
-    except OSError as err:
-        raise SnnCompileError(f"-o {out}: cannot write ({err.strerror or err})") from None
+    result = run_graph(graph, inputs, args.backend, out, f"--input {args.input}")
     spikes = {n: int(a.spikes) for n, a in result.activity.items() if a.neuron_updates}
     summary = {"wrote": str(out), "outputs_shape": list(result.outputs.shape),
                "stream": inputs.ndim == 3, "spikes": spikes}

@@ -368,7 +368,8 @@ def test_graphs_of_other_targets_and_meaningless_options_are_refused(capsys):
     assert "hardware timing delays every layer hop" in err[2]
     with pytest.raises(SnnCompileError, match="graph compiled for loihi2, simulated as loihi1"):
         Simulator(serialize.load(l2), LOIHI1)
-    with pytest.raises(SnnCompileError, match=r"observations must be an array \(batch, 20\)"):
+    with pytest.raises(SnnCompileError, match=r"observations of shape \(20,\): the graph's "
+                                              r"input node 'obs' takes 20 values"):
         Simulator(serialize.load(l2), "loihi2").run(np.zeros(20))
 
 

@@ -246,3 +246,20 @@ def test_a_time_step_the_file_cannot_be_integrated_with_is_named(options, messag
     Euler would give a leak 1 - dt/tau of -3.5."""
     with pytest.raises(SnnCompileError, match=message):
         import_nir(PAPER / "braille_noDelay_bias_zero.nir", **options)
+
+
+def test_norse_resets_to_zero_whatever_the_files_v_reset_says(tmp_path):
+    """Norse's from_nir passes no v_reset to its cells (norse/torch/utils/import_nir.py), so a
+    file's non-zero v_reset is read as 0 under --convention norse, and said; the nir
+    convention, which resets to v_reset as NIR states, refuses it."""
+    import nir
+
+    lif = nir.read(PAPER / "lif_norse.nir")
+    lif.nodes["1"].v_reset = np.array([0.05], dtype=np.float32)
+    path = tmp_path / "reset.nir"
+    nir.write(path, lif)
+    with pytest.warns(NirAssumptionWarning, match="v_reset 0.05 read as 0"):
+        graph = import_nir(path, convention="norse", dt=1e-4)
+    assert graph.op("1").reset == "zero"
+    with pytest.raises(SnnCompileError, match="v_reset 0.05: a non-zero reset potential"):
+        import_nir(path)

@@ -185,3 +185,66 @@ def test_rows_into_a_stream_graph_and_non_finite_inputs_are_warned_about(tmp_pat
     assert "the graph reads streams, and (3, 1) runs 3 independent inputs on fresh state; " \
         "one stream of them is (1, 3, 1)" in err
     assert "the inputs hold 1 NaN or infinite values" in err
+
+
+@pytest.mark.parametrize("timing, window", [("aligned", "extend"), ("hardware", "extend"),
+                                            ("hardware", "truncate")])
+def test_both_chip_engines_carry_a_two_layer_stream_in_every_timing(timing, window):
+    """Two layers with on-chip synapses, C = 3: the C kernel equals the Python model (the
+    kernel's readable reference) on outputs and every counter; a stream runs C timesteps per
+    input and counts them all, whatever the window; aligned timing equals numpy-int."""
+    from snncompile.backends.loihi.sim import Simulator
+
+    calibration = np.random.default_rng(0).standard_normal((300, 6))
+    int_graph, _ = api.compile_graph(small_snn(cycles=3), "loihi2", calibration)
+    stream = np.random.default_rng(1).standard_normal((3, 10, 6))
+    sim = Simulator(int_graph, "loihi2", timing, window)
+    kernel, model = (sim.run(stream, (), engine=e) for e in ("kernel", "model"))
+    assert np.array_equal(kernel.outputs, model.outputs)
+    assert kernel.hardware["total"] == model.hardware["total"]
+    assert kernel.hardware["timesteps"] == 3
+    assert kernel.hardware["total"]["barrier_syncs"] == 3 * 10 * 3 * len(sim.chip.cores)
+    if timing == "aligned":
+        assert np.array_equal(kernel.outputs, backends.run("numpy-int", int_graph, stream).outputs)
+
+
+def test_an_integrators_scale_does_not_depend_on_how_many_calibration_streams_there_are():
+    """The horizon of a stream's state is its length (T x C), not the number of streams."""
+    graph = _one_lif(reset="zero", timing="immediate")
+    graph = graph.map_ops(lambda n, op: ops.LIF(1, 1.0, 1.0, "zero", "immediate")
+                          if n == "lif" else op)
+    graph.attrs["stream"] = True
+    rng = np.random.default_rng(4)
+    scales = set()
+    for count in (1, 10):
+        _, report = api.compile_graph(graph, "loihi2", rng.uniform(0, 0.1, (count, 50, 1)))
+        scales.add(report["layers"][0]["scale_exponent"])
+    assert len(scales) == 1
+
+
+def test_stream_inputs_of_the_wrong_width_are_refused_by_every_backend():
+    calibration = np.random.default_rng(2).uniform(0, 1, (200, 1))
+    int_graph, _ = api.compile_graph(_one_lif(), "loihi2", calibration)
+    for name in ("numpy-int", "loihi", "c"):
+        with pytest.raises(SnnCompileError, match="takes 1 values"):
+            backends.run(name, int_graph, np.zeros((2, 5, 3)))
+    with pytest.raises(SnnCompileError, match="chip_cost takes observations"):
+        api.chip_cost(int_graph, np.zeros((2, 5, 1)))
+
+
+def test_simulate_input_refuses_what_does_not_apply(tmp_path, capsys):
+    from snncompile.ir import serialize
+
+    calibration = np.random.default_rng(2).uniform(0, 1, (200, 1))
+    int_graph, _ = api.compile_graph(_one_lif(), "loihi2", calibration)
+    serialize.save(int_graph, tmp_path / "g.snn")
+    np.save(tmp_path / "x.npy", np.zeros((2, 5, 1)))
+    base = ["simulate", str(tmp_path / "g.snn"), "--input", str(tmp_path / "x.npy")]
+    cases = [(["--timing", "hardware", "--window", "truncate"], "--window applies to"),
+             (["--episodes", "100"], "--episodes applies to flight")]
+    for extra, message in cases:
+        assert main(base + extra) == 2
+        assert message in capsys.readouterr().err
+    assert main(["simulate", "examples/policies/snn_c10.zip", "--input",
+                 str(tmp_path / "x.npy")]) == 2
+    assert "--input runs a compiled graph; compile the policy first" in capsys.readouterr().err

@@ -10,8 +10,8 @@ floats, integers in the narrowest C type that holds them). Each op type has one 
 without one is a named error.
 
 API (prefix `snn_policy` by default): `_reset()` (every state to zero), `_advance(obs,
-action)` (one control step on the state the previous call left: a stream's next input or a
-stateful controller's next step), `_step(obs, action)` (reset, then advance: one held-input
+action)` (one control step on the state the previous call left: a stream's next input),
+`_step(obs, action)` (reset, then advance: one held-input
 inference), `_stream(steps, obs, action)`, `_step_batch(n, obs, action)`, `_selftest()`
 (embedded observations against the reference's actions; returns the number of mismatching
 actions), and with -DSNN_COUNTERS `_counters(out)`: spikes, synops.
@@ -257,6 +257,10 @@ class _Emitter:
             if not e.delay:
                 terms.append(f"{cast}{self.value(e.source)}[i]")
                 continue
+            if type(self.g.op(e.source)) not in (ops.IntDense, ops.Dense):
+                raise SnnCompileError(f"{self.g.line(node)}: the C emitter delays spikes into "
+                                      "synapses and the outputs of Dense layers; the delayed "
+                                      f"input {e.source!r} is neither")
             v, keep = f"vhist_{_c_name(e.source)}", self.keep[e.source]
             self._value_history(e.source)
             terms.append(f"(vfilled_{_c_name(e.source)} >= {e.delay} ? {cast}{v}"
@@ -633,7 +637,7 @@ def _source(em: _Emitter, prefix: str, obs: np.ndarray, expected: np.ndarray,
              "#define SNN_COUNT(counter, n) ((counter) += (n))\n#else\n"
              "#define SNN_COUNT(counter, n) ((void)0)\n#endif\n\n",
              *u.functions, *u.data, "\n", *u.state, "\n",
-             f"void {prefix}_reset(void) {{\n", *u.reset, *u.restart, "}\n\n",
+             f"void {prefix}_reset(void) {{\n", *u.reset, "}\n\n",
              f"void {prefix}_advance(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) "
              "{\n", f"    {obs_name} = obs;\n", *u.held, *u.restart,
              "    for (int t = 0; t < SNN_CYCLES; t++) {\n",

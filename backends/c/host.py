@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from snncompile.backends.c.emit import RUNTIME_HEADER, emit_c
-from snncompile.backends.result import Activity, Result, check_record
+from snncompile.backends.result import Activity, Result, check_inputs, check_record
 from snncompile.cbuild import build_library, cache_dir, compiler, first_error
 from snncompile.errors import SnnCompileError
 
@@ -134,8 +134,9 @@ def reference_name(graph) -> str:
 
 def run(graph, obs, record=()):
     """The registry's `c` runner."""
+    obs = check_inputs(graph, obs)
     policy = _policy_for(id(graph), graph)
-    if np.ndim(obs) == 3:
+    if obs.ndim == 3:
         if check_record(record):
             raise SnnCompileError("backend c records traces of one control step; run streams "
                                   "without a record (their outputs), or trace them on numpy-int")

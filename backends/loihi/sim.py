@@ -28,7 +28,7 @@ import numpy as np
 
 from snncompile.backends.loihi import sim_native
 from snncompile.backends.loihi.chip import Chip
-from snncompile.backends.result import Activity, Result, check_record
+from snncompile.backends.result import Activity, Result, check_inputs, check_record
 from snncompile.errors import SnnCompileError
 from snncompile.integer import energy
 from snncompile.integer.energy import CHIP_COUNTERS, COUNTERS
@@ -126,7 +126,6 @@ class Simulator(Executor):
         # the cycle group's synapses and compartments; an output reading a layer's spikes
         # every timestep (a network without a rate readout) is the host's
         self.on_chip = {n for n in self.plan.cycle if type(self.graph.op(n)) in CHIP_OPS}
-        self.streaming = False
         self.timing, self.window = timing, window
         # Loihi does a spike's synaptic work in the timestep it is sent (SANA-FE models it so):
         # in hardware timing a spike sent in the last timestep still costs its synaptic ops
@@ -154,7 +153,7 @@ class Simulator(Executor):
             return self._run_native(obs, record)
         if obs.ndim == 3:
             return self.run_stream(obs, record)
-        step = _Step(self, obs)
+        step = _Step(self, obs, stream=False)
         step.host_messages(self.plan.held)
         self.execute(step, self.timesteps)
         return step.result(record)
@@ -164,8 +163,9 @@ class Simulator(Executor):
         current and spike in flight carried from one input to the next. Each input runs the
         graph's C timesteps whatever the window: in hardware timing a spike reaches each
         deeper layer a timestep later, so the outputs lag by up to depth - 1 timesteps, as on
-        the chip (the NIR paper's Loihi trace of its LIF spikes a timestep after the others)."""
-        step = _Step(self, stream[:, 0])
+        the chip, and every timestep counts."""
+        stream = self._checked(stream)
+        step = _Step(self, stream[:, 0], stream=True)
         outputs = []
         output = self.graph.output_node()
         self.execute_stream(step, stream.transpose(1, 0, 2), self.cycles,
@@ -185,19 +185,13 @@ class Simulator(Executor):
     def end_cycle(self, t: int, step) -> None:
         step.end_timestep()
 
-    def counts_readout(self, t: int) -> bool:
-        return t >= self.readout_from or self.streaming
+    def counts_readout(self, t: int, step) -> bool:
+        return step.stream or t >= self.readout_from
 
     def _checked(self, obs) -> np.ndarray:
         """Observations as a (B, n) float64 array, or a named error. NaN and +-inf are
         allowed: the host's injection gives them one defined current (fixedpoint.inject)."""
-        obs = np.asarray(obs, dtype=np.float64)
-        n = self.graph.op(self.graph.input_node()).size
-        if obs.ndim not in (2, 3) or obs.shape[-1] != n or 0 in obs.shape:
-            raise SnnCompileError(f"observations must be an array (batch, {n}) or streams "
-                                  f"(batch, timesteps, {n}), got shape {obs.shape}")
-        self.streaming = obs.ndim == 3
-        return obs
+        return check_inputs(self.graph, obs, "observations").astype(np.float64)
 
     def _run_native(self, inputs: np.ndarray, record: tuple = ()) -> Result:
         """The kernel over (B, in) observations (one step of self.timesteps) or (B, T, in)
@@ -205,7 +199,7 @@ class Simulator(Executor):
         step, before (the held group) and after (the step group) the kernel's timesteps."""
         stream = inputs.ndim == 3
         steps = inputs.transpose(1, 0, 2) if stream else inputs[None]
-        step = _Step(self, steps[0])
+        step = _Step(self, steps[0], stream)
         held = {n: [] for n in self.kernel.held_nodes}
         for x in steps:
             step.values[self.graph.input_node()] = x
@@ -215,7 +209,7 @@ class Simulator(Executor):
                 held[n].append(step.values[n])
         counts, traces = sim_native.run(
             self.kernel, self, [np.stack(v, axis=1) for v in held.values()], inputs.shape[0],
-            record, fold=step.fold_timesteps, timesteps=self.cycles if stream else None)
+            record, fold=step.fold_timesteps, stream=stream)
         outputs = [self._after_kernel(step, counts[:, k]) for k in range(len(steps))]
         step.per_core_activity(self.chip)
         result = step.result(())
@@ -368,8 +362,12 @@ def _book_output_compartments(sim: Simulator, counts: np.ndarray) -> None:
 class _Step(Run):
     """The mutable state of one run: values, op states, delay lines (executor.Run), counters."""
 
-    def __init__(self, sim: Simulator, obs: np.ndarray):
+    def __init__(self, sim: Simulator, obs: np.ndarray, stream: bool):
+        """`stream`: one control step per input, C timesteps each, every one counted (a held
+        inference runs sim.timesteps, counting from sim.readout_from)."""
         self.sim, batch = sim, obs.shape[0]
+        self.stream = stream
+        self.timesteps = sim.cycles if stream else sim.timesteps  # per control step
         g = sim.graph
         state = {n: {v: np.zeros((batch, g.op(n).size), np.int64)
                      for v in g.op(n).traits.state} for n in g.nodes()}
@@ -415,7 +413,7 @@ class _Step(Run):
         injected = [n for n in held if any(g.op(c).traits.neurons for c in g.consumers(n))]
         read = sim.chip.output_cores or sim.plan.readouts
         reads = sum(g.op(r).size for r in read) if read else \
-            g.op(g.output_node()).size * sim.timesteps
+            g.op(g.output_node()).size * self.timesteps
         self.host += self.batch * (sum(g.op(n).size for n in injected) + reads)
 
     def per_core_activity(self, chip: Chip) -> None:
@@ -448,7 +446,7 @@ class _Step(Run):
         total = {k: sum(core[k] for core in per_core) for k in COUNTERS}
         total["host_messages"] = self.host
         out.hardware = {"per_core": per_core, "total": total, "batch": self.batch,
-                        "timesteps": self.sim.timesteps, "timing": self.sim.timing,
+                        "timesteps": self.timesteps, "timing": self.sim.timing,
                         "window": self.sim.window, "readout": self.sim.readout,
                         "critical_ns": dict(self.critical_ns)}
         return out

@@ -264,7 +264,7 @@ def _unsupported(g, plan, layers, synapses) -> str | None:
 
 
 def _call(lib, packed: Packed, sim, held: np.ndarray, counts: np.ndarray,
-          counters: np.ndarray, traces: tuple) -> None:
+          counters: np.ndarray, traces: tuple, stream: bool) -> None:
     t = packed.tables
     held_off = _i64(np.cumsum([0] + packed.held_sizes)[:-1] if packed.held_sizes else [0])
     p = [np.ascontiguousarray(x) for x in (t["layers"], t["cores"], t["inputs"], t["syns"],
@@ -273,8 +273,9 @@ def _call(lib, packed: Packed, sim, held: np.ndarray, counts: np.ndarray,
                                              held_off)]
     ptr = [ctypes.c_void_p(x.ctypes.data) for x in p]
     batch, steps, timesteps = held.shape[0], held.shape[1], counters.shape[1] // held.shape[1]
-    # no rate readout: the output layer's spikes of each step's last timestep
-    readout_from = sim.readout_from if packed.readouts else timesteps - 1
+    # a stream counts every timestep; no rate readout: the output layer's spikes of each
+    # step's last timestep
+    readout_from = (0 if stream else sim.readout_from) if packed.readouts else timesteps - 1
     status = lib.chip_run(
         ctypes.c_int(batch), ctypes.c_int(steps), ctypes.c_int(timesteps),
         ctypes.c_int(readout_from), ctypes.c_int(len(packed.layers)), ctypes.c_int(t["n_syn"]),
@@ -297,15 +298,16 @@ COUNTER_BYTES = 64 << 20  # per chunk of drones: the per-timestep counters stay 
 
 
 def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int, record: tuple = (),
-        fold=None, timesteps: int | None = None) -> tuple[np.ndarray, dict]:
+        fold=None, stream: bool = False) -> tuple[np.ndarray, dict]:
     """(readout counts (B, steps, ro_total) int64, traces). held_values: per held node, its
     injected currents (B, steps, n), one control step per entry of axis 1, the state carried
-    from step to step; each step runs `timesteps` (default sim.timesteps). The counters of
+    from step to step; each step runs sim.timesteps, or, for a `stream`, C timesteps, all of
+    them counted. The counters of
     every drone, timestep and core (rows, steps x timesteps, n_cores, CHIP_COUNTERS) int64 go to
     `fold` chunk by chunk (at most COUNTER_BYTES each). The traces, for what `record` names,
     are {"spikes" | "membranes": {layer: (steps x timesteps, B, n)}} as the Python model
     records them."""
-    timesteps = timesteps or sim.timesteps
+    timesteps = sim.cycles if stream else sim.timesteps
     steps = held_values[0].shape[1] if held_values else 1
     held = np.ascontiguousarray(np.concatenate(held_values, axis=2).astype(np.int64)) \
         if held_values else np.zeros((batch, steps, 1), np.int64)
@@ -320,13 +322,13 @@ def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int, record: 
         hi = min(batch, lo + rows)
         counters = np.zeros((hi - lo, *shape), np.int64)
         _run_rows(packed, sim, held[lo:hi], counts[lo:hi], counters,
-                  tuple(None if x is None else x[lo:hi] for x in (trace_s, trace_v)))
+                  tuple(None if x is None else x[lo:hi] for x in (trace_s, trace_v)), stream)
         if fold is not None:
             fold(counters)
     return counts, _per_layer(sim, packed, trace_s, trace_v)
 
 
-def _run_rows(packed: Packed, sim, held, counts, counters, traces) -> None:
+def _run_rows(packed: Packed, sim, held, counts, counters, traces, stream: bool) -> None:
     """The kernel on these drones, split over threads (ctypes releases the GIL)."""
     lib, batch = library(), held.shape[0]
     parts = max(1, min(THREADS, batch // _MIN_ROWS_PER_THREAD))
@@ -335,7 +337,7 @@ def _run_rows(packed: Packed, sim, held, counts, counters, traces) -> None:
     def task(k: int) -> None:
         lo, hi = bounds[k]
         _call(lib, packed, sim, held[lo:hi], counts[lo:hi], counters[lo:hi],
-              tuple(None if x is None else x[lo:hi] for x in traces))
+              tuple(None if x is None else x[lo:hi] for x in traces), stream)
 
     if parts == 1:
         task(0)

@@ -94,10 +94,10 @@ def _first_scale(name: str, peak: float, threshold: float, cycles: int,
                  profile: TargetProfile, gain: float = 1.0) -> float:
     """Power-of-two membrane scale of layer 1 from the calibrated current peak: the current must
     fit the injection encoding, the threshold its encoding, and a membrane integrating the peak
-    for `cycles` cycles (its horizon: C for held input; at most one threshold removed per
-    cycle) the v range. `gain`:
+    for `cycles` cycles (its horizon: C for held input, longer in a stream; at most one
+    threshold removed per cycle) the v range. `gain`:
     how much a neuron's own synaptic current amplifies its input (1 for LIF; for CubaLIF the
-    sum of alpha^k over the C cycles)."""
+    sum of alpha^k over the cycles)."""
     inject_limit, _ = _injected_limit(profile)
     if not np.isfinite(peak) or peak <= 0:
         _fail(name, f"calibration current peak {peak} gives no usable range")
@@ -168,8 +168,10 @@ def _fitting_shift(name: str, weight: np.ndarray, scale: np.ndarray, profile) ->
 class _Builder:
     """Walks the float graph and emits the integer graph plus per-layer figures."""
 
-    def __init__(self, graph: Graph, profile: TargetProfile, calibration: np.ndarray, allow):
+    def __init__(self, graph: Graph, profile: TargetProfile, calibration: np.ndarray, allow,
+                 stream_steps: int | None = None):
         self.src, self.profile, self.allow = graph, profile, dict(allow or {})
+        self.stream_steps = stream_steps  # steps per calibration stream (None: every row)
         self.calibration = np.asarray(calibration, dtype=np.float64)
         self.plan = schedule(graph)
         attrs = dict(graph.attrs, target=profile.name, first_layer_on=profile.first_layer_on)
@@ -223,9 +225,8 @@ class _Builder:
         currents = self.calibration @ op.weight.T.astype(np.float64) + op.bias
         peak = float(np.abs(currents).max())
         cell = self.src.op(neuron)
-        horizon = self.horizon(cell)
-        scale = _first_scale(fc, peak, cell.threshold, horizon, self.profile,
-                             kind_of(cell).input_gain(cell, horizon))
+        horizon, gain = self.integration(cell)
+        scale = _first_scale(fc, peak, cell.threshold, horizon, self.profile, gain)
         self.scale[neuron] = np.full(op.size, scale)
         limit, bits = _injected_limit(self.profile)
         self.emit(fc, ops.HostDense(op.weight.astype(np.float32), op.bias.astype(np.float32)))
@@ -238,17 +239,18 @@ class _Builder:
         self.out.add(f"{fc}_inject", inject, fc)
         self.renamed[fc] = f"{fc}_inject"
 
-    def horizon(self, cell) -> int:
-        """The cycles over which a layer's state integrates its input: C for held input (every
-        state starts from zero each control step); in a stream the state carries, so a leaky
-        membrane sums up to 1 / (1 - beta) cycles of input (the geometric series), an
-        integrator (beta = 1) every cycle of the calibration."""
+    def integration(self, cell) -> tuple[int, float]:
+        """(cycles the membrane integrates its input over, the gain of the kind's own state on
+        a constant input over the run): C cycles from zero for held input; in a stream the
+        state carries over the whole stream (n = its steps x C), so a leaky membrane sums up
+        to 1 / (1 - beta) cycles (the geometric series), an integrator (beta = 1) all n, and a
+        CubaLIF's current builds up over all n cycles."""
+        kind = kind_of(cell)
         if not self.src.attrs.get("stream"):
-            return self.src.cycles
-        cycles = len(self.calibration) * self.src.cycles
-        if cell.beta >= 1.0:
-            return cycles
-        return int(min(cycles, np.ceil(1.0 / (1.0 - cell.beta))))
+            return self.src.cycles, kind.input_gain(cell, self.src.cycles)
+        n = (self.stream_steps or len(self.calibration)) * self.src.cycles
+        cycles = n if cell.beta >= 1.0 else int(min(n, np.ceil(1.0 / (1.0 - cell.beta))))
+        return cycles, kind.input_gain(cell, n)
 
     def synapses(self, fc: str, op, neuron: str, port: int) -> None:
         p = self.profile
@@ -346,8 +348,11 @@ def _neuron_op_names() -> str:
 
 
 def quantize(graph: Graph, profile: TargetProfile, calibration: np.ndarray,
-             allow_approx: dict | None = None):
-    """(integer graph, per-layer LayerReports, approximation notes); graph is not modified."""
+             allow_approx: dict | None = None, stream_steps: int | None = None):
+    """(integer graph, per-layer LayerReports, approximation notes); graph is not modified.
+    `calibration`: the inputs seen (N, in); for a graph whose inputs are a stream,
+    `stream_steps` is the length of the streams they came from (None: all N rows, one
+    stream), which bounds how long a state integrates."""
     if not profile.integer:
         raise QuantizationError(f"target {profile.name} is a float target: nothing to quantize")
     if profile.int8_ann and not verify(graph).neuron_nodes():  # an ANN: int8 ops
@@ -362,7 +367,7 @@ def quantize(graph: Graph, profile: TargetProfile, calibration: np.ndarray,
                                     "compile "
                                     "for cortex-m7 (int8), cortex-m7-float or float")
     _check_kinds(graph, profile)
-    builder = _Builder(graph, profile, calibration, allow_approx)
+    builder = _Builder(graph, profile, calibration, allow_approx, stream_steps)
     for name in graph.nodes():
         BUILDERS[type(graph.op(name))](builder, name, graph.op(name))
     builder.close_loops()

@@ -14,6 +14,7 @@ from snncompile.integer.design_rules import check_design_rules
 from snncompile.integer.placement import place
 from snncompile.integer.quantize import quantize
 from snncompile.integer.targets import TargetProfile
+from snncompile.ir.inputs import input_warnings
 
 MIN_CALIBRATION = 100  # observations: fewer leave the current ranges to chance
 MAX_SATURATED_SHARE = 0.01  # of a layer's values saturated or wrapped on its own calibration
@@ -69,10 +70,13 @@ def compile_integer(graph, profile: TargetProfile, obs: np.ndarray, allow_approx
     Returns (integer graph, report dict)."""
     n_inputs = graph.op(graph.input_node()).size
     runs = checked_calibration(obs, n_inputs)
-    if graph.attrs.get("stream") and runs.ndim == 2:  # a stream graph's rows are one stream
-        runs = runs[None]
     values = runs.reshape(-1, n_inputs)  # the ranges: every input seen, whatever its step
-    int_graph, layers, notes = quantize(graph, profile, values, allow_approx)
+    if not graph.attrs.get("stream"):
+        runs = values  # held input: every row is a control step of its own, on fresh state
+    for message in input_warnings(graph, runs):
+        warnings.warn(f"calibration: {message}", stacklevel=2)
+    steps = runs.shape[1] if runs.ndim == 3 else None
+    int_graph, layers, notes = quantize(graph, profile, values, allow_approx, steps)
     int_graph = place(int_graph, profile)
     cores = check_design_rules(int_graph, profile)
     report = build_report(profile.name, layers, notes, cores, lambda o: run(graph, o),

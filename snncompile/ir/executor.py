@@ -11,14 +11,16 @@ What a node computes is the hook evaluate(name, run). The delay lines (DelayLine
 readouts' accumulation live here only.
 
 Executor.execute_stream(run, inputs, cycles, collect): a stream, one control step per input
-(a timestep of a NIR network, a control step of a stateful controller), every state and delay
-line carried from one step to the next; only the readouts restart counting at each step. The
-held-input inference of one observation is the one-step case on fresh state.
+(e.g. a timestep of a NIR network), every state and delay line carried from one step to the
+next; only the readouts restart counting at each step. The held-input inference of one
+observation is the one-step case on fresh state.
 """
 
 from __future__ import annotations
 
 from typing import Callable
+
+import numpy as np
 
 from snncompile.ir import fixedpoint as fx
 from snncompile.ir.graph import Graph
@@ -71,7 +73,7 @@ class Executor:
             self.evaluate_all(self.plan.cycle, run)
             self.end_cycle(t, run)
             run.delays.push(run.values)
-            if self.counts_readout(t):
+            if self.counts_readout(t, run):
                 self.accumulate_readouts(run)
         self.evaluate_all(self.plan.step, run)
 
@@ -90,7 +92,7 @@ class Executor:
     def restart_readouts(self, run: Run) -> None:
         """A new control step: each readout counts from zero again (its rate is per step)."""
         for r in self.plan.readouts:
-            run.state[r]["sum"] = run.state[r]["sum"] * 0
+            run.state[r]["sum"] = np.zeros_like(run.state[r]["sum"])
 
     def evaluate_all(self, names, run: Run) -> None:
         for name in names:
@@ -115,5 +117,5 @@ class Executor:
     def end_cycle(self, t: int, run: Run) -> None:
         """After the nodes of cycle t, before the delay lines and readouts take its values."""
 
-    def counts_readout(self, t: int) -> bool:
+    def counts_readout(self, t: int, run: Run) -> bool:
         return True

@@ -414,7 +414,9 @@ def _cuba_from_nir(importer, name: str, node) -> CubaLIF:
 CUBA_KIND = NeuronKind(
     name="cuba-lif", float_op=CubaLIF, int_op=IntCubaLIF, float_step=_cuba_float,
     int_step=_cuba_int, state_widths=_widths, quantize=_cuba_quantize,
-    input_gain=lambda op, cycles: float(sum(op.alpha ** k for k in range(cycles))),
+    # sum of alpha^k over the cycles, in closed form (a stream's n cycles may be many)
+    input_gain=lambda op, cycles: float(cycles) if op.alpha >= 1.0 else
+    float((1.0 - op.alpha ** cycles) / (1.0 - op.alpha)),
     c_int=CStep("snn_cuba_lif_step32(&cur_{n}[i], &mem_{n}[i], spk_{n}[i], current, "
                 "{decay_current}, {decay}, thr_{n}[i], {reset}, {current_bits}, {v_bits})",
                 state=("cur",)),

@@ -47,6 +47,7 @@ class Convention:
     # a recurrent loop reads its weights' output of the previous step (no bias at the first
     # step), not the weights of the previous step's spikes (nirtorch's GraphExecutor)
     loop_reads_previous_output: bool = False
+    resets_to_zero: bool = False  # the reset ignores the file's v_reset (Norse's from_nir)
 
 
 NIR = Convention(
@@ -59,7 +60,7 @@ NORSE = Convention(
     "IAFCell; a CubaLIF as w_in x -> LIBox synapse -> r I -> LIFBox, reset_value)",
     dt=1e-3, discretization="euler", lif_uses_r=False, if_uses_dt=False, cuba_current="updated",
     stream=True, dt_note="Norse's from_nir default; the NIR paper's files use 1e-4",
-    loop_reads_previous_output=True)
+    loop_reads_previous_output=True, resets_to_zero=True)
 SNNTORCH = Convention(
     name="snntorch", source="snnTorch's export_to_nir (dt = 1e-4, tau = dt / (1 - beta), "
     "r = tau / dt) read with snnTorch Leaky's defaults", dt=1e-4, discretization="euler",

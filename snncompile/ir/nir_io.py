@@ -228,9 +228,13 @@ class _Importer:
                               "not supported (snncompile's neurons leak towards 0)")
 
     def stream_reset(self, name: str, node, timing: str) -> tuple[str, str]:
-        """NIR's reset v <- v_reset, per layer: v_reset 0 is the reset "zero"."""
+        """NIR's reset v <- v_reset, per layer: v_reset 0 is the reset "zero". Norse's from_nir
+        passes no v_reset to its cells, which reset to 0 whatever the file says."""
         values = np.asarray(getattr(node, "v_reset", 0.0))
-        if np.any(values != 0):
+        if np.any(values != 0) and self.convention.resets_to_zero:
+            self.assumed.add(f"{name}: v_reset {values.reshape(-1)[0]:g} read as 0 (Norse's "
+                             "from_nir resets to 0)")
+        elif np.any(values != 0):
             self.refuse(name, f"v_reset {values.reshape(-1)[0]:g}: a non-zero reset potential "
                               "is not supported (snncompile's neurons reset to 0)")
         return "zero", timing
@@ -283,11 +287,11 @@ def import_nir(path: str | Path, cycles: int | None = None, reset: str | None = 
     graph_meta = json.loads((nir_graph.metadata or {}).get(META_KEY, "null") or "null")
     if graph_meta is not None:
         _refuse_options_for_own_file(path, reset, reset_timing, convention, dt, discretization)
-        return verify(_build(nir_graph, path, _Importer(path, conventions.SNNTORCH,
-                                                         graph_meta["dt"], "euler", None,
-                                                         None), graph_meta, cycles))
+        importer = _Importer(path, conventions.SNNTORCH, graph_meta["dt"], "euler",
+                             SNNTORCH_RESET, "delayed")  # for nodes without their metadata
+        return verify(_build(nir_graph, path, importer, graph_meta, cycles))
     conv = _convention(path, convention)
-    spiking = _has_neurons(nir_graph)
+    spiking = graph_has_neurons(nir_graph)
     _check_options(path, conv, spiking, cycles, reset, reset_timing, dt, discretization)
     importer = _Importer(path, conv, float(dt or conv.dt), discretization or conv.discretization,
                          reset or SNNTORCH_RESET, reset_timing or "delayed")
@@ -343,7 +347,7 @@ def _check_options(path: Path, conv, spiking: bool, cycles, reset, reset_timing,
         raise SnnCompileError(f"{path}: dt must be a positive time step in seconds, got {dt}")
 
 
-def _has_neurons(nir_graph) -> bool:
+def graph_has_neurons(nir_graph) -> bool:
     import nir
 
     neuron_types = _neuron_types(nir)
@@ -357,9 +361,11 @@ def _assumptions(importer, reset: str | None, spiking: bool) -> str:
         return f"assumed dt={importer.dt}; no neuron layers (a non-spiking network)"
     said = conventions.describe(conv, importer.dt, importer.discretization)
     if conv.stream:
-        return (f"{said}; each layer resets to its v_reset (0: reset 'zero'), input gains "
-                "folded into the weights feeding each layer, one-step delays closing recurrent "
-                "loops")
+        resets = "each layer resets to 0 (Norse's cells take no v_reset)" \
+            if conv.resets_to_zero else "each layer resets to its v_reset (0: reset 'zero')"
+        noted = "".join(f"; {item}" for item in sorted(importer.assumed))
+        return (f"{said}; {resets}, input gains folded into the weights feeding each layer, "
+                f"one-step delays closing recurrent loops{noted}")
     taken = "as given" if reset else "snnTorch Leaky's defaults reset_mechanism='subtract', " \
         "reset_delay=True; a file for snnTorch's import_from_nir, which builds reset to zero, " \
         "needs reset='zero'"
@@ -387,8 +393,8 @@ def _build(nir_graph, path: Path, importer: _Importer, graph_meta, cycles) -> Gr
         attrs = {"cycles": int(cycles or 1), "source": {
             "kind": "nir", "file": path.name, "convention": conv.name, "dt": importer.dt,
             "discretization": importer.discretization}}
-        if conv.stream:  # its inputs are a stream: one per timestep, state carried
-            attrs["stream"] = True
+        if conv.stream and graph_has_neurons(nir_graph):  # one input per timestep, carried
+            attrs.update(stream=True, control_period_s=importer.dt)
     else:
         attrs = dict(graph_meta["attrs"], **({"cycles": int(cycles)} if cycles else {}))
     graph, names = Graph(attrs), {}
@@ -418,7 +424,8 @@ def _fold_gains(graph: Graph, importer: _Importer) -> Graph:
             continue
         for source in graph.inputs(neuron):
             if not isinstance(graph.op(source), ops.Dense) or graph.consumers(source) != [neuron]:
-                importer.refuse(neuron, f"has input gain {gain.reshape(-1)[0]:g} (dt r / tau) "
+                importer.refuse(neuron, f"has input gain {gain.reshape(-1)[0]:g} (its "
+                                        "discretized r)"
                                         f"but its input {source!r} is not a Dense feeding it "
                                         "alone, so the gain has no weights to go into")
             scaled[source] = gain

@@ -97,7 +97,7 @@ static void count_synops(const Net *net, const int64_t *s, int64_t n_spk, int64_
     }
 }
 
-static void synapse_step(const Net *net, int k, int t, const int64_t *layer_off,
+static void synapse_step(const Net *net, int k, int64_t t, const int64_t *layer_off,
                          const int64_t *syn_off, Drone *d, int64_t *counters) {
     const int64_t *s = net->syns + k * S_FIELDS;
     const int64_t *dst = net->layers + s[S_DST] * L_FIELDS;
@@ -120,7 +120,7 @@ static void synapse_step(const Net *net, int k, int t, const int64_t *layer_off,
 
 /* The layer's input current at timestep t: held currents and synapse outputs summed (int64);
  * a delayed synapse output is the one of `delay` timesteps before (none before the first). */
-static void layer_input(const Net *net, const int64_t *L, int t, const int64_t *held,
+static void layer_input(const Net *net, const int64_t *L, int64_t t, const int64_t *held,
                         const int64_t *held_off, const int64_t *syn_off, const Drone *d,
                         int64_t *current) {
     const int64_t n = L[L_SIZE];
@@ -208,12 +208,12 @@ static int64_t core_update(const int64_t *L, const int64_t *core, const int64_t 
     return spikes;
 }
 
-static void layer_step(const Net *net, int l, int t, const int64_t *layer_off,
+static void layer_step(const Net *net, int l, int64_t t, const int64_t *layer_off,
                        const int64_t *held, const int64_t *held_off, const int64_t *syn_off,
                        Drone *d, int64_t *counters) {
     const int64_t *L = net->layers + l * L_FIELDS;
     const int64_t off = layer_off[l], total = layer_off[net->n_layers];
-    const int slot = t % net->ring, prev = (t + net->ring - 1) % net->ring;
+    const int slot = (int)(t % net->ring), prev = (int)((t + net->ring - 1) % net->ring);
     int32_t n_spk = 0;
     layer_input(net, L, t, held, held_off, syn_off, d, d->current);
     for (int64_t c = 0; c < L[L_NCORE]; c++) {
@@ -292,7 +292,7 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
             memset(out, 0, ro_total * 8);
             for (int local = 0; local < timesteps; local++) {
                 /* t runs on across steps: delay lines and the previous spikes carry over */
-                const int t = step * timesteps + local;
+                const int64_t t = (int64_t)step * timesteps + local;
                 const int64_t at = (int64_t)b * span + t;
                 int64_t *k = counters + at * n_cores * K_FIELDS;
                 for (int p = 0; p < n_prog; p++) {
@@ -304,7 +304,7 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
                                    held_off, syn_off, &d, k);
                 }
                 for (int c = 0; c < n_cores; c++) k[c * K_FIELDS + K_BAR] += 1;
-                const int slot = t % ring;
+                const int slot = (int)(t % ring);
                 record_timestep(&d, slot, total, trace_s ? trace_s + at * total : NULL,
                                 trace_v ? trace_v + at * total : NULL);
                 if (local < readout_from) continue;

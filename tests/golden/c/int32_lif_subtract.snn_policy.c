@@ -52,7 +52,6 @@ static double v_scale[8];
 void snn_policy_reset(void) {
     memset(pending_lif, 0, sizeof pending_lif);
     count_lif = 0;
-    memset(v_rate, 0, sizeof v_rate);
 }
 
 void snn_policy_advance(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {

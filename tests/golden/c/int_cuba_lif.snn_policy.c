@@ -53,7 +53,6 @@ void snn_policy_reset(void) {
     memset(spk_lif, 0, sizeof spk_lif);
     count_lif = 0;
     memset(cur_lif, 0, sizeof cur_lif);
-    memset(v_rate, 0, sizeof v_rate);
 }
 
 void snn_policy_advance(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {

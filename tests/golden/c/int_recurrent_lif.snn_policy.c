@@ -63,7 +63,6 @@ void snn_policy_reset(void) {
     count_lif = 0;
     head_lif = 0;
     filled_lif = 0;
-    memset(v_rate, 0, sizeof v_rate);
 }
 
 void snn_policy_advance(const float obs[SNN_N_OBS], double action[SNN_N_ACT]) {
