@@ -11,10 +11,17 @@ from snncompile.ir.lint import verify
 CONTROL_PERIOD_S = 0.01  # the env's dt: one control step (the paper's 100 Hz)
 
 
-def policy_attrs(cycles: int, obs_size: int, out_size: int, source: dict) -> dict:
-    """Graph attributes every lowered policy carries; actors also carry the action mapping."""
+def policy_attrs(cycles: int, obs_size: int, out_size: int, source: dict,
+                 quadcopter: bool = True) -> dict:
+    """Graph attributes every lowered policy carries. A policy trained here (quadcopter=True:
+    its zip's task record may override them) also carries the quadcopter's control period
+    and, for an actor, its action mapping; a network from elsewhere (lower_sequential) carries
+    neither: nothing says what rate or actuators it drives."""
     attrs = {"cycles": int(cycles), "obs_size": int(obs_size), "output_size": int(out_size),
-             "control_period_s": CONTROL_PERIOD_S, "source": source}
+             "source": source}
+    if not quadcopter:
+        return attrs
+    attrs["control_period_s"] = CONTROL_PERIOD_S
     if source.get("network") in ("actor", "action"):
         attrs.update(action_clip=[-1.0, 1.0], action_map="U = (clip(a, -1, 1) + 1) / 2")
     return attrs

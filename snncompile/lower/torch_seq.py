@@ -135,7 +135,7 @@ def lower_sequential(model: nn.Sequential, obs_size: int, cycles: int = 1,
     spiking = [n for n in outputs if body.op(n).traits.emits == "spikes"]
     source = {"kind": "snn" if spiking else "ann", "network": output, "file": name}
     size = body.op(prev).size
-    attrs = policy_attrs(cycles if spiking else 1, obs_size, size, source)
+    attrs = policy_attrs(cycles if spiking else 1, obs_size, size, source, quadcopter=False)
     return verify(_finish(body, attrs, spiking[-1] if spiking else None, prev, output))
 
 
