@@ -193,11 +193,7 @@ class Interpreter(Executor):
         the trace has T x C cycles."""
         record = check_record(record)
         stream = np.asarray(stream, dtype=self.dtype)
-        run = _Run(self.graph, stream[:, 0], self.dtype, self.plan.keep)
-        if self.sequential:
-            for state in run.state.values():
-                state["sequential"] = True
-        run.trace = {n: ([], []) for n in self.traced}
+        run = self.new_run(stream[:, 0])
         outputs = []
         output = self.graph.output_node()
         self.execute_stream(run, stream.transpose(1, 0, 2), self.plan.loop_count,
@@ -209,6 +205,15 @@ class Interpreter(Executor):
         if "membranes" in record:
             result.membranes = {n: np.stack(m) for n, (_, m) in run.trace.items()}
         return result
+
+    def new_run(self, first: np.ndarray) -> _Run:
+        """Fresh state for a batch shaped like `first` (B, obs_size)."""
+        run = _Run(self.graph, np.asarray(first, dtype=self.dtype), self.dtype, self.plan.keep)
+        if self.sequential:
+            for state in run.state.values():
+                state["sequential"] = True
+        run.trace = {n: ([], []) for n in self.traced}
+        return run
 
     def end_cycle(self, t: int, run: _Run) -> None:
         for n, (spikes, membranes) in run.trace.items():
@@ -249,10 +254,39 @@ def run_float32_sequential(graph: Graph, obs: np.ndarray, record=()) -> Result:
     return Interpreter(graph, np.float32, sequential=True).run_inputs(obs, record)
 
 
+class CarriedController:
+    """Closed-loop controller of a graph whose state carries from one input to the next
+    (attrs "stream": a NIR network, a stateful controller): each call is one control step on
+    the state the previous call left, every row its own episode; the flight loops call
+    reset() when their episodes start."""
+
+    def __init__(self, interpreter: Interpreter):
+        self.interpreter, self.run, self.steps = interpreter, None, 0
+
+    def reset(self) -> None:
+        self.run = None
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=self.interpreter.dtype)
+        if self.run is None or len(self.run.values[self.interpreter.graph.input_node()]) != \
+                len(obs):
+            self.run, self.steps = self.interpreter.new_run(obs), 0
+        self.interpreter.execute_stream(self.run, [obs], self.interpreter.plan.loop_count,
+                                        lambda k, run: None, first_step=self.steps)
+        self.steps += 1
+        return self.run.values[self.interpreter.graph.output_node()]
+
+
+def _controller(interpreter: Interpreter):
+    """A held-input controller, or one that carries the state for a stream graph."""
+    if interpreter.graph.attrs.get("stream"):
+        return CarriedController(interpreter)
+    return lambda obs: interpreter.run(obs, record=()).outputs
+
+
 def make_float32_sequential_controller(graph: Graph):
     """Closed-loop controller of the fixed-order float32 reference."""
-    interpreter = Interpreter(graph, np.float32, sequential=True)
-    return lambda obs: interpreter.run(obs, record=()).outputs
+    return _controller(Interpreter(graph, np.float32, sequential=True))
 
 
 def run_integer(graph: Graph, obs: np.ndarray, record=()) -> Result:
@@ -267,9 +301,9 @@ def _require_integer(graph: Graph) -> None:
 
 
 def make_controller(graph: Graph, dtype=np.float64):
-    """Closed-loop controller: observations (N, obs) -> actions (N, out)."""
-    interpreter = Interpreter(graph, dtype)
-    return lambda obs: interpreter.run(obs, record=()).outputs
+    """Closed-loop controller: observations (N, obs) -> actions (N, out); a stream graph's
+    carries its state from call to call (CarriedController)."""
+    return _controller(Interpreter(graph, dtype))
 
 
 def make_float32_controller(graph: Graph):

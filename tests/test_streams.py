@@ -248,3 +248,37 @@ def test_simulate_input_refuses_what_does_not_apply(tmp_path, capsys):
     assert main(["simulate", "examples/policies/snn_c10.zip", "--input",
                  str(tmp_path / "x.npy")]) == 2
     assert "--input runs a compiled graph; compile the policy first" in capsys.readouterr().err
+
+
+def test_a_stream_graph_flies_closed_loop_with_its_state_carried_and_reset_per_episode():
+    """A controller whose state carries across control steps, on the toy task of
+    tests/toy_envs.py (x += u, u = 3 a, reward -|x|, 5 steps). The graph: a constant current
+    0.4 into an integrate-and-fire neuron (threshold 1, reset to zero), its spike the action:
+    by hand v = 0.4, 0.8, 1.2 (spike), 0.4, 0.8, so u = 0, 0, 3, 0, 0 in every episode; held
+    inference (fresh state each step) would never spike. A second flight starts afresh."""
+    from snncompile.flight.evaluate import episode_seeds, fly_episodes
+    from snncompile.task import parse_task
+    from tests import toy_envs
+
+    graph = Graph({"cycles": 1, "stream": True})
+    graph.add("x", ops.Input(2))
+    graph.add("fc", ops.Dense(np.zeros((1, 2)), np.array([0.4])), "x")
+    graph.add("lif", ops.LIF(1, 1.0, 1.0, "zero", "immediate"), "fc")
+    graph.add("y", ops.Output(1), "lif")
+    task = parse_task("tests.toy_envs:IntegratorEnv")
+    for name in ("numpy", "numpy-f32", "numpy-int"):
+        if name == "numpy-int":
+            calibration = np.random.default_rng(5).uniform(-1, 1, (20, 10, 2))
+            graph_run, _ = api.compile_graph(graph, "cortex-m7", calibration)
+        else:
+            graph_run = graph
+        controller = backends.controller_factory(name)(graph_run)
+        for flight in range(2):
+            episodes, _ = fly_episodes(controller, 6, seed=flight, task=task)
+            for episode, seed in zip(episodes, episode_seeds(flight, 6)):
+                x0 = float(toy_envs.IntegratorEnv().reset(seed=seed)[0][0])
+                by_hand = -(2 * abs(x0) + 3 * abs(x0 + 3.0))
+                assert episode.episode_return == pytest.approx(by_hand, abs=1e-5), name
+    for name in ("loihi", "c"):
+        with pytest.raises(SnnCompileError, match="state carries across control steps"):
+            backends.controller_factory(name)(graph_run)

@@ -146,6 +146,10 @@ def run(graph, obs, record=()):
 
 def make_controller(graph):
     """The registry's `c` controller factory: the emitted step over the batch of drones."""
+    if graph.attrs.get("stream"):
+        raise SnnCompileError("backend c flies held-input graphs; a graph whose state carries "
+                              "across control steps (a stream graph) flies closed loop on "
+                              "numpy, numpy-f32, numpy-f32-seq and numpy-int so far")
     return HostPolicy(graph).step_batch
 
 

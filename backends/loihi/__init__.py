@@ -42,6 +42,11 @@ class LoihiController:
         """`target`: a chip name (checked against the graph's own), or a TargetProfile as
         is (a chip of other core sizes or mesh, as the placement was made for); `readout`:
         see Simulator."""
+        if graph.attrs.get("stream"):
+            raise SnnCompileError("the loihi backend flies held-input graphs; a graph whose "
+                                  "state carries across control steps (a stream graph) flies "
+                                  "closed loop on numpy, numpy-f32, numpy-f32-seq and "
+                                  "numpy-int so far (backends.run takes its streams)")
         profile = target if isinstance(target, TargetProfile) else profile_of(graph, target)
         self.sim = Simulator(graph, profile, timing, window, readout)
         self.inferences, self.total, self.per_core = 0, {}, None

@@ -49,6 +49,7 @@ def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize
 
         return fly_gym(controller, task, episodes, seed, record_obs, progress)
     bar = progress_bar(episodes) if progress else None
+    start_episodes(controller)
     core = QuadBatch(episodes, randomize_params=randomize, start=start, dt=dt)
     core.seed(episode_seeds(seed, episodes))
     obs = core.reset_all()
@@ -86,6 +87,13 @@ class ObservationRecorder:
         if not self.chunks:
             return np.zeros((0, width), np.float32)
         return np.concatenate(self.chunks)[:self.limit]
+
+
+def start_episodes(controller: Controller) -> None:
+    """New episodes begin in every row: a controller that carries state (reset()) starts it
+    afresh."""
+    if hasattr(controller, "reset"):
+        controller.reset()
 
 
 def act(controller: Controller, obs: np.ndarray, active: np.ndarray) -> np.ndarray:

@@ -56,9 +56,10 @@ def fly_gym(controller, task: Task, episodes: int, seed: int = 0, record_obs: in
 
 
 def _fly_chunk(controller, batch: "_Batch", record_obs: int, bar):
-    from snncompile.flight.evaluate import ObservationRecorder, act
+    from snncompile.flight.evaluate import ObservationRecorder, act, start_episodes
 
     obs = batch.reset()
+    start_episodes(controller)
     n = obs.shape[0]
     active, returns, lengths = np.ones(n, bool), np.zeros(n), np.zeros(n, np.int64)
     results: list[GymEpisode | None] = [None] * n

@@ -77,11 +77,12 @@ class Executor:
                 self.accumulate_readouts(run)
         self.evaluate_all(self.plan.step, run)
 
-    def execute_stream(self, run: Run, inputs, cycles: int, collect: Callable) -> None:
-        """One control step per item of `inputs` on the carried state of `run`; after each,
-        collect(k, run) takes step k's values."""
+    def execute_stream(self, run: Run, inputs, cycles: int, collect: Callable,
+                       first_step: int = 0) -> None:
+        """One control step per item of `inputs` on the carried state of `run` (the stream's
+        steps first_step, first_step + 1, ...); after each, collect(k, run) takes its values."""
         source = self.graph.input_node()
-        for k, x in enumerate(inputs):
+        for k, x in enumerate(inputs, start=first_step):
             run.values[source] = x
             if k:
                 self.restart_readouts(run)
