@@ -121,3 +121,26 @@ def test_sequential_relu_network_lowers_and_matches_torch():
     x = torch.randn(100, 5)
     expected = model(x).detach().numpy()
     assert np.abs(numpy_ref.run(graph, x.numpy()).outputs - expected).max() < 1e-5
+
+
+def test_per_neuron_parameters_of_one_value_lower_as_the_layers_value():
+    """snnTorch's NIR exporter needs per-neuron tensors; equal ones are one value per layer
+    (the lowering of a scalar beta is checked against snnTorch elsewhere in this file), and
+    differing ones are refused, never averaged."""
+    import snntorch
+    import torch
+
+    from snncompile.ir import ops
+    from snncompile.lower import lower_sequential
+
+    torch.manual_seed(0)
+    linear = torch.nn.Linear(4, 8)
+    per_neuron = lower_sequential(torch.nn.Sequential(linear, snntorch.Leaky(
+        beta=torch.full((8,), 0.9), threshold=torch.ones(8))), obs_size=4, cycles=3)
+    scalar = lower_sequential(torch.nn.Sequential(linear, snntorch.Leaky(beta=0.9)),
+                              obs_size=4, cycles=3)
+    assert per_neuron.text() == scalar.text()
+    assert all(ops.ops_equal(per_neuron.op(n), scalar.op(n)) for n in scalar.nodes())
+    with pytest.raises(SnnCompileError, match="per-neuron beta values differ"):
+        lower_sequential(torch.nn.Sequential(linear, snntorch.Leaky(
+            beta=torch.linspace(0.5, 0.9, 8))), obs_size=4, cycles=3)

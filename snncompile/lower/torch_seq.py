@@ -33,10 +33,14 @@ def _linear_op(module: nn.Linear) -> ops.Dense:
 def _scalar(path: str, module, name: str) -> float:
     value = getattr(module, name)
     value = value.detach() if isinstance(value, torch.Tensor) else torch.tensor(value)
-    if value.numel() != 1:
-        raise SnnCompileError(f"module {path} ({type(module).__name__}): per-neuron {name} is "
-                              "not supported")
-    return float(value.clamp(0, 1)) if name in ("beta", "alpha") else float(value)
+    flat = value.reshape(-1)
+    if flat.numel() == 0 or not bool((flat == flat[0]).all()):
+        # one value per neuron that differ (snnTorch's exporter wants per-neuron tensors: equal
+        # ones are one value per layer, which is what the ops hold)
+        raise SnnCompileError(f"module {path} ({type(module).__name__}): per-neuron {name} "
+                              "values differ; one value per layer is supported")
+    first = flat[0]
+    return float(first.clamp(0, 1)) if name in ("beta", "alpha") else float(first)
 
 
 def _check_spiking(path: str, module) -> None:
