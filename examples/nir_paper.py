@@ -54,7 +54,7 @@ def lif_table() -> dict:
             "numpy (exact)": _steps(backends.run(
                 "numpy", _import("lif_norse", discretization="exact"), stream).outputs)}
     for target in INTEGER_TARGETS:
-        int_graph, _ = api.compile_graph(graph, target, stream[0])
+        int_graph, _ = api.compile_graph(graph, target, stream)
         ours[f"numpy-int {target}"] = _steps(backends.run("numpy-int", int_graph, stream).outputs)
         if target in CHIPS:
             sim = Simulator(int_graph, target, timing="hardware")

@@ -54,7 +54,7 @@ def test_lif_norse_on_every_integer_target_spikes_within_a_timestep_of_numpy():
     float_steps = np.array(_spike_steps(backends.run("numpy", graph, stream).outputs))
     found = {}
     for target in INTEGER_TARGETS:
-        int_graph, _ = api.compile_graph(graph, target, stream[0])
+        int_graph, _ = api.compile_graph(graph, target, stream)
         reference = backends.run("numpy-int", int_graph, stream).outputs
         steps = np.array(_spike_steps(reference))
         assert len(steps) == len(float_steps) and np.all(np.abs(steps - float_steps) <= 1), target
@@ -145,7 +145,7 @@ def test_braille_compiles_and_every_integer_backend_agrees_bit_for_bit(name, tar
 
     streams = _braille_streams()
     graph = _braille(name)
-    int_graph, _ = api.compile_graph(graph, target, streams.reshape(-1, 12))
+    int_graph, _ = api.compile_graph(graph, target, streams)
     reference = backends.run("numpy-int", int_graph, streams).outputs
     assert reference.shape == (20, 256, 7) and 0.01 < reference.mean() < 0.9
     assert np.array_equal(backends.run("c", int_graph, streams).outputs, reference)

@@ -217,7 +217,7 @@ def test_an_integrators_scale_does_not_depend_on_how_many_calibration_streams_th
     rng = np.random.default_rng(4)
     scales = set()
     for count in (1, 10):
-        _, report = api.compile_graph(graph, "loihi2", rng.uniform(0, 0.1, (count, 50, 1)))
+        _, report = api.compile_graph(graph, "loihi2", rng.uniform(0, 0.1, (count, 200, 1)))
         scales.add(report["layers"][0]["scale_exponent"])
     assert len(scales) == 1
 
