@@ -44,14 +44,15 @@ def _integer(policy: str):
     return place(quantize(graph, CORTEX_M7, obs)[0], CORTEX_M7)
 
 
-VARIANTS = ("snn_c10_int", "snn_c5_int", "snn_c10_float", "snn_c10_float_dense", "ann",
-            "ann_int8")
+VARIANTS = ("snn_c10_int", "snn_c5_int", "snn_c5_energy_m7_int", "snn_c10_float",
+            "snn_c10_float_dense", "ann", "ann_int8")
 
 
 def variants(names: tuple[str, ...] = VARIANTS) -> dict:
     """(graph, dense) of each named variant, built only for the names asked for."""
     make = {"snn_c10_int": lambda: (_integer("snn_c10"), False),
             "snn_c5_int": lambda: (_integer("snn_c5"), False),
+            "snn_c5_energy_m7_int": lambda: (_integer("snn_c5_energy_m7"), False),
             "snn_c10_float": lambda: (lower_sb3_zip(POLICIES / "snn_c10.zip"), False),
             "snn_c10_float_dense": lambda: (lower_sb3_zip(POLICIES / "snn_c10.zip"), True),
             "ann": lambda: (lower_sb3_zip(POLICIES / "ann.zip"), False),

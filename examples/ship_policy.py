@@ -35,12 +35,13 @@ def _evaluate(model, episodes: int, start: str, target: Path, run: Path,
 
 
 def ship(run: Path, name: str, episodes: int, gate_start_eval: bool,
-         policies: Path = POLICIES) -> None:
-    """Copy, plot and evaluate one run (from the paper's start box; with gate_start_eval also
-    from the public code's gate start, into NAME_eval_gate.json)."""
+         policies: Path = POLICIES, checkpoint: str = "best") -> None:
+    """Copy, plot and evaluate one run's checkpoint (best.zip, or last.zip: an energy-aware
+    run's measured frontier point is its last), from the paper's start box; with
+    gate_start_eval also from the public code's gate start, into NAME_eval_gate.json."""
     policies.mkdir(parents=True, exist_ok=True)
     target = policies / f"{name}.zip"
-    shutil.copyfile(run / "best.zip", target)
+    shutil.copyfile(run / f"{checkpoint}.zip", target)
     steps, rewards = read_training_csv(run / "progress.csv")
     (policies / f"{name}_training.csv").write_text(
         "timesteps,ep_rew_mean\n" + "".join(f"{s:.0f},{r}\n" for s, r in zip(steps, rewards)))
@@ -80,6 +81,8 @@ if __name__ == "__main__":
     parser.add_argument("run", type=Path, nargs="?", help="training run folder (best.zip)")
     parser.add_argument("name", help="name in examples/policies")
     parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--checkpoint", choices=["best", "last"], default="best",
+                        help="the run's best.zip (best rollout) or last.zip")
     parser.add_argument("--gate-start-eval", action="store_true",
                         help="also evaluate from gate starts (NAME_eval_gate.json)")
     parser.add_argument("--reevaluate", action="store_true",
@@ -90,4 +93,5 @@ if __name__ == "__main__":
     if args.reevaluate:
         reevaluate(args.name, args.episodes, args.gate_start_eval, args.policies)
     else:
-        ship(args.run, args.name, args.episodes, args.gate_start_eval, args.policies)
+        ship(args.run, args.name, args.episodes, args.gate_start_eval, args.policies,
+             args.checkpoint)
