@@ -466,12 +466,15 @@ def _table_label(hw: dict) -> str:
     return ", estimate" if e["estimate"] else ""
 
 
-def _hardware_summary(hw: dict) -> str:
+def _hardware_summary(hw: dict, unit: str = "inference") -> str:
+    """One line of a chip run's figures, per `unit` (an inference, or a stream's timestep:
+    then its C chip timesteps are said as such)."""
     e = hw["energy"]
     outputs = "outputs on chip" if hw["readout"] == "chip" else "outputs read by the host"
+    steps = f"{hw['timesteps_per_inference']} " + \
+        ("timesteps" if unit == "inference" else "chip timestep(s) each")
     return (f"{hw['target']} ({hw['timing']} timing, {outputs}, "
-            f"{hw['cores_used']} cores, "
-            f"{hw['timesteps_per_inference']} timesteps): per inference "
+            f"{hw['cores_used']} cores, {steps}): per {unit} "
             f"{hw['energy_per_inference_j'] * 1e9:.2f} nJ ({e['table']}{_table_label(hw)}), "
             f"{hw['latency_per_inference_s'] * 1e6:.2f} us, "
             f"{_count(hw['synops_per_inference'])} synops, "
@@ -612,10 +615,7 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
     unit = "timestep" if inputs.ndim == 3 else "input"
     print(f"{inputs.shape[0]} {'streams' if inputs.ndim == 3 else 'inputs'}"
           + (f" of {steps} timesteps (state carried)" if inputs.ndim == 3 else ""))
-    line = _hardware_summary(hw).replace("per inference", f"per {unit}", 1)
-    steps_said = f"{hw['timesteps_per_inference']} timesteps)"
-    print(line.replace(steps_said, f"{hw['timesteps_per_inference']} chip timestep(s) each)",
-                       1))
+    print(_hardware_summary(hw, unit))
     if inputs.ndim == 3:
         print(f"per stream: {summary['energy_per_stream_j'] * 1e9:.2f} nJ, "
               f"{summary['latency_per_stream_s'] * 1e6:.2f} us")
