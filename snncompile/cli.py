@@ -83,8 +83,8 @@ def _cmd_train(args: argparse.Namespace) -> None:
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise SnnCompileError(f"--out {args.out}: a file; give a folder for the run")
     if args.policy == "ann" and args.cycles is not None:
-        raise SnnCompileError("--cycles applies to --policy snn (the ANN runs once per step)")
-    args.cycles = args.cycles or 10
+        raise SnnCompileError("--cycles applies to spiking policies (the ANN runs once per step)")
+    args.cycles = args.cycles or (1 if args.policy == "stateful-snn" else 10)
     task = _train_task(args)
     _quad_only(args, task, "--start")
     energy = _energy_options(args, task)  # every refusal before any note or file
@@ -190,10 +190,12 @@ def _add_train(sub) -> None:
     from snncompile.training.energy_cost import DEFAULT_ENERGY_TARGET, energy_targets
 
     p = sub.add_parser("train", help="PPO training with the paper's settings")
-    p.add_argument("--policy", choices=["snn", "ann"], required=True,
-                   help="spiking actor-critic (snnTorch LIF) or the paper's ANN baseline")
+    p.add_argument("--policy", choices=["snn", "stateful-snn", "ann"], required=True,
+                   help="spiking actor-critic (snnTorch LIF, membranes zeroed every step), a "
+                        "stateful spiking actor (membranes carried across steps, reset at "
+                        "episode starts; sb3-contrib RecurrentPPO) or the paper's ANN baseline")
     p.add_argument("--cycles", type=_cycles, default=None,
-                   help="SNN cycles per control step (10)")
+                   help="SNN cycles per control step (10; stateful: 1)")
     p.add_argument("--timesteps", type=_positive_steps, required=True,
                    help="total env steps, e.g. 2e7")
     p.add_argument("--out", required=True, help="output folder")
@@ -942,11 +944,18 @@ def _cmd_check(args: argparse.Namespace) -> int:
     task = _task(args, args.against)
     graph, model = _load_graph(args.file), load_sb3_policy(args.against, task)
     _check_same_policy(args, graph)
-    obs = check.recorded_observations(model, args.observations, args.seed, not args.json, task)
     dtype = {"numpy": "float64", "numpy-f32": "float32"}[args.backend]
+    run = lambda g, o: numpy_ref.run(g, o, dtype, membranes=True)  # noqa: E731
+    if check.is_stateful(model):  # whole episodes as streams, the state carried
+        streams = check.recorded_streams(model, args.observations, args.seed, not args.json,
+                                         task)
+        open_loop = check.stream_open_loop(graph, model, run, streams)
+    else:
+        obs = check.recorded_observations(model, args.observations, args.seed, not args.json,
+                                          task)
+        open_loop = check.open_loop(graph, model, run, obs)
     report = {"file": args.file, "against": args.against, "backend": args.backend,
-              "open_loop": check.open_loop(
-                  graph, model, lambda g, o: numpy_ref.run(g, o, dtype, membranes=True), obs)}
+              "open_loop": open_loop}
     if args.episodes:
         controller = backends.controller_factory(args.backend)(graph)
         report["closed_loop"] = check.closed_loop(model, controller, args.episodes, args.seed,

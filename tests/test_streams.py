@@ -266,12 +266,10 @@ def test_a_stream_graph_flies_closed_loop_with_its_state_carried_and_reset_per_e
     graph.add("lif", ops.LIF(1, 1.0, 1.0, "zero", "immediate"), "fc")
     graph.add("y", ops.Output(1), "lif")
     task = parse_task("tests.toy_envs:IntegratorEnv")
-    for name in ("numpy", "numpy-f32", "numpy-int"):
-        if name == "numpy-int":
-            calibration = np.random.default_rng(5).uniform(-1, 1, (20, 10, 2))
-            graph_run, _ = api.compile_graph(graph, "cortex-m7", calibration)
-        else:
-            graph_run = graph
+    calibration = np.random.default_rng(5).uniform(-1, 1, (20, 10, 2))
+    for name, target in (("numpy", None), ("numpy-f32", None), ("numpy-int", "cortex-m7"),
+                         ("c", "cortex-m7"), ("c", None), ("loihi", "loihi2")):
+        graph_run = api.compile_graph(graph, target, calibration)[0] if target else graph
         controller = backends.controller_factory(name)(graph_run)
         for flight in range(2):
             episodes, _ = fly_episodes(controller, 6, seed=flight, task=task)
@@ -279,6 +277,3 @@ def test_a_stream_graph_flies_closed_loop_with_its_state_carried_and_reset_per_e
                 x0 = float(toy_envs.IntegratorEnv().reset(seed=seed)[0][0])
                 by_hand = -(2 * abs(x0) + 3 * abs(x0 + 3.0))
                 assert episode.episode_return == pytest.approx(by_hand, abs=1e-5), name
-    for name in ("loihi", "c"):
-        with pytest.raises(SnnCompileError, match="state carries across control steps"):
-            backends.controller_factory(name)(graph_run)

@@ -19,6 +19,7 @@ actions), and with -DSNN_COUNTERS `_counters(out)`: spikes, synops.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -621,6 +622,7 @@ def _header(prefix: str, n_obs: int, n_act: int, cycles: int, io: str, stream: b
             f"/* reset, then `steps` advances: obs[steps][N_OBS] -> action[steps][N_ACT] */\n"
             f"void {prefix}_stream(int steps, const float *obs, double *action);\n"
             f"void {prefix}_step_batch(int n, const float *obs, double *action);\n"
+            + (_row_state_api(prefix) if stream else "") +
             f"int {prefix}_selftest(void);           /* mismatching actions: 0 is a pass */\n"
             f"int {prefix}_selftest_count(void);\n"
             f"const float *{prefix}_selftest_input(int k);\n"
@@ -652,9 +654,55 @@ def _source(em: _Emitter, prefix: str, obs: np.ndarray, expected: np.ndarray,
              f"    for (int k = 0; k < n; k++)\n"
              f"        {prefix}_step(obs + k * SNN_N_OBS, action + k * SNN_N_ACT);\n}}\n\n",
              _selftest(prefix, obs, expected, stream)]
+    if stream:
+        parts.append(_row_state(prefix, state_variables(u.state)))
     parts.append(f"#ifdef SNN_COUNTERS\nvoid {prefix}_counters(uint64_t out[2]) {{\n"
                  "    out[0] = snn_spikes;\n    out[1] = snn_synops;\n}\n#endif\n")
     return "".join(parts)
+
+
+def _row_state_api(prefix: str) -> str:
+    return (f"/* many streams at once (one episode per row): every state copied out and back */\n"
+            f"int {prefix}_state_bytes(void);\n"
+            f"void {prefix}_save(unsigned char *state);\n"
+            f"void {prefix}_load(const unsigned char *state);\n"
+            f"/* per row k: load states[k], advance on obs[k], save: rows' states in turn */\n"
+            f"void {prefix}_advance_rows(int n, unsigned char *states, const float *obs, "
+            "double *action);\n")
+
+
+_DECLARATION = re.compile(r"^static (?!const )[A-Za-z_][\w ]*? (\**\w+(?:\[\w+\])*"
+                          r"(?:, \**\w+(?:\[\w+\])*)*);")
+
+
+def state_variables(state_lines: list) -> list:
+    """Names of the mutable statics the unit declares outside #ifdef blocks (the traces and
+    counters, host-only, stay out): a superset of the state (scratch lists copy harmlessly)."""
+    names, depth = [], 0
+    for line in "".join(state_lines).splitlines():
+        depth += line.startswith("#if") - line.startswith("#endif")
+        match = _DECLARATION.match(line) if depth == 0 else None
+        if match:
+            names += [re.sub(r"[\[*].*|\*", "", d).strip("* ") for d in match.group(1).split(", ")]
+    return names
+
+
+def _row_state(prefix: str, names: list) -> str:
+    size = " + ".join(f"(int)sizeof {n}" for n in names) or "0"
+    copy_out = "".join(f"    memcpy(state, &{n}, sizeof {n}); state += sizeof {n};\n"
+                       for n in names)
+    copy_in = "".join(f"    memcpy(&{n}, state, sizeof {n}); state += sizeof {n};\n"
+                      for n in names)
+    return (f"int {prefix}_state_bytes(void) {{\n    return {size};\n}}\n\n"
+            f"void {prefix}_save(unsigned char *state) {{\n{copy_out}}}\n\n"
+            f"void {prefix}_load(const unsigned char *state) {{\n{copy_in}}}\n\n"
+            f"void {prefix}_advance_rows(int n, unsigned char *states, const float *obs, "
+            "double *action) {\n"
+            f"    int bytes = {prefix}_state_bytes();\n"
+            "    for (int k = 0; k < n; k++) {\n"
+            f"        {prefix}_load(states + (long)k * bytes);\n"
+            f"        {prefix}_advance(obs + k * SNN_N_OBS, action + k * SNN_N_ACT);\n"
+            f"        {prefix}_save(states + (long)k * bytes);\n    }}\n}}\n\n")
 
 
 def _indent(block: str) -> str:

@@ -85,6 +85,20 @@ class HostPolicy:
                                        ctypes.c_void_p(out[b].ctypes.data))
         return out
 
+    def advance_rows(self, states: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """One control step per row, each on its own state (states: (B, state_bytes) uint8,
+        updated in place): the emitted _advance_rows."""
+        obs = np.ascontiguousarray(obs, dtype=np.float32).reshape(-1, self.n_obs)
+        out = np.zeros((obs.shape[0], self.n_act), np.float64)
+        self.lib.snn_policy_advance_rows(ctypes.c_int(obs.shape[0]),
+                                         ctypes.c_void_p(states.ctypes.data),
+                                         ctypes.c_void_p(obs.ctypes.data),
+                                         ctypes.c_void_p(out.ctypes.data))
+        return out
+
+    def state_bytes(self) -> int:
+        return int(self.lib.snn_policy_state_bytes())
+
     def selftest(self) -> int:
         return int(self.lib.snn_policy_selftest())
 
@@ -144,12 +158,28 @@ def run(graph, obs, record=()):
     return policy.run(obs, record)
 
 
+class CarriedHostController:
+    """Closed-loop controller of a stream graph on the emitted C: each row (episode) keeps its
+    own copy of the C state, loaded before its step and saved after (_advance_rows); reset()
+    zeroes them when episodes start."""
+
+    def __init__(self, graph):
+        self.policy, self.states = HostPolicy(graph), None
+
+    def reset(self) -> None:
+        self.states = None
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if self.states is None or len(self.states) != len(obs):
+            self.states = np.zeros((len(obs), self.policy.state_bytes()), np.uint8)
+        return self.policy.advance_rows(self.states, obs)
+
+
 def make_controller(graph):
-    """The registry's `c` controller factory: the emitted step over the batch of drones."""
+    """The registry's `c` controller factory: the emitted step over the batch of drones, or
+    for a stream graph the emitted advance, every row on its own saved state."""
     if graph.attrs.get("stream"):
-        raise SnnCompileError("backend c flies held-input graphs; a graph whose state carries "
-                              "across control steps (a stream graph) flies closed loop on "
-                              "numpy, numpy-f32, numpy-f32-seq and numpy-int so far")
+        return CarriedHostController(graph)
     return HostPolicy(graph).step_batch
 
 

@@ -42,11 +42,6 @@ class LoihiController:
         """`target`: a chip name (checked against the graph's own), or a TargetProfile as
         is (a chip of other core sizes or mesh, as the placement was made for); `readout`:
         see Simulator."""
-        if graph.attrs.get("stream"):
-            raise SnnCompileError("the loihi backend flies held-input graphs; a graph whose "
-                                  "state carries across control steps (a stream graph) flies "
-                                  "closed loop on numpy, numpy-f32, numpy-f32-seq and "
-                                  "numpy-int so far (backends.run takes its streams)")
         profile = target if isinstance(target, TargetProfile) else profile_of(graph, target)
         self.sim = Simulator(graph, profile, timing, window, readout)
         self.inferences, self.total, self.per_core = 0, {}, None
@@ -86,6 +81,49 @@ class LoihiController:
     def report(self, table: str | None = None) -> dict:
         """Counters and energy / latency per inference (one control step)."""
         return inference_report(self.sim, self.total, self.per_core or [], self.critical_ns,
+                                self.inferences, self.control_period_s, table)
+
+
+class CarriedLoihiController(LoihiController):
+    """Closed-loop controller of a stream graph on the chip: each call is one control step of C
+    timesteps on the compartments, currents and spikes in flight the previous call left (the
+    Python model: the C kernel's state lives within one call), every row its own episode,
+    zeroed by reset() when episodes start. Every row runs; only the rows still flying are
+    counted (the counters are per row, and integer rows are independent)."""
+
+    def __init__(self, graph, timing: str = "aligned", window: str = "extend", target=None,
+                 readout: str = "host"):
+        super().__init__(graph, timing, window, target, readout)
+        self.reset()
+
+    def reset(self) -> None:
+        self.step, self.steps = None, 0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        from snncompile.backends.loihi.sim import _Step
+
+        obs = self.sim._checked(obs)
+        if self.step is None or self.step.batch != len(obs):
+            self.step, self.steps = _Step(self.sim, obs, stream=True), 0
+        active = np.ones(len(obs), bool) if self.active is None else self.active
+        host_before = self.step.host
+        self.sim.execute_stream(self.step, [obs], self.sim.cycles, lambda k, run: None,
+                                first_step=self.steps)
+        self.steps += 1
+        counts = np.stack(self.step.timestep_counts, axis=1) * active[:, None, None, None]
+        self.step.timestep_counts = []
+        self.step.fold_timesteps(counts)
+        self.step.host = host_before + (self.step.host - host_before) * active.sum() // len(obs)
+        self.inferences += int(active.sum())
+        outputs = self.step.values[self.sim.graph.output_node()].astype(np.float64)
+        outputs[~active] = 0.0
+        return outputs
+
+    def report(self, table: str | None = None) -> dict:
+        if self.step is None:
+            return super().report(table)
+        total = self.step.result(()).hardware["total"]
+        return inference_report(self.sim, total, self.step.per_core, self.step.critical_ns,
                                 self.inferences, self.control_period_s, table)
 
 
@@ -152,5 +190,6 @@ def inference_report(sim: Simulator, total: dict, per_core: list, critical_ns: d
 
 def make_controller(graph, timing: str = "aligned", window: str = "extend",
                     target: str | None = None, readout: str = "host"):
-    """The registry's `loihi` controller factory."""
-    return LoihiController(graph, timing, window, target, readout)
+    """The registry's `loihi` controller factory (a stream graph's carries its state)."""
+    controller = CarriedLoihiController if graph.attrs.get("stream") else LoihiController
+    return controller(graph, timing, window, target, readout)

@@ -203,6 +203,116 @@ def open_loop(graph, model, run_backend, obs: np.ndarray) -> dict:
     return report
 
 
+def is_stateful(model) -> bool:
+    """Whether the SB3 model is a stateful policy (training/policies/stateful.py)."""
+    return getattr(getattr(model, "policy", None), "lstm_actor", None) is not None
+
+
+class _StreamRecorder:
+    """Wraps a controller; keeps each row's observations while its episode flies."""
+
+    def __init__(self, controller):
+        self.controller, self.seen, self.active = controller, [], None
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def set_active(self, mask: np.ndarray) -> None:
+        self.active = mask
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        self.seen.append((obs.copy(), self.active.copy()))
+        return self.controller(obs)
+
+    def streams(self) -> list[np.ndarray]:
+        obs = np.stack([o for o, _ in self.seen], axis=1)  # (rows, T, obs)
+        lengths = np.stack([a for _, a in self.seen], axis=1).sum(axis=1)
+        return [obs[r, :n] for r, n in enumerate(lengths) if n]
+
+
+def recorded_streams(model, count: int, seed: int, progress: bool = False,
+                     task: Task = QUAD) -> list[np.ndarray]:
+    """Whole episodes' observations, (T, obs) each, as a stateful torch policy flies them
+    (deterministic, nominal params), until `count` steps (the last one cut)."""
+    streams, total, episode_seed = [], 0, seed
+    while total < count:
+        recorder = _StreamRecorder(torch_controller(model))
+        fly_episodes(recorder, 20, seed=episode_seed, progress=progress, task=task)
+        for stream in recorder.streams():
+            streams.append(stream[:count - total])
+            total += len(streams[-1])
+            if total >= count:
+                break
+        episode_seed += 20
+    return streams
+
+
+@torch.no_grad()
+def stream_actions(model, stream: np.ndarray) -> tuple:
+    """(mean actions (T, act), spikes and membranes per layer (T C, 1, N)) of a stateful
+    policy over one stream from fresh state."""
+    policy, core = model.policy, model.policy.lstm_actor
+    x = torch.as_tensor(stream, dtype=torch.float32)[:, None]
+    zeros = torch.zeros(core.num_layers, 1, core.hidden_size)
+    record: list = []
+    rates, _ = core(policy.extract_features(x[:, 0], policy.pi_features_extractor)[:, None],
+                    (zeros, zeros), record=record)
+    mean = policy.action_net(policy.mlp_extractor.forward_actor(rates[:, 0]))
+    spikes = [np.stack([r[0][i].numpy() for r in record]) for i in range(core.num_layers)]
+    mems = [np.stack([r[1][i].numpy() for r in record]) for i in range(core.num_layers)]
+    return mean.numpy().astype(np.float64), spikes, mems
+
+
+def stream_open_loop(graph, model, run_backend, streams: list[np.ndarray]) -> dict:
+    """open_loop for a stateful policy: each recorded episode run as one stream from fresh
+    state by the graph and by torch, action by action. A state carries every difference
+    forward, so an action off by more than 1e-5 is explained only by its stream's first spike
+    flip (in causal order) at or before it, with the torch membrane within 1e-5 of threshold."""
+    lif_nodes, cycles = graph.neuron_nodes(), graph.cycles
+    threshold = float(graph.op(lif_nodes[0]).threshold)
+    steps = off = explained_steps = 0
+    diffs, raws, flips_near, margins, first_off = [], [], 0, [], None
+    flipped, compared = np.zeros(len(lif_nodes)), np.zeros(len(lif_nodes))
+    for k, stream in enumerate(streams):
+        result = run_backend(graph, stream[None])
+        theirs, spikes, mems = stream_actions(model, stream)
+        ours = result.outputs[0]
+        raw = np.abs(ours - theirs).max(axis=1)
+        diff = np.abs(np.clip(ours, -1, 1) - np.clip(theirs, -1, 1)).max(axis=1)
+        flips, firsts = first_flips(spikes, mems, [result.spikes[n] for n in lif_nodes],
+                                    threshold)
+        flipped += [f.sum() for f in flips]
+        compared += [f.size for f in flips]
+        first = firsts.get(0)
+        if first is not None:
+            margins.append(first[3])
+            flips_near += first[3] < NEAR_THRESHOLD
+        excused_from = first[0] // cycles if first and first[3] < NEAR_THRESHOLD else len(diff)
+        bad = np.flatnonzero(diff > ACTION_TOLERANCE)
+        unexplained = bad[bad < excused_from]
+        explained_steps += len(bad) - len(unexplained)
+        if len(unexplained) and first_off is None:
+            first_off = {"observation": steps + int(unexplained[0]), "stream": k,
+                         "step": int(unexplained[0]), "action_diff": float(diff[unexplained[0]])}
+        steps, off = steps + len(diff), off + len(unexplained)
+        diffs.append(diff)
+        raws.append(raw)
+    diff, raw = np.concatenate(diffs), np.concatenate(raws)
+    report = {"observations": steps, "streams": len(streams),
+              "max_action_diff": float(diff.max()), "max_unclipped_action_diff": float(raw.max()),
+              "actions_within_1e-5": float((diff <= ACTION_TOLERANCE).mean()),
+              "spikes": {"per_layer_agreement": (1 - flipped / compared).tolist(),
+                         "observations_with_flips": len(margins),
+                         "first_flips_near_threshold": int(flips_near),
+                         "max_first_flip_margin": max(margins, default=0.0),
+                         "unit": "streams (a flip's consequences carry to the stream's end)"},
+              "actions_after_a_near_threshold_flip": explained_steps,
+              "unexplained_action_mismatches": off}
+    if first_off:
+        report["first_unexplained"] = first_off
+    return report
+
+
 CLOSED_LOOP_TOLERANCE = {"crash_rate_diff_points": 1.0, "mean_reward_rel_diff": 0.01}
 
 

@@ -210,8 +210,31 @@ def _check_spaces(path: Path, model, task: Task) -> None:
                               f"({act_size},)")
 
 
+class RecurrentTorchController:
+    """Controller of a stateful policy (sb3-contrib RecurrentPPO): its network state carries
+    from call to call, every row its own episode, zeroed by reset() when episodes start."""
+
+    def __init__(self, model, deterministic: bool = True):
+        self.model, self.deterministic = model, deterministic
+        self.reset()
+
+    def reset(self) -> None:
+        self.state, self.starting = None, True
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        starts = np.full(len(obs), self.starting)
+        actions, self.state = self.model.predict(obs, state=self.state, episode_start=starts,
+                                                 deterministic=self.deterministic)
+        self.starting = False
+        return actions
+
+
 def torch_controller(model, deterministic: bool = True) -> Controller:
-    """Controller from an SB3 model (mean action when deterministic)."""
+    """Controller from an SB3 model (mean action when deterministic); a stateful policy's
+    carries its state (RecurrentTorchController)."""
+    if getattr(model.policy, "lstm_actor", None) is not None:
+        return RecurrentTorchController(model, deterministic)
+
     def act(obs: np.ndarray) -> np.ndarray:
         return model.predict(obs, deterministic=deterministic)[0]
 

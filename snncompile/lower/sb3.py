@@ -126,6 +126,9 @@ def lower_sb3_zip(path: str | Path, network: str = "actor"):
         raise SnnCompileError(f"{path}: action_space has shape [{act_size}] but the action head "
                               f"has {head[0].shape[0]} outputs")
     record = read_task_record(path)
+    if kwargs.get("stateful"):
+        return _stateful_actor(path, state, kwargs, network, head, dict(source, obs=obs_size),
+                               record)
     if kind == "snn":
         layers = [_weights(path, state, f"mlp_extractor.{snn_key}.{i}") for i in range(n_layers)]
         _check_inputs(path, layers, obs_size)
@@ -138,6 +141,27 @@ def lower_sb3_zip(path: str | Path, network: str = "actor"):
     _check_inputs(path, layers, obs_size)
     attrs = _task_layout(policy_attrs(1, obs_size, head[0].shape[0], source), record)
     return relu_mlp(layers, head, attrs, output)
+
+
+def _stateful_actor(path: Path, state: dict, kwargs: dict, network: str, head, source: dict,
+                    record: dict | None):
+    """A stateful policy's actor (training/policies/stateful.py) as a stream graph: the same
+    Dense -> LIF stack and rate head, run `cycles` per control step on the state the previous
+    step left (attrs "stream"), zeroed when an episode starts."""
+    if network != "actor":
+        raise SnnCompileError(f"{path}: a stateful policy's critic is a tanh MLP used in training "
+                              "only; lower its actor")
+    missing = [k for k in ("hidden", "cycles", "beta", "threshold") if k not in kwargs]
+    if missing:
+        raise SnnCompileError(f"{path}: policy_kwargs lack {', '.join(missing)}")
+    layers = [_weights(path, state, f"lstm_actor.layers.{i}") for i in range(len(kwargs["hidden"]))]
+    _check_inputs(path, layers, source.pop("obs"))
+    source["kind"] = "stateful-snn"
+    lif = {"beta": float(kwargs["beta"]), "threshold": float(kwargs["threshold"]),
+           "reset": "subtract", "reset_timing": "delayed"}
+    attrs = policy_attrs(kwargs["cycles"], layers[0][0].shape[1], head[0].shape[0], source)
+    attrs = dict(_task_layout(attrs, record), stream=True)
+    return spiking_mlp(layers, head, lif, attrs, "action")
 
 
 def _task_layout(attrs: dict, record: dict | None) -> dict:

@@ -30,6 +30,9 @@ from snncompile.training.policies.ann import AnnActorCriticPolicy
 from snncompile.training.policies.spiking import SpikingActorCriticPolicy
 
 CHECKPOINT_EVERY = 1_000_000
+# A stateful network's membranes carry from step to step: beta 0.9 forgets in ~10 steps, where the
+# paper's 0.999 (membranes zeroed every step) would integrate an episode's whole history.
+STATEFUL_BETA = 0.9
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
@@ -112,22 +115,34 @@ def training_env(task: Task, settings: PPOSettings, seed: int, start: str = "pap
     return make_vec_env(lambda: UnitActions(make_env(task)), n_envs=settings.n_envs, seed=seed)
 
 
+POLICY_KINDS = ("snn", "stateful-snn", "ann")
+
+
 def policy_spec(kind: str, cycles: int, implementation: str = "fused"):
-    """(policy class, policy_kwargs) for 'snn' or 'ann'; kwargs are plain JSON values."""
+    """(policy class, policy_kwargs) for 'snn', 'stateful-snn' or 'ann'; kwargs are plain JSON
+    values."""
+    if kind == "stateful-snn":
+        from snncompile.training.policies.stateful import StatefulSpikingPolicy
+
+        return StatefulSpikingPolicy, dict(cycles=cycles, beta=STATEFUL_BETA, threshold=1.0,
+                                           hidden=[64, 64, 64], stateful=True, log_std_init=0.0)
     if kind == "snn":
         return SpikingActorCriticPolicy, dict(cycles=cycles, beta=0.999, threshold=1.0,
                                               hidden=[64, 64, 64], implementation=implementation,
                                               log_std_init=0.0)
     if kind == "ann":
         return AnnActorCriticPolicy, dict(hidden=[64, 64, 64], activation="relu", log_std_init=0.0)
-    raise SnnCompileError(f"unknown policy kind {kind!r}: expected 'snn' or 'ann'")
+    raise SnnCompileError(f"unknown policy kind {kind!r}: expected one of {POLICY_KINDS}")
 
 
 def make_model(kind: str, cycles: int, env, seed: int, settings: PPOSettings,
                implementation: str = "fused", tensorboard_log: str | None = None,
                algorithm=PPO) -> PPO:
-    """A fresh PPO (or `algorithm`, a PPO subclass) model on env with the paper's settings."""
+    """A fresh PPO (or `algorithm`, a PPO subclass; sb3-contrib's RecurrentPPO for stateful
+    policies) model on env with the paper's settings."""
     policy, kwargs = policy_spec(kind, cycles, implementation)
+    if kind == "stateful-snn":
+        from sb3_contrib import RecurrentPPO as algorithm
     ppo_args = {k: v for k, v in asdict(settings).items() if k != "n_envs"}
     return algorithm(policy, env, policy_kwargs=kwargs, seed=seed, verbose=0, device="cpu",
                      tensorboard_log=tensorboard_log, **ppo_args)
@@ -159,7 +174,16 @@ def _policy_kwargs(path: str) -> dict:
 
 
 def _describe(kind: str, cycles: int | None) -> str:
+    if kind == "stateful-snn":
+        return f"a stateful SNN policy of C = {cycles}"
     return "an ANN policy" if kind == "ann" else f"an SNN policy of C = {cycles}"
+
+
+def _zip_kind(kwargs: dict) -> tuple:
+    """(kind, cycles) of a policy zip from its plain policy_kwargs."""
+    if kwargs.get("stateful"):
+        return "stateful-snn", kwargs["cycles"]
+    return ("snn", kwargs["cycles"]) if "cycles" in kwargs else ("ann", None)
 
 
 def check_init(init: str, kind: str, cycles: int, sizes: tuple | None = None) -> None:
@@ -168,9 +192,10 @@ def check_init(init: str, kind: str, cycles: int, sizes: tuple | None = None) ->
     from snncompile.lower.sb3 import space_sizes
 
     kwargs = _policy_kwargs(init)
-    found = ("snn", kwargs["cycles"]) if "cycles" in kwargs else ("ann", None)
-    wanted = (kind, cycles if kind == "snn" else None)
-    if found != wanted:
+    found, wanted = _zip_kind(kwargs), (kind, cycles if kind != "ann" else None)
+    if kind == "stateful-snn" and found[0] == "snn":
+        _check_stateful_init(init, kwargs)
+    elif found != wanted:
         raise SnnCompileError(f"--init {init}: {_describe(*found)}, not {_describe(*wanted)} as "
                               "asked for")
     have = space_sizes(Path(init)) if sizes is not None else None
@@ -185,10 +210,27 @@ def _changed_settings(task: Task, settings: PPOSettings) -> dict:
     return {k: v for k, v in asdict(settings).items() if v != base[k]}
 
 
+def _check_stateful_init(init: str, kwargs: dict) -> None:
+    """A stateful policy starts from a held-input SNN of its own architecture (its actor's
+    layers, head and log_std; the critic, another network, starts fresh)."""
+    _, wanted = policy_spec("stateful-snn", 1)
+    if list(kwargs.get("hidden", [])) != wanted["hidden"]:
+        raise SnnCompileError(f"--init {init}: hidden layers {kwargs.get('hidden')}; a stateful "
+                              f"policy has {wanted['hidden']}")
+
+
 def _initialized(model: PPO, init: str, kind: str, cycles: int) -> PPO:
-    """model with the parameters of the policy zip `init` (same kind and cycle count)."""
+    """model with the parameters of the policy zip `init` (same kind and cycle count, or for a
+    stateful policy a held-input SNN's actor)."""
     check_init(init, kind, cycles)
-    model.policy.load_state_dict(load_ppo(init).policy.state_dict())
+    source = load_ppo(init).policy.state_dict()
+    if kind == "stateful-snn" and not _policy_kwargs(init).get("stateful"):
+        actor = {k.replace("mlp_extractor.actor.", "lstm_actor.layers."): v
+                 for k, v in source.items() if k.startswith("mlp_extractor.actor.")}
+        heads = {k: v for k, v in source.items() if k.startswith("action_net.") or k == "log_std"}
+        model.policy.load_state_dict({**actor, **heads}, strict=False)
+        return model
+    model.policy.load_state_dict(source)
     return model
 
 
@@ -262,7 +304,7 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     if energy.init and not resume:
         check_init(energy.init, kind, cycles, (description["obs_size"],
                                                description["action_size"]))
-    run = {"policy": kind, "cycles": cycles if kind == "snn" else None, "start": start}
+    run = {"policy": kind, "cycles": cycles if kind != "ann" else None, "start": start}
     if energy.weight or energy.init:
         run.update(energy.as_run())
     if not task.is_quad:  # quadcopter runs keep the keys they resumed with before tasks

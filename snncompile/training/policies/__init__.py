@@ -12,12 +12,17 @@ def load_ppo(path: str | Path, env=None, algorithm=None):
     the zip (the policies moved from snncompile.policies to snncompile.training.policies).
 
     Trusted files only: SB3 unpickles the rest of the zip. `algorithm`: PPO or a subclass
-    (energy-aware training)."""
+    (energy-aware training); stateful policies load into sb3-contrib's RecurrentPPO."""
     from stable_baselines3 import PPO
 
     with zipfile.ZipFile(path) as zf:
         kwargs = json.loads(zf.read("data")).get("policy_kwargs", {})
-    if "cycles" in kwargs:
+    if kwargs.get("stateful"):
+        from sb3_contrib import RecurrentPPO
+
+        from snncompile.training.policies.stateful import StatefulSpikingPolicy as policy
+        algorithm = RecurrentPPO
+    elif "cycles" in kwargs:
         from snncompile.training.policies.spiking import SpikingActorCriticPolicy as policy
     else:
         from snncompile.training.policies.ann import AnnActorCriticPolicy as policy

@@ -1,0 +1,114 @@
+"""A stateful spiking actor for sb3-contrib's RecurrentPPO: membranes carry across control steps.
+
+The actor is Linear -> snnTorch Leaky layers run C cycles per control step (C = 1: one timestep
+per step, as Stroobants et al. 2022 fly a Crazyflie); its membranes are *not* zeroed between
+steps, only when an episode starts. The last layer's spike rate over the C cycles feeds SB3's
+linear action head, so the lowered graph is the paper's spiking MLP run as a stream.
+
+RecurrentPPO trains it by backpropagation through time over the rollout's sequences: it keeps
+an LSTM's (h, c) state per env and step, and resets it where episodes start. SpikingRecurrentCore
+takes the LSTM's place with the same call signature; h holds the membranes of each layer, c
+the spikes of each layer's last cycle (carried for inspection; the subtract reset is computed
+from the membrane, as snnTorch's Leaky computes it). The critic, used in training only, is a
+feedforward tanh MLP on the observation (enable_critic_lstm=False).
+"""
+
+from __future__ import annotations
+
+import torch
+from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+from torch import nn
+
+CRITIC_HIDDEN = [64, 64]
+
+
+class SpikingRecurrentCore(nn.Module):
+    """nn.LSTM's interface over a spiking stack: forward(x (T, N, in), (h, c)) -> (spike rates
+    (T, N, H), (h, c)); h, c: (layers, N, H), membranes and last spikes of each layer.
+
+    Per control step, `cycles` times, for each layer l: m_l = beta m_l + W_l s_{l-1} + b_l -
+    thr H(m_l[previous] - thr) (snnTorch Leaky, subtract reset with its one-cycle delay), s_l =
+    H(m_l - thr); the output is layer L's spike count over the cycles / cycles."""
+
+    def __init__(self, input_size: int, hidden: tuple, cycles: int, beta: float,
+                 threshold: float):
+        super().__init__()
+        if len(set(hidden)) != 1:
+            raise ValueError(f"a stateful stack needs layers of one width, got {hidden}")
+        self.input_size, self.hidden, self.cycles = input_size, tuple(hidden), cycles
+        self.num_layers, self.hidden_size = len(hidden), hidden[-1]  # as RecurrentPPO reads them
+        sizes = (input_size, *hidden)
+        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+        self.beta, self.threshold = float(beta), float(threshold)
+
+    def forward(self, x: torch.Tensor, state: tuple, starts: torch.Tensor | None = None,
+                record: list | None = None) -> tuple:
+        """`starts` (T, N): 1 where an episode starts, the state zeroed before that step;
+        `record`: a list that receives (spikes, membranes) of every layer at every cycle."""
+        mems, spikes = list(state[0].unbind(0)), list(state[1].unbind(0))
+        first = self.layers[0](x)  # layer 1's currents for the whole sequence in one product
+        keep = None if starts is None else (1.0 - starts).unsqueeze(-1)
+        resets = set() if starts is None else set(torch.nonzero(starts.any(1)).flatten().tolist())
+        rates = []
+        for t, current in enumerate(first):
+            if t in resets:
+                mems = [m * keep[t] for m in mems]
+                spikes = [s * keep[t] for s in spikes]
+            count = 0.0
+            for _ in range(self.cycles):
+                for i, layer in enumerate(self.layers):
+                    drive = current if i == 0 else layer(spikes[i - 1])
+                    spikes[i], mems[i] = self._leaky_step(drive, mems[i], spikes[i])
+                if record is not None:
+                    record.append(([sp.detach() for sp in spikes], [m.detach() for m in mems]))
+                count = count + spikes[-1]
+            rates.append(count / self.cycles)
+        return torch.stack(rates), (torch.stack(mems), torch.stack(spikes))
+
+    def _leaky_step(self, current: torch.Tensor, mem: torch.Tensor, spike: torch.Tensor) -> tuple:
+        """snntorch.Leaky's step: subtract reset by H(previous membrane - thr), detached (the
+        previous spike, which is that), strict threshold, atan surrogate (alpha 2);
+        tests/test_stateful.py holds it to Leaky itself."""
+        mem = self.beta * mem + current - spike.detach() * self.threshold
+        return _AtanSpike.apply(mem - self.threshold), mem
+
+
+class _AtanSpike(torch.autograd.Function):
+    """H(u) forward (strict), snnTorch's atan surrogate backward: 1 / (1 + (pi u)^2) (alpha 2)."""
+
+    @staticmethod
+    def forward(ctx, u):
+        ctx.save_for_backward(u)
+        return (u > 0).to(u.dtype)
+
+    @staticmethod
+    def backward(ctx, grad):
+        (u,) = ctx.saved_tensors
+        return grad / (1 + (torch.pi * u) ** 2)
+
+
+class StatefulSpikingPolicy(RecurrentActorCriticPolicy):
+    """RecurrentActorCriticPolicy whose recurrent actor is SpikingRecurrentCore."""
+
+    def __init__(self, *args, cycles: int = 1, beta: float = 0.9, threshold: float = 1.0,
+                 hidden: tuple | list = (64, 64), stateful: bool = True, **kwargs):
+        hidden = tuple(int(h) for h in hidden)
+        self.spiking = dict(cycles=int(cycles), beta=float(beta), threshold=float(threshold),
+                            hidden=hidden)
+        kwargs.update(lstm_hidden_size=hidden[-1], n_lstm_layers=len(hidden), shared_lstm=False,
+                      enable_critic_lstm=False, net_arch=dict(pi=[], vf=CRITIC_HIDDEN))
+        super().__init__(*args, **kwargs)
+        self.lstm_actor = SpikingRecurrentCore(self.features_dim, **self.spiking)
+        # the parent built its optimizer over the LSTM it made: rebuild it over the spiking core
+        self.optimizer = self.optimizer_class(self.parameters(), lr=self.optimizer.defaults["lr"],
+                                              **self.optimizer_kwargs)
+
+    @staticmethod
+    def _process_sequence(features, lstm_states, episode_starts, lstm) -> tuple:
+        """RecurrentActorCriticPolicy._process_sequence's batching, with the episode resets done
+        inside the spiking core (one call per sequence, not one per timestep)."""
+        n_seq = lstm_states[0].shape[1]
+        sequence = features.reshape((n_seq, -1, lstm.input_size)).swapaxes(0, 1)
+        starts = episode_starts.reshape((n_seq, -1)).swapaxes(0, 1)
+        output, states = lstm(sequence, lstm_states, starts)
+        return torch.flatten(output.transpose(0, 1), start_dim=0, end_dim=1), states

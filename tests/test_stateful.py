@@ -1,0 +1,156 @@
+"""Stateful spiking policies: membranes carried across control steps, reset when episodes start
+(training/policies/stateful.py), lowered to stream graphs and flown closed loop on every backend.
+
+Oracles: snnTorch's Leaky (the core's steps and gradients), the torch policy itself (the lowered
+graph's actions), numpy-int (the integer backends, bit for bit)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import snntorch
+import torch
+
+from snncompile import api, backends
+from snncompile.cli import main
+from snncompile.training.policies.stateful import SpikingRecurrentCore
+
+
+def _core(seed=0, n_in=5, hidden=(16, 16), cycles=1, beta=0.9):
+    torch.manual_seed(seed)
+    core = SpikingRecurrentCore(n_in, hidden, cycles, beta, 1.0)
+    with torch.no_grad():  # currents large enough that most neurons spike now and then
+        for layer in core.layers:
+            layer.weight.mul_(3.0)
+    return core
+
+
+def _snntorch_run(core, x, beta=0.9):
+    """The same stack as snnTorch's Leaky computes it, membranes carried from step to step."""
+    leaky = [snntorch.Leaky(beta=beta, threshold=1.0) for _ in core.layers]
+    mems = [torch.zeros(x.shape[1], layer.out_features) for layer in core.layers]
+    rates = []
+    for obs in x:
+        count = 0.0
+        for _ in range(core.cycles):
+            spikes = obs
+            for i, (layer, lif) in enumerate(zip(core.layers, leaky)):
+                spikes, mems[i] = lif(layer(spikes), mems[i])
+            count = count + spikes
+        rates.append(count / core.cycles)
+    return torch.stack(rates), torch.stack(mems)
+
+
+def _zero_state(core, batch):
+    shape = (len(core.hidden), batch, core.hidden[-1])
+    return torch.zeros(shape), torch.zeros(shape)
+
+
+@pytest.mark.parametrize("cycles", [1, 3])
+def test_the_stateful_core_is_snntorch_leaky_step_for_step_and_in_its_gradients(cycles):
+    core = _core(cycles=cycles)
+    x = torch.randn(40, 6, 5, generator=torch.Generator().manual_seed(1))
+    ours, (mems, _) = core(x, _zero_state(core, 6))
+    ours.sum().backward()
+    ours_grads = [p.grad.clone() for p in core.parameters()]
+    core.zero_grad()
+    theirs, their_mems = _snntorch_run(core, x)
+    theirs.sum().backward()
+    assert 0.05 < float(theirs.detach().mean()) < 0.95  # the layers do spike, and not always
+    assert torch.equal(ours, theirs)
+    assert torch.allclose(mems, their_mems, atol=1e-6)
+    for mine, reference in zip(ours_grads, [p.grad for p in core.parameters()]):
+        assert torch.allclose(mine, reference, rtol=1e-5, atol=1e-6)
+
+
+def test_an_episode_start_zeroes_the_state_before_its_step():
+    core = _core()
+    x = torch.randn(30, 3, 5, generator=torch.Generator().manual_seed(2))
+    starts = torch.zeros(30, 3)
+    starts[12, 1] = 1.0
+    with torch.no_grad():
+        joined, _ = core(x, _zero_state(core, 3), starts)
+        fresh, _ = core(x[12:, 1:2], _zero_state(core, 1))
+        carried, _ = core(x, _zero_state(core, 3))
+    assert torch.equal(joined[12:, 1], fresh[:, 0])
+    assert torch.equal(joined[:, [0, 2]], carried[:, [0, 2]])
+    assert not torch.equal(joined[12:, 1], carried[12:, 1])  # the reset did change the row
+
+
+@pytest.fixture(scope="module")
+def pendulum_zip(tmp_path_factory):
+    """A small untrained stateful policy on Pendulum-v1, saved as `snncompile train` saves
+    it (its task record inside), weights scaled so that its layers spike."""
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from snncompile.task import UnitActions, describe, make_env, parse_task
+    from snncompile.training.policies.stateful import StatefulSpikingPolicy
+    from snncompile.training.train import _save_atomically, policy_spec
+
+    task = parse_task("Pendulum-v1")
+    env = make_vec_env(lambda: UnitActions(make_env(task)), n_envs=2, seed=0)
+    _, kwargs = policy_spec("stateful-snn", 1)
+    model = RecurrentPPO(StatefulSpikingPolicy, env, n_steps=16, batch_size=16, seed=0,
+                         device="cpu", policy_kwargs=dict(kwargs, hidden=[32, 32, 32]))
+    with torch.no_grad():
+        for layer in model.policy.lstm_actor.layers:
+            layer.weight.mul_(3.0)
+        model.policy.action_net.weight.mul_(100.0)  # SB3 starts it at gain 0.01
+    path = tmp_path_factory.mktemp("stateful") / "policy.zip"
+    _save_atomically(model, path, {"task": describe(task)})
+    return path
+
+
+def test_a_stateful_policy_lowers_to_a_stream_graph_that_acts_as_the_torch_policy(pendulum_zip):
+    from snncompile.flight.evaluate import RecurrentTorchController, load_sb3_policy
+    from snncompile.task import parse_task
+
+    graph = api.load_graph(str(pendulum_zip))
+    assert graph.attrs["stream"] and graph.attrs["cycles"] == 1
+    obs = np.random.default_rng(3).uniform(-1, 1, (4, 60, 3)) * [1, 1, 8]
+    ours = backends.run("numpy-f32", graph, obs).outputs
+    torch_policy = RecurrentTorchController(load_sb3_policy(pendulum_zip,
+                                                            parse_task("Pendulum-v1")))
+    theirs = np.stack([torch_policy(obs[:, t]) for t in range(60)], axis=1)
+    assert np.abs(ours).max() > 0.1  # the actions move
+    # float32 both, summed in other orders: a spike may flip within rounding of threshold
+    assert np.mean(np.abs(ours - theirs) < 1e-4) > 0.98
+
+
+@pytest.mark.parametrize("target, backend", [("cortex-m7", "c"), ("loihi2", "loihi")])
+def test_a_compiled_stateful_policy_flies_bit_for_bit_on_numpy_int_and_the_target(
+        pendulum_zip, target, backend):
+    from snncompile.flight.evaluate import fly_episodes
+    from snncompile.task import parse_task
+
+    task = parse_task("Pendulum-v1")
+    graph, _ = api.compile_graph(api.load_graph(str(pendulum_zip)), target,
+                                 np.random.default_rng(4).uniform(-1, 1, (8, 50, 3)) * [1, 1, 8])
+    returns = {}
+    for name in ("numpy-int", backend):
+        controller = backends.controller_factory(name)(graph)
+        for flight in range(2):  # the second flight starts from reset state, as the first
+            episodes, _ = fly_episodes(controller, 3, seed=7, task=task)
+            returns.setdefault(name, []).append([e.episode_return for e in episodes])
+    assert returns["numpy-int"][0] == returns["numpy-int"][1]
+    assert returns[backend] == returns["numpy-int"]
+
+
+def test_train_stateful_snn_writes_a_policy_that_resumes_and_lowers(tmp_path, capsys):
+    out = tmp_path / "run"
+    ppo = json.dumps({"n_envs": 2, "n_steps": 32, "batch_size": 32, "n_epochs": 1})
+    args = ["train", "--policy", "stateful-snn", "--env", "Pendulum-v1", "--out", str(out),
+            "--ppo", ppo]
+    assert main([*args, "--timesteps", "64"]) in (None, 0)
+    assert main([*args, "--timesteps", "128", "--resume"]) in (None, 0)
+    state = json.loads((out / "train_state.json").read_text())
+    assert state["num_timesteps"] == 128
+    assert state["run"]["policy"] == "stateful-snn" and state["run"]["cycles"] == 1
+    graph = api.load_graph(str(out / "last.zip"))
+    assert graph.attrs["stream"] and graph.attrs["task"]["env"] == "Pendulum-v1"
+    capsys.readouterr()
+    assert main([*args, "--timesteps", "64", "--init", "examples/policies/snn_c10.zip"]) == 2
+    assert "20 observations and 4 actions" in capsys.readouterr().err
