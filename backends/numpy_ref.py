@@ -65,7 +65,8 @@ def _host_dense(op: ops.HostDense, xs, state, act, spiking_input):
 
 
 def _quantize(op: ops.Quantize, xs, state, act, spiking_input):
-    q, saturated = fx.inject(xs[0], op.scale, op.bits, op.mant_bits, op.exp_bits)
+    q, saturated = fx.inject(xs[0], op.scale, op.bits, op.mant_bits, op.exp_bits,
+                              op.step_bits)
     act.saturations += saturated
     return q
 

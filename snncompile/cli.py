@@ -1273,7 +1273,8 @@ def _add_lava(sub) -> None:
                    help="folder to write (new, empty, or an earlier export, which is replaced)")
     p.add_argument("--obs", metavar="FILE.npy", default=None,
                    help="observations (batch, inputs) whose layer-1 currents the host writes "
-                        "into inputs.npz (default: one observation of zeros)")
+                        "into inputs.npz, or for a stream graph streams (batch, steps, inputs) "
+                        "(default: one observation, or one step, of zeros)")
     p.set_defaults(func=_cmd_lava)
 
 

@@ -39,9 +39,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from snncompile import api
 from snncompile.backends.lava_export import LavaExportError, export, folder, lava_network
 from snncompile.backends.loihi.sim import Simulator
 from snncompile.cli import main
+from snncompile.errors import SnnCompileError
 from snncompile.integer.placement import PlacementError, place
 from snncompile.integer.quantize import QuantizationError, quantize
 from snncompile.integer.targets import get_profile
@@ -205,6 +207,35 @@ def test_a_current_based_layer_and_a_delayed_recurrence_run_bit_exact_in_lava(sh
     compared = assert_bit_exact(graph, obs, trace, "IntCubaLIF + DelayDense")
     assert trace["lif2.spikes"].sum() > 0 and np.abs(trace["lif2.u"]).max() > 0
     print(f"\nIntCubaLIF + recurrence over 2 timesteps: {compared:,} neuron-timesteps bit-exact")
+
+
+@needs_lava
+@pytest.mark.parametrize("target", ["loihi1", "loihi2"])
+def test_the_nir_papers_braille_network_runs_its_streams_bit_exact_in_lava(target, tmp_path):
+    """The reset-to-zero Braille graph (recurrent CubaLIF, biased recurrent and output
+    synapses; tests/nir_paper) on 20 seeded 256-step spike streams: its input current and its
+    synapse biases into u enter Lava as a_in from a RingBuffer, every state carried."""
+    from tests.test_nir_paper import _braille, _braille_streams
+
+    streams = _braille_streams()
+    graph = api.compile_graph(_braille("braille_noDelay_bias_zero"), target, streams)[0]
+    network = export(graph, tmp_path / "lava", streams)
+    assert network.stream and [x.host_mode for x in network.layers] == ["a_in", None]
+    assert all(x.a_in_terms for x in network.layers)  # the recurrent and the output biases
+    trace = run_in_lava(tmp_path / "lava")
+    compared = assert_bit_exact(graph, streams, trace, f"Braille {target}")
+    assert int(trace["timesteps"]) == 256 and trace["lif2.spikes"].sum() > 0
+    print(f"\nBraille {target}: {compared:,} neuron-timesteps bit-exact in Lava")
+
+
+def test_a_stream_export_takes_streams_and_refuses_rows(tmp_path):
+    from tests.test_nir_paper import _braille, _braille_streams
+
+    streams = _braille_streams(2)
+    graph = api.compile_graph(_braille("braille_noDelay_bias_zero"), "loihi1", streams)[0]
+    with pytest.raises(SnnCompileError, match=r"give \(batch, steps, 12\) streams"):
+        export(graph, tmp_path / "rows", streams[:, 0])
+    assert not (tmp_path / "rows").exists()
 
 
 # ---- seeded random graphs ----
@@ -375,7 +406,7 @@ def test_wrong_observations_are_one_line_errors(tmp_path, capsys):
     np.save(tmp_path / "wide.npy", np.zeros((3, 7)))
     assert main(["lava", str(graph), "-o", str(tmp_path / "a"), "--obs",
                  str(tmp_path / "wide.npy")]) == 2
-    assert "observations must be an array (batch, 6)" in capsys.readouterr().err
+    assert "--obs: give (batch, 6) observations, got shape (3, 7)" in capsys.readouterr().err
     assert main(["lava", str(graph), "-o", str(tmp_path / "a"), "--obs",
                  str(tmp_path / "missing.npy")]) == 2
     assert "--obs" in capsys.readouterr().err

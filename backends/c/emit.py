@@ -161,13 +161,16 @@ class _Emitter:
         if _single_precision_injection(op):
             return self._quantize_pow2f(node, op, group)
         self.unit.data.append(_array("double", f"scale_{n}", op.scale))
-        # the injected current fits 32 bits when its saturation and encoding do
-        fits = op.bits <= 32 and (not op.exp_bits or op.mant_bits + (1 << op.exp_bits) <= 32)
+        # the injected current fits 32 bits when its saturation, encoding and step do
+        fits = op.bits + op.step_bits <= 32 and \
+            (not op.exp_bits or op.mant_bits + (1 << op.exp_bits) <= 32)
         self.declare(node, "int32_t" if fits else "int64_t")
+        call = f"snn_inject({src}[i], scale_{n}[i], {op.bits}, {op.mant_bits}, {op.exp_bits})"
+        if op.step_bits:  # a multiply, not a shift: q may be negative
+            call = f"({call} * {1 << op.step_bits})"
         group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
                      f"        {self.value(node)}[i] = ({'int32_t' if fits else 'int64_t'})"
-                     f"snn_inject({src}[i], scale_{n}[i], "
-                     f"{op.bits}, {op.mant_bits}, {op.exp_bits});\n")
+                     f"{call};\n")
 
     def _quantize_pow2f(self, node: str, op: ops.Quantize, group: list) -> None:
         """Power-of-two scales, no exponent encoding: the injection in float alone (equal to
@@ -534,7 +537,8 @@ class _Emitter:
 def _single_precision_injection(op: ops.Quantize) -> bool:
     """Scales that are powers of two in float's normal range, 32 bits at most, no encoding."""
     mantissa, exponent = np.frexp(np.asarray(op.scale, np.float64))
-    return (not op.exp_bits and op.bits <= 32 and bool(np.all(mantissa == 0.5))
+    return (not op.exp_bits and not op.step_bits and op.bits <= 32
+            and bool(np.all(mantissa == 0.5))
             and bool(np.all((exponent - 1 >= -126) & (exponent - 1 <= 127))))
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from snncompile.backends.lava_export.folder import check_destination, write_export
-from snncompile.backends.lava_export.host import host_biases
+from snncompile.backends.lava_export.host import checked_inputs, host_biases, stream_a_in
 from snncompile.backends.lava_export.network import LavaExportError, LavaNetwork, lava_network
 
 __all__ = ["LavaExportError", "LavaNetwork", "export", "lava_network", "load_observations"]
@@ -24,13 +24,20 @@ __all__ = ["LavaExportError", "LavaNetwork", "export", "lava_network", "load_obs
 
 def export(graph, folder: str | Path, observations: np.ndarray | None = None) -> LavaNetwork:
     """Write the Lava export of `graph` into `folder`, with the host's biases for
-    `observations` (B, n) in inputs.npz (default: one observation of zeros)."""
+    `observations` (B, n) in inputs.npz (default: one observation of zeros); for a stream graph
+    the a_in of every timestep of `observations` (B, T, n)."""
     check_destination(Path(folder))
     network = lava_network(graph)
     if observations is None:
-        observations = np.zeros((1, graph.op(graph.input_node()).size))
-    inputs = host_biases(graph, network, observations)
-    inputs["observations"] = np.asarray(observations, dtype=np.float64)
+        shape = (1, 1) if network.stream else (1,)
+        observations = np.zeros((*shape, graph.op(graph.input_node()).size))
+    observations = checked_inputs(graph, observations)
+    if network.stream:
+        inputs = stream_a_in(graph, network, observations)
+        inputs["steps"] = np.int64(observations.shape[1])
+    else:
+        inputs = host_biases(graph, network, observations)
+    inputs["observations"] = observations
     write_export(graph, network, inputs, folder)
     return network
 

@@ -22,7 +22,8 @@ SCRIPT = Path(__file__).with_name("script") / "run_lava.py"
 RUN_CONFIG = "Loihi2SimCfg(select_tag='fixed_pt')"
 TIMING = ("Lava timestep k + 1 is timestep k of snncompile's loihi backend in hardware timing "
           "(every spike edge one timestep late, as Lava's Dense); states start at 0 in every "
-          "control step; v is recorded after Lava's reset (0 where a neuron spiked)")
+          "control step (a stream: once, then carried over its steps); v is recorded after "
+          "Lava's reset (0 where a neuron spiked)")
 
 
 def check_destination(folder: Path) -> None:
@@ -45,7 +46,8 @@ def _is_export(folder: Path) -> bool:
 
 def network_json(graph, network: LavaNetwork, batch: int) -> dict:
     layers = [{"name": x.name, "op": x.op_type, "size": x.size, "du": x.du, "dv": x.dv,
-               "vth": x.vth, "host_input": x.host_input,
+               "vth": x.vth, "host_input": x.host_input, "host_mode": x.host_mode,
+               "a_in": x.host_mode == "a_in" or bool(x.a_in_terms),
                "bias_mant": f"arrays/{x.name}.bias_mant.npy",
                "bias_exp": f"arrays/{x.name}.bias_exp.npy"} for x in network.layers]
     connections = [{"name": c.name, "source": c.source, "target": c.target,
@@ -56,6 +58,7 @@ def network_json(graph, network: LavaNetwork, batch: int) -> dict:
             "target": graph.attrs.get("target"), "run_config": RUN_CONFIG, "timing": TIMING,
             "cycles": network.cycles, "timesteps": network.timesteps,
             "readouts": network.readouts, "readout_from": network.readout_from,
+            "stream": network.stream,
             "neurons": network.neurons, "batch": batch, "inputs": "inputs.npz",
             "layers": layers, "connections": connections}
 

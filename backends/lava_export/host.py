@@ -1,6 +1,8 @@
 """The host's part of a control step on Lava: the layer-1 current of each observation, computed
 as the loihi backend's host computes it (float32 HostDense, then Quantize), and written into
-the first layer's LIF as bias_mant << bias_exp, the encoding the Quantize op already uses."""
+the first layer's LIF as bias_mant << bias_exp, the encoding the Quantize op already uses; for
+a stream, the current of every timestep as the a_in a RingBuffer sends (the Quantize's
+multiples of 2^6, >> 6), with the layer's synapse biases into u from their first timestep."""
 
 from __future__ import annotations
 
@@ -38,6 +40,26 @@ def host_biases(graph: Graph, network: LavaNetwork, obs: np.ndarray) -> dict[str
     return biases
 
 
+def stream_a_in(graph: Graph, network: LavaNetwork, streams: np.ndarray) -> dict:
+    """{"<layer>.a_in": (B, T C, N) int32} of every layer fed as a_in: per timestep, the host
+    current of the step's input >> 6 (held over its C timesteps) plus the synapse biases that
+    have arrived."""
+    batch, steps = streams.shape[:2]
+    per_step = [held_values(graph, streams[:, k]) for k in range(steps)]
+    inputs = {}
+    for layer in network.layers:
+        if layer.host_mode != "a_in" and not layer.a_in_terms:
+            continue
+        a_in = np.zeros((batch, steps * network.timesteps, layer.size), np.int64)
+        if layer.host_mode == "a_in":
+            held = np.stack([v[layer.host_input] for v in per_step], axis=1)  # (B, T, N)
+            a_in += np.repeat(held >> lv.ACT_SHIFT, network.timesteps, axis=1)
+        for values, first in layer.a_in_terms:
+            a_in[:, first:] += values
+        inputs[f"{layer.name}.a_in"] = a_in.astype(np.int32)
+    return inputs
+
+
 def _encoded(current: np.ndarray, node: str) -> tuple[np.ndarray, np.ndarray]:
     mant, exp = fx.encode_mant_exp(current, lv.BIAS_MANT_BITS, lv.BIAS_EXP_BITS)
     if ((mant << exp) != current).any():  # lava_network checked the encoding: never happens
@@ -45,10 +67,17 @@ def _encoded(current: np.ndarray, node: str) -> tuple[np.ndarray, np.ndarray]:
     return mant, exp
 
 
-def _checked(graph: Graph, obs) -> np.ndarray:
+def checked_inputs(graph: Graph, obs) -> np.ndarray:
+    """(B, n) observations for a held graph, (B, T, n) streams for a stream graph (2-D rows
+    are refused there: which of them form a stream is the user's to say)."""
     obs = np.asarray(obs, dtype=np.float64)
     n = graph.op(graph.input_node()).size
-    if obs.ndim != 2 or obs.shape[1] != n or obs.shape[0] == 0:
-        raise SnnCompileError(f"--obs: observations must be an array (batch, {n}), batch >= 1, "
-                              f"got shape {obs.shape}")
+    stream = bool(graph.attrs.get("stream"))
+    wanted = 3 if stream else 2
+    if obs.ndim != wanted or obs.shape[-1] != n or 0 in obs.shape:
+        shape = f"(batch, steps, {n}) streams" if stream else f"(batch, {n}) observations"
+        raise SnnCompileError(f"--obs: give {shape}, got shape {obs.shape}")
     return obs
+
+
+_checked = checked_inputs

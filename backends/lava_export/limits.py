@@ -25,6 +25,7 @@ BIAS_MANT_BITS = 13  # signed bias mantissa, -4096 .. 4095
 BIAS_EXP_BITS = 3  # bias exponent 0 .. 7
 VTH_MAX = (1 << 17) - 1  # vth: unsigned 17 bits
 A_OUT_BITS = 16  # the Dense's output a_out is declared 16 bits wide
+A_IN_BITS = 16  # the LIF's a_in port: int16, precision 16 (AbstractPyLifModelFixed)
 WEIGHT_MIN, WEIGHT_MAX = -128, 127  # 8-bit weights (stored doubled: -256 .. 254 in MIXED)
 WEIGHT_EXP_MIN, WEIGHT_EXP_MAX = -8, 7  # Loihi's synaptic weight exponent range
 DELAY_MAX = 63  # DelayDense: 6-bit synaptic delays (0: the next timestep, as Dense)

@@ -52,6 +52,10 @@ class Layer:
     bias_mant: np.ndarray
     bias_exp: np.ndarray
     host_input: str | None
+    host_mode: str | None = None  # "bias": written once per control step; "a_in": per timestep
+    # a stream's constant inputs into u (a current-based layer's synapse biases), as a_in:
+    # (values already >> 6, the first timestep they arrive)
+    a_in_terms: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -73,9 +77,10 @@ class LavaNetwork:
     layers: tuple[Layer, ...]
     connections: tuple[Connection, ...]
     cycles: int
-    timesteps: int
+    timesteps: int  # per control step (per input of a stream)
     readouts: dict  # readout node -> the layer whose spikes it counts
     readout_from: int  # the readouts count timesteps readout_from .. timesteps - 1
+    stream: bool = False  # inputs (B, T, in), every state carried from one to the next
 
     @property
     def neurons(self) -> int:
@@ -98,9 +103,11 @@ def lava_network(graph: Graph) -> LavaNetwork:
         depth_of[name] = 1 + max((depth_of.get(c.source, 0) for c in connections
                                   if c.target == name and c.feed_forward), default=0)
     _require_connected(graph, layers, connections)
-    depth = max(depth_of.values())
-    network = LavaNetwork(tuple(layers), tuple(connections), graph.cycles,
-                          graph.cycles + depth - 1, _readouts(graph), depth - 1)
+    depth, stream = max(depth_of.values()), bool(graph.attrs.get("stream"))
+    # a held input runs until its spikes reach the last layer; a stream's next input follows
+    extra = 0 if stream else depth - 1
+    network = LavaNetwork(tuple(layers), tuple(connections), graph.cycles, graph.cycles + extra,
+                          _readouts(graph), extra, stream)
     for layer in layers:
         _check_current_range(graph, layer.name, network)
     return network
@@ -148,12 +155,15 @@ def _readouts(graph: Graph) -> dict:
 def _layer(graph: Graph, name: str, synapses: list[str]) -> Layer:
     op = graph.op(name)
     _check_neuron(graph, name, op)
-    host = _host_input(graph, name)
-    mant, exp = _constant_bias(graph, name, synapses, host)
+    host, mode = _host_input(graph, name)
     cuba = isinstance(op, ops.IntCubaLIF)
+    terms = _biases_as_input(graph, name, synapses) if cuba and graph.attrs.get("stream") \
+        else ()
+    biased = [] if terms else synapses
+    mant, exp = _constant_bias(graph, name, biased, host if mode == "bias" else None)
     du = op.decay_current - lv.DU_OFFSET if cuba else lv.DECAY_MAX  # 4095 + 1: u = a_in only
     return Layer(name, type(op).__name__, op.size, du, op.decay,
-                 int(op.threshold[0]) >> lv.VTH_SHIFT, mant, exp, host)
+                 int(op.threshold[0]) >> lv.VTH_SHIFT, mant, exp, host, mode, terms)
 
 
 def _check_neuron(graph: Graph, name: str, op) -> None:
@@ -180,24 +190,53 @@ def _check_neuron(graph: Graph, name: str, op) -> None:
                             "so its smallest current decay is 1")
 
 
-def _host_input(graph: Graph, name: str) -> str | None:
-    """The Quantize input (the layer-1 current), checked to fit Lava's bias registers."""
+def _biases_as_input(graph: Graph, name: str, synapses: list[str]) -> tuple:
+    """A stream's synapse biases into a current-based layer's u: Lava's bias goes to v, so they
+    enter as a_in (a RingBuffer, as the stream's input), each from the timestep its synapse's
+    output first reaches the layer (the edge's delay: before it the graph reads zeros)."""
+    terms = []
+    for s in synapses:
+        bias = graph.op(s).bias.astype(np.int64)
+        if not bias.any():
+            continue
+        if (bias % (1 << lv.ACT_SHIFT)).any() or np.abs(bias >> lv.ACT_SHIFT).max() >= \
+                1 << (lv.A_IN_BITS - 1):
+            refuse(graph, s, f"its bias enters u as a_in << {lv.ACT_SHIFT} ({lv.A_IN_BITS}-bit): "
+                             "compile the graph for loihi1 or loihi2 as a stream graph")
+        delay = next(e.delay for e in graph.input_edges(name) if e.source == s)
+        terms.append((bias >> lv.ACT_SHIFT, delay))
+    return tuple(terms)
+
+
+def _host_input(graph: Graph, name: str) -> tuple[str | None, str | None]:
+    """(the Quantize input (the layer-1 current), how Lava takes it): a held input as the
+    LIF's bias, checked to fit its registers; a stream's as synaptic input a_in per timestep
+    (a RingBuffer into a_in, which Lava shifts << 6 into u, as the graph's step_bits)."""
     hosts = [e for e in graph.input_edges(name) if isinstance(graph.op(e.source), ops.Quantize)]
     if not hosts:
-        return None
+        return None, None
     if len(hosts) > 1:
         refuse(graph, name, "Lava's bias holds one injected current per neuron")
+    q = graph.op(hosts[0].source)
+    if graph.attrs.get("stream"):
+        if q.step_bits != lv.ACT_SHIFT or q.bits > lv.A_IN_BITS:
+            refuse(graph, hosts[0].source, f"a stream's input enters Lava as a_in << "
+                                           f"{lv.ACT_SHIFT} ({lv.A_IN_BITS}-bit): compile the "
+                                           "graph for loihi1 or loihi2 as a stream graph")
+        return hosts[0].source, "a_in"
+    if q.step_bits:
+        refuse(graph, hosts[0].source, "a stepped (synaptic) input in a held graph: Lava's "
+                                       "bias takes a held input")
     if isinstance(graph.op(name), ops.IntCubaLIF):
         refuse(graph, name, "the injected current enters u in the graph, and Lava's bias "
                             "enters v")
-    q = graph.op(hosts[0].source)
     fits = q.mant_bits <= lv.BIAS_MANT_BITS and q.exp_bits <= lv.BIAS_EXP_BITS if q.exp_bits \
         else q.bits <= lv.BIAS_MANT_BITS
     if not fits:
         refuse(graph, hosts[0].source, f"its current does not fit Lava's bias (a "
                                        f"{lv.BIAS_MANT_BITS}-bit mantissa << a "
                                        f"{lv.BIAS_EXP_BITS}-bit exponent)")
-    return hosts[0].source
+    return hosts[0].source, "bias"
 
 
 def _constant_bias(graph: Graph, name: str, synapses: list[str], host: str | None):
@@ -262,7 +301,8 @@ def _synapse_delay(graph: Graph, name: str, target: str, delay_in: int) -> int:
     if delay - 1 > lv.DELAY_MAX:
         refuse(graph, name, f"spikes arrive {delay} timesteps late: Lava's DelayDense delays "
                             f"them by at most {lv.DELAY_MAX + 1}")
-    if delay_out and graph.op(name).bias.any():
+    stream_cuba = graph.attrs.get("stream") and isinstance(graph.op(target), ops.IntCubaLIF)
+    if delay_out and graph.op(name).bias.any() and not stream_cuba:
         refuse(graph, name, "biased synapses read over a delay: the bias would arrive late in "
                             "the graph and at once in Lava (its LIF's bias)")
     return delay
@@ -297,9 +337,16 @@ def _check_current_range(graph: Graph, name: str, network: LavaNetwork) -> None:
     for c in (c for c in network.connections if c.target == name):
         lo, hi = _spike_sum_range(graph.op(c.name).weight)
         peak += np.maximum(-lo, hi) << graph.op(c.name).shift
+    layer = next(x for x in network.layers if x.name == name)
+    if layer.host_mode == "a_in":  # the stream's input, at its largest
+        q = graph.op(layer.host_input)
+        peak += ((1 << (q.bits - 1)) - 1) << q.step_bits
+    for values, _ in layer.a_in_terms:
+        peak += np.abs(values) << lv.ACT_SHIFT
     limit = lv.U_LIMIT
-    if isinstance(op, ops.IntCubaLIF):
-        build_up = min(network.timesteps, math.ceil(fx.DECAY_UNIT / op.decay_current))
+    if isinstance(op, ops.IntCubaLIF):  # a stream's state carries: the whole geometric sum
+        runs = math.inf if network.stream else network.timesteps
+        build_up = min(runs, math.ceil(fx.DECAY_UNIT / op.decay_current))
         peak, limit = peak * build_up, min(limit, (1 << (op.current_bits - 1)) - 1)
     if peak.max(initial=0) > limit:
         refuse(graph, name, f"its current u can reach {peak.max()}, beyond {limit}: it would "

@@ -168,4 +168,4 @@ def injected_currents(graph, obs: np.ndarray) -> np.ndarray:
     inject = next(n for n in graph.consumers(dense) if isinstance(graph.op(n), ops.Quantize))
     h, q = graph.op(dense), graph.op(inject)
     current = fx.dense_float32(obs, h.weight, h.bias)
-    return fx.inject(current, q.scale, q.bits, q.mant_bits, q.exp_bits)[0]
+    return fx.inject(current, q.scale, q.bits, q.mant_bits, q.exp_bits, q.step_bits)[0]

@@ -76,7 +76,7 @@ def _host_dense(op, xs, state):
 
 
 def _quantize(op, xs, state):
-    return fx.inject(xs[0], op.scale, op.bits, op.mant_bits, op.exp_bits)[0]
+    return fx.inject(xs[0], op.scale, op.bits, op.mant_bits, op.exp_bits, op.step_bits)[0]
 
 
 def _head(op, xs, state):

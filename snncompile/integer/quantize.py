@@ -76,13 +76,31 @@ def _int_weights(name: str, weight: np.ndarray, scale: np.ndarray, profile) -> t
         clipped
 
 
-def _injected_limit(profile: TargetProfile) -> tuple[int, int]:
+def _injected_limit(profile: TargetProfile, stream: bool = False) -> tuple[int, int]:
     """(largest injected-current magnitude, saturation bits) of the layer-1 current encoding."""
+    step = _stream_step(profile, stream)
+    if step:
+        return ((1 << (profile.stream_input_bits - 1)) - 1) << step, profile.stream_input_bits
     if profile.bias_exp_bits:
         top_exp = (1 << profile.bias_exp_bits) - 1
         limit = ((1 << (profile.bias_mant_bits - 1)) - 1) << top_exp
         return limit, profile.bias_mant_bits + top_exp
     return (1 << (profile.current_bits - 1)) - 1, profile.current_bits
+
+
+def _stream_step(profile: TargetProfile, stream: bool) -> int:
+    """A Loihi's held input is a bias, written once per control step; a stream's input changes
+    every timestep and arrives as synaptic input, which the neuron takes << input_shift: the
+    injected current is then a multiple of 2^input_shift (0: no step)."""
+    return profile.input_shift if stream and profile.family == "loihi" else 0
+
+
+def _synaptic_bias(values: np.ndarray, step: int, profile: TargetProfile) -> np.ndarray:
+    """A bias into a current-based neuron's u, in a stream on a Loihi: synaptic input like the
+    stream's own (a chip's compartment bias goes to v, and u takes a_in << step): a multiple
+    of 2^step within the stream_input_bits a_in."""
+    limit = (1 << (profile.stream_input_bits - 1)) - 1
+    return np.clip(fx.round_to_int(values / (1 << step)), -limit, limit) * (1 << step)
 
 
 def _threshold_limit(profile: TargetProfile) -> int:
@@ -91,14 +109,14 @@ def _threshold_limit(profile: TargetProfile) -> int:
 
 
 def _first_scale(name: str, peak: float, threshold: float, cycles: int,
-                 profile: TargetProfile, gain: float = 1.0) -> float:
+                 profile: TargetProfile, gain: float = 1.0, stream: bool = False) -> float:
     """Power-of-two membrane scale of layer 1 from the calibrated current peak: the current must
     fit the injection encoding, the threshold its encoding, and a membrane integrating the peak
     for `cycles` cycles (its horizon: C for held input, longer in a stream; at most one
     threshold removed per cycle) the v range. `gain`:
     how much a neuron's own synaptic current amplifies its input (1 for LIF; for CubaLIF the
     sum of alpha^k over the cycles)."""
-    inject_limit, _ = _injected_limit(profile)
+    inject_limit, _ = _injected_limit(profile, stream)
     if not np.isfinite(peak) or peak <= 0:
         _fail(name, f"calibration current peak {peak} gives no usable range")
     v_limit = (1 << (profile.v_bits - 1)) - 1
@@ -226,14 +244,21 @@ class _Builder:
         peak = float(np.abs(currents).max())
         cell = self.src.op(neuron)
         horizon, gain = self.integration(cell)
-        scale = _first_scale(fc, peak, cell.threshold, horizon, self.profile, gain)
+        stream = bool(self.src.attrs.get("stream"))
+        scale = _first_scale(fc, peak, cell.threshold, horizon, self.profile, gain, stream)
         self.scale[neuron] = np.full(op.size, scale)
-        limit, bits = _injected_limit(self.profile)
+        limit, bits = _injected_limit(self.profile, stream)
         self.emit(fc, ops.HostDense(op.weight.astype(np.float32), op.bias.astype(np.float32)))
-        exp_bits = self.profile.bias_exp_bits
-        inject = ops.Quantize(self.scale[neuron].copy(), bits, self.profile.bias_mant_bits
-                              if exp_bits else 0, exp_bits)
+        step = _stream_step(self.profile, stream)
+        if step:  # synaptic input: q = round(x scale / 2^step) 2^step
+            inject = ops.Quantize(self.scale[neuron] / (1 << step), bits, step_bits=step)
+        else:
+            exp_bits = self.profile.bias_exp_bits
+            inject = ops.Quantize(self.scale[neuron].copy(), bits, self.profile.bias_mant_bits
+                                  if exp_bits else 0, exp_bits)
         self.report(fc, "input current", computed_on=self.profile.first_layer_on,
+                    injected_as=f"synaptic input, a multiple of 2^{step} ({bits}-bit a_in)"
+                    if step else "bias" if self.profile.bias_exp_bits else "current",
                     scale_exponent=int(np.log2(scale)), calibration_peak=peak,
                     range_use=peak * scale / limit)
         self.out.add(f"{fc}_inject", inject, fc)
@@ -265,7 +290,9 @@ class _Builder:
             w_scale = self.scale[neuron] / 2.0 ** amount
         scale = self.scale[neuron]
         w_int, clipped = _int_weights(fc, op.weight, w_scale, p)
-        bias = _bias(op.bias * scale, p)
+        into_u = kind_of(self.src.op(neuron)).name == "cuba-lif"
+        step = _stream_step(p, bool(self.src.attrs.get("stream"))) if into_u else 0
+        bias = _bias(op.bias * scale, p) if not step else _synaptic_bias(op.bias * scale, step, p)
         self.emit(fc, ops.IntDense(w_int, bias, amount, p.current_bits))
         self.report(fc, "synapses", **_weight_figures(w_scale, w_int, clipped, p),
                     bias_max_error=float(np.abs(bias / scale - op.bias).max()))

@@ -53,6 +53,7 @@ class TargetProfile:
     current_bits: int = 24  # synaptic current u (wraps)
     v_bits: int = 24  # membrane (saturates)
     input_shift: int = 6  # Loihi: u += input << 6 [Lava]
+    stream_input_bits: int = 16  # a stream's input per timestep: 16-bit synaptic a_in [Lava]
     threshold_shift: int = 6  # Loihi: thr = mant << 6, so thresholds are multiples of 64 [Lava]
     threshold_mant_bits: int = 17  # unsigned threshold mantissa [Davies18]
     bias_mant_bits: int = 13  # signed bias mantissa, bias = mant << exp [Davies18]

@@ -118,17 +118,19 @@ def encode_mant_exp(value: np.ndarray, mant_bits: int, exp_bits: int):
     return mant, exp
 
 
-def inject(x: np.ndarray, scale: np.ndarray, bits: int, mant_bits: int, exp_bits: int):
+def inject(x: np.ndarray, scale: np.ndarray, bits: int, mant_bits: int, exp_bits: int,
+           step_bits: int = 0):
     """The Quantize op: the float layer-1 current as an integer injected current.
 
     q = saturating_round(x * scale, bits) (NaN -> 0, +-inf -> +-limit); with exp_bits > 0,
-    q -> mant << exp (Loihi's bias encoding, mant signed mant_bits, exp < 2^exp_bits).
+    q -> mant << exp (Loihi's bias encoding, mant signed mant_bits, exp < 2^exp_bits); with
+    step_bits > 0, q -> q * 2^step_bits (synaptic input, shifted as the neuron takes it).
     Returns (q, saturated count)."""
     q, saturated = quantize(x, scale, bits)
     if exp_bits:
         mant, exp = encode_mant_exp(q, mant_bits, exp_bits)
         q = mant << exp
-    return q, saturated
+    return q * (1 << step_bits), saturated
 
 
 def int_dense(x: np.ndarray, weight_t: np.ndarray, bias: np.ndarray, amount: int,

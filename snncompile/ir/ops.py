@@ -126,12 +126,15 @@ class Quantize(_Vector):
     with exp_bits > 0, q is then encoded as mant << exp (Loihi's bias encoding: signed mant_bits
     mantissa, exp in [0, 2^exp_bits)) with the smallest exponent whose mantissa range holds |q|
     and mant = round_half_away(q / 2^exp) clipped to that range (fixedpoint.encode_mant_exp;
-    not always the nearest encodable value: 16381 -> 2048 << 3, not 4095 << 2)."""
+    not always the nearest encodable value: 16381 -> 2048 << 3, not 4095 << 2); with
+    step_bits > 0, q is then q * 2^step_bits (a stream's input on a mesh chip: synaptic input,
+    which the neuron takes shifted left, Loihi's a_in << 6)."""
 
     scale: np.ndarray
     bits: int
     mant_bits: int = 0
     exp_bits: int = 0
+    step_bits: int = 0
     vector_field = "scale"
     traits = Traits(timing="inherit", integer=True)
 
@@ -141,6 +144,10 @@ class Quantize(_Vector):
         if self.exp_bits:
             _check_positive_int(self, "exp_bits", 5)
             _check_positive_int(self, "mant_bits", 32)
+        if self.step_bits:
+            _check_positive_int(self, "step_bits", 16)
+            if self.exp_bits:
+                _fail(self, "step_bits and exp_bits exclude each other (one encoding)")
 
 
 @dataclass(frozen=True, eq=False)

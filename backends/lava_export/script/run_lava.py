@@ -6,8 +6,11 @@ FOLDER (default: this script's folder) holds network.json and arrays/ written by
 `snncompile lava`; INPUTS (default FOLDER/inputs.npz) the host's biases of the first layer,
 one row per observation. Each observation is one control step: the network runs once per
 observation, as side-by-side copies of every layer (block-diagonal Dense weights) in one run
-of network.json's `timesteps`, every state starting at 0. Lava's standard processes only: LIF
-(lava.proc.lif), Dense and DelayDense (lava.proc.dense), with the fixed-point models
+of network.json's `timesteps`, every state starting at 0. A stream network (network.json
+"stream") runs each of its streams once, `timesteps` per step, the state carried; a RingBuffer
+(lava.proc.io.source) sends each a_in-fed layer the a_in of every timestep (inputs.npz).
+Lava's standard processes only: LIF (lava.proc.lif), Dense and DelayDense (lava.proc.dense),
+RingBuffer (lava.proc.io.source), with the fixed-point models
 (Loihi2SimCfg(select_tag="fixed_pt")); Monitors record, per layer and timestep, the spikes,
 the current u and the voltage v (after Lava's reset: 0 where the neuron spiked).
 
@@ -25,6 +28,7 @@ import numpy as np
 from lava.magma.core.run_conditions import RunSteps
 from lava.magma.core.run_configs import Loihi2SimCfg
 from lava.proc.dense.process import DelayDense, Dense
+from lava.proc.io.source import RingBuffer
 from lava.proc.lif.process import LIF
 from lava.proc.monitor.process import Monitor
 from lava.utils.weightutils import SignMode
@@ -46,7 +50,7 @@ def load_network(folder: Path) -> dict:
 
 def layer_biases(layer: dict, inputs, batch: int) -> tuple[np.ndarray, np.ndarray]:
     """The bias of every copy: the host's per observation, or the layer's constant one."""
-    if layer["host_input"]:
+    if layer["host_input"] and layer.get("host_mode", "bias") == "bias":
         return (inputs[f"{layer['name']}.bias_mant"].reshape(-1),
                 inputs[f"{layer['name']}.bias_exp"].reshape(-1))
     return np.tile(layer["bias_mant"], batch), np.tile(layer["bias_exp"], batch)
@@ -64,6 +68,11 @@ def build(network: dict, inputs, batch: int) -> dict:
         dense = synapses(c, batch)
         layers[c["source"]].s_out.connect(dense.s_in)
         dense.a_out.connect(layers[c["target"]].a_in)
+    for layer in network["layers"]:
+        if layer.get("a_in"):  # (B, timesteps, N) -> copy b's neurons first, time last
+            a_in = inputs[f"{layer['name']}.a_in"]
+            data = a_in.transpose(0, 2, 1).reshape(-1, a_in.shape[1]).astype(np.int32)
+            RingBuffer(data=data).s_out.connect(layers[layer["name"]].a_in)
     return layers
 
 
@@ -103,14 +112,16 @@ def run(folder: Path, inputs_path: Path) -> dict:
     inputs = np.load(inputs_path, allow_pickle=False)
     batch = int(inputs["observations"].shape[0])
     layers = build(network, inputs, batch)
-    monitors = probe(layers, network["timesteps"])
+    timesteps = network["timesteps"] * int(inputs["steps"]) if network.get("stream") \
+        else network["timesteps"]
+    monitors = probe(layers, timesteps)
     first = next(iter(layers.values()))
-    first.run(condition=RunSteps(num_steps=network["timesteps"]), run_cfg=RUN_CONFIG)
+    first.run(condition=RunSteps(num_steps=timesteps), run_cfg=RUN_CONFIG)
     try:
         trace = recorded(monitors, batch)
     finally:
         first.stop()
-    trace["timesteps"] = np.int64(network["timesteps"])
+    trace["timesteps"] = np.int64(timesteps)
     return trace
 
 
