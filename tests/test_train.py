@@ -95,3 +95,19 @@ def test_run_summary_by_hand(tmp_path):
     assert summary["window_mean_reaches_threshold_at"] == 7e6  # (5 + 6) / 2 >= 5 first at 7M
     assert run_summary(tmp_path / "progress.csv", threshold=99)[
         "window_mean_reaches_threshold_at"] is None
+
+
+@pytest.mark.parametrize("seconds, saves", [(0.0, 3), (600.0, 1)])
+def test_checkpoints_come_by_wall_time_as_well_as_by_steps(tmp_path, monkeypatch, seconds, saves):
+    """Far below 1e6 steps, a run still checkpoints once CHECKPOINT_SECONDS have passed (0:
+    after every rollout, 2 here, plus the final save); with 600 s only the final save."""
+    from snncompile.training import train as training
+
+    calls = []
+    original = training.save_checkpoint
+    monkeypatch.setattr(training, "CHECKPOINT_SECONDS", seconds)
+    monkeypatch.setattr(training, "save_checkpoint",
+                        lambda model, *args: calls.append(model.num_timesteps) or
+                        original(model, *args))
+    train("ann", 1, 512, tmp_path / "run", settings=TINY)
+    assert len(calls) == saves and calls[-1] == 512

@@ -2,7 +2,7 @@
 
 Writes into the output folder: progress.csv (a resumed run keeps the earlier rows in
 progress_<steps>.csv) and TensorBoard logs, last.zip (checkpoint every 1e6
-steps, at the end and on Ctrl-C), best.zip (highest rollout mean episode reward),
+steps or 10 minutes, whichever comes first, at the end and on Ctrl-C), best.zip (highest rollout mean episode reward),
 train_state.json (what --resume needs).
 """
 
@@ -30,6 +30,7 @@ from snncompile.training.policies.ann import AnnActorCriticPolicy
 from snncompile.training.policies.spiking import SpikingActorCriticPolicy
 
 CHECKPOINT_EVERY = 1_000_000
+CHECKPOINT_SECONDS = 600.0  # also by wall time: a killed slow run loses at most ~10 minutes
 # A stateful network's membranes carry from step to step: beta 0.9 forgets in ~10 steps, where the
 # paper's 0.999 (membranes zeroed every step) would integrate an episode's whole history.
 STATEFUL_BETA = 0.9
@@ -246,6 +247,7 @@ class TrainingMonitor(BaseCallback):
         self.bar = None
         self.stop_requested = False
         self._t0 = self._steps0 = 0
+        self._last_save = time.monotonic()
 
     def _on_training_start(self) -> None:
         self._t0, self._steps0 = time.time(), self.num_timesteps
@@ -265,9 +267,12 @@ class TrainingMonitor(BaseCallback):
         if rewards and mean > self.best_reward:
             self.best_reward = mean
             _save_atomically(self.model, self.out / "best.zip", self.run)
-        if self.num_timesteps >= self.next_checkpoint:
+        overdue = time.monotonic() - self._last_save >= CHECKPOINT_SECONDS
+        if self.num_timesteps >= self.next_checkpoint or overdue:
             save_checkpoint(self.model, self.out, self.best_reward, self.run)
-            self.next_checkpoint += CHECKPOINT_EVERY
+            self._last_save = time.monotonic()
+            while self.next_checkpoint <= self.num_timesteps:
+                self.next_checkpoint += CHECKPOINT_EVERY
 
     def _on_training_end(self) -> None:
         self.bar.close()
