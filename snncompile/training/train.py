@@ -2,8 +2,8 @@
 
 Writes into the output folder: progress.csv (a resumed run keeps the earlier rows in
 progress_<steps>.csv) and TensorBoard logs, last.zip (checkpoint every 1e6 steps or 10
-minutes, whichever comes first, at the end and on Ctrl-C), best.zip (highest rollout mean episode reward),
-train_state.json (what --resume needs).
+minutes, whichever comes first, at the end and on Ctrl-C), best.zip (highest rollout mean
+episode reward), train_state.json (what --resume needs).
 """
 
 from __future__ import annotations
