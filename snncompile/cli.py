@@ -88,7 +88,8 @@ def _cmd_train(args: argparse.Namespace) -> None:
     task = _train_task(args)
     _quad_only(args, task, "--start")
     energy = _energy_options(args, task)  # every refusal before any note or file
-    settings = ppo_settings(task, json_object(args.ppo, "--ppo"))
+    settings = ppo_settings(task, json_object(args.ppo, "--ppo") if args.ppo is not None
+                            else _resumed_ppo(args))
     rollout, done = settings.n_envs * settings.n_steps, _steps_done(args)
     if done < args.timesteps and (args.timesteps - done) % rollout:
         whole = done + -(-(args.timesteps - done) // rollout) * rollout
@@ -138,6 +139,20 @@ def _steps_done(args: argparse.Namespace) -> int:
         return steps_done(args.out) if args.resume else 0
     except (OSError, ValueError, KeyError, TypeError):
         return 0
+
+
+def _resumed_ppo(args: argparse.Namespace) -> dict | None:
+    """A resumed run without --ppo keeps the PPO settings it was trained with (its
+    train_state.json), as it keeps its task."""
+    from pathlib import Path
+
+    state = Path(args.out) / "train_state.json"
+    if not (args.resume and state.is_file()):
+        return None
+    try:
+        return json.loads(state.read_text()).get("run", {}).get("ppo")
+    except ValueError:
+        raise SnnCompileError(f"{state}: not JSON (a damaged run)") from None
 
 
 def _train_task(args: argparse.Namespace):
@@ -211,7 +226,8 @@ def _add_train(sub) -> None:
     _add_env_options(p, "the task of the run resumed or of --init, else the quadcopter")
     p.add_argument("--ppo", default=None, metavar="JSON",
                    help="PPO settings to override, e.g. '{\"learning_rate\": 3e-4}' (defaults: "
-                        "the paper's for the quadcopter, RL Zoo's Pendulum-v1 PPO otherwise)")
+                        "the paper's for the quadcopter, RL Zoo's Pendulum-v1 PPO otherwise; "
+                        "a resumed run keeps its own)")
     p.add_argument("--energy-weight", type=_non_negative_float, default=0.0,
                    help="W: add W x the actor's estimated cost per inference (nJ) on "
                         "--energy-target to the PPO loss (0: off)")
@@ -1258,10 +1274,18 @@ def _cmd_lava(args: argparse.Namespace) -> None:
     graph = _load_graph(args.file)
     obs = load_observations(args.obs) if args.obs else None
     network = export(graph, args.output, obs)
+    if obs is not None:
+        from snncompile.ir.inputs import input_warnings
+
+        for warning in input_warnings(graph, obs):
+            print(f"warning: --obs: {warning}", file=sys.stderr)
+    steps = f"{obs.shape[1] if obs is not None else 1} steps of {network.timesteps} timestep(s), " \
+        "the state carried" if network.stream else \
+        f"{network.timesteps} timesteps per control step"
     print(f"wrote {args.output}: {len(network.layers)} LIF, {len(network.connections)} Dense "
-          f"processes, {network.neurons} neurons, {network.timesteps} timesteps per control "
-          f"step; run it in Lava: .venv-lava/bin/python {args.output}/run_lava.py (any Python "
-          "with lava-nc 0.10; `make .venv-lava/.installed` in the snncompile checkout makes one)")
+          f"processes, {network.neurons} neurons, {steps}; run it in Lava: "
+          f".venv-lava/bin/python {args.output}/run_lava.py (any Python with lava-nc 0.10; "
+          "`make .venv-lava/.installed` in the snncompile checkout makes one)")
 
 
 def _add_lava(sub) -> None:

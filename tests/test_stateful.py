@@ -65,6 +65,31 @@ def test_the_stateful_core_is_snntorch_leaky_step_for_step_and_in_its_gradients(
         assert torch.allclose(mine, reference, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.parametrize("cycles", [1, 2])
+def test_the_fused_kernels_compute_the_cores_numbers_and_gradients(cycles):
+    """The numba twin (fused_stateful.py) against the Leaky loop it replaces in training, over
+    sequences with an episode start inside: rates and last spikes equal (float32 both; a
+    current an ulp apart could flip a spike at threshold, none here), membranes within 1e-5,
+    weight gradients within 1e-5 of their largest."""
+    core = _core(hidden=(64, 64, 64), cycles=cycles)
+    x = torch.randn(80, 5, 5, generator=torch.Generator().manual_seed(4))
+    starts = torch.zeros(80, 5)
+    starts[0], starts[37, 3] = 1.0, 1.0
+    found = {}
+    for implementation in ("snntorch", "fused"):
+        core.implementation = implementation
+        core.zero_grad()
+        rates, state = core(x, _zero_state(core, 5), starts)
+        (rates * torch.linspace(-1, 1, 64)).sum().backward()
+        found[implementation] = rates.detach(), state, [p.grad.clone() for p in core.parameters()]
+    (ref_rates, ref_state, ref_grads), (rates, state, grads) = found["snntorch"], found["fused"]
+    assert torch.equal(rates, ref_rates) and 0.05 < float(rates.mean()) < 0.95
+    assert torch.equal(state[1], ref_state[1])  # the last spikes
+    assert torch.allclose(state[0], ref_state[0], atol=1e-5)  # membranes: summed in other orders
+    for mine, reference in zip(grads, ref_grads):
+        assert float((mine - reference).abs().max()) <= 1e-5 * float(reference.abs().max())
+
+
 def test_an_episode_start_zeroes_the_state_before_its_step():
     core = _core()
     x = torch.randn(30, 3, 5, generator=torch.Generator().manual_seed(2))
@@ -145,7 +170,8 @@ def test_train_stateful_snn_writes_a_policy_that_resumes_and_lowers(tmp_path, ca
     args = ["train", "--policy", "stateful-snn", "--env", "Pendulum-v1", "--out", str(out),
             "--ppo", ppo]
     assert main([*args, "--timesteps", "64"]) in (None, 0)
-    assert main([*args, "--timesteps", "128", "--resume"]) in (None, 0)
+    # resumed without --ppo: the run's own settings (else it would refuse other ones)
+    assert main([*args[:-2], "--timesteps", "128", "--resume"]) in (None, 0)
     state = json.loads((out / "train_state.json").read_text())
     assert state["num_timesteps"] == 128
     assert state["run"]["policy"] == "stateful-snn" and state["run"]["cycles"] == 1

@@ -5,7 +5,10 @@ counted in QEMU, and a verdict: every backend's mean return within 5 % of torch'
 
     python examples/stateful/fly_everywhere.py POLICY.zip [--episodes 100] [--out FILE.json]
 
-Exit status 0 when every backend is within 5 %, 1 otherwise (2: bad input).
+Exit status 0 when every backend is within 5 %, 1 otherwise (2: bad input). Every backend flies
+the same seeded episodes, so their differences are the compiled policy's, but a return's
+spread over episodes still makes few episodes a noisy test: the 5 % is stated for 100; below
+that the script says when the standard error of torch's mean exceeds the tolerance.
 """
 
 from __future__ import annotations
@@ -46,14 +49,27 @@ def m7_instructions(graph: Path, folder: Path) -> dict:
     return {k: report[k] for k in keep}
 
 
+def _bad_input(args) -> str | None:
+    import zipfile
+
+    if not args.policy.is_file() or not zipfile.is_zipfile(args.policy):
+        return f"{args.policy}: no such policy zip"
+    if args.episodes < 1:
+        return f"--episodes {args.episodes}: give 1 or more"
+    if args.out is not None and not args.out.parent.is_dir():
+        return f"--out {args.out}: folder {args.out.parent} does not exist"
+    return None
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("policy", type=Path)
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
-    if not args.policy.is_file():
-        print(f"error: {args.policy}: no such policy zip", file=sys.stderr)
+    problem = _bad_input(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -68,6 +84,11 @@ def main() -> int:
         mcu = m7_instructions(graphs["cortex-m7"], tmp)
     reference = flights["torch"]["mean_reward"]
     lines, ok = [], True
+    sem = flights["torch"]["std_reward"] / args.episodes ** 0.5
+    if args.episodes < 100 and sem > TOLERANCE * abs(reference):
+        lines.append(f"note: over {args.episodes} episodes torch's mean return has a standard "
+                     f"error of {sem:.3g}, more than the {100 * TOLERANCE:g} % tolerance "
+                     f"({TOLERANCE * abs(reference):.3g}): the 5 % is stated for 100 episodes")
     for name, table in flights.items():
         off = abs(table["mean_reward"] - reference) / max(abs(reference), 1e-12)
         table["rel_diff_to_torch"] = off

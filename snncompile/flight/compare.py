@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from snncompile.errors import SnnCompileError
-from snncompile.flight.evaluate import fly_episodes, summarize, torch_controller
+from snncompile.flight.evaluate import StreamRecorder, fly_episodes, summarize, torch_controller
 from snncompile.task import QUAD, Task
 from snncompile.training.policies.trace import record_layers
 
@@ -208,35 +208,13 @@ def is_stateful(model) -> bool:
     return getattr(getattr(model, "policy", None), "lstm_actor", None) is not None
 
 
-class _StreamRecorder:
-    """Wraps a controller; keeps each row's observations while its episode flies."""
-
-    def __init__(self, controller):
-        self.controller, self.seen, self.active = controller, [], None
-
-    def reset(self) -> None:
-        self.controller.reset()
-
-    def set_active(self, mask: np.ndarray) -> None:
-        self.active = mask
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        self.seen.append((obs.copy(), self.active.copy()))
-        return self.controller(obs)
-
-    def streams(self) -> list[np.ndarray]:
-        obs = np.stack([o for o, _ in self.seen], axis=1)  # (rows, T, obs)
-        lengths = np.stack([a for _, a in self.seen], axis=1).sum(axis=1)
-        return [obs[r, :n] for r, n in enumerate(lengths) if n]
-
-
 def recorded_streams(model, count: int, seed: int, progress: bool = False,
                      task: Task = QUAD) -> list[np.ndarray]:
     """Whole episodes' observations, (T, obs) each, as a stateful torch policy flies them
     (deterministic, nominal params), until `count` steps (the last one cut)."""
     streams, total, episode_seed = [], 0, seed
     while total < count:
-        recorder = _StreamRecorder(torch_controller(model))
+        recorder = StreamRecorder(torch_controller(model))
         fly_episodes(recorder, 20, seed=episode_seed, progress=progress, task=task)
         for stream in recorder.streams():
             streams.append(stream[:count - total])

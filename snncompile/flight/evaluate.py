@@ -243,9 +243,46 @@ def torch_controller(model, deterministic: bool = True) -> Controller:
 
 def calibration_observations(float_controller, episodes: int, count: int = 5000,
                              seed: int = 10_000, task: Task = QUAD) -> np.ndarray:
-    """Observations from flying the float graph (nominal parameters, seeds apart from eval's)."""
+    """Observations from flying the float graph (nominal parameters, seeds apart from eval's):
+    up to `count` rows (B, in); for a controller that carries its state (a stream graph),
+    whole episodes as streams (E, T, in): those lasting at least the median length T, cut to
+    it (a stream's horizon bounds how far its states integrate)."""
+    if hasattr(float_controller, "reset"):
+        recorder = StreamRecorder(float_controller)
+        fly_episodes(recorder, episodes, seed=seed, task=task)
+        streams = recorder.streams()
+        length = int(np.median([len(s) for s in streams]))
+        return np.stack([s[:length] for s in streams if len(s) >= length])
     _, obs = fly_episodes(float_controller, episodes, seed=seed, record_obs=count, task=task)
     return obs
+
+
+class StreamRecorder:
+    """Wraps a controller; keeps each row's observations while its episode flies."""
+
+    def __init__(self, controller):
+        self.controller, self.seen, self.active = controller, [], None
+
+    def reset(self) -> None:
+        if hasattr(self.controller, "reset"):
+            self.controller.reset()
+        self.seen = []
+
+    def set_active(self, mask: np.ndarray) -> None:
+        self.active = mask
+        if hasattr(self.controller, "set_active"):
+            self.controller.set_active(mask)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        active = np.ones(len(obs), bool) if self.active is None else self.active
+        self.seen.append((obs.copy(), active.copy()))
+        return self.controller(obs)
+
+    def streams(self) -> list[np.ndarray]:
+        """Each row's observations (T_row, obs) while it flew, rows that flew at all."""
+        obs = np.stack([o for o, _ in self.seen], axis=1)  # (rows, T, obs)
+        lengths = np.stack([a for _, a in self.seen], axis=1).sum(axis=1)
+        return [obs[r, :n] for r, n in enumerate(lengths) if n]
 
 
 def fly_trajectory(controller: Controller, seed: int = 0, start: str = "paper"):

@@ -1,6 +1,7 @@
-"""`snncompile bench train`: PPO env-steps/s of the ANN, the snnTorch SNN and the fused SNN.
+"""`snncompile bench train`: PPO env-steps/s of the ANN, the snnTorch SNN and the fused SNN,
+and of the stateful SNN (C = 1, sb3-contrib RecurrentPPO) on its Leaky loop and its fused kernels.
 
-All three run on the same env and the paper's PPO settings, a few PPO iterations each (rollout
+All run on the same env and the paper's PPO settings, a few PPO iterations each (rollout
 of 100 x 1000 steps, then 10 epochs of minibatches of 5000) after one warm-up iteration (numba
 compilation, allocator). Each runs in a fresh Python process, so thread pools and caches of one
 do not slow the next. This machine is shared and its speed drifts by tens of percent over
@@ -19,7 +20,9 @@ from snncompile.quad.vecenv import QuadVecEnv
 from snncompile.training.train import PPOSettings, make_model
 
 CASES = {"ann_steps_per_s": ("ann", "fused"), "snn_snntorch_steps_per_s": ("snn", "snntorch"),
-         "snn_fused_steps_per_s": ("snn", "fused")}
+         "snn_fused_steps_per_s": ("snn", "fused"),
+         "stateful_snntorch_steps_per_s": ("stateful-snn", "snntorch"),
+         "stateful_fused_steps_per_s": ("stateful-snn", "fused")}
 
 
 def steps_per_s(kind: str, cycles: int, implementation: str, iterations: int, seed: int = 0,
@@ -64,8 +67,8 @@ def bench_train(iterations: int = 2, cycles: int = 10, repeats: int = 2,
     samples = {key: [] for key in CASES}
     for _ in range(repeats):
         for key, (kind, implementation) in CASES.items():
-            samples[key].append(_in_subprocess(kind, cycles, implementation, iterations,
-                                               settings))
+            c = 1 if kind == "stateful-snn" else cycles  # a stateful step is one timestep
+            samples[key].append(_in_subprocess(kind, c, implementation, iterations, settings))
     result = {"benchmark": "train", "cycles": cycles, "iterations": iterations,
               "repeats": repeats, "fused_kernels": kernel_name(), "samples": samples,
               "num_envs": settings.n_envs, "rollout_steps": settings.n_steps}
@@ -73,4 +76,6 @@ def bench_train(iterations: int = 2, cycles: int = 10, repeats: int = 2,
     result["fused_over_snntorch"] = result["snn_fused_steps_per_s"] / \
         result["snn_snntorch_steps_per_s"]
     result["ann_over_fused"] = result["ann_steps_per_s"] / result["snn_fused_steps_per_s"]
+    result["stateful_fused_over_snntorch"] = result["stateful_fused_steps_per_s"] / \
+        result["stateful_snntorch_steps_per_s"]
     return result

@@ -126,7 +126,8 @@ def policy_spec(kind: str, cycles: int, implementation: str = "fused"):
         from snncompile.training.policies.stateful import StatefulSpikingPolicy
 
         return StatefulSpikingPolicy, dict(cycles=cycles, beta=STATEFUL_BETA, threshold=1.0,
-                                           hidden=[64, 64, 64], stateful=True, log_std_init=0.0)
+                                           hidden=[64, 64, 64], stateful=True,
+                                           implementation=implementation, log_std_init=0.0)
     if kind == "snn":
         return SpikingActorCriticPolicy, dict(cycles=cycles, beta=0.999, threshold=1.0,
                                               hidden=[64, 64, 64], implementation=implementation,

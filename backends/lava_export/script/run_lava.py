@@ -108,6 +108,10 @@ def recorded(monitors: dict, batch: int) -> dict:
 
 
 def run(folder: Path, inputs_path: Path) -> dict:
+    for path, what in ((folder / "network.json", "an snncompile Lava export"),
+                       (inputs_path, "the inputs (inputs.npz)")):
+        if not path.is_file():
+            raise SystemExit(f"{path}: no such file: give {what}")
     network = load_network(folder)
     inputs = np.load(inputs_path, allow_pickle=False)
     batch = int(inputs["observations"].shape[0])

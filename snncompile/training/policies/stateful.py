@@ -20,6 +20,7 @@ from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 from torch import nn
 
 CRITIC_HIDDEN = [64, 64]
+IMPLEMENTATIONS = ("snntorch", "fused")
 
 
 class SpikingRecurrentCore(nn.Module):
@@ -31,8 +32,14 @@ class SpikingRecurrentCore(nn.Module):
     H(m_l - thr); the output is layer L's spike count over the cycles / cycles."""
 
     def __init__(self, input_size: int, hidden: tuple, cycles: int, beta: float,
-                 threshold: float):
+                 threshold: float, implementation: str = "snntorch"):
         super().__init__()
+        if implementation not in IMPLEMENTATIONS:
+            raise ValueError(f"implementation must be one of {IMPLEMENTATIONS}, "
+                             f"got {implementation!r}")
+        # "snntorch": the loop below (Leaky's step, held to snnTorch by the tests); "fused":
+        # the numba kernels of fused_stateful.py (the same numbers, several times faster)
+        self.implementation = implementation
         if len(set(hidden)) != 1:
             raise ValueError(f"a stateful stack needs layers of one width, got {hidden}")
         self.input_size, self.hidden, self.cycles = input_size, tuple(hidden), cycles
@@ -45,6 +52,8 @@ class SpikingRecurrentCore(nn.Module):
                 record: list | None = None) -> tuple:
         """`starts` (T, N): 1 where an episode starts, the state zeroed before that step;
         `record`: a list that receives (spikes, membranes) of every layer at every cycle."""
+        if self.implementation == "fused" and record is None:
+            return self._fused(x, state, starts)
         mems, spikes = list(state[0].unbind(0)), list(state[1].unbind(0))
         first = self.layers[0](x)  # layer 1's currents for the whole sequence in one product
         keep = None if starts is None else (1.0 - starts).unsqueeze(-1)
@@ -64,6 +73,19 @@ class SpikingRecurrentCore(nn.Module):
                 count = count + spikes[-1]
             rates.append(count / self.cycles)
         return torch.stack(rates), (torch.stack(mems), torch.stack(spikes))
+
+    def _fused(self, x: torch.Tensor, state: tuple, starts: torch.Tensor | None) -> tuple:
+        """forward() on the numba kernels (fused_stateful.py): the same numbers, up to a spike
+        flip where BLAS rounds a current an ulp apart."""
+        from snncompile.training.policies.fused_stateful import FusedStatefulStack
+
+        keep = torch.ones(x.shape[:2]) if starts is None else 1.0 - starts
+        weights = torch.stack([layer.weight for layer in self.layers[1:]])
+        biases = torch.stack([layer.bias for layer in self.layers[1:]])
+        rates, mem, spk = FusedStatefulStack.apply(self.layers[0](x), weights, biases, state[0],
+                                                   state[1], keep, self.cycles, self.beta,
+                                                   self.threshold)
+        return rates, (mem, spk)
 
     def _leaky_step(self, current: torch.Tensor, mem: torch.Tensor, spike: torch.Tensor) -> tuple:
         """snntorch.Leaky's step: subtract reset by H(previous membrane - thr), detached (the
@@ -91,14 +113,16 @@ class StatefulSpikingPolicy(RecurrentActorCriticPolicy):
     """RecurrentActorCriticPolicy whose recurrent actor is SpikingRecurrentCore."""
 
     def __init__(self, *args, cycles: int = 1, beta: float = 0.9, threshold: float = 1.0,
-                 hidden: tuple | list = (64, 64), stateful: bool = True, **kwargs):
+                 hidden: tuple | list = (64, 64), stateful: bool = True,
+                 implementation: str = "fused", **kwargs):
         hidden = tuple(int(h) for h in hidden)
         self.spiking = dict(cycles=int(cycles), beta=float(beta), threshold=float(threshold),
                             hidden=hidden)
         kwargs.update(lstm_hidden_size=hidden[-1], n_lstm_layers=len(hidden), shared_lstm=False,
                       enable_critic_lstm=False, net_arch=dict(pi=[], vf=CRITIC_HIDDEN))
         super().__init__(*args, **kwargs)
-        self.lstm_actor = SpikingRecurrentCore(self.features_dim, **self.spiking)
+        self.lstm_actor = SpikingRecurrentCore(self.features_dim, **self.spiking,
+                                               implementation=implementation)
         # the parent built its optimizer over the LSTM it made: rebuild it over the spiking core
         self.optimizer = self.optimizer_class(self.parameters(), lr=self.optimizer.defaults["lr"],
                                               **self.optimizer_kwargs)
