@@ -379,7 +379,7 @@ def test_counts_parse_like_steps_and_argparse_errors_are_one_line(capsys):
 def test_train_refuses_cycles_for_the_ann_and_says_how_a_run_ended(tmp_path, capsys):
     assert main(["train", "--policy", "ann", "--cycles", "5", "--timesteps", "100", "--out",
                  str(tmp_path / "a")]) == 2
-    assert "--cycles applies to --policy snn" in capsys.readouterr().err
+    assert "--cycles applies to spiking policies" in capsys.readouterr().err
     assert not (tmp_path / "a").exists()
     import argparse
 
