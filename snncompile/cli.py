@@ -150,9 +150,11 @@ def _resumed_ppo(args: argparse.Namespace) -> dict | None:
     if not (args.resume and state.is_file()):
         return None
     try:
-        return json.loads(state.read_text()).get("run", {}).get("ppo")
+        record = json.loads(state.read_text())
     except ValueError:
         raise SnnCompileError(f"{state}: not JSON (a damaged run)") from None
+    run = record.get("run") if isinstance(record, dict) else None
+    return run.get("ppo") if isinstance(run, dict) else None
 
 
 def _train_task(args: argparse.Namespace):
@@ -514,6 +516,12 @@ class _Lockstep:
         self.steps, self.mismatched = 0, 0
         self.report = chip.report
 
+    def reset(self) -> None:
+        """New episodes: controllers that carry state start afresh, both."""
+        for controller in (self.chip, self.reference):
+            if hasattr(controller, "reset"):
+                controller.reset()
+
     def set_active(self, mask) -> None:
         self.chip.set_active(mask)
         self.mask = mask
@@ -523,7 +531,10 @@ class _Lockstep:
 
         actions = self.chip(obs)
         rows = self.mask if hasattr(self, "mask") else slice(None)
-        expected = self.reference(obs[rows])
+        if hasattr(self.reference, "reset"):  # carried state: every row steps, as the chip's
+            expected = self.reference(obs)[rows]
+        else:
+            expected = self.reference(obs[rows])
         self.steps += expected.shape[0]
         self.mismatched += int((actions[rows].view(np.uint64) !=
                                 expected.view(np.uint64)).any(axis=1).sum())

@@ -180,3 +180,59 @@ def test_train_stateful_snn_writes_a_policy_that_resumes_and_lowers(tmp_path, ca
     capsys.readouterr()
     assert main([*args, "--timesteps", "64", "--init", "examples/policies/snn_c10.zip"]) == 2
     assert "20 observations and 4 actions" in capsys.readouterr().err
+
+
+def test_the_fused_gradients_hold_from_a_carried_state_and_with_layer_1_frozen():
+    """RecurrentPPO trains sequences that start from a carried state; and the kernels must
+    record their trace whenever any weight takes a gradient (layer 1 frozen here)."""
+    core = _core(hidden=(64, 64, 64))
+    x = torch.randn(40, 3, 5, generator=torch.Generator().manual_seed(6))
+    generator = torch.Generator().manual_seed(7)
+    state = (torch.randn(3, 3, 64, generator=generator),
+             (torch.rand(3, 3, 64, generator=generator) < 0.3).float())
+    core.layers[0].requires_grad_(False)
+    found = {}
+    for implementation in ("snntorch", "fused"):
+        core.implementation = implementation
+        core.zero_grad()
+        rates, _ = core(x, state)
+        rates.sum().backward()
+        found[implementation] = rates.detach(), [p.grad.clone() for p in core.layers[1:]
+                                                 .parameters()]
+    assert torch.equal(found["fused"][0], found["snntorch"][0])
+    for mine, reference in zip(found["fused"][1], found["snntorch"][1]):
+        assert reference.abs().max() > 0
+        assert float((mine - reference).abs().max()) <= 1e-5 * float(reference.abs().max())
+
+
+@pytest.fixture(scope="module")
+def quad_loihi2(tmp_path_factory):
+    """The shipped stateful quadcopter policy (its episodes end at different steps: rows stop
+    flying one by one), compiled for loihi2."""
+    path = tmp_path_factory.mktemp("quad") / "quad_loihi2.snn"
+    assert main(["compile", "examples/stateful/quad_stateful_c1.zip", "--target", "loihi2",
+                 "-o", str(path)]) in (None, 0)
+    return path
+
+
+def test_simulate_verify_holds_a_stream_graph_while_rows_stop_one_by_one(quad_loihi2, capsys):
+    assert main(["simulate", str(quad_loihi2), "--episodes", "6", "--verify"]) == 0
+    out = capsys.readouterr().out
+    assert "PASS" in out and "bit-identical to numpy-int" in out
+
+
+def test_the_chip_counts_per_inference_alike_over_one_flight_and_two(quad_loihi2):
+    from snncompile.flight.evaluate import fly_episodes
+    from snncompile.ir import serialize
+
+    graph = serialize.load(quad_loihi2)
+    per_flight = []
+    for flights in (1, 2):
+        controller = backends.controller_factory("loihi")(graph)
+        for _ in range(flights):
+            episodes, _ = fly_episodes(controller, 5, seed=3)
+        report = controller.report()
+        assert report["inferences"] == flights * sum(e.length for e in episodes)
+        per_flight.append((report["spikes_per_inference"], report["energy_per_inference_j"]))
+    assert per_flight[0][0] > 0
+    assert per_flight[0] == pytest.approx(per_flight[1], rel=1e-12)

@@ -97,22 +97,43 @@ class CarriedLoihiController(LoihiController):
         self.reset()
 
     def reset(self) -> None:
+        """New episodes: the state starts at zero; the counters of earlier flights are kept
+        (folded into self.total, self.per_core and self.critical_ns)."""
+        self._fold_step()
         self.step, self.steps = None, 0
+
+    def _fold_step(self) -> None:
+        step = getattr(self, "step", None)
+        if step is None:
+            return
+        hw = step.result(()).hardware
+        for key, value in hw["total"].items():
+            self.total[key] = self.total.get(key, 0) + value
+        for key, value in hw["critical_ns"].items():
+            self.critical_ns[key] += value
+        if self.per_core is None:
+            self.per_core = [dict(c) for c in hw["per_core"]]
+        else:
+            for mine, new in zip(self.per_core, hw["per_core"]):
+                for key, value in new.items():
+                    mine[key] += value
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         from snncompile.backends.loihi.sim import _Step
 
         obs = self.sim._checked(obs)
         if self.step is None or self.step.batch != len(obs):
+            self._fold_step()
             self.step, self.steps = _Step(self.sim, obs, stream=True), 0
+            self.step.trace = {}  # a flight records no per-timestep trace (memory)
         active = np.ones(len(obs), bool) if self.active is None else self.active
         host_before = self.step.host
         self.sim.execute_stream(self.step, [obs], self.sim.cycles, lambda k, run: None,
                                 first_step=self.steps)
         self.steps += 1
-        counts = np.stack(self.step.timestep_counts, axis=1) * active[:, None, None, None]
+        counts = np.stack(self.step.timestep_counts, axis=1)
         self.step.timestep_counts = []
-        self.step.fold_timesteps(counts)
+        self.step.fold_timesteps(counts, active)
         self.step.host = host_before + (self.step.host - host_before) * active.sum() // len(obs)
         self.inferences += int(active.sum())
         outputs = self.step.values[self.sim.graph.output_node()].astype(np.float64)
@@ -120,11 +141,13 @@ class CarriedLoihiController(LoihiController):
         return outputs
 
     def report(self, table: str | None = None) -> dict:
-        if self.step is None:
-            return super().report(table)
-        total = self.step.result(()).hardware["total"]
-        return inference_report(self.sim, total, self.step.per_core, self.step.critical_ns,
-                                self.inferences, self.control_period_s, table)
+        """Counters and energy / latency per inference: one control step of C timesteps (the
+        stream's timesteps, whatever the timing: no window is added per step)."""
+        self._fold_step()
+        self.step = None  # folded: the next call starts a run again (as after reset)
+        return inference_report(self.sim, self.total, self.per_core or [], self.critical_ns,
+                                self.inferences, self.control_period_s, table,
+                                timesteps=self.sim.cycles)
 
 
 def inference_report(sim: Simulator, total: dict, per_core: list, critical_ns: dict,

@@ -393,10 +393,13 @@ class _Step(Run):
         for key, value in counts.items():
             self.now[:, core, CHIP_COUNTERS.index(key)] += value
 
-    def fold_timesteps(self, counts: np.ndarray) -> None:
+    def fold_timesteps(self, counts: np.ndarray, rows: np.ndarray | None = None) -> None:
         """Per-core totals and each table's critical path from the events of every drone,
-        timestep and core (B, T, cores, counters), the output compartments' booked first."""
+        timestep and core (B, T, cores, counters), the output compartments' booked first;
+        `rows` (B,) bool: only those drones count (the others' events are dropped)."""
         _book_output_compartments(self.sim, counts)
+        if rows is not None:
+            counts = counts * rows[:, None, None, None]
         self.totals += counts.reshape(-1, *counts.shape[-2:]).sum(axis=0)
         for name, table in energy.TABLES.items():
             self.critical_ns[name] += float(energy.timestep_critical_ns(table, counts).sum())

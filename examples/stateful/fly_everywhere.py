@@ -25,10 +25,15 @@ TOLERANCE = 0.05  # |backend mean return - torch's| <= 5 % of |torch's|
 SNNCOMPILE = [sys.executable, "-m", "snncompile.cli"]
 
 
+class CommandFailed(Exception):
+    """An snncompile step refused the policy (its message says why)."""
+
+
 def snncompile(*args: str) -> str:
     done = subprocess.run([*SNNCOMPILE, *args], capture_output=True, text=True)
     if done.returncode:
-        raise SystemExit(f"snncompile {' '.join(args)}: {done.stderr.strip().splitlines()[-1]}")
+        last = (done.stderr.strip().splitlines() or [f"exit {done.returncode}"])[-1]
+        raise CommandFailed(f"snncompile {' '.join(args)}: {last}")
     return done.stdout
 
 
@@ -109,4 +114,8 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except CommandFailed as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)

@@ -230,7 +230,11 @@ def _initialized(model: PPO, init: str, kind: str, cycles: int) -> PPO:
         actor = {k.replace("mlp_extractor.actor.", "lstm_actor.layers."): v
                  for k, v in source.items() if k.startswith("mlp_extractor.actor.")}
         heads = {k: v for k, v in source.items() if k.startswith("action_net.") or k == "log_std"}
-        model.policy.load_state_dict({**actor, **heads}, strict=False)
+        missing = model.policy.load_state_dict({**actor, **heads}, strict=False).missing_keys
+        unloaded = [k for k in missing if k.startswith(("lstm_actor.", "action_net."))]
+        if unloaded or len(actor) != 2 * len(model.policy.lstm_actor.layers):
+            raise SnnCompileError(f"--init {init}: its actor does not fill the stateful one "
+                                  f"(missing {', '.join(unloaded) or 'layers'})")
         return model
     model.policy.load_state_dict(source)
     return model

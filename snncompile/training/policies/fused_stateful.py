@@ -110,7 +110,7 @@ class FusedStatefulStack(torch.autograd.Function):
         weight_t = weights.detach().transpose(1, 2).contiguous().numpy()
         mem, spk = mem.detach().numpy().copy(), spk.detach().numpy().copy()
         steps, batch, width = first.shape
-        record = torch.is_grad_enabled() or first.requires_grad
+        record = any(ctx.needs_input_grad[:3])  # grad mode is off inside forward
         trace = np.zeros((steps * cycles, mem.shape[0], batch, width) if record else
                          (0, 1, 1, 1), np.float32)
         keep_np = keep.detach().numpy().astype(np.float32)

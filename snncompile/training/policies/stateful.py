@@ -9,8 +9,8 @@ RecurrentPPO trains it by backpropagation through time over the rollout's sequen
 an LSTM's (h, c) state per env and step, and resets it where episodes start. SpikingRecurrentCore
 takes the LSTM's place with the same call signature; h holds the membranes of each layer, c
 the spikes of each layer's last cycle (carried for inspection; the subtract reset is computed
-from the membrane, as snnTorch's Leaky computes it). The critic, used in training only, is a
-feedforward tanh MLP on the observation (enable_critic_lstm=False).
+from the membrane, as snnTorch's Leaky computes it). The critic, used in training only, is
+feedforward on the observation (enable_critic_lstm=False): a linear layer, then a tanh MLP.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ class SpikingRecurrentCore(nn.Module):
                 record: list | None = None) -> tuple:
         """`starts` (T, N): 1 where an episode starts, the state zeroed before that step;
         `record`: a list that receives (spikes, membranes) of every layer at every cycle."""
-        if self.implementation == "fused" and record is None:
+        if self.implementation == "fused" and record is None and len(self.layers) > 1:
             return self._fused(x, state, starts)
         mems, spikes = list(state[0].unbind(0)), list(state[1].unbind(0))
         first = self.layers[0](x)  # layer 1's currents for the whole sequence in one product
@@ -110,7 +110,8 @@ class _AtanSpike(torch.autograd.Function):
 
 
 class StatefulSpikingPolicy(RecurrentActorCriticPolicy):
-    """RecurrentActorCriticPolicy whose recurrent actor is SpikingRecurrentCore."""
+    """RecurrentActorCriticPolicy whose recurrent actor is SpikingRecurrentCore; the critic
+    (training only) is sb3-contrib's: a linear layer of the observation, then a tanh MLP."""
 
     def __init__(self, *args, cycles: int = 1, beta: float = 0.9, threshold: float = 1.0,
                  hidden: tuple | list = (64, 64), stateful: bool = True,
