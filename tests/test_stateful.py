@@ -236,3 +236,33 @@ def test_the_chip_counts_per_inference_alike_over_one_flight_and_two(quad_loihi2
         per_flight.append((report["spikes_per_inference"], report["energy_per_inference_j"]))
     assert per_flight[0][0] > 0
     assert per_flight[0] == pytest.approx(per_flight[1], rel=1e-12)
+
+
+def test_the_emitted_c_saves_every_state_of_a_delayed_recurrent_current_based_network():
+    """Each row's state copied out and back (_advance_rows) equals running each stream alone
+    from _reset (HostPolicy.stream): the NIR paper's Braille graph for loihi2 has CubaLIF
+    states, a delayed recurrence (a spike history ring) and biased delayed synapses (value
+    histories), every kind of state the emitter declares."""
+    from snncompile.backends.c.host import CarriedHostController, HostPolicy
+    from tests.test_nir_paper import _braille, _braille_streams
+
+    streams = _braille_streams(3)[:, :60]
+    graph = api.compile_graph(_braille("braille_noDelay_bias_zero"), "loihi2", streams)[0]
+    alone = HostPolicy(graph).stream(streams)
+    carried = CarriedHostController(graph)
+    rows = np.stack([carried(streams[:, t]) for t in range(60)], axis=1)
+    assert alone.any() and np.array_equal(rows, alone)
+
+
+def test_check_compares_a_stateful_policy_with_its_graph_stream_by_stream(pendulum_zip,
+                                                                          tmp_path, capsys):
+    graph = tmp_path / "float.snn"
+    assert main(["compile", str(pendulum_zip), "-o", str(graph)]) in (None, 0)
+    capsys.readouterr()
+    assert main(["check", str(graph), "--against", str(pendulum_zip), "--observations", "400",
+                 "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    loop = report["open_loop"]
+    assert report["verdict"] == "PASS" and loop["observations"] == 400 and loop["streams"] == 2
+    # float64 graph against float32 torch: a flip at threshold is allowed, and explained
+    assert min(loop["spikes"]["per_layer_agreement"]) > 0.99

@@ -685,9 +685,12 @@ def state_variables(state_lines: list) -> list:
     names, depth = [], 0
     for line in "".join(state_lines).splitlines():
         depth += line.startswith("#if") - line.startswith("#endif")
-        match = _DECLARATION.match(line) if depth == 0 else None
-        if match:
-            names += [re.sub(r"[\[*].*|\*", "", d).strip("* ") for d in match.group(1).split(", ")]
+        if depth or not line.startswith("static ") or line.startswith("static const "):
+            continue
+        match = _DECLARATION.match(line)
+        if not match:  # a state the row copies would miss: never emit that silently
+            raise SnnCompileError(f"emit-c: cannot copy the state declared as {line.strip()!r}")
+        names += [re.sub(r"[\[*].*|\*", "", d).strip("* ") for d in match.group(1).split(", ")]
     return names
 
 

@@ -146,6 +146,8 @@ class Quantize(_Vector):
             _check_positive_int(self, "mant_bits", 32)
         if self.step_bits:
             _check_positive_int(self, "step_bits", 16)
+            if self.bits + self.step_bits > 63:
+                _fail(self, f"bits + step_bits must fit 63, got {self.bits} + {self.step_bits}")
             if self.exp_bits:
                 _fail(self, "step_bits and exp_bits exclude each other (one encoding)")
 
