@@ -410,14 +410,17 @@ class _Step(Run):
 
     def host_messages(self, held: tuple) -> None:
         """One control step's host traffic per drone: bias writes of the injected layer-1
-        current, reads of the readouts' counters (or, with no readout, of the output layer's
-        spikes at every timestep)."""
+        current (a stream's synaptic input: every timestep), reads of the readouts' counters
+        (or, with no readout, of the output layer's spikes at every timestep)."""
         sim, g = self.sim, self.sim.graph
         injected = [n for n in held if any(g.op(c).traits.neurons for c in g.consumers(n))]
         read = sim.chip.output_cores or sim.plan.readouts
         reads = sum(g.op(r).size for r in read) if read else \
             g.op(g.output_node()).size * self.timesteps
-        self.host += self.batch * (sum(g.op(n).size for n in injected) + reads)
+        # a bias is written once per step; synaptic input (step_bits) is sent every timestep
+        writes = sum(g.op(n).size * (self.timesteps if getattr(g.op(n), "step_bits", 0) else 1)
+                     for n in injected)
+        self.host += self.batch * (writes + reads)
 
     def per_core_activity(self, chip: Chip) -> None:
         """Per-layer spikes and neuron updates from the kernel's per-core counters."""
