@@ -803,6 +803,19 @@ def _written(args, paths: list) -> None:
     print(line, file=sys.stderr if args.json else sys.stdout)
 
 
+def _refuse_unused_approx(graph, profile, approx: dict) -> None:
+    """An --allow-approx that approximates nothing is a mistake to say, not to ignore (e.g.
+    reset=zero on loihi2, which runs the subtract reset)."""
+    wanted = approx.get("reset")
+    needs = [n for n in graph.neuron_nodes()
+             if getattr(graph.op(n), "reset", None) not in profile.reset_modes]
+    if wanted and not needs:
+        resets = sorted({str(getattr(graph.op(n), "reset", None)) for n in graph.neuron_nodes()})
+        raise SnnCompileError(f"--allow-approx reset={wanted}: {profile.name} runs this graph's "
+                              f"own reset ({', '.join(resets)}) in every layer; nothing is "
+                              "approximated, so leave it out")
+
+
 def _calibration_file(path: str, graph):
     """Calibration observations from a .npy file (no pickles), shape (N, inputs), finite."""
     import numpy as np
@@ -826,6 +839,7 @@ def _compile_integer(graph, profile, args, out) -> None:
     _output(str(report_path(out)), args.policy)
     approx = _parse_approx(args.allow_approx)
     check_resets(graph, profile, approx)  # before calibrating: a refusal takes no flight
+    _refuse_unused_approx(graph, profile, approx)
     if args.calibration is not None:
         if args.calibrate_episodes:
             raise SnnCompileError("--calibration and --calibrate-episodes exclude each other: "

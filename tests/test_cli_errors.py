@@ -467,3 +467,13 @@ def test_simulate_names_a_graph_of_another_chip_before_the_env(tmp_path, capsys)
     assert _error(capsys) == ["snncompile: error: graph compiled for cortex-m7, not a "
                               "neuromorphic chip; the loihi backend simulates graphs compiled "
                               "for loihi1, loihi2 or spinnaker2"]
+
+
+def test_an_allow_approx_that_approximates_nothing_is_refused(tmp_path, capsys):
+    """loihi2 runs the subtract reset: --allow-approx reset=zero would be silently ignored."""
+    out = tmp_path / "x.snn"
+    assert main(["compile", SNN, "--target", "loihi2", "--allow-approx", "reset=zero", "-o",
+                 str(out)]) == 2
+    assert "loihi2 runs this graph's own reset (subtract) in every layer" in \
+        capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.iterdir())
