@@ -64,8 +64,12 @@ class LoihiController:
 
     def _infer(self, obs: np.ndarray) -> np.ndarray:
         result = self.sim.run(obs, record=())
-        hw = result.hardware
-        self.inferences += hw["batch"]
+        self.inferences += result.hardware["batch"]
+        self._accumulate(result.hardware)
+        return result.outputs
+
+    def _accumulate(self, hw: dict) -> None:
+        """Adds a run's hardware counters (a Result's hardware) to the controller's totals."""
         for key, value in hw["total"].items():
             self.total[key] = self.total.get(key, 0) + value
         for key, value in hw["critical_ns"].items():
@@ -76,7 +80,6 @@ class LoihiController:
             for mine, new in zip(self.per_core, hw["per_core"]):
                 for key, value in new.items():
                     mine[key] += value
-        return result.outputs
 
     def report(self, table: str | None = None) -> dict:
         """Counters and energy / latency per inference (one control step)."""
@@ -106,17 +109,7 @@ class CarriedLoihiController(LoihiController):
         step = getattr(self, "step", None)
         if step is None:
             return
-        hw = step.result(()).hardware
-        for key, value in hw["total"].items():
-            self.total[key] = self.total.get(key, 0) + value
-        for key, value in hw["critical_ns"].items():
-            self.critical_ns[key] += value
-        if self.per_core is None:
-            self.per_core = [dict(c) for c in hw["per_core"]]
-        else:
-            for mine, new in zip(self.per_core, hw["per_core"]):
-                for key, value in new.items():
-                    mine[key] += value
+        self._accumulate(step.result(()).hardware)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         from snncompile.backends.loihi.sim import _Step
