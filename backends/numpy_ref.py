@@ -55,6 +55,21 @@ def _fire(state, act: Activity, s):
     return s
 
 
+def _li(op: ops.LI, xs, state, act: Activity, spiking_input):
+    """v = beta v + I: the membrane is the node's value (no spikes)."""
+    v = state["v"]
+    state["v"] = v = v.dtype.type(op.beta) * v + sum_float_inputs(xs)
+    act.neuron_updates += v.size
+    return v
+
+
+def _int_li(op: ops.IntLI, xs, state, act: Activity, spiking_input):
+    state["v"], saturated = fx.li_step(state["v"], fx.sum_inputs(xs), op.decay, op.v_bits)
+    act.neuron_updates += state["v"].size
+    act.saturations += saturated
+    return state["v"]
+
+
 def _readout(op, xs, state, act, spiking_input):
     return state["sum"] / state["cycles"]
 
@@ -114,7 +129,7 @@ def _int8_dequantize(op: ops.Int8Dequantize, xs, state, act, spiking_input):
 
 
 EVAL = {ops.Input: _identity, ops.Dense: _dense, ops.ReLU: _relu,
-        ops.RateReadout: _readout, ops.Output: _identity,
+        ops.RateReadout: _readout, ops.Output: _identity, ops.LI: _li, ops.IntLI: _int_li,
         ops.HostDense: _host_dense, ops.Quantize: _quantize, ops.IntDense: _int_dense,
         ops.IntRateReadout: _int_readout,
         ops.Dequantize: _dequantize, ops.Int8Quantize: _int8_quantize,
@@ -122,6 +137,8 @@ EVAL = {ops.Input: _identity, ops.Dense: _dense, ops.ReLU: _relu,
         **{k.float_op: _neurons for k in KINDS.values()},
         **{k.int_op: _int_neurons for k in KINDS.values()}}
 
+
+_INTEGRATORS = (ops.LI, ops.IntLI)
 
 PREPARE = {  # arrays an op reads at every evaluation, converted once per run
     ops.Dense: lambda op, dtype: {"weight_t": op.weight.T.astype(dtype),
@@ -158,6 +175,7 @@ class _Run(Run):
         self.result = Result(outputs=np.empty(0),
                              activity={n: Activity() for n in graph.nodes()})
         self.trace: dict = {}
+        self.integrated: dict = {}
 
 
 class Interpreter(Executor):
@@ -174,6 +192,8 @@ class Interpreter(Executor):
         spiking = set(graph.nodes_where(lambda op: op.traits.emits == "spikes"))
         self.spike_fed = {n: any(e.source in spiking for e in es) for n, es in self.edges.items()}
         self.traced = [n for n in self.plan.cycle if n in spiking]
+        # leaky integrators: their membranes are recorded (they have no spikes)
+        self.integrators = [n for n in self.plan.cycle if type(graph.op(n)) in _INTEGRATORS]
 
     def run(self, obs: np.ndarray, record=("spikes",)) -> Result:
         """Outputs and trace for a batch of observations (B, obs_size), each on fresh state
@@ -205,6 +225,7 @@ class Interpreter(Executor):
             result.spikes = {n: np.stack(s) for n, (s, _) in run.trace.items()}
         if "membranes" in record:
             result.membranes = {n: np.stack(m) for n, (_, m) in run.trace.items()}
+            result.membranes.update({n: np.stack(m) for n, m in run.integrated.items()})
         return result
 
     def new_run(self, first: np.ndarray) -> _Run:
@@ -214,11 +235,14 @@ class Interpreter(Executor):
             for state in run.state.values():
                 state["sequential"] = True
         run.trace = {n: ([], []) for n in self.traced}
+        run.integrated = {n: [] for n in self.integrators}
         return run
 
     def end_cycle(self, t: int, run: _Run) -> None:
         for n, (spikes, membranes) in run.trace.items():
             spikes.append(run.values[n].astype(np.uint8))
+            membranes.append(run.state[n]["v"].copy())
+        for n, membranes in run.integrated.items():
             membranes.append(run.state[n]["v"].copy())
 
     def evaluate(self, name: str, run: _Run):

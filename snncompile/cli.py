@@ -90,6 +90,9 @@ def _cmd_train(args: argparse.Namespace) -> None:
     energy = _energy_options(args, task)  # every refusal before any note or file
     settings = ppo_settings(task, json_object(args.ppo, "--ppo") if args.ppo is not None
                             else _resumed_ppo(args))
+    readout = args.readout or (_resumed_run(args) or {}).get("readout", "rate")
+    if readout != "rate" and args.policy != "stateful-snn":
+        raise SnnCompileError(f"--readout {readout}: applies to --policy stateful-snn")
     rollout, done = settings.n_envs * settings.n_steps, _steps_done(args)
     if done < args.timesteps and (args.timesteps - done) % rollout:
         whole = done + -(-(args.timesteps - done) // rollout) * rollout
@@ -102,7 +105,7 @@ def _cmd_train(args: argparse.Namespace) -> None:
     started = time.monotonic()
     model = train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed,
                   resume=args.resume, implementation=args.impl, start=args.start or "paper",
-                  energy=energy, settings=settings, task=task)
+                  energy=energy, settings=settings, task=task, readout=readout)
     return _train_summary(args, model, time.monotonic() - started)
 
 
@@ -144,6 +147,11 @@ def _steps_done(args: argparse.Namespace) -> int:
 def _resumed_ppo(args: argparse.Namespace) -> dict | None:
     """A resumed run without --ppo keeps the PPO settings it was trained with (its
     train_state.json), as it keeps its task."""
+    return (_resumed_run(args) or {}).get("ppo")
+
+
+def _resumed_run(args: argparse.Namespace) -> dict | None:
+    """The run record (train_state.json's "run") of the run --resume continues, else None."""
     from pathlib import Path
 
     state = Path(args.out) / "train_state.json"
@@ -154,7 +162,7 @@ def _resumed_ppo(args: argparse.Namespace) -> dict | None:
     except ValueError:
         raise SnnCompileError(f"{state}: not JSON (a damaged run)") from None
     run = record.get("run") if isinstance(record, dict) else None
-    return run.get("ppo") if isinstance(run, dict) else None
+    return run if isinstance(run, dict) else None
 
 
 def _train_task(args: argparse.Namespace):
@@ -237,6 +245,11 @@ def _add_train(sub) -> None:
                    help="the target whose event costs price the spikes")
     p.add_argument("--init", default=None,
                    help="start from this policy zip's parameters (e.g. a shipped policy)")
+    p.add_argument("--readout", choices=["rate", "li"], default=None,
+                   help="stateful-snn: what feeds the action head, the last layer's spike rate "
+                        "(default) or a leaky integrator of its spikes (r = 0.8 r + 0.2 s, "
+                        "carried across steps; smoother actions at C = 1); a resumed run keeps "
+                        "its own")
     p.add_argument("--json", action="store_true", help="print the run's summary as JSON")
     p.set_defaults(func=lambda a: _cmd_train(_as_int_steps(a)))
 

@@ -377,6 +377,18 @@ def test_what_lava_computes_differently_is_refused_naming_the_node(node, change,
     assert reason in message
 
 
+def test_a_leaky_integrator_is_refused_naming_the_node():
+    """The chip model runs an IntLI on the host; Lava's LIF processes have no such process."""
+    graph = _tiny_loihi1_graph()
+    integrator = Graph(graph.attrs)
+    for name in graph.nodes():
+        integrator.add(name, graph.op(name), [(e.source, e.delay)
+                                              for e in graph.input_edges(name)])
+    integrator.add("li", ops.IntLI(graph.op("lif2").size, 819, 24), "fc2")
+    with pytest.raises(LavaExportError, match="node 'li' .*a leaky integrator"):
+        lava_network(integrator)
+
+
 def test_graphs_for_other_targets_are_refused():
     graph = _tiny_loihi1_graph()
     mcu = graph.map_ops(lambda name, op: op, {**graph.attrs, "target": "cortex-m7"})

@@ -8,6 +8,7 @@ nir = pytest.importorskip("nir", reason="needs the nir package")
 from snncompile.backends import numpy_ref  # noqa: E402
 from snncompile.errors import SnnCompileError  # noqa: E402
 from snncompile.ir import ops  # noqa: E402
+from snncompile.ir.graph import Graph  # noqa: E402
 from snncompile.ir.nir_io import NirAssumptionWarning, export_nir, import_nir  # noqa: E402
 from tests.graphs import small_snn  # noqa: E402
 
@@ -238,3 +239,84 @@ def test_snntorch_synaptic_zero_reset_is_refused_not_approximated(tmp_path):
     with pytest.raises(SnnCompileError, match="Synaptic reset to zero also drops the step's "
                                               "input"):
         import_nir(path, cycles=4, convention="snntorch", reset="zero")
+
+
+def _integrator_file(path, node, n_in=2):
+    """Input -> Affine -> (LI or I) -> Output, written by nir itself (no snncompile metadata)."""
+    weight = np.array([[2.0, -1.0], [0.5, 0.25]])
+    nodes = {"input": nir.Input(input_type={"input": np.array([n_in])}),
+             "fc": nir.Affine(weight=weight, bias=np.array([0.1, 0.0])), "li": node,
+             "output": nir.Output(output_type={"output": np.array([2])})}
+    nir.write(path, nir.NIRGraph(nodes=nodes, edges=[("input", "fc"), ("fc", "li"),
+                                                    ("li", "output")]))
+    return path, weight, np.array([0.1, 0.0])
+
+
+@pytest.mark.parametrize("discretization", ["euler", "exact"])
+def test_nir_li_runs_its_ode_as_nir_states_it(tmp_path, discretization):
+    """LI, tau dv/dt = -v + r I, stepped here by hand with dt = 1e-4: forward Euler
+    v += dt / tau (r I - v), or the exact solution for an input held over the step
+    v = e^(-dt/tau) v + r (1 - e^(-dt/tau)) I; the node's value is its membrane."""
+    tau, r = np.full(2, 2e-3), np.array([1.0, 3.0])  # r per neuron: folded into the weights
+    path, w, b = _integrator_file(tmp_path / "li.nir", nir.LI(tau=tau, r=r, v_leak=np.zeros(2)))
+    with pytest.warns(NirAssumptionWarning):
+        graph = import_nir(path, dt=1e-4, discretization=discretization)
+    assert graph.attrs["stream"]
+    x = np.random.default_rng(0).normal(size=(2, 40, 2))
+    ours = numpy_ref.run(graph, x).outputs
+    v, expected = np.zeros((2, 2)), []
+    for t in range(40):
+        current = x[:, t] @ w.T + b
+        if discretization == "euler":
+            v = v + 1e-4 / tau * (r * current - v)
+        else:
+            v = np.exp(-1e-4 / tau) * v + r * (1 - np.exp(-1e-4 / tau)) * current
+        expected.append(v)
+    np.testing.assert_allclose(ours, np.stack(expected, axis=1), rtol=1e-12, atol=1e-15)
+
+
+def test_nir_integrator_sums_r_dt_times_its_input(tmp_path):
+    path, w, b = _integrator_file(tmp_path / "i.nir", nir.I(r=np.array([2.0, 4.0])))
+    with pytest.warns(NirAssumptionWarning):
+        graph = import_nir(path, dt=1e-3)
+    assert graph.op("li").beta == 1.0
+    x = np.random.default_rng(1).normal(size=(1, 30, 2))
+    expected = np.cumsum((x[0] @ w.T + b) * np.array([2.0, 4.0]) * 1e-3, axis=0)
+    np.testing.assert_allclose(numpy_ref.run(graph, x).outputs[0], expected, rtol=1e-12)
+
+
+def test_li_and_integrators_round_trip_exactly_and_read_as_plain_nir(tmp_path):
+    graph = Graph({"cycles": 1, "stream": True})
+    graph.add("x", ops.Input(2))
+    graph.add("fc", ops.Dense(np.array([[1.0, 2.0], [0.5, -1.0]]), np.zeros(2)), "x")
+    graph.add("li", ops.LI(2, 0.75), "fc")
+    graph.add("fc2", ops.Dense(np.eye(2), np.zeros(2)), "li")
+    graph.add("acc", ops.LI(2, 1.0), "fc2")
+    graph.add("y", ops.Output(2), "acc")
+    path = export_nir(graph, tmp_path / "li.nir")
+    back = import_nir(path)
+    assert back.text() == graph.text()
+    plain = nir.read(path)
+    assert isinstance(plain.nodes["li"], nir.LI) and isinstance(plain.nodes["acc"], nir.I)
+    # a plain reader's forward Euler at the file's dt computes v = 0.75 v + I
+    tau, r = plain.nodes["li"].tau, plain.nodes["li"].r
+    np.testing.assert_allclose(1 - 1e-4 / tau, 0.75)
+    np.testing.assert_allclose(1e-4 / tau * r, 1.0)
+    np.testing.assert_allclose(plain.nodes["acc"].r * 1e-4, 1.0)
+
+
+@pytest.mark.parametrize("convention, source", [("norse", "norse/torch/utils/import_nir.py"),
+                                                 ("snntorch", "snntorch/import_nir.py")])
+def test_conventions_whose_framework_reads_no_li_refuse_it_by_node(tmp_path, convention,
+                                                                  source):
+    path, _, _ = _integrator_file(tmp_path / "li.nir", nir.LI(
+        tau=np.full(2, 2e-3), r=np.ones(2), v_leak=np.zeros(2)))
+    with pytest.raises(SnnCompileError, match=f"node 'li' \\(LI\\).*{source}"):
+        import_nir(path, convention=convention, cycles=None if convention == "norse" else 4)
+
+
+def test_an_li_leak_potential_is_refused_by_node(tmp_path):
+    path, _, _ = _integrator_file(tmp_path / "li.nir", nir.LI(
+        tau=np.full(2, 2e-3), r=np.ones(2), v_leak=np.full(2, 0.5)))
+    with pytest.raises(SnnCompileError, match="node 'li' v_leak 0.5"):
+        import_nir(path, dt=1e-4)

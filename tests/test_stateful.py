@@ -104,8 +104,39 @@ def test_an_episode_start_zeroes_the_state_before_its_step():
     assert not torch.equal(joined[12:, 1], carried[12:, 1])  # the reset did change the row
 
 
-@pytest.fixture(scope="module")
-def pendulum_zip(tmp_path_factory):
+def test_the_li_readout_integrates_the_last_layers_spikes_across_steps_and_resets():
+    """readout "li": r = 0.8 r + 0.2 s after every cycle, carried across steps in one more
+    state slot and zeroed where an episode starts: the recurrence computed here from the
+    loop's recorded spikes; the fused path (C = 1) gives the same outputs and gradients within
+    1e-5 of their largest."""
+    torch.manual_seed(0)
+    loop = SpikingRecurrentCore(5, (16, 16, 16), 1, 0.9, 1.0, "snntorch", readout="li")
+    with torch.no_grad():
+        for layer in loop.layers:
+            layer.weight.mul_(3.0)
+    fused = SpikingRecurrentCore(5, (16, 16, 16), 1, 0.9, 1.0, "fused", readout="li")
+    fused.load_state_dict(loop.state_dict())
+    x = torch.randn(40, 3, 5, generator=torch.Generator().manual_seed(1)) * 2
+    starts = torch.zeros(40, 3)
+    starts[0], starts[17, 1] = 1.0, 1.0
+    state = (torch.rand(4, 3, 16), torch.zeros(4, 3, 16))  # 3 layers + the integrator's slot
+    record = []
+    ours, _ = loop(x, state, starts, record=record)
+    r = state[0][3]
+    for t in range(40):
+        r = 0.8 * (r * (1 - starts[t]).unsqueeze(-1)) + 0.2 * record[t][0][2]
+        assert torch.allclose(ours[t], r, atol=1e-6), t
+    assert 0.05 < float(torch.stack([rec[0][2] for rec in record]).mean()) < 0.95
+    theirs, (h, c) = fused(x, state, starts)
+    assert torch.equal(ours, theirs) and h.shape == (4, 3, 16) and not c[3].any()
+    ours.sum().backward()
+    theirs.sum().backward()
+    for mine, reference in zip(fused.parameters(), loop.parameters()):
+        assert float((mine.grad - reference.grad).abs().max()) <= \
+            1e-5 * float(reference.grad.abs().max())
+
+
+def _pendulum_policy(path, readout: str = "rate"):
     """A small untrained stateful policy on Pendulum-v1, saved as `snncompile train` saves
     it (its task record inside), weights scaled so that its layers spike."""
     from sb3_contrib import RecurrentPPO
@@ -117,16 +148,57 @@ def pendulum_zip(tmp_path_factory):
 
     task = parse_task("Pendulum-v1")
     env = make_vec_env(lambda: UnitActions(make_env(task)), n_envs=2, seed=0)
-    _, kwargs = policy_spec("stateful-snn", 1)
+    _, kwargs = policy_spec("stateful-snn", 1, readout=readout)
     model = RecurrentPPO(StatefulSpikingPolicy, env, n_steps=16, batch_size=16, seed=0,
                          device="cpu", policy_kwargs=dict(kwargs, hidden=[32, 32, 32]))
     with torch.no_grad():
         for layer in model.policy.lstm_actor.layers:
             layer.weight.mul_(3.0)
         model.policy.action_net.weight.mul_(100.0)  # SB3 starts it at gain 0.01
-    path = tmp_path_factory.mktemp("stateful") / "policy.zip"
     _save_atomically(model, path, {"task": describe(task)})
     return path
+
+
+@pytest.fixture(scope="module")
+def pendulum_zip(tmp_path_factory):
+    return _pendulum_policy(tmp_path_factory.mktemp("stateful") / "policy.zip")
+
+
+@pytest.fixture(scope="module")
+def pendulum_li_zip(tmp_path_factory):
+    return _pendulum_policy(tmp_path_factory.mktemp("stateful_li") / "policy.zip", "li")
+
+
+def test_an_li_readout_lowers_to_an_integrator_that_acts_as_the_torch_policy(pendulum_li_zip):
+    from snncompile.flight.evaluate import RecurrentTorchController, load_sb3_policy
+    from snncompile.ir import ops
+    from snncompile.task import parse_task
+
+    graph = api.load_graph(str(pendulum_li_zip))
+    li = graph.op("li")
+    assert isinstance(li, ops.LI) and li.beta == float(np.float32(0.8))
+    assert graph.inputs("li") == ["fc_li"] and graph.inputs("head") == ["li"]
+    obs = np.random.default_rng(3).uniform(-1, 1, (4, 60, 3)) * [1, 1, 8]
+    ours = backends.run("numpy-f32", graph, obs).outputs
+    torch_policy = RecurrentTorchController(load_sb3_policy(pendulum_li_zip,
+                                                            parse_task("Pendulum-v1")))
+    theirs = np.stack([torch_policy(obs[:, t]) for t in range(60)], axis=1)
+    assert np.abs(ours).max() > 0.1
+    assert np.mean(np.abs(ours - theirs) < 1e-4) > 0.98
+
+
+@pytest.mark.parametrize("target, backend", [("cortex-m7", "c"), ("loihi2", "loihi")])
+def test_a_compiled_li_policy_runs_bit_for_bit_on_numpy_int_and_the_target(
+        pendulum_li_zip, target, backend):
+    """The integrator on the host (chip) or the MCU: IntLI, its membrane dequantized into the
+    float32 head; streams of 50 steps, and the float graph within the quantization's reach."""
+    graph = api.load_graph(str(pendulum_li_zip))
+    compiled, _ = api.compile_graph(graph, target, np.random.default_rng(4).uniform(
+        -1, 1, (8, 50, 3)) * [1, 1, 8])
+    obs = np.random.default_rng(5).uniform(-1, 1, (3, 50, 3)) * [1, 1, 8]
+    reference = backends.run("numpy-int", compiled, obs).outputs
+    assert np.array_equal(backends.run(backend, compiled, obs).outputs, reference)
+    assert np.mean(np.abs(reference - backends.run("numpy", graph, obs).outputs) < 0.05) > 0.5
 
 
 def test_a_stateful_policy_lowers_to_a_stream_graph_that_acts_as_the_torch_policy(pendulum_zip):

@@ -152,9 +152,15 @@ class _Emitter:
         n, src = _c_name(node), self.value(self.g.source(node))
         self.unit.data += [_array("float", f"w_{n}", op.weight), _array("float", f"b_{n}", op.bias)]
         self.declare(node, "float")
-        group.append(f"    for (int i = 0; i < {op.size}; i++)\n"
-                     f"        {self.value(node)}[i] = snn_dense_float32({src}, w_{n}[i], b_{n}[i],"
-                     f" {op.input_size});\n")
+        loop = (f"    for (int i = 0; i < {op.size}; i++)\n"
+                f"        {self.value(node)}[i] = snn_dense_float32(x_{n}, w_{n}[i], b_{n}[i],"
+                f" {op.input_size});\n")
+        if self.types.get(self.g.source(node)) != "double":  # the observation: float already
+            return group.append(loop.replace(f"x_{n},", f"{src},"))
+        # dequantized values (double) rounded to float first, as fixedpoint.dense_float32 does
+        group.append(f"    {{\n        float x_{n}[{op.input_size}];\n"
+                     f"        for (int j = 0; j < {op.input_size}; j++) "
+                     f"x_{n}[j] = (float){src}[j];\n{_indent(loop)}    }}\n")
 
     def quantize(self, node: str, op: ops.Quantize, group: list) -> None:
         n, src = _c_name(node), self.value(self.g.source(node))
@@ -392,6 +398,21 @@ class _Emitter:
             f"    head_{n} = (head_{n} + 1) % {keep};\n"
             f"    if (filled_{n} < {keep}) filled_{n}++;\n")
 
+    def integrator(self, node: str, op, group: list) -> None:
+        """LI / IntLI: the value array is the membrane (carried, zeroed by _reset), v = beta v
+        + I in float32 or fixedpoint.li_step in integers."""
+        integer = op.traits.integer
+        if integer and op.v_bits > 32:
+            raise SnnCompileError(f"{self.g.line(node)}: the C emitter keeps states in 32 bits; "
+                                  "this integrator needs wider ones")
+        self.declare(node, "int32_t" if integer else "float")
+        value = self.value(node)
+        self.unit.reset.append(f"    memset({value}, 0, sizeof {value});\n")
+        call = f"snn_li_step32({value}[i], {self._input_terms(node, '(int64_t)')}, {op.decay}, " \
+            f"{op.v_bits})" if integer else f"snn_li_float({value}[i], " \
+            f"{self._input_terms(node)}, {_float_literal(op.beta, True)})"
+        group.append(f"    for (int i = 0; i < {op.size}; i++)\n        {value}[i] = {call};\n")
+
     # ---- float ops (float32, fixed order, no FMA: numpy-f32-seq) ----
     def dense(self, node: str, op: ops.Dense, group: list) -> None:
         source = self.g.input_edges(node)[0]
@@ -547,6 +568,7 @@ EMITTERS = {ops.Dense: _Emitter.dense, ops.ReLU: _Emitter.relu,
             ops.RateReadout: _Emitter.float_readout,
             ops.HostDense: _Emitter.host_dense, ops.Quantize: _Emitter.quantize,
             ops.IntDense: _Emitter.int_dense, ops.IntRateReadout: _Emitter.readout,
+            ops.LI: _Emitter.integrator, ops.IntLI: _Emitter.integrator,
             **{kind.float_op: _Emitter.float_neurons for kind in KINDS.values()},
             **{kind.int_op: _Emitter.neurons for kind in KINDS.values()},
             ops.Dequantize: _Emitter.dequantize, ops.Int8Quantize: _Emitter.int8_quantize,

@@ -123,6 +123,9 @@ def _require_chip_graph(graph: Graph) -> None:
         if not op.traits.integer and not op.traits.role:
             refuse(graph, name, "a float op: Lava's fixed-point processes run integer graphs "
                                 "(compile with --target loihi1 or loihi2)")
+    for name in graph.nodes_where(lambda op: isinstance(op, ops.IntLI)):
+        refuse(graph, name, "a leaky integrator: snncompile's chip model runs it on the host; "
+                            "the Lava export has no process for it (its LIF processes spike)")
     if not graph.neuron_nodes():
         raise LavaExportError("cannot export to Lava: the graph has no neuron layers")
 

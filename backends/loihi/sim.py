@@ -61,6 +61,18 @@ def _on_chip_spike_edge(graph: Graph, edge) -> bool:
         graph.op(c).traits.neurons for c in graph.consumers(edge.target))
 
 
+def _feeds_neurons(graph: Graph, name: str) -> bool:
+    return any(graph.op(c).traits.neurons for c in graph.consumers(name))
+
+
+def host_read_layers(graph: Graph) -> list[str]:
+    """The neuron layers whose spikes the host reads at every timestep (a graph without rate
+    readouts): those feeding the output or a host op (e.g. the synapses of a leaky
+    integrator)."""
+    return [n for n in graph.neuron_nodes()
+            if any(not _feeds_neurons(graph, c) for c in graph.consumers(n))]
+
+
 def _depth(graph: Graph) -> int:
     """Neuron layers on the longest feed-forward path (delay-0 edges)."""
     depth = {}
@@ -83,9 +95,15 @@ def _head(op, xs, state):
     return fx.int_dense(xs[0], state["weight_t"], op.bias, op.shift, op.current_bits)[0]
 
 
+def _integrator(op: ops.IntLI, xs, state):
+    """A leaky integrator on the host, fed by the spikes the chip sends it every timestep."""
+    state["v"] = fx.li_step(state["v"], fx.sum_inputs(xs), op.decay, op.v_bits)[0]
+    return state["v"]
+
+
 HOST_OPS = {ops.Input: lambda op, xs, state: xs[0], ops.HostDense: _host_dense,
             ops.Quantize: _quantize, ops.IntDense: _head,
-            ops.IntRateReadout: lambda op, xs, state: state["sum"],
+            ops.IntRateReadout: lambda op, xs, state: state["sum"], ops.IntLI: _integrator,
             ops.Dequantize: lambda op, xs, state: fx.dequantize(xs[0], op.scale),
             ops.Output: lambda op, xs, state: xs[0]}
 
@@ -123,9 +141,11 @@ class Simulator(Executor):
         self.timesteps = self.cycles + extra
         self.readout_from = extra  # the readout counts timesteps readout_from .. timesteps - 1
         super().__init__(self.graph)  # the plan and input edges of the graph as simulated
-        # the cycle group's synapses and compartments; an output reading a layer's spikes
-        # every timestep (a network without a rate readout) is the host's
-        self.on_chip = {n for n in self.plan.cycle if type(self.graph.op(n)) in CHIP_OPS}
+        # the cycle group's synapses into compartments and the compartments; an output reading
+        # a layer's spikes every timestep (a network without a rate readout), or synapses into
+        # a leaky integrator (IntLI: no compartment of the chip's kinds), are the host's
+        self.on_chip = {n for n in self.plan.cycle if type(self.graph.op(n)) in CHIP_OPS and
+                        (self.graph.op(n).traits.neurons or _feeds_neurons(self.graph, n))}
         self.timing, self.window = timing, window
         # Loihi does a spike's synaptic work in the timestep it is sent (SANA-FE models it so):
         # in hardware timing a spike sent in the last timestep still costs its synaptic ops
@@ -416,7 +436,7 @@ class _Step(Run):
         injected = [n for n in held if any(g.op(c).traits.neurons for c in g.consumers(n))]
         read = sim.chip.output_cores or sim.plan.readouts
         reads = sum(g.op(r).size for r in read) if read else \
-            g.op(g.output_node()).size * self.timesteps
+            sum(g.op(n).size for n in host_read_layers(g)) * self.timesteps
         # a bias is written once per step; synaptic input (step_bits) is sent every timestep
         writes = sum(g.op(n).size * (self.timesteps if getattr(g.op(n), "step_bits", 0) else 1)
                      for n in injected)

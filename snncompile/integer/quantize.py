@@ -228,6 +228,11 @@ class _Builder:
         source = self.src.op(self.src.input_edges(fc)[0].source)
         if source.traits.readout:
             return self.readout_head(fc, op)
+        if isinstance(source, ops.LI):
+            return self.integrator_head(fc, op)
+        consumers = self.src.consumers(fc)
+        if len(consumers) == 1 and isinstance(self.src.op(consumers[0]), ops.LI):
+            return self.integrator_synapses(fc, op, consumers[0], source)
         neuron = self.neuron_of(fc)
         port = self.src.inputs(neuron).index(fc)
         if fc in self.plan.held:
@@ -318,6 +323,54 @@ class _Builder:
                     threshold_rel_error=float(np.abs(thr / self.scale[name] - op.threshold).max()
                                               / op.threshold), **kind_figures)
 
+    def integrator_synapses(self, fc: str, op, integrator: str, source) -> None:
+        """Spikes into a leaky integrator: integer weights shifted left as far as the
+        integrator's bound (every input spiking every cycle: sum |w| / (1 - beta)) leaves
+        headroom in v_bits, 16 bits at most (the integrator keeps that much resolution)."""
+        if source.traits.emits != "spikes" or self.src.input_edges(fc)[0].delay or \
+                self.src.inputs(integrator) != [fc]:
+            _fail(fc, "integer targets take a leaky integrator (LI) fed by one Dense of a "
+                      "spiking layer, without delay")
+        p, beta = self.profile, self.src.op(integrator).beta
+        w_scale = _weight_scale(fc, op.weight, p)
+        w_int, clipped = _int_weights(fc, op.weight, w_scale, p)
+        bias = fx.round_to_int(op.bias * w_scale)
+        d = fx.decay_constant(beta)
+        row_sum = np.abs(w_int.astype(np.int64)).sum(axis=1) + np.abs(bias)
+        gain = 1.0 / (1.0 - fx.effective_beta(d)) if d else float("inf")
+        bound = float(row_sum.max()) * gain
+        if not np.isfinite(bound):
+            _fail(integrator, "an integer integrator (beta = 1) has no bound on its membrane; "
+                              "integer targets take LI with beta < 1")
+        amount = int(min(16, np.floor(np.log2((1 << (p.v_bits - 2)) / max(bound, 1.0)))))
+        if amount < 0:
+            _fail(integrator, f"its membrane can reach {bound:.0f} weight units, beyond "
+                              f"{p.v_bits} bits")
+        self.scale[integrator] = w_scale * (1 << amount)
+        self.emit(fc, ops.IntDense(w_int, bias, amount, p.current_bits))
+        self.report(fc, "synapses", **_weight_figures(w_scale, w_int, clipped, p),
+                    bias_max_error=float(np.abs(bias / w_scale - op.bias).max()),
+                    integrator_shift=amount)
+
+    def integrator(self, name: str, op: ops.LI) -> None:
+        """IntLI on the membrane units of its synapses, then its value back to real units (the
+        host reads it: a Dense head or the output)."""
+        if name not in self.scale:
+            _fail(name, "integer targets take a leaky integrator (LI) fed by a Dense of spikes")
+        d, p = fx.decay_constant(op.beta), self.profile
+        node = self.emit(name, ops.IntLI(op.size, d, p.v_bits))
+        self.out.add(f"{name}_value", ops.Dequantize(1.0 / self.scale[name]), node)
+        self.renamed[name] = f"{name}_value"
+        self.report(name, "integrator", decay=d, beta=op.beta, beta_effective=fx.effective_beta(d),
+                    beta_error=abs(fx.effective_beta(d) - op.beta), computed_on="host")
+
+    def integrator_head(self, head: str, op) -> None:
+        """A Dense of a leaky integrator's (dequantized) membranes: float32 on the host or the
+        MCU's FPU, as the layer-1 current."""
+        self.emit(head, ops.HostDense(op.weight.astype(np.float32), op.bias.astype(np.float32)))
+        self.report(head, "readout", computed_on="host", head="float32 of the integrator's "
+                                                              "membranes")
+
     def readout_head(self, head: str, op) -> None:
         p, cycles = self.profile, self.src.cycles
         w_scale = _weight_scale(head, op.weight, p)
@@ -349,6 +402,7 @@ class _Builder:
 
 BUILDERS = {ops.Input: _Builder.copy, ops.Dense: _Builder.dense,
             ops.RateReadout: _Builder.readout, ops.Output: _Builder.copy,
+            ops.LI: _Builder.integrator,
             **{kind.float_op: _Builder.neurons for kind in KINDS.values()}}
 
 
@@ -390,7 +444,7 @@ def quantize(graph: Graph, profile: TargetProfile, calibration: np.ndarray,
         if type(graph.op(name)) not in BUILDERS:
             raise QuantizationError(f"node {name!r} ({type(graph.op(name)).__name__}) has no "
                                     f"integer form on {profile.name}, which takes spiking "
-                                    f"graphs (Dense, {_neuron_op_names()}, RateReadout); ANNs "
+                                    f"graphs (Dense, {_neuron_op_names()}, LI, RateReadout); ANNs "
                                     "compile "
                                     "for cortex-m7 (int8), cortex-m7-float or float")
     _check_kinds(graph, profile)

@@ -188,6 +188,13 @@ def floor_lif_step(v, prev_spikes, current, d: int, threshold, reset: str, v_bit
     return v_new, (v_new > threshold).astype(np.int64), saturated
 
 
+def li_step(v, current, d: int, v_bits: int):
+    """One cycle of the integer leaky integrator (no threshold, no reset):
+    v = saturate(decay(v, d) + current, v_bits). Returns (v, number of saturated membranes)."""
+    raw = decay(v, d) + current
+    return saturate(raw, v_bits), saturation_count(raw, v_bits)
+
+
 def accumulate_counts(counts: np.ndarray, spikes: np.ndarray) -> np.ndarray:
     """The IntRateReadout's per-cycle update: n += s (int64; n <= C never overflows)."""
     return np.asarray(counts, dtype=np.int64) + spikes

@@ -5,16 +5,19 @@ nir/ir/neuron.py):
     LIF:     tau dv/dt = (v_leak - v) + r I;  spike when v > v_threshold, then v <- v_reset
     IF:      dv/dt = r I;  spike and reset as LIF
     CubaLIF: tau_syn dI/dt = -I + w_in S;  tau_mem dv/dt = (v_leak - v) + r I;  as LIF
+    LI:      tau dv/dt = (v_leak - v) + r I;  no spikes: the value is v
+    I:       dv/dt = r I  (the integrator);  no spikes
 Each framework discretizes them its own way. A Convention says, with its source, how: the
 time step it assumes, the integrator, how it applies r and w_in, and whether the network runs
 one timestep per input (a stream) or is rate-decoded over C cycles with held input
 (snnTorch's policies). One timestep of the file is one cycle of the graph.
 
 The discrete forms below are exactly snncompile's LIF and CubaLIF ops
-(v[t] = beta v[t-1] + I[t]; CubaLIF: i[t] = alpha i[t-1] + I[t], v[t] = beta v[t-1] + i[t])
+(v[t] = beta v[t-1] + I[t]; CubaLIF: i[t] = alpha i[t-1] + I[t], v[t] = beta v[t-1] + i[t];
+LI and I: ops.LI, v[t] = beta v[t-1] + I[t], beta = 1 for I)
 with a per-neuron input gain g folded into the weights that feed the neuron (I = g W x):
 - "euler" (NIR's reference implementations, Norse's LIFBox): beta = 1 - dt/tau,
-  g = r dt/tau; IF: beta = 1, g = r dt.
+  g = r dt/tau; IF and I: beta = 1, g = r dt.
 - "exact" (the exact solution for an input held over the step): beta = exp(-dt/tau),
   g = r (1 - exp(-dt/tau)); IF as euler.
 A reset to v_reset = 0 is snncompile's reset "zero" ("immediate" for LIF: the membrane of a
@@ -48,6 +51,8 @@ class Convention:
     # step), not the weights of the previous step's spikes (nirtorch's GraphExecutor)
     loop_reads_previous_output: bool = False
     resets_to_zero: bool = False  # the reset ignores the file's v_reset (Norse's from_nir)
+    imports_integrators: bool = True  # the framework reads NIR's LI and I
+    integrators_note: str = ""  # where it says it does not
 
 
 NIR = Convention(
@@ -60,12 +65,16 @@ NORSE = Convention(
     "IAFCell; a CubaLIF as w_in x -> LIBox synapse -> r I -> LIFBox, reset_value)",
     dt=1e-3, discretization="euler", lif_uses_r=False, if_uses_dt=False, cuba_current="updated",
     stream=True, dt_note="Norse's from_nir default; the NIR paper's files use 1e-4",
-    loop_reads_previous_output=True, resets_to_zero=True)
+    loop_reads_previous_output=True, resets_to_zero=True, imports_integrators=False,
+    integrators_note="norse/torch/utils/import_nir.py converts Affine, Conv2d, Flatten, "
+    "Linear, IF, CubaLIF, LIF and SumPool2d only")
 SNNTORCH = Convention(
     name="snntorch", source="snnTorch's export_to_nir (dt = 1e-4, tau = dt / (1 - beta), "
     "r = tau / dt) read with snnTorch Leaky's defaults", dt=1e-4, discretization="euler",
     lif_uses_r=True, if_uses_dt=False, cuba_current="updated", stream=False,
-    dt_note="snnTorch's export time step")
+    dt_note="snnTorch's export time step", imports_integrators=False,
+    integrators_note="snntorch/import_nir.py converts Affine, Linear, Conv2d, Flatten, "
+    "AvgPool2d, IF, LIF and CubaLIF; its export_nir writes no LI")
 CONVENTIONS = {c.name: c for c in (NIR, NORSE, SNNTORCH)}
 
 

@@ -54,8 +54,20 @@ def _neuron_exporter(kind, nir):
 
 
 def _neuron_types(nir) -> tuple:
-    """The NIR classes some neuron kind imports."""
-    return tuple(getattr(nir, cls) for kind in KINDS.values() for cls, _ in kind.nir_import)
+    """The NIR classes with state: those some neuron kind imports, and the integrators (LI,
+    I) that import as ops.LI."""
+    return tuple(getattr(nir, cls) for kind in KINDS.values() for cls, _ in kind.nir_import) \
+        + (nir.LI, nir.I)
+
+
+def _li_to_nir(op: ops.LI, meta: dict, nir):
+    """LI in snnTorch's dt and tau convention, as the LIF (r = tau / dt: v = beta v + I under
+    forward Euler); beta = 1 is NIR's integrator I (r = 1 / dt)."""
+    n = op.size
+    if op.beta >= 1.0:
+        return nir.I(r=np.full(n, 1.0 / NIR_DT), **meta)
+    tau = _tau(op.beta)
+    return nir.LI(tau=np.full(n, tau), r=np.full(n, tau / NIR_DT), v_leak=np.zeros(n), **meta)
 
 
 def _nir_exporters():
@@ -69,6 +81,7 @@ def _nir_exporters():
            if kind.nir_export is not None},
         # plain readers see an identity scale of the spikes
         ops.RateReadout: lambda op, m: nir.Scale(scale=np.ones(op.size), **m),
+        ops.LI: lambda op, m: _li_to_nir(op, m, nir),
     }
 
 
@@ -164,7 +177,29 @@ class _Importer:
                 nir.Linear: lambda n, node: ops.Dense(np.asarray(node.weight), np.zeros(
                     node.weight.shape[0], dtype=np.asarray(node.weight).dtype)),
                 **{getattr(nir, cls): self._neuron_importer(convert)
-                   for kind in KINDS.values() for cls, convert in kind.nir_import}}
+                   for kind in KINDS.values() for cls, convert in kind.nir_import},
+                nir.LI: self.integrator, nir.I: self.integrator}
+
+    def integrator(self, name: str, node) -> ops.LI:
+        """NIR's LI (tau dv/dt = (v_leak - v) + r I) or I (dv/dt = r I) as ops.LI: beta and
+        the input gain g (folded into the Dense before it) by the convention's integration;
+        the node's value is its membrane."""
+        kind = type(node).__name__
+        conv = self.convention
+        if not conv.stream or not conv.imports_integrators:
+            self.refuse(name, f"({kind}): {conv.name}'s NIR import has no leaky integrator "
+                              f"({conv.integrators_note}); --convention nir reads it as NIR "
+                              "defines it")
+        size = int(np.size(node.r))
+        r = _array(node.r, size)
+        if kind == "I":  # v[t] = v[t-1] + r dt I[t] in either integration
+            self.gains[name] = r * self.dt
+            return ops.LI(size, 1.0)
+        self.no_leak(name, node)
+        tau = self.time_constant(name, "tau", node.tau, size)
+        self.gains[name] = conventions.input_gain(tau, r, self.dt, self.discretization)
+        return ops.LI(size, self.uniform(name, "tau", conventions.leak(tau, self.dt,
+                                                                        self.discretization)))
 
     def _neuron_importer(self, convert):
         """A neuron kind's import (neurons.py), handed this importer's convention."""

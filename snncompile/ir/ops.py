@@ -35,9 +35,11 @@ from snncompile.ir.op_base import (  # noqa: F401  (re-exported: consumers read 
     OpError,
     Traits,
     _brief,
+    _check_decay,
     _check_matrix,
     _check_positive_int,
     _check_size,
+    _check_unit_interval,
     _check_vector,
     _fail,
     _fmt,
@@ -93,6 +95,26 @@ class RateReadout(_Sized):
 
 
 @dataclass(frozen=True, eq=False)
+class LI(_Sized):
+    """Leaky integrator, per neuron, no threshold and no reset (NIR's LI and, with beta = 1,
+    its I / Integrator):
+
+    I[t] = sum of the node's inputs, in input order
+    v[t] = beta v[t-1] + I[t];  y[t] = v[t]  (the membrane is the value the node emits)
+    v[-1] = 0 where the run starts (every control step of a held graph; once for a stream).
+    NIR's LI, tau dv/dt = (v_leak - v) + r I, is this with forward Euler and v_leak = 0: beta =
+    1 - dt / tau, and the input gain r dt / tau folded into the Dense before it."""
+
+    size: int
+    beta: float
+    traits = Traits(timing="cycle", inputs="many", state=("v",))
+
+    def __post_init__(self):
+        _check_size(self)
+        _check_unit_interval(self, "beta")
+
+
+@dataclass(frozen=True, eq=False)
 class Output(_Sized):
     """The graph's result: y = x (named by the node, e.g. "action" or "value")."""
 
@@ -108,8 +130,9 @@ class Output(_Sized):
 
 @dataclass(frozen=True, eq=False)
 class HostDense(_Matrix):
-    """y = b + sum_j W[:, j] x[j] in float32, summed in index order j = 0, 1, ... with no fused
-    multiply-add: the float observation's layer-1 current as a host or MCU FPU computes it."""
+    """y = b + sum_j W[:, j] x[j] in float32 (x rounded to float32 first), summed in index
+    order j = 0, 1, ... with no fused multiply-add: a layer a host or MCU FPU computes, e.g.
+    the float observation's layer-1 current, or a head on a leaky integrator's membranes."""
 
     weight: np.ndarray
     bias: np.ndarray
@@ -168,6 +191,25 @@ class IntDense(_Matrix):
         if not isinstance(self.shift, (int, np.integer)) or abs(self.shift) > 31:
             _fail(self, f"shift must be an integer in [-31, 31], got {self.shift!r}")
         _check_positive_int(self, "current_bits")
+
+
+@dataclass(frozen=True, eq=False)
+class IntLI(_Sized):
+    """Integer leaky integrator (LI's integer form), per neuron:
+
+    I[t] = sum of the node's inputs (int64)
+    v[t] = saturate(decay(v[t-1], d) + I[t], v_bits);  y[t] = v[t]
+    decay as in IntLIF (d = 0: an integrator); fixedpoint.li_step."""
+
+    size: int
+    decay: int
+    v_bits: int
+    traits = Traits(timing="cycle", inputs="many", state=("v",), integer=True)
+
+    def __post_init__(self):
+        _check_size(self)
+        _check_decay(self, "decay")
+        _check_positive_int(self, "v_bits", 32)
 
 
 @dataclass(frozen=True, eq=False)
@@ -309,17 +351,20 @@ class Int8Dequantize(_Vector):
         _check_scales(self)
 
 
-OP_CLASSES = (Input, Dense, ReLU, *FLOAT_NEURON_OPS, RateReadout, Output, HostDense, Quantize,
-              IntDense, *INT_NEURON_OPS, IntRateReadout, Dequantize, Int8Quantize, Int8Dense,
-              Int8Dequantize)
+OP_CLASSES = (Input, Dense, ReLU, *FLOAT_NEURON_OPS, LI, RateReadout, Output, HostDense,
+              Quantize, IntDense, *INT_NEURON_OPS, IntLI, IntRateReadout, Dequantize,
+              Int8Quantize, Int8Dense, Int8Dequantize)
 OP_TYPES = {cls.__name__: cls for cls in OP_CLASSES}
 
 
 def state_widths(op) -> dict[str, int | None]:
     """Bits of each state variable (None: float). A neuron's are its kind's (neurons.py);
-    spike-count sums need ceil(log2(C + 1)) bits and are given 32."""
+    spike-count sums need ceil(log2(C + 1)) bits and are given 32; an IntLI's membrane its
+    v_bits."""
     if op.traits.neurons:
         return kind_of(op).state_widths(op)
+    if isinstance(op, IntLI):
+        return {"v": op.v_bits}
     return {name: 32 if op.traits.integer else None for name in op.traits.state}
 
 

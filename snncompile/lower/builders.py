@@ -31,14 +31,24 @@ def _dense(weight, bias) -> ops.Dense:
     return ops.Dense(np.ascontiguousarray(weight), np.ascontiguousarray(bias))
 
 
-def spiking_mlp(layers, head, lif: dict, attrs: dict, output: str) -> Graph:
-    """Input -> (Dense -> LIF) x len(layers) -> RateReadout -> Dense head -> Output."""
+def spiking_mlp(layers, head, lif: dict, attrs: dict, output: str,
+                integrator_beta: float | None = None) -> Graph:
+    """Input -> (Dense -> LIF) x len(layers) -> RateReadout -> Dense head -> Output; with
+    `integrator_beta` b, the readout is a leaky integrator of the last layer's spikes instead,
+    r = b r + (1 - b) s: a diagonal Dense of 1 - b -> LI(b) (the stateful actor's "li")."""
     graph = Graph(attrs)
     prev = graph.add("obs", ops.Input(int(layers[0][0].shape[1])))
     for i, (w, b) in enumerate(layers, start=1):
         prev = graph.add(f"fc{i}", _dense(w, b), prev)
         prev = graph.add(f"lif{i}", ops.LIF(int(w.shape[0]), **lif), prev)
-    prev = graph.add("rate", ops.RateReadout(int(layers[-1][0].shape[0])), prev)
+    width = int(layers[-1][0].shape[0])
+    if integrator_beta is None:
+        prev = graph.add("rate", ops.RateReadout(width), prev)
+    else:  # 1 - b rounded to float32 once, as the torch actor's Python scalar is
+        gain = np.float32(1.0 - integrator_beta)
+        prev = graph.add("fc_li", _dense(np.eye(width, dtype=np.float32) * gain,
+                                         np.zeros(width, np.float32)), prev)
+        prev = graph.add("li", ops.LI(width, float(np.float32(integrator_beta))), prev)
     prev = graph.add("head", _dense(*head), prev)
     graph.add(output, ops.Output(int(head[0].shape[0])), prev)
     return verify(graph)

@@ -146,8 +146,9 @@ def lower_sb3_zip(path: str | Path, network: str = "actor"):
 def _stateful_actor(path: Path, state: dict, kwargs: dict, network: str, head, source: dict,
                     record: dict | None):
     """A stateful policy's actor (training/policies/stateful.py) as a stream graph: the same
-    Dense -> LIF stack and rate head, run `cycles` per control step on the state the previous
-    step left (attrs "stream"), zeroed when an episode starts."""
+    Dense -> LIF stack and its head (on the rate, or on the leaky integrator of readout "li"),
+    run `cycles` per control step on the state the previous step left (attrs "stream"), zeroed
+    when an episode starts."""
     if network != "actor":
         raise SnnCompileError(f"{path}: a stateful policy's critic is a tanh MLP used in training "
                               "only; lower its actor")
@@ -161,7 +162,12 @@ def _stateful_actor(path: Path, state: dict, kwargs: dict, network: str, head, s
            "reset": "subtract", "reset_timing": "delayed"}
     attrs = policy_attrs(kwargs["cycles"], layers[0][0].shape[1], head[0].shape[0], source)
     attrs = dict(_task_layout(attrs, record), stream=True)
-    return spiking_mlp(layers, head, lif, attrs, "action")
+    readout = kwargs.get("readout", "rate")
+    if readout not in ("rate", "li"):
+        raise SnnCompileError(f"{path}: readout {readout!r} is not one a stateful actor has "
+                              "(rate, li)")
+    beta = float(kwargs.get("readout_beta", 0.8)) if readout == "li" else None
+    return spiking_mlp(layers, head, lif, attrs, "action", integrator_beta=beta)
 
 
 def _task_layout(attrs: dict, record: dict | None) -> dict:

@@ -34,6 +34,10 @@ CHECKPOINT_SECONDS = 600.0  # also by wall time: a killed slow run loses at most
 # A stateful network's membranes carry from step to step: beta 0.9 forgets in ~10 steps, where the
 # paper's 0.999 (membranes zeroed every step) would integrate an episode's whole history.
 STATEFUL_BETA = 0.9
+# The stateful actor's LI readout (--readout li): r = 0.8 r + 0.2 s forgets in ~5 steps (on the
+# quadcopter from scratch, 1.5e6 steps: 0.8 reached -11.1, 0.9 -11.9, the rate readout -12.7).
+STATEFUL_READOUT_BETA = 0.8
+READOUTS = ("rate", "li")
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
@@ -119,15 +123,21 @@ def training_env(task: Task, settings: PPOSettings, seed: int, start: str = "pap
 POLICY_KINDS = ("snn", "stateful-snn", "ann")
 
 
-def policy_spec(kind: str, cycles: int, implementation: str = "fused"):
+def policy_spec(kind: str, cycles: int, implementation: str = "fused", readout: str = "rate"):
     """(policy class, policy_kwargs) for 'snn', 'stateful-snn' or 'ann'; kwargs are plain JSON
-    values."""
+    values. `readout` (stateful only): "rate" or "li" (training/policies/stateful.py)."""
+    if readout not in READOUTS or (readout != "rate" and kind != "stateful-snn"):
+        raise SnnCompileError(f"readout {readout!r}: a stateful SNN reads out by {READOUTS}; "
+                              "other policies by their rate")
     if kind == "stateful-snn":
         from snncompile.training.policies.stateful import StatefulSpikingPolicy
 
+        extra = dict(readout="li", readout_beta=STATEFUL_READOUT_BETA) if readout == "li" \
+            else {}
         return StatefulSpikingPolicy, dict(cycles=cycles, beta=STATEFUL_BETA, threshold=1.0,
                                            hidden=[64, 64, 64], stateful=True,
-                                           implementation=implementation, log_std_init=0.0)
+                                           implementation=implementation, log_std_init=0.0,
+                                           **extra)
     if kind == "snn":
         return SpikingActorCriticPolicy, dict(cycles=cycles, beta=0.999, threshold=1.0,
                                               hidden=[64, 64, 64], implementation=implementation,
@@ -139,10 +149,10 @@ def policy_spec(kind: str, cycles: int, implementation: str = "fused"):
 
 def make_model(kind: str, cycles: int, env, seed: int, settings: PPOSettings,
                implementation: str = "fused", tensorboard_log: str | None = None,
-               algorithm=PPO) -> PPO:
+               algorithm=PPO, readout: str = "rate") -> PPO:
     """A fresh PPO (or `algorithm`, a PPO subclass; sb3-contrib's RecurrentPPO for stateful
     policies) model on env with the paper's settings."""
-    policy, kwargs = policy_spec(kind, cycles, implementation)
+    policy, kwargs = policy_spec(kind, cycles, implementation, readout)
     if kind == "stateful-snn":
         from sb3_contrib import RecurrentPPO as algorithm
     ppo_args = {k: v for k, v in asdict(settings).items() if k != "n_envs"}
@@ -301,12 +311,13 @@ def save_checkpoint(model: PPO, out: Path, best_reward: float, run: dict) -> Non
 def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0,
           resume: bool = False, implementation: str = "fused", settings=PPOSettings(),
           start: str = "paper", energy: EnergyOptions = EnergyOptions(),
-          task: Task = QUAD) -> PPO:
+          task: Task = QUAD, readout: str = "rate") -> PPO:
     """Train (or resume) a policy until `timesteps` total env steps; returns the model.
 
     Domain randomization is on (paper Sec. 2.6); `start` picks the episode start mode;
     `energy` adds the energy term (SNN only) and may start from a policy's parameters; `task`:
-    the env (its PPO settings come in `settings`, see ppo_settings)."""
+    the env (its PPO settings come in `settings`, see ppo_settings); `readout`: a stateful
+    SNN's, "rate" or "li"."""
     out = Path(out)
     if energy.weight and kind != "snn":
         raise SnnCompileError("--energy-weight applies to spiking policies (--policy snn)")
@@ -314,7 +325,10 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     if energy.init and not resume:
         check_init(energy.init, kind, cycles, (description["obs_size"],
                                                description["action_size"]))
+    policy_spec(kind, cycles, implementation, readout)  # a readout the kind has not: refused
     run = {"policy": kind, "cycles": cycles if kind != "ann" else None, "start": start}
+    if readout != "rate":  # (recorded only where it is not the default: older runs resume)
+        run["readout"] = readout
     if energy.weight or energy.init:
         run.update(energy.as_run())
     if not task.is_quad:  # quadcopter runs keep the keys they resumed with before tasks
@@ -411,7 +425,7 @@ def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path
             raise SnnCompileError(f"{last} exists: pass --resume to continue, or choose a new "
                                   "--out")
         model = make_model(kind, cycles, env, seed, settings, implementation,
-                           algorithm=algorithm)
+                           algorithm=algorithm, readout=run.get("readout", "rate"))
         if energy.init:
             model = _initialized(model, energy.init, kind, cycles)
         best = float("-inf")

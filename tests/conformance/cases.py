@@ -305,9 +305,61 @@ HARDWARE_CASES = {
                    {"lif1": [48, 32, 32, 32], "lif": [0, 100, 60, 130]}, True),
 }
 
+def _float_integrator(cycles: int) -> Graph:
+    """x -> fc (w = 1) -> lif (beta 1/2, subtract) -> fc_li (w = 1/2) -> LI (beta 1/2) -> y."""
+    graph = Graph({"cycles": cycles})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.Dense(np.ones((1, 1)), np.zeros(1)), "x")
+    graph.add("lif", ops.LIF(1, reset="subtract", **BETA_HALF), "fc")
+    graph.add("fc_li", ops.Dense(np.full((1, 1), 0.5), np.zeros(1)), "lif")
+    graph.add("li", ops.LI(1, 0.5), "fc_li")
+    graph.add("y", ops.Output(1), "li")
+    return graph
+
+
+def _int_integrator(cycles: int, v_bits: int = 24) -> Graph:
+    """The integer twin: lif as int_lif_subtract, fc_li = shift(3 s, 2) = 12 s, IntLI halving
+    toward zero (d = 2048), the membrane read out x 1/4."""
+    graph = Graph({"cycles": cycles})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.HostDense(np.ones((1, 1), np.float32), np.zeros(1, np.float32)), "x")
+    graph.add("q", ops.Quantize(_one(64.0), 24), "fc")
+    graph.add("lif", ops.IntLIF(np.array([64]), 2048, "subtract", 24), "q")
+    graph.add("fc_li", ops.IntDense(np.full((1, 1), 3, np.int8), np.zeros(1, np.int64), 2, 32),
+              "lif")
+    graph.add("li", ops.IntLI(1, 2048, v_bits), "fc_li")
+    graph.add("value", ops.Dequantize(_one(0.25)), "li")
+    graph.add("y", ops.Output(1), "value")
+    return graph
+
+
+def _float_accumulator() -> Graph:
+    """x -> fc (w = 1) -> LI (beta 1: NIR's integrator I) -> y."""
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.Dense(np.ones((1, 1)), np.zeros(1)), "x")
+    graph.add("li", ops.LI(1, 1.0), "fc")
+    graph.add("y", ops.Output(1), "li")
+    return graph
+
+
+# Leaky integrators (LI: v = beta v + I, the value is v), by hand, x = 0.75 for 5 cycles:
+# lif (as lif_subtract_delayed) v = 0.75, 1.125 (spike), 0.3125, 0.90625, 1.203125 (spike);
+# li = 0, 0.5, 0.25, 0.125, 0.0625 + 0.5 = 0.5625. Integer: lif v = 48, 72 (spike), 20, 58,
+# 77 (spike); li = 0, 12, 6, 3, 1 + 12 = 13 -> x 1/4 = 3.25; with v_bits 4 (|v| <= 7):
+# 0, 7, 3, 1, 0 + 12 -> 7 -> 1.75.
+LI_CASES = [
+    Case("li_of_spikes", lambda: _float_integrator(5), (0.75,), (0.5625,),
+         {"lif": [0, 1, 0, 0, 1]}),
+    Case("int_li_of_spikes", lambda: _int_integrator(5), (0.75,), (3.25,),
+         {"lif": [0, 1, 0, 0, 1]}, {"lif": [48, 72, 20, 58, 77]}, True),
+    Case("int_li_saturates", lambda: _int_integrator(5, v_bits=4), (0.75,), (1.75,),
+         {"lif": [0, 1, 0, 0, 1]}, integer=True),
+]
+
 INT8_CASES = [Case("int8_ann", _int8_ann, (1.25, -0.8), (-1.5, 62.0), integer=True, int8=True)]
 
-CASES = FLOAT_CASES + INT_CASES + INT8_CASES
+CASES = FLOAT_CASES + INT_CASES + LI_CASES + INT8_CASES
 
 # Streams: `obs` is one input per control step (T, in), `outputs` one row per step; every
 # state carries from step to step, the readouts count each step afresh. By hand:
@@ -333,4 +385,13 @@ STREAM_CASES = [
         ops.IntLIF(np.array([40]), 4096, "subtract", 24), 1, recurrent=(127, 0)),
          ((1.25,), (0.0,), (0.0,), (0.0,)), ((1.0,), (1.0,), (1.0,), (1.0,)),
          {"lif": [1, 1, 1, 1]}, {"lif": [80, 87, 87, 87]}, True),
+    # the LI cases at C = 1, one input per step: the carried membranes are the held run's
+    # cycles (each step alone: 0 every step); the integrator sums 0.5, 0.25, -1
+    Case("stream_li_carried", lambda: _float_integrator(1), ((0.75,),) * 5,
+         ((0.0,), (0.5,), (0.25,), (0.125,), (0.5625,)), {"lif": [0, 1, 0, 0, 1]}),
+    Case("int_stream_li_carried", lambda: _int_integrator(1), ((0.75,),) * 5,
+         ((0.0,), (3.0,), (1.5,), (0.75,), (3.25,)), {"lif": [0, 1, 0, 0, 1]},
+         {"lif": [48, 72, 20, 58, 77]}, True),
+    Case("stream_integrator", _float_accumulator, ((0.5,), (0.25,), (-1.0,)),
+         ((0.5,), (0.75,), (-0.25,))),
 ]

@@ -143,6 +143,11 @@ static inline int snn_lif_step32(int32_t *v, int prev_spike, int64_t current, in
     return SNN_SPIKE(*v > thr);
 }
 
+/* fixedpoint.li_step for one neuron: the leaky integrator's next membrane */
+static inline int32_t snn_li_step32(int32_t v, int64_t current, int32_t d, int v_bits) {
+    return (int32_t)snn_saturate(snn_decay32(v, d) + current, v_bits);
+}
+
 /* fixedpoint.cuba_lif_step for one neuron */
 static inline int snn_cuba_lif_step32(int32_t *u, int32_t *v, int prev_spike, int64_t current,
                                       int32_t du, int32_t dv, int32_t thr, int reset,
@@ -521,6 +526,12 @@ static inline int snn_cuba_lif_float(float *i_syn, float *v, int prev_spike, flo
     const float kept = alpha * *i_syn;
     *i_syn = kept + x;
     return snn_lif_float(v, prev_spike, *i_syn, beta, thr, reset, 0);
+}
+
+/* the float LI for one neuron: v = beta v + x, a multiply then an add (no FMA) */
+static inline float snn_li_float(float v, float x, float beta) {
+    const float leaked = beta * v;
+    return leaked + x;
 }
 
 #endif
