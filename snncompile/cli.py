@@ -1129,16 +1129,18 @@ def _add_nir(sub) -> None:
                         "reset to v_reset, one timestep per input; snntorch: snnTorch's "
                         "export, rate-decoded over --cycles)")
     p.add_argument("--dt", type=float, default=None,
-                   help="import, nir and norse conventions: the time step in seconds "
-                        "(defaults: nir 1e-4, the NIR paper's; norse 1e-3, Norse's from_nir)")
+                   help="import, stream conventions: the time step in seconds (defaults: nir "
+                        "1e-4, the NIR paper's; norse 1e-3, Norse's from_nir; spinnaker2 1.0, "
+                        "py-spinnaker2's)")
     p.add_argument("--discretization", choices=list(DISCRETIZATIONS), default=None,
-                   help="import, nir and norse conventions: euler (default) or exact")
+                   help="import, stream conventions: euler (nir's and norse's default) or exact "
+                        "(spinnaker2's)")
     p.add_argument("--cycles", type=_cycles, default=None,
                    help="import: cycles per control step (overrides the file's; required "
                         "for a spiking file in the snntorch convention)")
     p.add_argument("--reset", choices=["zero", "subtract", "none"], default=None,
                    help="import, snntorch convention: reset mode (default snnTorch "
-                        "Leaky's: subtract)")
+                        "Leaky's: subtract); spinnaker2: subtract (its default) or zero")
     p.add_argument("--reset-timing", choices=["delayed", "immediate"], default=None,
                    help="import, snntorch convention: reset timing (delayed)")
     p.add_argument("--snntorch", action="store_true",

@@ -183,7 +183,32 @@ def test_nir_semantics_the_convention_cannot_express_are_refused(tmp_path):
         import_nir(path, cycles=1, convention="snntorch")
     with pytest.raises(SnnCompileError, match="node 'lif' v_leak 0.5: a non-zero leak potential "
                                               "is not supported"):
-        import_nir(path)
+        import_nir(path, convention="norse", dt=1e-4)
+
+
+def test_a_leak_potential_drives_the_membrane_as_nirs_ode_says(tmp_path):
+    """tau dv/dt = (v_leak - v) + r I, forward Euler at dt = 1e-4 by hand: with no input the
+    membrane climbs towards v_leak = 1.5 and fires past the threshold 1 (reset to 0)."""
+    n, tau = 2, 1e-3
+    nodes = {"input": nir.Input(input_type={"input": np.array([1])}),
+             "fc": nir.Affine(weight=np.array([[1.0], [0.0]]), bias=np.zeros(n)),
+             "lif": nir.LIF(tau=np.full(n, tau), r=np.ones(n), v_leak=np.full(n, 1.5),
+                            v_threshold=np.ones(n), v_reset=np.zeros(n)),
+             "output": nir.Output(output_type={"output": np.array([n])})}
+    path = tmp_path / "leaky.nir"
+    nir.write(path, nir.NIRGraph(nodes=nodes, edges=[("input", "fc"), ("fc", "lif"),
+                                                     ("lif", "output")]))
+    with pytest.warns(NirAssumptionWarning, match="v_leak 1.5 as a constant drive"):
+        graph = import_nir(path)
+    x = np.random.default_rng(0).uniform(0, 2, (1, 60, 1))
+    ours = numpy_ref.run(graph, x, membranes=True)
+    v, spikes = np.zeros(n), []
+    for t in range(60):
+        v = v + 1e-4 / tau * (1.5 - v + np.array([x[0, t, 0], 0.0]))
+        s = (v > 1.0).astype(float)
+        spikes.append(s)
+        v = v * (1 - s)  # NIR's reset to v_reset = 0 in the spiking step
+    assert np.array_equal(ours.outputs[0], np.array(spikes)) and np.array(spikes)[:, 1].any()
 
 
 def test_numpy_scalar_fields_serialize(tmp_path):
@@ -315,8 +340,62 @@ def test_conventions_whose_framework_reads_no_li_refuse_it_by_node(tmp_path, con
         import_nir(path, convention=convention, cycles=None if convention == "norse" else 4)
 
 
-def test_an_li_leak_potential_is_refused_by_node(tmp_path):
-    path, _, _ = _integrator_file(tmp_path / "li.nir", nir.LI(
-        tau=np.full(2, 2e-3), r=np.ones(2), v_leak=np.full(2, 0.5)))
-    with pytest.raises(SnnCompileError, match="node 'li' v_leak 0.5"):
-        import_nir(path, dt=1e-4)
+def test_sinabs_reads_li_as_its_exp_leak_in_timesteps_and_refuses_what_it_does_not(tmp_path):
+    """sinabs's from_nir: ExpLeakSqueeze, v = exp(-1 / tau) v + x with tau in timesteps and
+    the input unscaled; it requires r = 1 and v_leak = 0; its LIF spikes several times a
+    step (MultiSpike), which is refused naming the reason."""
+    path, w, b = _integrator_file(tmp_path / "li.nir", nir.LI(
+        tau=np.full(2, 4.0), r=np.ones(2), v_leak=np.zeros(2)))
+    with pytest.warns(NirAssumptionWarning, match="convention 'sinabs'"):
+        graph = import_nir(path, convention="sinabs")
+    x = np.random.default_rng(2).normal(size=(1, 20, 2))
+    v, expected = np.zeros(2), []
+    for t in range(20):
+        v = np.exp(-1 / 4.0) * v + (x[0, t] @ w.T + b)
+        expected.append(v)
+    np.testing.assert_allclose(numpy_ref.run(graph, x).outputs[0], expected, rtol=1e-12)
+    with pytest.raises(SnnCompileError, match="takes no time step"):
+        import_nir(path, convention="sinabs", dt=1e-3)
+    for node, message in ((nir.LI(tau=np.full(2, 4.0), r=np.full(2, 2.0), v_leak=np.zeros(2)),
+                           "r 2: sinabs's from_nir requires r = 1"),
+                          (nir.LIF(tau=np.full(2, 4.0), r=np.ones(2), v_leak=np.zeros(2),
+                                   v_threshold=np.ones(2)), "MultiSpike")):
+        path, _, _ = _integrator_file(tmp_path / "other.nir", node)
+        with pytest.raises(SnnCompileError, match=f"node 'li' .*{message}"):
+            import_nir(path, convention="sinabs")
+
+
+@pytest.mark.parametrize("convention, message", [
+    ("rockpool", "node 'li' \\(LIF\\): rockpool's importer reads node.tau_mem"),
+    ("lava-dl", "node 'li' \\(LIF\\): paper/nir_to_lava.py: NotImplementedError"),
+    ("spinnaker2", None)])
+def test_a_frameworks_lif_import_follows_its_code_or_is_refused_naming_it(tmp_path, convention,
+                                                                         message):
+    """py-spinnaker2's convert_LIF (exponential integrator at its dt, fires at v >= threshold,
+    reset SUBTRACT in the spiking step): stepped here by hand at dt = 1e-4; rockpool's and
+    lava-dl's importers have no working LIF, so the file is refused saying why."""
+    tau, r = 1e-3, np.array([1.0, 2.0])
+    path, w, b = _integrator_file(tmp_path / "lif.nir", nir.LIF(
+        tau=np.full(2, tau), r=r, v_leak=np.zeros(2), v_threshold=np.full(2, 0.5),
+        v_reset=np.zeros(2)))
+    if message is not None:
+        with pytest.raises(SnnCompileError, match=message):
+            import_nir(path, convention=convention)
+        return
+    with pytest.warns(NirAssumptionWarning, match="fire at v >= threshold"):
+        graph = import_nir(path, convention="spinnaker2", dt=1e-4)
+    assert graph.op("li").compare == ">=" and graph.op("li").reset_timing == "immediate"
+    x = np.random.default_rng(3).uniform(0, 4, (1, 80, 2))
+    decay = np.exp(-1e-4 / tau)
+    v, spikes = np.zeros(2), []
+    for t in range(80):
+        v = decay * v + (1 - decay) * r * (x[0, t] @ w.T + b)
+        s = (v >= 0.5).astype(float)
+        v = v - 0.5 * s
+        spikes.append(s)
+    assert np.array_equal(numpy_ref.run(graph, x).outputs[0], np.array(spikes))
+    assert 0.05 < np.mean(spikes) < 0.95
+    with pytest.raises(SnnCompileError, match="takes reset subtract or zero"):
+        import_nir(path, convention="spinnaker2", reset="none")
+    zero = import_nir(path, convention="spinnaker2", dt=1e-4, reset="zero")
+    assert zero.op("li").reset == "zero"

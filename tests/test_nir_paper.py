@@ -91,8 +91,10 @@ def test_an_import_states_its_convention_once():
 
 @pytest.mark.parametrize("options, message", [
     (dict(cycles=5), "runs one timestep per input"),
-    (dict(reset="subtract"), "resets each layer to its own v_reset"),
-    (dict(convention="sinabs"), "unknown convention 'sinabs'"),
+    (dict(reset="subtract"), "resets each layer by its own rule \\(v_reset\\)"),
+    (dict(convention="brian2"), "unknown convention 'brian2'"),
+    (dict(convention="sinabs", dt=1e-3), "takes no time step"),
+    (dict(convention="spinnaker2", reset="none"), "it takes reset subtract or zero"),
     (dict(discretization="rk4"), "unknown discretization 'rk4'"),
     (dict(dt=-1.0), "dt must be a positive time step"),
     (dict(convention="snntorch", cycles=4, dt=1e-3), "the snntorch convention fixes dt"),
@@ -258,7 +260,8 @@ def test_norse_resets_to_zero_whatever_the_files_v_reset_says(tmp_path):
     lif.nodes["1"].v_reset = np.array([0.05], dtype=np.float32)
     path = tmp_path / "reset.nir"
     nir.write(path, lif)
-    with pytest.warns(NirAssumptionWarning, match="v_reset 0.05 read as 0"):
+    with pytest.warns(NirAssumptionWarning, match="v_reset 0.05 ignored \\(norse resets by its "
+                                                  "own rule, zero\\)"):
         graph = import_nir(path, convention="norse", dt=1e-4)
     assert graph.op("1").reset == "zero"
     with pytest.raises(SnnCompileError, match="v_reset 0.05: a non-zero reset potential"):

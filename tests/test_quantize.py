@@ -261,3 +261,31 @@ def test_relu_graphs_have_no_integer_form():
     graph.add("action", ops.Output(2), "relu1")
     with pytest.raises(QuantizationError, match="'relu1' \\(ReLU\\) has no integer form"):
         quantize(graph, LOIHI2, np.zeros((4, 2)))
+
+
+def _inclusive_snn(compare: str) -> Graph:
+    """x -> fc (w = 1) -> LIF (beta 1/2, threshold 1, compare) -> rate -> y, C = 4."""
+    graph = Graph({"cycles": 4})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.Dense(np.ones((1, 1)), np.zeros(1)), "x")
+    graph.add("lif", ops.LIF(1, 0.5, 1.0, compare=compare), "fc")
+    graph.add("rate", ops.RateReadout(1), "lif")
+    graph.add("y", ops.Output(1), "rate")
+    return graph
+
+
+def test_a_neuron_firing_at_its_threshold_quantizes_to_one_below_it_where_encodable():
+    """v >= T is v > T - 1 in integers: on cortex-m7 the spikes equal the float graph's where
+    a membrane sits exactly on the threshold (x = 1: v = 1 at the first cycle); Loihi's
+    thresholds are multiples of 64, so T - 1 is refused by name."""
+    obs = np.array([[1.0], [0.5], [2.0]])
+    float_run = numpy_ref.run(_inclusive_snn(">="), obs)
+    integer, _, notes = quantize(_inclusive_snn(">="), CORTEX_M7, obs)
+    strict, _, _ = quantize(_inclusive_snn(">"), CORTEX_M7, obs)
+    assert int(integer.op("lif").threshold[0]) == int(strict.op("lif").threshold[0]) - 1
+    assert any("v > threshold - 1" in note for note in notes)
+    ours = numpy_ref.run(integer, obs)
+    assert np.array_equal(ours.spikes["lif"], float_run.spikes["lif"])
+    assert float_run.spikes["lif"][:, 0, 0].tolist() == [1, 0, 1, 0]
+    with pytest.raises(QuantizationError, match="node 'lif': fires at v >= threshold; loihi2"):
+        quantize(_inclusive_snn(">="), LOIHI2, obs)

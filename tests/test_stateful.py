@@ -254,6 +254,25 @@ def test_train_stateful_snn_writes_a_policy_that_resumes_and_lowers(tmp_path, ca
     assert "20 observations and 4 actions" in capsys.readouterr().err
 
 
+def test_train_readout_li_is_recorded_resumed_and_refused_where_it_does_not_apply(tmp_path,
+                                                                                 capsys):
+    out = tmp_path / "run"
+    ppo = json.dumps({"n_envs": 2, "n_steps": 32, "batch_size": 32, "n_epochs": 1})
+    args = ["train", "--policy", "stateful-snn", "--env", "Pendulum-v1", "--out", str(out),
+            "--ppo", ppo]
+    assert main([*args, "--timesteps", "64", "--readout", "li"]) in (None, 0)
+    assert main([*args, "--timesteps", "128", "--resume"]) in (None, 0)  # keeps its readout
+    state = json.loads((out / "train_state.json").read_text())
+    assert state["num_timesteps"] == 128 and state["run"]["readout"] == "li"
+    graph = api.load_graph(str(out / "last.zip"))
+    assert type(graph.op("li")).__name__ == "LI"
+    capsys.readouterr()
+    assert main(["train", "--policy", "snn", "--env", "Pendulum-v1", "--out",
+                 str(tmp_path / "other"), "--timesteps", "64", "--readout", "li"]) == 2
+    assert "--readout li: applies to --policy stateful-snn" in capsys.readouterr().err
+    assert not (tmp_path / "other").exists()
+
+
 def test_the_fused_gradients_hold_from_a_carried_state_and_with_layer_1_frozen():
     """RecurrentPPO trains sequences that start from a carried state; and the kernels must
     record their trace whenever any weight takes a gradient (layer 1 frozen here)."""

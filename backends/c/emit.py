@@ -479,7 +479,8 @@ class _Emitter:
                   if k != "size" and not isinstance(v, str)}
         timing = 0 if op.reset_timing == "delayed" else 1
         return kind_of(op).c_float.call.format(n=n, reset=FLOAT_RESETS[op.reset],
-                                               reset_timing=timing, **fields)
+                                               reset_timing=timing,
+                                               inclusive=int(op.compare == ">="), **fields)
 
     def float_readout(self, node: str, op: ops.RateReadout, group: list) -> None:
         src, n = _c_name(self.g.source(node)), _c_name(node)

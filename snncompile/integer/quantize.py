@@ -317,6 +317,8 @@ class _Builder:
             _fail(name, "integer targets take neuron layers fed by a Dense")
         reset = _reset_mode(name, op, self.profile, self.allow, self.notes)
         thr = _threshold(name, op.threshold, self.scale[name], self.profile)
+        if op.compare == ">=":
+            thr = self.inclusive(name, thr)
         int_op, kind_figures = kind_of(op).quantize(op, thr, reset, self.profile)
         self.emit(name, int_op)
         self.report(name, "neurons", threshold_int=[int(thr.min()), int(thr.max())],
@@ -370,6 +372,19 @@ class _Builder:
         self.emit(head, ops.HostDense(op.weight.astype(np.float32), op.bias.astype(np.float32)))
         self.report(head, "readout", computed_on="host", head="float32 of the integrator's "
                                                               "membranes")
+
+    def inclusive(self, name: str, thr: np.ndarray) -> np.ndarray:
+        """v >= T is v > T - 1 in integers: exact where any integer threshold is encodable."""
+        if self.profile.threshold_shift:
+            _fail(name, f"fires at v >= threshold; {self.profile.name}'s integer neurons fire at "
+                        f"v > threshold, and T - 1 for a threshold T is not encodable there "
+                        f"(thresholds are multiples of 2^{self.profile.threshold_shift})")
+        if (thr <= 1).any():
+            _fail(name, f"fires at v >= threshold {int(thr.min())} in integer units: v > "
+                        f"{int(thr.min()) - 1} is not a positive threshold")
+        self.notes.append(f"{name}: v >= threshold computed as v > threshold - 1 (exact in "
+                          "integers)")
+        return thr - 1
 
     def readout_head(self, head: str, op) -> None:
         p, cycles = self.profile, self.src.cycles

@@ -17,10 +17,11 @@ Consumers (numpy_ref, the Loihi model and kernel, quantize, the C emitter, nir_i
 with kind_of(op) and read these fields; none tests neuron op types or state names.
 
 What every kind's ops have, which consumers read directly: the membrane in state "v" and the
-spikes in "s" (the traces); a float op's `threshold`, `reset` (RESET_MODES) and `reset_timing`
-(a field or a class attribute); an integer op's per-neuron `threshold` array, `reset`
-("subtract" or "zero") and `v_bits`. The steps' contract: float_step(op, state, current)
-replaces state["v"] (and the kind's other state) and returns the spikes; int_step(op, state,
+spikes in "s" (the traces); a float op's `threshold`, `reset` (RESET_MODES), `reset_timing`
+and `compare` (">" or ">=", fields or class attributes); an integer op's per-neuron
+`threshold` array, `reset` ("subtract" or "zero") and `v_bits`. The steps' contract:
+float_step(op, state, current) replaces state["v"] (and the kind's other state) and returns
+the spikes; int_step(op, state,
 current, neurons) writes the slice `neurons` of the kind's states in place and returns (spikes
 of that slice, saturated membranes, wrapped currents); the caller stores state["s"].
 """
@@ -34,6 +35,7 @@ import numpy as np
 
 from snncompile.ir import fixedpoint as fx
 from snncompile.ir.op_base import (
+    COMPARES,
     RESET_MODES,
     RESET_TIMINGS,
     Traits,
@@ -59,7 +61,7 @@ class LIF(_Sized):
     v[t] = beta v[t-1] + I[t] - r[t] thr  (reset "subtract")
     v[t] = (1 - r[t]) beta v[t-1] + I[t]  (reset "zero")
     v[t] = beta v[t-1] + I[t]             (reset "none")
-    s[t] = 1 if v[t] > thr else 0         (strict)
+    s[t] = 1 if v[t] > thr else 0         (compare ">", strict; ">=": v[t] >= thr)
     reset_timing "immediate": r[t] = s[t], applied after s[t] is emitted
     (subtract: v[t] -= s[t] thr; zero: v[t] *= 1 - s[t]). v[-1] = 0 and s[-1] = 0 at the
     start of every control step.
@@ -70,6 +72,7 @@ class LIF(_Sized):
     threshold: float
     reset: str = "subtract"
     reset_timing: str = "delayed"
+    compare: str = ">"
     traits = Traits(timing="cycle", emits="spikes", inputs="many", state=("v", "s"),
                     neurons=True)
 
@@ -77,6 +80,7 @@ class LIF(_Sized):
         _check_size(self)
         _check_choice(self, "reset", RESET_MODES)
         _check_choice(self, "reset_timing", RESET_TIMINGS)
+        _check_choice(self, "compare", COMPARES)
         _check_unit_interval(self, "beta")
         _check_threshold(self)
 
@@ -92,7 +96,7 @@ class CubaLIF(_Sized):
     v[t] = (1 - r[t]) beta v[t-1] + i[t]   (reset "zero": the membrane restarts from 0, as
                                             NIR's v <- v_reset = 0 and Loihi do)
     v[t] = beta v[t-1] + i[t]              (reset "none")
-    s[t] = 1 if v[t] > thr else 0          (strict)
+    s[t] = 1 if v[t] > thr else 0          (compare ">", strict; ">=": v[t] >= thr)
     i[-1] = v[-1] = s[-1] = 0 at the start of every control step.
     """
 
@@ -101,6 +105,7 @@ class CubaLIF(_Sized):
     beta: float
     threshold: float
     reset: str = "subtract"
+    compare: str = ">"
     reset_timing = "delayed"  # not a field: the only timing (every float neuron op states it)
     traits = Traits(timing="cycle", emits="spikes", inputs="many", state=("i", "v", "s"),
                     neurons=True)
@@ -108,6 +113,7 @@ class CubaLIF(_Sized):
     def __post_init__(self):
         _check_size(self)
         _check_choice(self, "reset", RESET_MODES)
+        _check_choice(self, "compare", COMPARES)
         _check_unit_interval(self, "alpha")
         _check_unit_interval(self, "beta")
         _check_threshold(self)
@@ -185,6 +191,7 @@ class FloorLIF(_Sized):
     threshold: float
     reset: str = "subtract"
     reset_timing = "delayed"  # not a field: the only timing (every float neuron op states it)
+    compare = ">"  # not a field: strict, as the integer form
     traits = Traits(timing="cycle", emits="spikes", inputs="many", state=("v", "s"),
                     neurons=True)
 
@@ -267,6 +274,11 @@ _IMMEDIATE_RESET = {
 }
 
 
+def _fires(op, v, thr) -> np.ndarray:
+    """The spikes of membranes v: v > thr, or v >= thr where the op's compare is ">="."""
+    return ((v >= thr) if op.compare == ">=" else (v > thr)).astype(v.dtype)
+
+
 def _lif_float(op: LIF, state: dict, x) -> np.ndarray:
     v, prev = state["v"], state["s"]
     dtype = v.dtype.type
@@ -275,7 +287,7 @@ def _lif_float(op: LIF, state: dict, x) -> np.ndarray:
         v = _DELAYED_RESET[op.reset](beta, v, x, prev, thr)
     else:
         v = beta * v + x
-    s = (v > thr).astype(v.dtype)
+    s = _fires(op, v, thr)
     if op.reset_timing == "immediate":
         v = _IMMEDIATE_RESET[op.reset](v, s, thr)
     state["v"] = v
@@ -329,7 +341,8 @@ def _lif_from_nir(importer, name: str, node) -> LIF:
         importer.uniform(name, "v_threshold", node.v_threshold)
     if importer.convention.stream:  # NIR's ODE, discretized (snncompile.ir.nir_conventions)
         beta = importer.membrane(name, node)
-        return LIF(size, beta, threshold, *importer.stream_reset(name, node, "immediate"))
+        return LIF(size, beta, threshold, *importer.stream_reset(name, node, "immediate"),
+                   importer.convention.compare)
     importer.convention_check(name, node, "tau" if hasattr(node, "tau") else None)
     beta = 1.0
     if hasattr(node, "tau"):  # snnTorch convention: tau = dt / (1 - beta), r = 1/(1 - beta)
@@ -344,7 +357,7 @@ LIF_KIND = NeuronKind(
     c_int=CStep("snn_lif_step32(&mem_{n}[i], spk_{n}[i], current, {decay}, thr_{n}[i], "
                 "{reset}, {v_bits})", layer_kernel="lif32"),
     c_float=CStep("snn_lif_float(&mem_{n}[i], spk_{n}[i], current, {beta}, {threshold}, "
-                  "{reset}, {reset_timing})"),
+                  "{reset}, {reset_timing}, {inclusive})"),
     chip_kernel=lambda op: (0, op.decay, 0, op.v_bits, 1),
     nir_export=_lif_to_nir, nir_import=(("LIF", _lif_from_nir), ("IF", _lif_from_nir)),
     lowerings=("snntorch.Leaky", "snntorch.RLeaky"))
@@ -359,7 +372,7 @@ def _cuba_float(op: CubaLIF, state: dict, x) -> np.ndarray:
     i = dtype(op.alpha) * state["i"] + x
     v = _DELAYED_RESET[op.reset](beta, state["v"], i, state["s"], thr)
     state["i"], state["v"] = i, v
-    return (v > thr).astype(v.dtype)
+    return _fires(op, v, thr)
 
 
 def _cuba_int(op: IntCubaLIF, state: dict, current, neurons=slice(None)):
@@ -392,7 +405,7 @@ def _cuba_from_nir(importer, name: str, node) -> CubaLIF:
     if importer.convention.stream:  # NIR's ODEs, discretized (snncompile.ir.nir_conventions)
         alpha, beta = importer.synaptic_membrane(name, node)
         reset, _ = importer.stream_reset(name, node, "delayed")
-        return CubaLIF(size, alpha, beta, threshold, reset)
+        return CubaLIF(size, alpha, beta, threshold, reset, importer.convention.compare)
     if importer.reset_timing != "delayed":
         importer.refuse(name, "(CubaLIF): only the delayed reset is supported")
     if importer.reset == "zero":  # snnTorch 1.0, _neurons/synaptic.py: Synaptic._base_zero
@@ -421,7 +434,7 @@ CUBA_KIND = NeuronKind(
                 "{decay_current}, {decay}, thr_{n}[i], {reset}, {current_bits}, {v_bits})",
                 state=("cur",)),
     c_float=CStep("snn_cuba_lif_float(&cur_{n}[i], &mem_{n}[i], spk_{n}[i], current, {alpha}, "
-                  "{beta}, {threshold}, {reset})", state=("cur",)),
+                  "{beta}, {threshold}, {reset}, {inclusive})", state=("cur",)),
     chip_kernel=lambda op: (1, op.decay, op.decay_current, op.v_bits, op.current_bits),
     nir_export=_cuba_to_nir, nir_import=(("CubaLIF", _cuba_from_nir),),
     lowerings=("snntorch.Synaptic",))
@@ -471,7 +484,7 @@ static inline int snn_floor_lif_step32(int32_t *v, int prev_spike, int64_t curre
 /* the float FloorLIF for one neuron: snn_lif_float's delayed reset, then the floor */
 static inline int snn_floor_lif_float(float *v, int prev_spike, float x, float beta,
                                       float thr, int reset) {
-    const int s = snn_lif_float(v, prev_spike, x, beta, thr, reset, 0);
+    const int s = snn_lif_float(v, prev_spike, x, beta, thr, reset, 0, 0);
     if (*v < 0.0f) *v = 0.0f;
     return s;
 }

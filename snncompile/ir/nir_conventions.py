@@ -50,22 +50,35 @@ class Convention:
     # a recurrent loop reads its weights' output of the previous step (no bias at the first
     # step), not the weights of the previous step's spikes (nirtorch's GraphExecutor)
     loop_reads_previous_output: bool = False
-    resets_to_zero: bool = False  # the reset ignores the file's v_reset (Norse's from_nir)
     imports_integrators: bool = True  # the framework reads NIR's LI and I
     integrators_note: str = ""  # where it says it does not
+    # how a spike resets: "v_reset" (NIR: to the file's v_reset), "zero" (whatever the file
+    # says) or "subtract" (v -= threshold in the spiking step); `resets` the ones a user may
+    # choose with --reset (the framework's own configuration)
+    reset_rule: str = "v_reset"
+    resets: tuple = ()
+    compare: str = ">"  # the neuron fires at v > thr or v >= thr
+    # NIR classes its importer refuses or computes as snncompile cannot: class -> why (source)
+    refuses: tuple = ()
+    no_dt: bool = False  # the framework takes no time step: tau counts timesteps (dt = 1)
+    # a LIF's or LI's leak potential is a constant drive (1 - leak) v_leak, folded into the
+    # bias of the Dense before it, as the discretized ODE has it; else v_leak is refused
+    leak_as_bias: bool = False
+    unit_input: bool = False  # the input is added unscaled (no r, no 1 - leak factor)
 
 
 NIR = Convention(
     name="nir", source="NIR's ODEs (nir/ir/neuron.py), forward Euler as NIR's reference "
     "implementations (paper/03_rnn/extras/debug_CubaLIF/nir_reference_impl.py)",
     dt=1e-4, discretization="euler", lif_uses_r=True, if_uses_dt=True, cuba_current="previous",
-    stream=True, dt_note="the NIR paper's time step")
+    stream=True, dt_note="the NIR paper's time step", leak_as_bias=True)
 NORSE = Convention(
     name="norse", source="Norse's from_nir (norse/torch/utils/import_nir.py: LIFBoxCell, "
     "IAFCell; a CubaLIF as w_in x -> LIBox synapse -> r I -> LIFBox, reset_value)",
     dt=1e-3, discretization="euler", lif_uses_r=False, if_uses_dt=False, cuba_current="updated",
     stream=True, dt_note="Norse's from_nir default; the NIR paper's files use 1e-4",
-    loop_reads_previous_output=True, resets_to_zero=True, imports_integrators=False,
+    loop_reads_previous_output=True, reset_rule="zero",
+    imports_integrators=False,
     integrators_note="norse/torch/utils/import_nir.py converts Affine, Conv2d, Flatten, "
     "Linear, IF, CubaLIF, LIF and SumPool2d only")
 SNNTORCH = Convention(
@@ -75,7 +88,64 @@ SNNTORCH = Convention(
     dt_note="snnTorch's export time step", imports_integrators=False,
     integrators_note="snntorch/import_nir.py converts Affine, Linear, Conv2d, Flatten, "
     "AvgPool2d, IF, LIF and CubaLIF; its export_nir writes no LI")
-CONVENTIONS = {c.name: c for c in (NIR, NORSE, SNNTORCH)}
+SPINNAKER2 = Convention(
+    name="spinnaker2", source="py-spinnaker2's s2_nir (ConversionConfig: dt 1.0, integrator "
+    "EXPONENTIAL or FORWARD, reset SUBTRACT or ZERO; convert_LIF, convert_CubaLIF, convert_IF; "
+    "v_leak as the i_offset added to v every step; connections without delay (conn_delay 0) "
+    "as the NIR paper's SpiNNaker2 scripts paper/*/s2_apply* set it; fires at v >= threshold "
+    "as the chip's neuron model, per aihpi/workshop-spinnaker2's documentation)",
+    dt=1.0, discretization="exact", lif_uses_r=True, if_uses_dt=False, cuba_current="updated",
+    stream=True, dt_note="py-spinnaker2's default; the NIR paper's scripts set dt = 1e-4",
+    imports_integrators=False, integrators_note="s2_nir's create_populations raises "
+    "NotImplementedError for LI and I", reset_rule="subtract", resets=("subtract", "zero"),
+    compare=">=", leak_as_bias=True)
+SINABS = Convention(
+    name="sinabs", source="sinabs/nir.py from_nir (LIFSqueeze, IAFSqueeze, ExpLeakSqueeze; "
+    "tau in timesteps, alpha = exp(-1 / tau), input added unscaled)", dt=1.0,
+    discretization="exact", lif_uses_r=False, if_uses_dt=False, cuba_current="updated",
+    stream=True, dt_note="sinabs's from_nir takes no time step: tau counts timesteps",
+    reset_rule="subtract", compare=">=", no_dt=True, unit_input=True, refuses=(
+        ("LIF", "sinabs's from_nir builds LIFSqueeze with its default MultiSpike (floor(v / "
+                "threshold) spikes a step, sinabs/activation/spike_generation.py), which "
+                "snncompile's one-spike neurons do not compute"),
+        ("IF", "sinabs's from_nir builds IAFSqueeze with MultiSpike and min_v_mem = "
+               "-v_threshold (a floor under the membrane), which snncompile does not compute"),
+        ("CubaLIF", "sinabs's from_nir has no CubaLIF (_import_sinabs_module returns None)"),
+        ("I", "sinabs's from_nir has no I (_import_sinabs_module returns None)")))
+ROCKPOOL = Convention(
+    name="rockpool", source="rockpool/nn/modules/torch/nir.py (_convert_nir_to_rockpool: dt "
+    "inferred as min(tau / (1 + r)), exact exponential decays)", dt=1e-3,
+    discretization="exact", lif_uses_r=True, if_uses_dt=False, cuba_current="updated",
+    stream=True, reset_rule="subtract", compare=">=", refuses=(
+        ("CubaLIF", "rockpool's LIFTorch spikes floor(v / threshold) times a step (StepPWL) "
+                    "and ignores w_in; snncompile's neurons spike once"),
+        ("LIF", "rockpool's importer reads node.tau_mem, which nir.LIF has not (it has tau): "
+                "its LIF import fails"),
+        ("LI", "rockpool's importer truncates tau to an integer (ExpSynTorch(tau=...int())): "
+               "a tau in seconds becomes 0"),
+        ("IF", "rockpool's importer has no IF (NotImplementedError)"),
+        ("I", "rockpool's importer has no I (NotImplementedError)")))
+LAVA_DL = Convention(
+    name="lava-dl", source="the NIR repo's paper/nir_to_lava.py, lava-dl path (slayer "
+    "cuba.Neuron: current_decay = dt / tau_syn, voltage_decay = dt / tau_mem, reset to 0)",
+    dt=1e-4, discretization="euler", lif_uses_r=True, if_uses_dt=False, cuba_current="updated",
+    stream=True, reset_rule="zero", refuses=(
+        ("CubaLIF", "lava-dl computes its CUBA neuron in Loihi's fixed point (slayer: decays "
+                    "in 12 bits, states x 64), not the float network of the file; "
+                    "--convention norse reads the float network in the same order (this "
+                    "step's current), which compiles for loihi2, that fixed point's chip"),
+        ("IF", "lava-dl's IF is slayer's fixed-point CUBA neuron too (scale 4096); "
+               "--convention norse reads the float network"),
+        ("LIF", "paper/nir_to_lava.py: NotImplementedError('LIF not implemented yet in "
+                "lava-dl')"),
+        ("LI", "paper/nir_to_lava.py raises ValueError('Unknown node type') for LI"),
+        ("I", "paper/nir_to_lava.py raises ValueError('Unknown node type') for I")))
+CONVENTIONS = {c.name: c for c in (NIR, NORSE, SNNTORCH, SPINNAKER2, SINABS, ROCKPOOL, LAVA_DL)}
+
+
+def refusal(convention: Convention, nir_class: str) -> str | None:
+    """Why the convention's framework cannot be followed for a NIR class, or None."""
+    return dict(convention.refuses).get(nir_class)
 
 
 def leak(tau: np.ndarray, dt: float, discretization: str) -> np.ndarray:
@@ -96,5 +166,6 @@ def describe(convention: Convention, dt: float, discretization: str) -> str:
         "held input rate-decoded over the C cycles"
     loops = "; a recurrent loop reads its weights' output of the previous step (none, not " \
         "their bias, at the first step)" if convention.loop_reads_previous_output else ""
+    fires = "; neurons fire at v >= threshold" if convention.compare == ">=" else ""
     return (f"convention {convention.name!r} ({convention.source}): {stated}, {discretization} "
-            f"integration, {run}{loops}")
+            f"integration, {run}{loops}{fires}")

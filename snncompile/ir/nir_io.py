@@ -146,11 +146,16 @@ class _Importer:
         self.discretization, self.reset, self.reset_timing = discretization, reset, reset_timing
         self.assumed: set[str] = set()
         self.gains: dict[str, np.ndarray] = {}  # neuron node -> its input gain g, per neuron
+        self.drives: dict[str, np.ndarray] = {}  # neuron node -> its leak's constant drive
+        self.chosen_reset: str | None = None  # a --reset the convention lets the user choose
 
     def op(self, name: str, node):
         meta = _node_meta(node)
         if meta is not None:
             return self._from_meta(name, node, meta)
+        why = conventions.refusal(self.convention, type(node).__name__)
+        if why is not None:
+            self.refuse(name, f"({type(node).__name__}): {why}")
         convert = self._converters().get(type(node))
         if convert is None:
             known = ", ".join(cls.__name__ for cls in self._converters())
@@ -195,11 +200,16 @@ class _Importer:
         if kind == "I":  # v[t] = v[t-1] + r dt I[t] in either integration
             self.gains[name] = r * self.dt
             return ops.LI(size, 1.0)
-        self.no_leak(name, node)
         tau = self.time_constant(name, "tau", node.tau, size)
-        self.gains[name] = conventions.input_gain(tau, r, self.dt, self.discretization)
-        return ops.LI(size, self.uniform(name, "tau", conventions.leak(tau, self.dt,
-                                                                        self.discretization)))
+        leak = conventions.leak(tau, self.dt, self.discretization)
+        if conv.unit_input:  # sinabs's ExpLeak: v = exp(-1 / tau) v + x
+            if np.any(r != 1):
+                self.refuse(name, f"(LI): r {r[0]:g}: {conv.name}'s from_nir requires r = 1")
+            self.no_leak(name, node)
+        else:
+            self.gains[name] = conventions.input_gain(tau, r, self.dt, self.discretization)
+            self.leak_drive(name, node, leak)
+        return ops.LI(size, self.uniform(name, "tau", leak))
 
     def _neuron_importer(self, convert):
         """A neuron kind's import (neurons.py), handed this importer's convention."""
@@ -212,14 +222,16 @@ class _Importer:
         raise SnnCompileError(f"{self.path}: node {name!r} {message}")
 
     def membrane(self, name: str, node) -> float:
-        """A LIF's or IF's beta (one per layer); its input gain joins self.gains."""
-        self.no_leak(name, node)
+        """A LIF's or IF's beta (one per layer); its input gain joins self.gains, its leak
+        potential's drive self.drives."""
         conv, size = self.convention, np.size(node.v_threshold)
         r = _array(node.r, size) if conv.lif_uses_r else np.ones(size)
         if hasattr(node, "tau"):
             tau = self.time_constant(name, "tau", node.tau, size)
+            leak = conventions.leak(tau, self.dt, self.discretization)
             self.gains[name] = conventions.input_gain(tau, r, self.dt, self.discretization)
-            return self.uniform(name, "tau", conventions.leak(tau, self.dt, self.discretization))
+            self.leak_drive(name, node, leak)
+            return self.uniform(name, "tau", leak)
         self.gains[name] = r * self.dt if conv.if_uses_dt else r
         return 1.0
 
@@ -256,6 +268,18 @@ class _Importer:
                               "never move (give the time step the network was trained with)")
         return tau
 
+    def leak_drive(self, name: str, node, leak: np.ndarray) -> None:
+        """tau dv/dt = (v_leak - v) + ... discretized: v_leak adds (1 - leak) v_leak every
+        step, a constant drive (the convention's leak_as_bias); else v_leak must be 0."""
+        values = np.asarray(getattr(node, "v_leak", 0.0), dtype=np.float64)
+        if not np.any(values != 0):
+            return
+        if not self.convention.leak_as_bias:
+            self.no_leak(name, node)
+        self.drives[name] = (1.0 - leak) * _array(values, np.size(leak))
+        self.assumed.add(f"{name}: v_leak {values.reshape(-1)[0]:g} as a constant drive "
+                         "(1 - leak) v_leak, in the bias of the Dense before it")
+
     def no_leak(self, name: str, node) -> None:
         values = np.asarray(getattr(node, "v_leak", 0.0))
         if np.any(values != 0):
@@ -263,16 +287,27 @@ class _Importer:
                               "not supported (snncompile's neurons leak towards 0)")
 
     def stream_reset(self, name: str, node, timing: str) -> tuple[str, str]:
-        """NIR's reset v <- v_reset, per layer: v_reset 0 is the reset "zero". Norse's from_nir
-        passes no v_reset to its cells, which reset to 0 whatever the file says."""
-        values = np.asarray(getattr(node, "v_reset", 0.0))
-        if np.any(values != 0) and self.convention.resets_to_zero:
-            self.assumed.add(f"{name}: v_reset {values.reshape(-1)[0]:g} read as 0 (Norse's "
-                             "from_nir resets to 0)")
-        elif np.any(values != 0):
-            self.refuse(name, f"v_reset {values.reshape(-1)[0]:g}: a non-zero reset potential "
-                              "is not supported (snncompile's neurons reset to 0)")
-        return "zero", timing
+        """(reset, reset_timing) of a layer: NIR's v <- v_reset (v_reset 0 is the reset
+        "zero"); a framework that resets its own way (Norse, lava-dl: to 0; py-spinnaker2,
+        sinabs, rockpool: v -= threshold in the spiking step) ignores the file's v_reset.
+        `timing`: the op's own timing of a reset to zero (CubaLIF: delayed, the same spikes)."""
+        conv, values = self.convention, np.asarray(getattr(node, "v_reset", 0.0))
+        rule = self.chosen_reset or conv.reset_rule
+        if rule == "v_reset":
+            if np.any(values != 0):
+                self.refuse(name, f"v_reset {values.reshape(-1)[0]:g}: a non-zero reset "
+                                  "potential is not supported (snncompile's neurons reset to 0)")
+            return "zero", timing
+        if np.any(values != 0):
+            self.assumed.add(f"{name}: v_reset {values.reshape(-1)[0]:g} ignored ({conv.name} "
+                             f"resets by its own rule, {rule})")
+        if rule == "zero":
+            return "zero", timing
+        if timing == "delayed":  # a CubaLIF, whose subtract reset is the delayed one only
+            hint = "; --reset zero if the network ran so" if "zero" in conv.resets else ""
+            self.refuse(name, f"(CubaLIF): {conv.name} subtracts the threshold in the spiking "
+                              "step; snncompile's CubaLIF subtracts it one step later" + hint)
+        return "subtract", "immediate"
 
     def convention_check(self, name: str, node, tau_field: str | None) -> None:
         """Refuse what the snnTorch convention cannot express: a leak or reset potential,
@@ -330,6 +365,7 @@ def import_nir(path: str | Path, cycles: int | None = None, reset: str | None = 
     _check_options(path, conv, spiking, cycles, reset, reset_timing, dt, discretization)
     importer = _Importer(path, conv, float(dt or conv.dt), discretization or conv.discretization,
                          reset or SNNTORCH_RESET, reset_timing or "delayed")
+    importer.chosen_reset = reset if conv.stream else None
     graph = _build(nir_graph, path, importer, None, cycles)
     warnings.warn(f"{path}: no snncompile metadata; {_assumptions(importer, reset, spiking)}"
                   f", cycles={graph.cycles}", NirAssumptionWarning, stacklevel=2)
@@ -358,9 +394,14 @@ def _refuse_options_for_own_file(path: Path, *given) -> None:
 def _check_options(path: Path, conv, spiking: bool, cycles, reset, reset_timing, dt,
                    discretization) -> None:
     """Refuse options the convention does not take, so that none is silently ignored."""
-    if conv.stream and (reset or reset_timing):
-        raise SnnCompileError(f"{path}: convention {conv.name!r} resets each layer to its own "
-                              "v_reset; reset and reset_timing apply to the snntorch convention")
+    if conv.stream and (reset_timing or reset and reset not in conv.resets):
+        choices = f"; it takes reset {' or '.join(conv.resets)}" if conv.resets else ""
+        raise SnnCompileError(f"{path}: convention {conv.name!r} resets each layer by its own "
+                              f"rule ({conv.reset_rule}){choices}; reset and reset_timing apply "
+                              "to the snntorch convention")
+    if conv.no_dt and (dt is not None or discretization is not None):
+        raise SnnCompileError(f"{path}: convention {conv.name!r} takes no time step "
+                              f"({conv.dt_note}); dt and discretization do not apply")
     if conv.stream and cycles not in (None, 1):
         raise SnnCompileError(f"{path}: convention {conv.name!r} runs one timestep per input "
                               f"(give (B, T, in) streams), not {cycles} held cycles; cycles "
@@ -396,8 +437,7 @@ def _assumptions(importer, reset: str | None, spiking: bool) -> str:
         return f"assumed dt={importer.dt}; no neuron layers (a non-spiking network)"
     said = conventions.describe(conv, importer.dt, importer.discretization)
     if conv.stream:
-        resets = "each layer resets to 0 (Norse's cells take no v_reset)" \
-            if conv.resets_to_zero else "each layer resets to its v_reset (0: reset 'zero')"
+        resets = _reset_words(conv, importer.chosen_reset)
         noted = "".join(f"; {item}" for item in sorted(importer.assumed))
         return (f"{said}; {resets}, input gains folded into the weights feeding each layer, "
                 f"one-step delays closing recurrent loops{noted}")
@@ -406,6 +446,15 @@ def _assumptions(importer, reset: str | None, spiking: bool) -> str:
         "needs reset='zero'"
     return (f"{said}; {', '.join(sorted(importer.assumed))} ({taken}), a rate readout after "
             "the last neuron layer, one-step delays closing recurrent loops")
+
+
+def _reset_words(conv, chosen: str | None) -> str:
+    rule = chosen or conv.reset_rule
+    if rule == "v_reset":
+        return "each layer resets to its v_reset (0: reset 'zero')"
+    if rule == "zero":
+        return f"each layer resets to 0 ({conv.name} ignores v_reset)"
+    return f"each layer subtracts its threshold in the spiking step ({conv.name} ignores v_reset)"
 
 
 def _read(path: Path):
@@ -451,25 +500,37 @@ def _build(nir_graph, path: Path, importer: _Importer, graph_meta, cycles) -> Gr
 
 
 def _fold_gains(graph: Graph, importer: _Importer) -> Graph:
-    """Each neuron layer's input gain g into the Dense feeding it (W <- g W, b <- g b): the
-    Dense must feed that layer only. Gains of exactly 1 leave the graph as it is."""
-    scaled = {}
+    """Each neuron layer's input gain g into the Dense feeding it (W <- g W, b <- g b), and its
+    leak potential's constant drive c into the first one's bias (b <- b + c): the Dense must
+    feed that layer only. Gains of exactly 1 and no drive leave the graph as it is."""
+    scaled, driven = {}, {}
     for neuron, gain in importer.gains.items():
         if np.all(gain == 1.0):
             continue
         for source in graph.inputs(neuron):
-            if not isinstance(graph.op(source), ops.Dense) or graph.consumers(source) != [neuron]:
-                importer.refuse(neuron, f"has input gain {gain.reshape(-1)[0]:g} (its "
-                                        "discretized r)"
-                                        f"but its input {source!r} is not a Dense feeding it "
-                                        "alone, so the gain has no weights to go into")
+            _check_foldable(graph, importer, neuron, source, f"input gain "
+                                                             f"{gain.reshape(-1)[0]:g} (its "
+                                                             "discretized r)")
             scaled[source] = gain
+    for neuron, drive in importer.drives.items():
+        source = graph.inputs(neuron)[0]
+        _check_foldable(graph, importer, neuron, source, "a leak potential's drive")
+        driven[source] = drive
 
     def fold(name: str, op):
-        g = scaled.get(name)
-        return op if g is None else ops.Dense(op.weight * g[:, None], op.bias * g)
+        g, c = scaled.get(name), driven.get(name)
+        if g is None and c is None:
+            return op
+        g = np.ones(op.size) if g is None else g
+        return ops.Dense(op.weight * g[:, None], op.bias * g + (0.0 if c is None else c))
 
     return graph.map_ops(fold)
+
+
+def _check_foldable(graph: Graph, importer, neuron: str, source: str, what: str) -> None:
+    if not isinstance(graph.op(source), ops.Dense) or graph.consumers(source) != [neuron]:
+        importer.refuse(neuron, f"has {what} but its input {source!r} is not a Dense feeding "
+                                "it alone, so it has no weights to go into")
 
 
 def _inputs(nir_graph, names: dict, importer) -> dict[str, list]:

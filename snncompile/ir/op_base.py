@@ -14,6 +14,7 @@ from snncompile.ir.fixedpoint import DECAY_UNIT
 RESET_MODES = ("subtract", "zero", "none")
 RESET_TIMINGS = ("delayed", "immediate")
 INT_RESET_MODES = ("subtract", "zero")
+COMPARES = (">", ">=")  # a float neuron fires at v > thr (snnTorch, Loihi) or v >= thr
 
 
 class OpError(SnnCompileError, ValueError):

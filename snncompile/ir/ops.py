@@ -400,7 +400,9 @@ def op_size(op) -> int:
 def describe(op) -> str:
     """Short one-line description used by the text form and in error messages."""
     name = type(op).__name__
-    extra = {k: v for k, v in scalar_fields(op).items() if k != "size"}
+    # the strict comparison is every neuron's default: shown only where it is ">="
+    extra = {k: v for k, v in scalar_fields(op).items() if k != "size" and
+             not (k == "compare" and v == ">")}
     if isinstance(op, _Matrix):
         head = [f"{op.input_size}->{op.size}"]
     else:

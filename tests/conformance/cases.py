@@ -193,6 +193,11 @@ FLOAT_CASES = [
                                                        6), (0.75,), (2 / 6,),
          {"lif": [0, 1, 0, 0, 1, 0]},
          {"lif": [0.75, 1.125, 0.3125, 0.90625, 1.203125, 0.3515625]}),
+    # compare ">=" (x = 1, C = 4): v = 1 fires at once, 0.5, 1.25 (fires), 0.625; the strict
+    # ">" would fire at t = 1, 3 instead (v = 1, 1.5, 0.75, 1.375): the same rate
+    Case("lif_fires_at_threshold", lambda: _float_neuron(ops.LIF(1, reset="subtract",
+                                                                 compare=">=", **BETA_HALF), 4),
+         (1.0,), (0.5,), {"lif": [1, 0, 1, 0]}, {"lif": [1.0, 0.5, 1.25, 0.625]}),
     Case("lif_zero_delayed", lambda: _float_neuron(ops.LIF(1, reset="zero", **BETA_HALF), 6),
          (0.75,), (3 / 6,), {"lif": [0, 1, 0, 1, 0, 1]},
          {"lif": [0.75, 1.125, 0.75, 1.125, 0.75, 1.125]}),

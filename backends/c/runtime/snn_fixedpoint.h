@@ -500,9 +500,10 @@ static inline void snn_add_float_row(float *acc, const float *row, int n) {
     for (int i = 0; i < n; i++) acc[i] = acc[i] + row[i];
 }
 
-/* ops.LIF: reset 0 subtract, 1 zero, 2 none; immediate 0 (delayed) or 1 */
+/* ops.LIF: reset 0 subtract, 1 zero, 2 none; immediate 0 (delayed) or 1; inclusive 1: fires
+   at v >= thr (compare ">="), 0 at v > thr */
 static inline int snn_lif_float(float *v, int prev_spike, float x, float beta, float thr,
-                                int reset, int immediate) {
+                                int reset, int immediate, int inclusive) {
     const float r = (float)prev_spike, leaked = beta * *v;
     float vn;
     if (immediate || reset == 2) {
@@ -513,7 +514,7 @@ static inline int snn_lif_float(float *v, int prev_spike, float x, float beta, f
     } else {
         vn = (1.0f - r) * leaked + x;
     }
-    const int s = SNN_SPIKE(vn > thr);
+    const int s = SNN_SPIKE(inclusive ? vn >= thr : vn > thr);
     if (immediate && reset == 0) vn = vn - (float)s * thr;
     if (immediate && reset == 1) vn = vn * (1.0f - (float)s);
     *v = vn;
@@ -522,10 +523,11 @@ static inline int snn_lif_float(float *v, int prev_spike, float x, float beta, f
 
 /* ops.CubaLIF (delayed reset): i = alpha i + I, then the LIF update with i as its input */
 static inline int snn_cuba_lif_float(float *i_syn, float *v, int prev_spike, float x,
-                                     float alpha, float beta, float thr, int reset) {
+                                     float alpha, float beta, float thr, int reset,
+                                     int inclusive) {
     const float kept = alpha * *i_syn;
     *i_syn = kept + x;
-    return snn_lif_float(v, prev_spike, *i_syn, beta, thr, reset, 0);
+    return snn_lif_float(v, prev_spike, *i_syn, beta, thr, reset, 0, inclusive);
 }
 
 /* the float LI for one neuron: v = beta v + x, a multiply then an add (no FMA) */
