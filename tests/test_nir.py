@@ -399,3 +399,43 @@ def test_a_frameworks_lif_import_follows_its_code_or_is_refused_naming_it(tmp_pa
         import_nir(path, convention="spinnaker2", reset="none")
     zero = import_nir(path, convention="spinnaker2", dt=1e-4, reset="zero")
     assert zero.op("li").reset == "zero"
+
+
+def test_per_neuron_thresholds_are_folded_into_the_weights_as_each_membranes_unit(tmp_path):
+    """A LIF with thresholds 0.5 and 2 (NIR writes one per neuron) stepped here by hand in
+    forward Euler, reset to 0: the imported layer (threshold 1, weights divided by each
+    neuron's threshold) spikes at the same steps."""
+    thresholds, tau = np.array([0.5, 2.0]), 1e-3
+    path, w, b = _integrator_file(tmp_path / "lif.nir", nir.LIF(
+        tau=np.full(2, tau), r=np.ones(2), v_leak=np.zeros(2), v_threshold=thresholds,
+        v_reset=np.zeros(2)))
+    with pytest.warns(NirAssumptionWarning, match="per-neuron thresholds \\(0.5 to 2\\)"):
+        graph = import_nir(path, dt=1e-4)
+    assert graph.op("li").threshold == 1.0
+    x = np.random.default_rng(4).uniform(0, 6, (1, 100, 2))
+    v, spikes = np.zeros(2), []
+    for t in range(100):
+        v = v + 1e-4 / tau * (-v + x[0, t] @ w.T + b)
+        s = (v > thresholds).astype(float)
+        v = v * (1 - s)
+        spikes.append(s)
+    spikes = np.array(spikes)
+    assert spikes[:, 0].sum() > spikes[:, 1].sum() > 0
+    assert np.array_equal(numpy_ref.run(graph, x).outputs[0], spikes)
+
+
+def test_norses_reset_subtract_reaches_its_cubalif_only_and_is_refused_there(tmp_path):
+    """Norse's from_nir passes reset_method to CubaLIF's LIFBox only (reset_subtract: v -= thr
+    in the spiking step), which snncompile's CubaLIF (delayed subtract) does not compute; its
+    LIF keeps reset_value whatever the user asks."""
+    cuba = nir.CubaLIF(tau_syn=np.full(2, 2e-3), tau_mem=np.full(2, 1e-3), r=np.ones(2),
+                       v_leak=np.zeros(2), v_threshold=np.ones(2), w_in=np.ones(2))
+    path, _, _ = _integrator_file(tmp_path / "cuba.nir", cuba)
+    with pytest.raises(SnnCompileError, match="node 'li' \\(CubaLIF\\): norse subtracts"):
+        import_nir(path, convention="norse", dt=1e-4, reset="subtract")
+    lif = nir.LIF(tau=np.full(2, 1e-3), r=np.ones(2), v_leak=np.zeros(2),
+                  v_threshold=np.ones(2), v_reset=np.zeros(2))
+    path, _, _ = _integrator_file(tmp_path / "lif.nir", lif)
+    with pytest.warns(NirAssumptionWarning):
+        graph = import_nir(path, convention="norse", dt=1e-4, reset="subtract")
+    assert graph.op("li").reset == "zero"

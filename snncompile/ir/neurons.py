@@ -337,12 +337,12 @@ def _lif_to_nir(op: LIF, meta: dict, nir, tau, dt):
 
 
 def _lif_from_nir(importer, name: str, node) -> LIF:
-    size, threshold = int(np.size(node.v_threshold)), \
-        importer.uniform(name, "v_threshold", node.v_threshold)
+    size = int(np.size(node.v_threshold))
     if importer.convention.stream:  # NIR's ODE, discretized (snncompile.ir.nir_conventions)
         beta = importer.membrane(name, node)
-        return LIF(size, beta, threshold, *importer.stream_reset(name, node, "immediate"),
-                   importer.convention.compare)
+        return LIF(size, beta, importer.threshold(name, node),
+                   *importer.stream_reset(name, node, "immediate"), importer.convention.compare)
+    threshold = importer.uniform(name, "v_threshold", node.v_threshold)
     importer.convention_check(name, node, "tau" if hasattr(node, "tau") else None)
     beta = 1.0
     if hasattr(node, "tau"):  # snnTorch convention: tau = dt / (1 - beta), r = 1/(1 - beta)
@@ -400,12 +400,13 @@ def _cuba_to_nir(op: CubaLIF, meta: dict, nir, tau, dt):
 
 
 def _cuba_from_nir(importer, name: str, node) -> CubaLIF:
-    size, threshold = int(np.size(node.v_threshold)), \
-        importer.uniform(name, "v_threshold", node.v_threshold)
+    size = int(np.size(node.v_threshold))
     if importer.convention.stream:  # NIR's ODEs, discretized (snncompile.ir.nir_conventions)
         alpha, beta = importer.synaptic_membrane(name, node)
+        threshold = importer.threshold(name, node)
         reset, _ = importer.stream_reset(name, node, "delayed")
         return CubaLIF(size, alpha, beta, threshold, reset, importer.convention.compare)
+    threshold = importer.uniform(name, "v_threshold", node.v_threshold)
     if importer.reset_timing != "delayed":
         importer.refuse(name, "(CubaLIF): only the delayed reset is supported")
     if importer.reset == "zero":  # snnTorch 1.0, _neurons/synaptic.py: Synaptic._base_zero

@@ -57,6 +57,7 @@ class Convention:
     # choose with --reset (the framework's own configuration)
     reset_rule: str = "v_reset"
     resets: tuple = ()
+    chosen_reset_applies_to: tuple = ("LIF", "IF", "CubaLIF")  # the NIR classes --reset sets
     compare: str = ">"  # the neuron fires at v > thr or v >= thr
     # NIR classes its importer refuses or computes as snncompile cannot: class -> why (source)
     refuses: tuple = ()
@@ -74,10 +75,12 @@ NIR = Convention(
     stream=True, dt_note="the NIR paper's time step", leak_as_bias=True)
 NORSE = Convention(
     name="norse", source="Norse's from_nir (norse/torch/utils/import_nir.py: LIFBoxCell, "
-    "IAFCell; a CubaLIF as w_in x -> LIBox synapse -> r I -> LIFBox, reset_value)",
+    "IAFCell; a CubaLIF as w_in x -> LIBox synapse -> r I -> LIFBox; reset_value, or its "
+    "reset_method reset_subtract, which from_nir passes to CubaLIF's LIFBox only)",
     dt=1e-3, discretization="euler", lif_uses_r=False, if_uses_dt=False, cuba_current="updated",
     stream=True, dt_note="Norse's from_nir default; the NIR paper's files use 1e-4",
-    loop_reads_previous_output=True, reset_rule="zero",
+    loop_reads_previous_output=True, reset_rule="zero", resets=("zero", "subtract"),
+    chosen_reset_applies_to=("CubaLIF",),  # from_nir's reset_method: CubaLIF's LIFBox only
     imports_integrators=False,
     integrators_note="norse/torch/utils/import_nir.py converts Affine, Conv2d, Flatten, "
     "Linear, IF, CubaLIF, LIF and SumPool2d only")

@@ -268,6 +268,24 @@ class _Importer:
                               "never move (give the time step the network was trained with)")
         return tau
 
+    def threshold(self, name: str, node) -> float:
+        """A layer's threshold; per-neuron thresholds thr_i (as frameworks write them) are
+        folded: each membrane in units of its own threshold (v / thr_i: its input gain and
+        drive divided by thr_i, the threshold 1), which the linear membrane and both resets
+        leave exact (up to the rounding of the divided weights)."""
+        values = _array(node.v_threshold, np.size(node.v_threshold))
+        if np.all(values == values[0]):
+            return float(values[0])
+        if not np.all(np.isfinite(values) & (values > 0)):
+            self.refuse(name, f"v_threshold {values.min():g}: thresholds must be positive")
+        self.gains[name] = self.gains.get(name, np.ones(values.size)) / values
+        if name in self.drives:
+            self.drives[name] = self.drives[name] / values
+        self.assumed.add(f"{name}: per-neuron thresholds ({values.min():g} to {values.max():g})"
+                         " folded into its input weights: membranes in units of each "
+                         "neuron's threshold (threshold 1)")
+        return 1.0
+
     def leak_drive(self, name: str, node, leak: np.ndarray) -> None:
         """tau dv/dt = (v_leak - v) + ... discretized: v_leak adds (1 - leak) v_leak every
         step, a constant drive (the convention's leak_as_bias); else v_leak must be 0."""
@@ -292,7 +310,9 @@ class _Importer:
         sinabs, rockpool: v -= threshold in the spiking step) ignores the file's v_reset.
         `timing`: the op's own timing of a reset to zero (CubaLIF: delayed, the same spikes)."""
         conv, values = self.convention, np.asarray(getattr(node, "v_reset", 0.0))
-        rule = self.chosen_reset or conv.reset_rule
+        chosen = self.chosen_reset if type(node).__name__ in conv.chosen_reset_applies_to \
+            else None
+        rule = chosen or conv.reset_rule
         if rule == "v_reset":
             if np.any(values != 0):
                 self.refuse(name, f"v_reset {values.reshape(-1)[0]:g}: a non-zero reset "
