@@ -125,8 +125,8 @@ def test_sequential_relu_network_lowers_and_matches_torch():
 
 def test_per_neuron_parameters_of_one_value_lower_as_the_layers_value():
     """snnTorch's NIR exporter needs per-neuron tensors; equal ones are one value per layer
-    (the lowering of a scalar beta is checked against snnTorch elsewhere in this file), and
-    differing ones are refused, never averaged."""
+    (the lowering of a scalar beta is checked against snnTorch elsewhere in this file);
+    thresholds that differ are refused, never averaged (betas that differ: the next test)."""
     import snntorch
     import torch
 
@@ -141,6 +141,39 @@ def test_per_neuron_parameters_of_one_value_lower_as_the_layers_value():
                               obs_size=4, cycles=3)
     assert per_neuron.text() == scalar.text()
     assert all(ops.ops_equal(per_neuron.op(n), scalar.op(n)) for n in scalar.nodes())
-    with pytest.raises(SnnCompileError, match="per-neuron beta values differ"):
+    with pytest.raises(SnnCompileError, match="per-neuron threshold values differ"):
         lower_sequential(torch.nn.Sequential(linear, snntorch.Leaky(
-            beta=torch.linspace(0.5, 0.9, 8))), obs_size=4, cycles=3)
+            beta=0.9, threshold=torch.linspace(0.5, 0.9, 8))), obs_size=4, cycles=3)
+
+
+def test_a_learned_beta_per_neuron_lowers_and_computes_what_snntorch_computes():
+    """snnTorch Leaky with one beta per neuron (learn_beta), stepped by snnTorch itself over C
+    held cycles: the float graph's spike counts equal its own (float32 both); the emitted
+    float C equals the fixed-order reference; integer targets refuse it by node."""
+    import snntorch
+    import torch
+
+    from snncompile import backends
+    from snncompile.integer.quantize import QuantizationError, quantize
+    from snncompile.integer.targets import CORTEX_M7
+
+    torch.manual_seed(1)
+    linear = torch.nn.Linear(4, 16)
+    leaky = snntorch.Leaky(beta=torch.linspace(0.3, 0.98, 16), learn_beta=True)
+    graph = lower_sequential(torch.nn.Sequential(linear, leaky), obs_size=4, cycles=8)
+    assert graph.op("lif1").beta.shape == (16,)
+    x = torch.randn(200, 4) * 2
+    with torch.no_grad():
+        mem, count = leaky.init_leaky(), 0
+        current = linear(x)
+        for _ in range(8):
+            spk, mem = leaky(current, mem)
+            count = count + spk
+    theirs = (count / 8).numpy()
+    ours = backends.run("numpy-f32", graph, x.numpy()).outputs
+    assert 0.1 < theirs.mean() < 0.9
+    assert np.mean(ours == theirs) > 0.999  # a spike may flip where BLAS rounds an ulp apart
+    c_float = backends.run("c", graph, x.numpy()).outputs
+    assert np.array_equal(c_float, backends.run("numpy-f32-seq", graph, x.numpy()).outputs)
+    with pytest.raises(QuantizationError, match="node 'lif1': beta differs per neuron"):
+        quantize(graph, CORTEX_M7, x.numpy())

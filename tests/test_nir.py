@@ -439,3 +439,25 @@ def test_norses_reset_subtract_reaches_its_cubalif_only_and_is_refused_there(tmp
     with pytest.warns(NirAssumptionWarning):
         graph = import_nir(path, convention="norse", dt=1e-4, reset="subtract")
     assert graph.op("li").reset == "zero"
+
+
+def test_per_neuron_time_constants_import_and_round_trip_exactly(tmp_path):
+    """A LIF with one tau per neuron, forward Euler by hand (NIR's convention): the imported
+    layer's beta is 1 - dt / tau per neuron; export -> import gives the same op back."""
+    tau = np.array([1e-3, 4e-3])
+    path, w, b = _integrator_file(tmp_path / "lif.nir", nir.LIF(
+        tau=tau, r=np.ones(2), v_leak=np.zeros(2), v_threshold=np.ones(2), v_reset=np.zeros(2)))
+    with pytest.warns(NirAssumptionWarning):
+        graph = import_nir(path, dt=1e-4)
+    np.testing.assert_array_equal(graph.op("li").beta, 1 - 1e-4 / tau)
+    x = np.random.default_rng(5).uniform(0, 6, (1, 100, 2))
+    v, spikes = np.zeros(2), []
+    for t in range(100):
+        v = v + 1e-4 / tau * (-v + x[0, t] @ w.T + b)
+        s = (v > 1.0).astype(float)
+        v = v * (1 - s)
+        spikes.append(s)
+    assert np.array_equal(numpy_ref.run(graph, x).outputs[0], np.array(spikes))
+    back = import_nir(export_nir(graph, tmp_path / "again.nir"))
+    assert back.text() == graph.text()
+    assert all(ops.ops_equal(graph.op(n), back.op(n)) for n in graph.nodes())

@@ -30,6 +30,7 @@ from snncompile.ir import fixedpoint as fx
 from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 from snncompile.ir.neurons import KINDS, kind_of
+from snncompile.ir.op_base import per_neuron
 from snncompile.ir.schedule import schedule
 
 RUNTIME_HEADER = "snn_fixedpoint.h"
@@ -474,9 +475,13 @@ class _Emitter:
 
     def _float_neuron_call(self, n: str, op) -> str:
         """The kind's float C step: its numeric fields as exact float32 literals (a whole
-        number such as beta = 1 is a float field too)."""
+        number such as beta = 1 is a float field too); a field with one value per neuron
+        (a learned beta) as a constant array read at neuron i."""
         fields = {k: _float_literal(float(v), True) for k, v in ops.scalar_fields(op).items()
                   if k != "size" and not isinstance(v, str)}
+        for name in per_neuron(op):
+            self.unit.data.append(_array("float", f"{name}_{n}", getattr(op, name)))
+            fields[name] = f"{name}_{n}[i]"
         timing = 0 if op.reset_timing == "delayed" else 1
         return kind_of(op).c_float.call.format(n=n, reset=FLOAT_RESETS[op.reset],
                                                reset_timing=timing,

@@ -32,6 +32,7 @@ from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 from snncompile.ir.lint import verify
 from snncompile.ir.neurons import KINDS, kind_of
+from snncompile.ir.op_base import per_neuron
 from snncompile.ir.schedule import schedule
 
 
@@ -439,6 +440,16 @@ def _check_kinds(graph: Graph, profile: TargetProfile) -> None:
                                     f"runs {in_words(profile.neuron_kinds)})")
 
 
+def _check_layer_decays(graph: Graph, profile: TargetProfile) -> None:
+    """Integer neurons keep one decay per layer (IntLIF.decay): a beta per neuron is refused."""
+    for name in graph.neuron_nodes():
+        varying = per_neuron(graph.op(name))
+        if varying:
+            raise QuantizationError(f"node {name!r}: {varying[0]} differs per neuron; "
+                                    f"{profile.name}'s integer neurons take one decay per layer "
+                                    "(the float backends run it)")
+
+
 def _neuron_op_names() -> str:
     return ", ".join(kind.float_op.__name__ for kind in KINDS.values())
 
@@ -463,6 +474,7 @@ def quantize(graph: Graph, profile: TargetProfile, calibration: np.ndarray,
                                     "compile "
                                     "for cortex-m7 (int8), cortex-m7-float or float")
     _check_kinds(graph, profile)
+    _check_layer_decays(graph, profile)
     builder = _Builder(graph, profile, calibration, allow_approx, stream_steps)
     for name in graph.nodes():
         BUILDERS[type(graph.op(name))](builder, name, graph.op(name))

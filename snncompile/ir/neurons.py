@@ -42,12 +42,14 @@ from snncompile.ir.op_base import (
     _check_choice,
     _check_decay,
     _check_int_neuron,
+    _check_leak,
     _check_positive_int,
     _check_size,
     _check_threshold,
     _check_unit_interval,
     _Sized,
     _Vector,
+    leak_of,
 )
 
 
@@ -81,7 +83,7 @@ class LIF(_Sized):
         _check_choice(self, "reset", RESET_MODES)
         _check_choice(self, "reset_timing", RESET_TIMINGS)
         _check_choice(self, "compare", COMPARES)
-        _check_unit_interval(self, "beta")
+        _check_leak(self, "beta")
         _check_threshold(self)
 
 
@@ -114,8 +116,8 @@ class CubaLIF(_Sized):
         _check_size(self)
         _check_choice(self, "reset", RESET_MODES)
         _check_choice(self, "compare", COMPARES)
-        _check_unit_interval(self, "alpha")
-        _check_unit_interval(self, "beta")
+        _check_leak(self, "alpha")
+        _check_leak(self, "beta")
         _check_threshold(self)
 
 
@@ -282,7 +284,7 @@ def _fires(op, v, thr) -> np.ndarray:
 def _lif_float(op: LIF, state: dict, x) -> np.ndarray:
     v, prev = state["v"], state["s"]
     dtype = v.dtype.type
-    beta, thr = dtype(op.beta), dtype(op.threshold)
+    beta, thr = leak_of(op.beta, dtype), dtype(op.threshold)
     if op.reset_timing == "delayed":
         v = _DELAYED_RESET[op.reset](beta, v, x, prev, thr)
     else:
@@ -325,15 +327,20 @@ def _membrane_nir(op, tau, dt) -> dict:
     """NIR's membrane fields in snnTorch's convention: r = tau_mem / dt, no leak or reset
     potential."""
     n = op.size
-    return dict(r=np.full(n, tau(op.beta) / dt), v_leak=np.zeros(n),
+    return dict(r=_per_neuron(n, tau(op.beta) / dt), v_leak=np.zeros(n),
                 v_threshold=np.full(n, op.threshold), v_reset=np.zeros(n))
+
+
+def _per_neuron(n: int, values) -> np.ndarray:
+    """A NIR field: one value per neuron from a scalar or an array."""
+    return np.broadcast_to(np.asarray(values, dtype=np.float64), (n,)).copy()
 
 
 def _lif_to_nir(op: LIF, meta: dict, nir, tau, dt):
     n = op.size
-    if op.beta >= 1.0:
+    if np.all(np.asarray(op.beta) >= 1.0):
         return nir.IF(r=np.ones(n), v_threshold=np.full(n, op.threshold), **meta)
-    return nir.LIF(tau=np.full(n, tau(op.beta)), **_membrane_nir(op, tau, dt), **meta)
+    return nir.LIF(tau=_per_neuron(n, tau(op.beta)), **_membrane_nir(op, tau, dt), **meta)
 
 
 def _lif_from_nir(importer, name: str, node) -> LIF:
@@ -368,8 +375,8 @@ LIF_KIND = NeuronKind(
 
 def _cuba_float(op: CubaLIF, state: dict, x) -> np.ndarray:
     dtype = state["v"].dtype.type
-    beta, thr = dtype(op.beta), dtype(op.threshold)
-    i = dtype(op.alpha) * state["i"] + x
+    beta, thr = leak_of(op.beta, dtype), dtype(op.threshold)
+    i = leak_of(op.alpha, dtype) * state["i"] + x
     v = _DELAYED_RESET[op.reset](beta, state["v"], i, state["s"], thr)
     state["i"], state["v"] = i, v
     return _fires(op, v, thr)
@@ -394,9 +401,9 @@ def _cuba_quantize(op: CubaLIF, threshold: np.ndarray, reset: str, profile):
 
 def _cuba_to_nir(op: CubaLIF, meta: dict, nir, tau, dt):
     n = op.size
-    return nir.CubaLIF(tau_syn=np.full(n, tau(op.alpha)), tau_mem=np.full(n, tau(op.beta)),
-                       **_membrane_nir(op, tau, dt), w_in=np.full(n, tau(op.alpha) / dt),
-                       **meta)
+    return nir.CubaLIF(tau_syn=_per_neuron(n, tau(op.alpha)),
+                       tau_mem=_per_neuron(n, tau(op.beta)), **_membrane_nir(op, tau, dt),
+                       w_in=_per_neuron(n, tau(op.alpha) / dt), **meta)
 
 
 def _cuba_from_nir(importer, name: str, node) -> CubaLIF:

@@ -27,6 +27,7 @@ from snncompile.ir import ops
 from snncompile.ir.graph import Graph
 from snncompile.ir.lint import verify
 from snncompile.ir.neurons import KINDS
+from snncompile.ir.op_base import per_neuron
 
 NIR_DT = 1e-4  # snnTorch's export time step
 META_KEY = "snncompile"
@@ -40,12 +41,16 @@ class NirAssumptionWarning(UserWarning):
 def _meta(graph: Graph, name: str) -> dict:
     op = graph.op(name)
     inputs = [{"node": e.source, "delay": e.delay} for e in graph.input_edges(name)]
+    # a per-neuron decay (float64) as JSON numbers, which repr writes back exactly
+    leaks = {f: getattr(op, f).tolist() for f in per_neuron(op)}
     return {"metadata": {META_KEY: json.dumps({"name": name, "op": type(op).__name__,
-                                                "inputs": inputs, **ops.scalar_fields(op)})}}
+                                                "inputs": inputs, **ops.scalar_fields(op),
+                                                **({"per_neuron": leaks} if leaks else {})})}}
 
 
-def _tau(leak: float) -> float:
-    return NIR_DT / max(1.0 - leak, TINY)
+def _tau(leak):
+    """snnTorch's tau of a decay (per layer or per neuron)."""
+    return NIR_DT / np.maximum(1.0 - np.asarray(leak, dtype=np.float64), TINY)
 
 
 def _neuron_exporter(kind, nir):
@@ -167,9 +172,12 @@ class _Importer:
         cls = ops.OP_TYPES.get(meta["op"])
         if cls is None:
             raise SnnCompileError(f"{self.path}: node {name!r}: unknown op {meta['op']!r}")
-        fields = {k: v for k, v in meta.items() if k not in ("name", "op", "inputs")}
+        fields = {k: v for k, v in meta.items() if k not in ("name", "op", "inputs",
+                                                             "per_neuron")}
         if cls is ops.Dense:
             return ops.Dense(np.asarray(node.weight), np.asarray(node.bias))
+        fields.update({k: np.asarray(v, dtype=np.float64)
+                       for k, v in meta.get("per_neuron", {}).items()})
         return cls(**fields)
 
     def _converters(self) -> dict:
@@ -231,7 +239,7 @@ class _Importer:
             leak = conventions.leak(tau, self.dt, self.discretization)
             self.gains[name] = conventions.input_gain(tau, r, self.dt, self.discretization)
             self.leak_drive(name, node, leak)
-            return self.uniform(name, "tau", leak)
+            return _leak_field(leak)
         self.gains[name] = r * self.dt if conv.if_uses_dt else r
         return 1.0
 
@@ -249,8 +257,8 @@ class _Importer:
         tau_mem = self.time_constant(name, "tau_mem", node.tau_mem, size)
         self.gains[name] = conventions.input_gain(tau_mem, _array(node.r, size), self.dt, d) * \
             conventions.input_gain(tau_syn, _array(node.w_in, size), self.dt, d)
-        return (self.uniform(name, "tau_syn", conventions.leak(tau_syn, self.dt, d)),
-                self.uniform(name, "tau_mem", conventions.leak(tau_mem, self.dt, d)))
+        return (_leak_field(conventions.leak(tau_syn, self.dt, d)),
+                _leak_field(conventions.leak(tau_mem, self.dt, d)))
 
     def time_constant(self, name: str, field: str, values, size: int) -> np.ndarray:
         """A time constant per neuron, refused where the time step cannot integrate it: forward
@@ -348,6 +356,12 @@ class _Importer:
 def _array(values, size: int) -> np.ndarray:
     """A NIR field as one float64 value per neuron (a scalar broadcast)."""
     return np.broadcast_to(np.asarray(values, dtype=np.float64).reshape(-1), (size,)).copy()
+
+
+def _leak_field(leak: np.ndarray):
+    """A decay as ops take it: one float for a layer, else one per neuron (time constants
+    that differ per neuron, as frameworks write learned ones)."""
+    return float(leak[0]) if np.all(leak == leak[0]) else np.asarray(leak, dtype=np.float64)
 
 
 def _uniform(path: Path, name: str, field: str, values) -> float:

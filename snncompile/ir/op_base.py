@@ -80,6 +80,28 @@ def _check_unit_interval(op, name: str) -> None:
         _fail(op, f"{name} {value!r} outside [0, 1]")
 
 
+def _check_leak(op, name: str) -> None:
+    """A decay per layer (a float in [0, 1]) or per neuron (a float array of the op's size)."""
+    value = getattr(op, name)
+    if not isinstance(value, np.ndarray):
+        return _check_unit_interval(op, name)
+    if value.shape != (op.size,) or value.dtype.kind != "f":
+        _fail(op, f"{name} per neuron must be a float array of shape ({op.size},), got "
+                  f"{value.dtype} {value.shape}")
+    if not np.all((value >= 0.0) & (value <= 1.0)):
+        _fail(op, f"{name} values outside [0, 1] (e.g. {value[(value < 0) | (value > 1)][0]!r})")
+
+
+def leak_of(value, dtype):
+    """A decay field as the dtype computes with: one scalar, or one value per neuron."""
+    return value.astype(dtype) if isinstance(value, np.ndarray) else dtype(value)
+
+
+def per_neuron(op) -> list[str]:
+    """The op's float fields that hold one value per neuron (e.g. a learned beta)."""
+    return [f for f in ("alpha", "beta") if isinstance(getattr(op, f, None), np.ndarray)]
+
+
 def _check_decay(op, name: str) -> None:
     value = getattr(op, name)
     if not isinstance(value, (int, np.integer)) or not 0 <= value <= DECAY_UNIT:

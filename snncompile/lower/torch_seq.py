@@ -35,12 +35,26 @@ def _scalar(path: str, module, name: str) -> float:
     value = value.detach() if isinstance(value, torch.Tensor) else torch.tensor(value)
     flat = value.reshape(-1)
     if flat.numel() == 0 or not bool((flat == flat[0]).all()):
-        # one value per neuron that differ (snnTorch's exporter wants per-neuron tensors: equal
-        # ones are one value per layer, which is what the ops hold)
+        # one value per neuron that differ: the ops take them for the decays (_leak) only
         raise SnnCompileError(f"module {path} ({type(module).__name__}): per-neuron {name} "
                               "values differ; one value per layer is supported")
     first = flat[0]
     return float(first.clamp(0, 1)) if name in ("beta", "alpha") else float(first)
+
+
+def _leak(path: str, module, name: str, size: int):
+    """snnTorch's beta or alpha, clamped to [0, 1] as snnTorch clamps it: one float for the
+    layer, or one per neuron where a learned per-neuron tensor's values differ."""
+    value = getattr(module, name)
+    value = value.detach() if isinstance(value, torch.Tensor) else torch.tensor(value)
+    flat = value.reshape(-1).to(torch.float64)
+    if flat.numel() in (0, 1) or bool((flat == flat[0]).all()):
+        return _scalar(path, module, name)
+    if flat.numel() != size:
+        raise SnnCompileError(f"module {path} ({type(module).__name__}): {name} holds "
+                              f"{flat.numel()} values for {size} neurons")
+    # snnTorch clamps the float32 tensor: clamp there, then widen (the float32 values exactly)
+    return value.reshape(-1).clamp(0, 1).to(torch.float64).numpy()
 
 
 def _check_spiking(path: str, module) -> None:
@@ -59,7 +73,7 @@ def _check_spiking(path: str, module) -> None:
 
 def _leaky_op(path: str, module, size: int) -> ops.LIF:
     _check_spiking(path, module)
-    return ops.LIF(size, _scalar(path, module, "beta"), _scalar(path, module, "threshold"),
+    return ops.LIF(size, _leak(path, module, "beta", size), _scalar(path, module, "threshold"),
                    RESET_NAMES[module.reset_mechanism], "delayed")
 
 
@@ -93,8 +107,9 @@ class _Lowering:
         path = f"{self.name}.{index}"
         _check_spiking(path, module)
         _refuse_late_zero_reset(path, module)
-        op = ops.CubaLIF(self.graph.op(prev).size, _scalar(path, module, "alpha"),
-                         _scalar(path, module, "beta"), _scalar(path, module, "threshold"),
+        size = self.graph.op(prev).size
+        op = ops.CubaLIF(size, _leak(path, module, "alpha", size),
+                         _leak(path, module, "beta", size), _scalar(path, module, "threshold"),
                          RESET_NAMES[module.reset_mechanism])
         return self.graph.add(f"lif{index}", op, prev)
 
