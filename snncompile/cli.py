@@ -88,11 +88,14 @@ def _cmd_train(args: argparse.Namespace) -> None:
     task = _train_task(args)
     _quad_only(args, task, "--start")
     energy = _energy_options(args, task)  # every refusal before any note or file
-    settings = ppo_settings(task, json_object(args.ppo, "--ppo") if args.ppo is not None
-                            else _resumed_ppo(args))
-    readout = args.readout or (_resumed_run(args) or {}).get("readout", "rate")
+    readout, target = _resumed_choice(args, "readout", "rate"), _resumed_choice(args, "target")
     if readout != "rate" and args.policy != "stateful-snn":
         raise SnnCompileError(f"--readout {readout}: applies to --policy stateful-snn")
+    if target is not None and args.policy != "snn":
+        raise SnnCompileError(f"--target {target}: applies to --policy snn")
+    settings = ppo_settings(task, json_object(args.ppo, "--ppo") if args.ppo is not None
+                            else _resumed_ppo(args))
+
     rollout, done = settings.n_envs * settings.n_steps, _steps_done(args)
     if done < args.timesteps and (args.timesteps - done) % rollout:
         whole = done + -(-(args.timesteps - done) // rollout) * rollout
@@ -105,7 +108,8 @@ def _cmd_train(args: argparse.Namespace) -> None:
     started = time.monotonic()
     model = train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed,
                   resume=args.resume, implementation=args.impl, start=args.start or "paper",
-                  energy=energy, settings=settings, task=task, readout=readout)
+                  energy=energy, settings=settings, task=task, readout=readout,
+                  target=target)
     return _train_summary(args, model, time.monotonic() - started)
 
 
@@ -148,6 +152,19 @@ def _resumed_ppo(args: argparse.Namespace) -> dict | None:
     """A resumed run without --ppo keeps the PPO settings it was trained with (its
     train_state.json), as it keeps its task."""
     return (_resumed_run(args) or {}).get("ppo")
+
+
+def _resumed_choice(args: argparse.Namespace, option: str, default=None):
+    """--readout / --target as given, or as the resumed run of this policy recorded it; one
+    that differs from the run's own is refused here, naming both."""
+    resumed = _resumed_run(args) or {}
+    if resumed.get("policy") not in (None, args.policy):
+        return getattr(args, option) or default  # _check_same_run names the policy
+    recorded, given = resumed.get(option, default), getattr(args, option)
+    if resumed and given is not None and given != recorded:
+        raise SnnCompileError(f"--resume: {args.out} trained with --{option} {recorded}, not "
+                              f"{given} (leave --{option} out to continue it)")
+    return given if given is not None else recorded
 
 
 def _resumed_run(args: argparse.Namespace) -> dict | None:
@@ -213,6 +230,7 @@ def _energy_options(args: argparse.Namespace, task):
 
 def _add_train(sub) -> None:
     from snncompile.training.energy_cost import DEFAULT_ENERGY_TARGET, energy_targets
+    from snncompile.training.target import trainable_targets
 
     p = sub.add_parser("train", help="PPO training with the paper's settings")
     p.add_argument("--policy", choices=["snn", "stateful-snn", "ann"], required=True,
@@ -245,6 +263,11 @@ def _add_train(sub) -> None:
                    help="the target whose event costs price the spikes")
     p.add_argument("--init", default=None,
                    help="start from this policy zip's parameters (e.g. a shipped policy)")
+    p.add_argument("--target", choices=trainable_targets(), default=None,
+                   help="snn: train for this chip, under its reset (loihi1: to zero), its "
+                        "integer decay and its weight grid for layers 2 and 3 (fake-quantized, "
+                        "straight-through gradients), so that compiling for it adds no "
+                        "approximation; a resumed run keeps its own")
     p.add_argument("--readout", choices=["rate", "li"], default=None,
                    help="stateful-snn: what feeds the action head, the last layer's spike rate "
                         "(default) or a leaky integrator of its spikes (r = 0.8 r + 0.2 s, "
@@ -549,8 +572,9 @@ class _Lockstep:
         else:
             expected = self.reference(obs[rows])
         self.steps += expected.shape[0]
-        self.mismatched += int((actions[rows].view(np.uint64) !=
-                                expected.view(np.uint64)).any(axis=1).sum())
+        # bit patterns, widened to float64 first (exact): a float32 head's actions compare too
+        bits = lambda a: np.ascontiguousarray(a, dtype=np.float64).view(np.uint64)  # noqa: E731
+        self.mismatched += int((bits(actions[rows]) != bits(expected)).any(axis=1).sum())
         return actions
 
 
@@ -822,6 +846,13 @@ def _refuse_unused_approx(graph, profile, approx: dict) -> None:
     wanted = approx.get("reset")
     needs = [n for n in graph.neuron_nodes()
              if getattr(graph.op(n), "reset", None) not in profile.reset_modes]
+    immediate = [n for n in graph.neuron_nodes()
+                 if getattr(graph.op(n), "reset_timing", "delayed") == "immediate"]
+    if immediate and graph.op(immediate[0]).reset == "subtract":
+        raise SnnCompileError(f"node {immediate[0]!r}: subtracts its threshold in the spiking "
+                              "step (an immediate reset); integer neurons subtract it one step "
+                              "later, and no --allow-approx stands in for that (a NIR file "
+                              "read with --reset zero, if its network ran so, compiles)")
     if wanted and not needs:
         resets = sorted({str(getattr(graph.op(n), "reset", None)) for n in graph.neuron_nodes()})
         raise SnnCompileError(f"--allow-approx reset={wanted}: {profile.name} runs this graph's "
@@ -867,7 +898,19 @@ def _compile_integer(graph, profile, args, out) -> None:
     int_graph, report = quant_report.compile_integer(graph, profile, obs, approx, numpy_ref.run)
     written = write_pair(int_graph, report, out)  # both or neither
     print(json.dumps(report, indent=2) if args.json else quant_report.format_report(report))
+    _trained_for_note(graph, profile)
     _written(args, written)
+
+
+def _trained_for_note(graph, profile) -> None:
+    """Whether the policy was trained under this target's semantics (train --target)."""
+    trained = (graph.attrs.get("source") or {}).get("trained_for")
+    if trained == profile.name:
+        print(f"note: trained for {profile.name} (its reset, decay and weight grid): compiled "
+              "with no approximation of its neurons", file=sys.stderr)
+    elif trained is not None:
+        print(f"note: trained for {trained}, compiled for {profile.name}: the training's "
+              f"semantics are {trained}'s, not this target's", file=sys.stderr)
 
 
 def _with_task(graph, args: argparse.Namespace):

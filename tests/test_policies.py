@@ -11,9 +11,9 @@ from snncompile.training.policies.spiking import SpikingActorCritic, SpikingConf
 from snncompile.training.train import PPOSettings, make_model
 
 
-def _random_net(cycles=10, seed=0, scale=0.6):
+def _random_net(cycles=10, seed=0, scale=0.6, reset="subtract"):
     torch.manual_seed(seed)
-    net = SpikingActorCritic(20, SpikingConfig(cycles=cycles))
+    net = SpikingActorCritic(20, SpikingConfig(cycles=cycles, reset=reset))
     for p in net.parameters():
         torch.nn.init.normal_(p, 0.0, scale)
     return net, torch.randn(300, 20)
@@ -32,13 +32,17 @@ def _snntorch_layer_spikes(net, x, layers):
     return [torch.stack(r).detach().numpy() for r in record]
 
 
+@pytest.mark.parametrize("reset", ["subtract", "zero"])
 @pytest.mark.parametrize("kernel", fused_lif.KERNELS)
 @pytest.mark.parametrize("cycles", [1, 5, 10])
-def test_fused_and_snntorch_give_identical_rates_and_close_gradients(cycles, kernel, monkeypatch):
+def test_fused_and_snntorch_give_identical_rates_and_close_gradients(cycles, kernel, reset,
+                                                                    monkeypatch):
+    """The oracle is snnTorch's Leaky (reset_mechanism subtract, or zero: the loihi1
+    target's reset), values equal and gradients within 1e-5 of their largest."""
     if kernel == "c" and not native.available():
         pytest.skip(f"C kernels need a C compiler (gcc): {native.unavailable_reason()}")
     monkeypatch.setenv("SNNCOMPILE_KERNELS", kernel)
-    net, x = _random_net(cycles)
+    net, x = _random_net(cycles, reset=reset)
     grads = {}
     for impl in ("snntorch", "fused"):
         net.implementation = impl
@@ -68,7 +72,7 @@ def test_fused_spikes_equal_snntorch_spikes_in_every_layer():
         mems = np.empty((3, 10, 64), np.float32)
         spikes = np.empty_like(mems)
         fused_lif._row_forward(i1[row], w2t, b2, w3t, b3, 10, np.float32(0.999),
-                               np.float32(1.0), mems, spikes, np.empty((3, 64), np.float32))
+                               np.float32(1.0), 0, mems, spikes, np.empty((3, 64), np.float32))
         for layer in range(3):
             np.testing.assert_array_equal(spikes[layer], ref[layer][:, row])
 

@@ -128,7 +128,11 @@ def export_nir(graph: Graph, path: str | Path, snntorch: bool = False) -> Path:
 
 
 def _snntorch_subset(graph: Graph, nodes: dict, edges: list):
-    """Readouts removed (their consumers read the readout's input), metadata dropped."""
+    """Readouts removed (their consumers read the readout's input), metadata dropped; what
+    snnTorch's import_from_nir cannot read (an LI) refused by node."""
+    for name in graph.nodes_where(lambda op: isinstance(op, ops.LI)):
+        raise SnnCompileError(f"node {name!r} (LI): snnTorch's import_from_nir reads no leaky "
+                              "integrator (snntorch/import_nir.py); export without --snntorch")
     readouts = {n: graph.source(n) for n in graph.nodes_where(lambda op: op.traits.readout)}
     kept = {k: v for k, v in nodes.items() if k not in readouts}
     for node in kept.values():
@@ -303,13 +307,13 @@ class _Importer:
         if not self.convention.leak_as_bias:
             self.no_leak(name, node)
         self.drives[name] = (1.0 - leak) * _array(values, np.size(leak))
-        self.assumed.add(f"{name}: v_leak {values.reshape(-1)[0]:g} as a constant drive "
+        self.assumed.add(f"{name}: v_leak {_first_nonzero(values):g} as a constant drive "
                          "(1 - leak) v_leak, in the bias of the Dense before it")
 
     def no_leak(self, name: str, node) -> None:
         values = np.asarray(getattr(node, "v_leak", 0.0))
         if np.any(values != 0):
-            self.refuse(name, f"v_leak {values.reshape(-1)[0]:g}: a non-zero leak potential is "
+            self.refuse(name, f"v_leak {_first_nonzero(values):g}: a non-zero leak potential is "
                               "not supported (snncompile's neurons leak towards 0)")
 
     def stream_reset(self, name: str, node, timing: str) -> tuple[str, str]:
@@ -323,11 +327,11 @@ class _Importer:
         rule = chosen or conv.reset_rule
         if rule == "v_reset":
             if np.any(values != 0):
-                self.refuse(name, f"v_reset {values.reshape(-1)[0]:g}: a non-zero reset "
+                self.refuse(name, f"v_reset {_first_nonzero(values):g}: a non-zero reset "
                                   "potential is not supported (snncompile's neurons reset to 0)")
             return "zero", timing
         if np.any(values != 0):
-            self.assumed.add(f"{name}: v_reset {values.reshape(-1)[0]:g} ignored ({conv.name} "
+            self.assumed.add(f"{name}: v_reset {_first_nonzero(values):g} ignored ({conv.name} "
                              f"resets by its own rule, {rule})")
         if rule == "zero":
             return "zero", timing
@@ -356,6 +360,12 @@ class _Importer:
 def _array(values, size: int) -> np.ndarray:
     """A NIR field as one float64 value per neuron (a scalar broadcast)."""
     return np.broadcast_to(np.asarray(values, dtype=np.float64).reshape(-1), (size,)).copy()
+
+
+def _first_nonzero(values) -> float:
+    """The value a message about a non-zero field names (its first non-zero one)."""
+    flat = np.asarray(values, dtype=np.float64).reshape(-1)
+    return float(flat[np.flatnonzero(flat)[0]]) if np.any(flat) else 0.0
 
 
 def _leak_field(leak: np.ndarray):
@@ -483,6 +493,9 @@ def _assumptions(importer, reset: str | None, spiking: bool) -> str:
 
 
 def _reset_words(conv, chosen: str | None) -> str:
+    if chosen and tuple(conv.chosen_reset_applies_to) == ("CubaLIF",):
+        return (f"each CubaLIF resets by {chosen} and the other layers to 0 ({conv.name}'s "
+                "from_nir passes its reset_method to CubaLIF only; v_reset ignored)")
     rule = chosen or conv.reset_rule
     if rule == "v_reset":
         return "each layer resets to its v_reset (0: reset 'zero')"

@@ -132,8 +132,14 @@ def lower_sb3_zip(path: str | Path, network: str = "actor"):
     if kind == "snn":
         layers = [_weights(path, state, f"mlp_extractor.{snn_key}.{i}") for i in range(n_layers)]
         _check_inputs(path, layers, obs_size)
+        if kwargs.get("target"):  # trained under a target's semantics (train --target)
+            source["trained_for"] = str(kwargs["target"])
+        reset = kwargs.get("reset", "subtract")  # a target-trained policy may reset to zero
+        if reset not in ("subtract", "zero"):
+            raise SnnCompileError(f"{path}: policy_kwargs reset {reset!r} is not snnTorch "
+                                  "Leaky's subtract or zero")
         lif = {"beta": float(kwargs["beta"]), "threshold": float(kwargs["threshold"]),
-               "reset": "subtract", "reset_timing": "delayed"}
+               "reset": reset, "reset_timing": "delayed"}
         attrs = _task_layout(policy_attrs(kwargs["cycles"], obs_size, head[0].shape[0], source),
                              record)
         return spiking_mlp(layers, head, lif, attrs, output)

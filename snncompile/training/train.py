@@ -123,9 +123,15 @@ def training_env(task: Task, settings: PPOSettings, seed: int, start: str = "pap
 POLICY_KINDS = ("snn", "stateful-snn", "ann")
 
 
-def policy_spec(kind: str, cycles: int, implementation: str = "fused", readout: str = "rate"):
+def policy_spec(kind: str, cycles: int, implementation: str = "fused", readout: str = "rate",
+                target: str | None = None):
     """(policy class, policy_kwargs) for 'snn', 'stateful-snn' or 'ann'; kwargs are plain JSON
-    values. `readout` (stateful only): "rate" or "li" (training/policies/stateful.py)."""
+    values. `readout` (stateful only): "rate" or "li" (training/policies/stateful.py);
+    `target` (snn only): train under that target's reset, decay and weight grid
+    (training/target.py)."""
+    if target is not None and kind != "snn":
+        raise SnnCompileError(f"--target {target}: applies to --policy snn (the held-input "
+                              "spiking actor)")
     if readout not in READOUTS or (readout != "rate" and kind != "stateful-snn"):
         raise SnnCompileError(f"readout {readout!r}: a stateful SNN reads out by {READOUTS}; "
                               "other policies by their rate")
@@ -139,9 +145,14 @@ def policy_spec(kind: str, cycles: int, implementation: str = "fused", readout: 
                                            implementation=implementation, log_std_init=0.0,
                                            **extra)
     if kind == "snn":
-        return SpikingActorCriticPolicy, dict(cycles=cycles, beta=0.999, threshold=1.0,
-                                              hidden=[64, 64, 64], implementation=implementation,
-                                              log_std_init=0.0)
+        kwargs = dict(cycles=cycles, beta=0.999, threshold=1.0, hidden=[64, 64, 64],
+                      implementation=implementation, log_std_init=0.0)
+        if target is not None:
+            from snncompile.training.target import TargetSemantics
+
+            semantics = TargetSemantics.of(target, kwargs["beta"])
+            kwargs.update(beta=semantics.beta, reset=semantics.reset, target=target)
+        return SpikingActorCriticPolicy, kwargs
     if kind == "ann":
         return AnnActorCriticPolicy, dict(hidden=[64, 64, 64], activation="relu", log_std_init=0.0)
     raise SnnCompileError(f"unknown policy kind {kind!r}: expected one of {POLICY_KINDS}")
@@ -149,10 +160,10 @@ def policy_spec(kind: str, cycles: int, implementation: str = "fused", readout: 
 
 def make_model(kind: str, cycles: int, env, seed: int, settings: PPOSettings,
                implementation: str = "fused", tensorboard_log: str | None = None,
-               algorithm=PPO, readout: str = "rate") -> PPO:
+               algorithm=PPO, readout: str = "rate", target: str | None = None) -> PPO:
     """A fresh PPO (or `algorithm`, a PPO subclass; sb3-contrib's RecurrentPPO for stateful
     policies) model on env with the paper's settings."""
-    policy, kwargs = policy_spec(kind, cycles, implementation, readout)
+    policy, kwargs = policy_spec(kind, cycles, implementation, readout, target)
     if kind == "stateful-snn":
         from sb3_contrib import RecurrentPPO as algorithm
     ppo_args = {k: v for k, v in asdict(settings).items() if k != "n_envs"}
@@ -311,13 +322,13 @@ def save_checkpoint(model: PPO, out: Path, best_reward: float, run: dict) -> Non
 def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0,
           resume: bool = False, implementation: str = "fused", settings=PPOSettings(),
           start: str = "paper", energy: EnergyOptions = EnergyOptions(),
-          task: Task = QUAD, readout: str = "rate") -> PPO:
+          task: Task = QUAD, readout: str = "rate", target: str | None = None) -> PPO:
     """Train (or resume) a policy until `timesteps` total env steps; returns the model.
 
     Domain randomization is on (paper Sec. 2.6); `start` picks the episode start mode;
     `energy` adds the energy term (SNN only) and may start from a policy's parameters; `task`:
     the env (its PPO settings come in `settings`, see ppo_settings); `readout`: a stateful
-    SNN's, "rate" or "li"."""
+    SNN's, "rate" or "li"; `target`: train under that chip's semantics (training/target.py)."""
     out = Path(out)
     if energy.weight and kind != "snn":
         raise SnnCompileError("--energy-weight applies to spiking policies (--policy snn)")
@@ -325,10 +336,12 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     if energy.init and not resume:
         check_init(energy.init, kind, cycles, (description["obs_size"],
                                                description["action_size"]))
-    policy_spec(kind, cycles, implementation, readout)  # a readout the kind has not: refused
+    policy_spec(kind, cycles, implementation, readout, target)  # what the kind has not: refused
     run = {"policy": kind, "cycles": cycles if kind != "ann" else None, "start": start}
     if readout != "rate":  # (recorded only where it is not the default: older runs resume)
         run["readout"] = readout
+    if target is not None:
+        run["target"] = target
     if energy.weight or energy.init:
         run.update(energy.as_run())
     if not task.is_quad:  # quadcopter runs keep the keys they resumed with before tasks
@@ -425,7 +438,8 @@ def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path
             raise SnnCompileError(f"{last} exists: pass --resume to continue, or choose a new "
                                   "--out")
         model = make_model(kind, cycles, env, seed, settings, implementation,
-                           algorithm=algorithm, readout=run.get("readout", "rate"))
+                           algorithm=algorithm, readout=run.get("readout", "rate"),
+                           target=run.get("target"))
         if energy.init:
             model = _initialized(model, energy.init, kind, cycles)
         best = float("-inf")

@@ -17,7 +17,8 @@ LLVM unrolls the 64-wide row operations and drops their runtime checks (measured
 per PPO minibatch than the same code over runtime widths).
 
 Semantics are snnTorch Leaky with the defaults the paper used (snnTorch 1.0,
-_neurons/leaky.py): m[t] = beta m[t-1] + I[t] - thr s[t-1] (reset s[t-1] detached),
+_neurons/leaky.py): m[t] = beta m[t-1] + I[t] - thr s[t-1] (reset s[t-1] detached; with
+reset_mechanism "zero", m[t] = beta (1 - s[t-1]) m[t-1] + I[t], the loihi1 target's reset),
 s[t] = H(m[t] - thr) strict, atan surrogate alpha = 2, membranes zero for every observation.
 Layer 1's current is held over the cycles and computed once with torch (F.linear, as nn.Linear).
 
@@ -55,10 +56,20 @@ _KERNEL = dict(cache=True, error_model="numpy")
 
 
 @njit(**_KERNEL, inline="always")
-def _lif_step(mem, prev, current, beta, threshold):
-    """One cycle of one layer in place: returns nothing; prev becomes this cycle's spikes."""
+def _kept(beta, zero, spike):
+    """The decay of a membrane after a cycle's spike: beta, or beta (1 - s) with the reset to
+    zero (zero = 1: the membrane restarts from 0 after a spike)."""
+    return beta * (np.float32(1.0) - spike) if zero else beta
+
+
+@njit(**_KERNEL, inline="always")
+def _lif_step(mem, prev, current, beta, threshold, zero):
+    """One cycle of one layer in place: returns nothing; prev becomes this cycle's spikes.
+    m = (beta m + I) - thr s[t-1] (subtract), or (beta (1 - s[t-1]) m + I) - 0 (zero): where
+    no spike, the same bits either way."""
+    sub = np.float32(0.0) if zero else threshold
     for n in range(WIDTH):
-        m = beta * mem[n] + current[n] - prev[n] * threshold
+        m = _kept(beta, zero, prev[n]) * mem[n] + current[n] - prev[n] * sub
         mem[n] = m
         prev[n] = m - threshold > 0  # branchless: spikes are unpredictable
 
@@ -95,7 +106,7 @@ def _event_current(mask, weight_t, bias, out):
 
 
 @njit(**_KERNEL)
-def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, scratch):
+def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, mems, spikes, scratch):
     """Forward of one row; mems/spikes (3, C, N) record every layer and cycle.
 
     scratch (3, N) is caller-owned so that rows do not allocate."""
@@ -109,14 +120,14 @@ def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, mems, spikes, sc
             else:
                 _event_current(_mask_of_membranes(mems[layer - 1, t], threshold),
                                w2t if layer == 1 else w3t, b2 if layer == 1 else b3, current)
-            _lif_step(mem, prev, current, beta, threshold)
+            _lif_step(mem, prev, current, beta, threshold, zero)
             for k in range(WIDTH):
                 mems[layer, t, k] = mem[k]
                 spikes[layer, t, k] = prev[k]
 
 
 @njit(**_KERNEL, parallel=True)
-def fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record, n_parts):
+def fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, rates, record, n_parts):
     """Spike rates of the last layer, (A, B, N), for every (network, observation) row.
 
     record is (A, B, 3, C, N) to keep every row's membranes for the backward, or (0, 0, 3, C, N)
@@ -130,8 +141,8 @@ def fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record, 
         for row in range(part, n_net * n_obs, n_parts):
             a, b = row // n_obs, row % n_obs
             mems = record[a, b] if keep else own_mems
-            _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, beta, threshold, mems,
-                         spikes, scratch)
+            _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, beta, threshold, zero,
+                         mems, spikes, scratch)
             for k in range(WIDTH):  # float32 count / C: snnTorch's rounding, bit for bit
                 total = np.float32(0.0)
                 for t in range(cycles):
@@ -168,8 +179,8 @@ def _transposed_product(weight_t, vector, out):
 # Gradients may be reassociated (fastmath): they need 1e-5, not bit-exactness; the spikes the
 # backward uses come from the recorded membranes, compared exactly as in the forward.
 @njit(**_KERNEL, fastmath=True)
-def _layer_backward(grad_spk, mems, input_mems, weight_t, beta, threshold, grad_w_t, grad_b,
-                    grad_in, acc):
+def _layer_backward(grad_spk, mems, input_mems, weight_t, beta, threshold, zero, grad_w_t,
+                    grad_b, grad_in, acc):
     """Reverse-time adjoint of one layer for one row (weight_t is W transposed, inputs x outputs).
 
     grad_spk (C, N) = dL/ds; input_mems (C, N_in) are the recorded membranes of the layer below,
@@ -180,7 +191,9 @@ def _layer_backward(grad_spk, mems, input_mems, weight_t, beta, threshold, grad_
         acc[k] = 0.0
     for t in range(cycles - 1, -1, -1):
         for k in range(WIDTH):
-            acc[k] = grad_spk[t, k] * _surrogate(mems[t, k], threshold) + beta * acc[k]
+            spike = np.float32(mems[t, k] - threshold > 0)
+            acc[k] = grad_spk[t, k] * _surrogate(mems[t, k], threshold) + \
+                _kept(beta, zero, spike) * acc[k]
         for k in range(WIDTH):
             grad_b[k] += acc[k]
         mask = _mask_of_membranes(input_mems[t], threshold)
@@ -193,7 +206,7 @@ def _layer_backward(grad_spk, mems, input_mems, weight_t, beta, threshold, grad_
 
 
 @njit(**_KERNEL, parallel=True, fastmath=True)
-def fused_backward(record, w2t, w3t, cycles, beta, threshold, grad_rates,
+def fused_backward(record, w2t, w3t, cycles, beta, threshold, zero, grad_rates,
                    grad_w2t, grad_b2, grad_w3t, grad_b3, grad_i1):
     """Gradients for every row of a recorded forward; per-thread partial sums in grad_* (P, A,
     ...) arrays."""
@@ -211,15 +224,17 @@ def fused_backward(record, w2t, w3t, cycles, beta, threshold, grad_rates,
             for t in range(cycles):
                 for k in range(WIDTH):
                     g3[t, k] = grad_rates[a, b, k] * inv_cycles
-            _layer_backward(g3, mems[2], mems[1], w3t[a], beta, threshold, grad_w3t[part, a],
-                            grad_b3[part, a], g2, acc)
-            _layer_backward(g2, mems[1], mems[0], w2t[a], beta, threshold, grad_w2t[part, a],
-                            grad_b2[part, a], g1, acc)
+            _layer_backward(g3, mems[2], mems[1], w3t[a], beta, threshold, zero,
+                            grad_w3t[part, a], grad_b3[part, a], g2, acc)
+            _layer_backward(g2, mems[1], mems[0], w2t[a], beta, threshold, zero,
+                            grad_w2t[part, a], grad_b2[part, a], g1, acc)
             for k in range(WIDTH):
                 acc[k] = 0.0
             for t in range(cycles - 1, -1, -1):
                 for k in range(WIDTH):
-                    acc[k] = g1[t, k] * _surrogate(mems[0, t, k], threshold) + beta * acc[k]
+                    spike = np.float32(mems[0, t, k] - threshold > 0)
+                    acc[k] = g1[t, k] * _surrogate(mems[0, t, k], threshold) + \
+                        _kept(beta, zero, spike) * acc[k]
                 for k in range(WIDTH):  # held input: the gradients of all cycles add up
                     grad_i1[a, b, k] += acc[k]
 
@@ -266,12 +281,14 @@ def kernel_name() -> str:
     return choice
 
 
-def _forward_kernel(kernel, i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record):
+def _forward_kernel(kernel, i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, rates,
+                    record):
     threads = numba.get_num_threads()
     if kernel == "c":
-        native.forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record, threads)
+        native.forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, rates, record,
+                       threads)
     else:
-        fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record,
+        fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, rates, record,
                       min(threads, i1.shape[0] * i1.shape[1]))
 
 
@@ -281,11 +298,11 @@ def _record_shape(kernel, n_net, n_obs, cycles) -> tuple:
     return (n_net, n_obs, layers, cycles, WIDTH)
 
 
-def _backward_kernel(kernel, record, i1, w2, w3, cycles, beta, threshold, grad_rates):
+def _backward_kernel(kernel, record, i1, w2, w3, cycles, beta, threshold, zero, grad_rates):
     """(dW2^T, db2, dW3^T, db3, dL/dI1) from a recorded forward, w2, w3 as nn.Linear holds them."""
     threads = numba.get_num_threads()
     if kernel == "c":
-        return native.backward(record, i1, w2, w3, cycles, beta, threshold, grad_rates,
+        return native.backward(record, i1, w2, w3, cycles, beta, threshold, zero, grad_rates,
                                threads)
     n_net, n_obs = record.shape[:2]
     new = lambda *shape: np.zeros(shape, dtype=np.float32)  # noqa: E731
@@ -293,7 +310,7 @@ def _backward_kernel(kernel, record, i1, w2, w3, cycles, beta, threshold, grad_r
     gb2, gb3, gi1 = new(threads, n_net, WIDTH), new(threads, n_net, WIDTH), \
         new(n_net, n_obs, WIDTH)
     fused_backward(record, np.ascontiguousarray(w2.transpose(0, 2, 1)),
-                   np.ascontiguousarray(w3.transpose(0, 2, 1)), cycles, beta, threshold,
+                   np.ascontiguousarray(w3.transpose(0, 2, 1)), cycles, beta, threshold, zero,
                    grad_rates, gw2t, gb2, gw3t, gb3, gi1)
     return gw2t.sum(0), gb2.sum(0), gw3t.sum(0), gb3.sum(0), gi1
 
@@ -314,20 +331,23 @@ def _layer1_currents(x, w1, b1) -> torch.Tensor:
     return torch.stack([F.linear(x, w1[a], b1[a]) for a in range(w1.shape[0])])
 
 
-def _layer1_membranes(i1: np.ndarray, cycles: int, beta, threshold) -> np.ndarray:
+def _layer1_membranes(i1: np.ndarray, cycles: int, beta, threshold, zero: int) -> np.ndarray:
     """(C, B, N) membranes of layer 1 from its held current i1 (B, N): the C kernels' lif_layer1
-    arithmetic, (beta m + I) - thr s, float32 without contraction (they record layers 2, 3)."""
+    arithmetic, (kept m + I) - sub s, float32 without contraction (they record layers 2, 3)."""
     mem, prev = np.zeros_like(i1), np.zeros_like(i1)
     out = np.empty((cycles, *i1.shape), dtype=np.float32)
+    sub = np.float32(0.0) if zero else threshold
     for t in range(cycles):
-        mem = beta * mem + i1 - prev * threshold
+        kept = beta * (np.float32(1.0) - prev) if zero else beta
+        mem = kept * mem + i1 - prev * sub
         prev = (mem - threshold > 0).astype(np.float32)
         out[t] = mem
     return out
 
 
 @torch.no_grad()
-def fused_trace(x, cycles, beta, threshold, w1, b1, w2, b2, w3, b3, chunk: int = 4096):
+def fused_trace(x, cycles, beta, threshold, w1, b1, w2, b2, w3, b3, chunk: int = 4096,
+                zero: int = 0):
     """The kernel's own view of a stacked forward (arguments as FusedSpikingStack.forward):
     (rates (A, B, N), membranes (A, 3, C, B, N)), from the kernels that run (kernel_name()), so
     a check can see which membrane sat at the threshold. Spikes are membranes - thr > 0."""
@@ -344,14 +364,14 @@ def fused_trace(x, cycles, beta, threshold, w1, b1, w2, b2, w3, b3, chunk: int =
         part = np.ascontiguousarray(i1[:, lo:hi])
         record = np.empty(_record_shape(kernel, n_net, hi - lo, cycles), dtype=np.float32)
         part_rates = np.empty_like(part)
-        _forward_kernel(kernel, part, w2t, _np(b2), w3t, _np(b3), cycles, beta_c, thr_c,
+        _forward_kernel(kernel, part, w2t, _np(b2), w3t, _np(b3), cycles, beta_c, thr_c, zero,
                         part_rates, record)
         rates[:, lo:hi] = part_rates
         recorded = record.transpose(0, 2, 3, 1, 4)  # (A, layers, C, rows, N)
         mems[:, LAYERS - recorded.shape[1]:, :, lo:hi] = recorded
         if recorded.shape[1] < LAYERS:  # the C kernels keep layers 2 and 3
             for a in range(n_net):
-                mems[a, 0, :, lo:hi] = _layer1_membranes(part[a], cycles, beta_c, thr_c)
+                mems[a, 0, :, lo:hi] = _layer1_membranes(part[a], cycles, beta_c, thr_c, zero)
     return rates, mems
 
 
@@ -359,11 +379,11 @@ class FusedSpikingStack(torch.autograd.Function):
     """A stacked networks of three Linear -> LIF layers (WIDTH each), observation held for C
     cycles, rate readout of the last layer.
 
-    forward(x (B, K), cycles, beta, threshold, w1, b1, w2, b2, w3, b3) with w (A, N, N_in) and
-    b (A, N) -> rates (A, B, N)."""
+    forward(x (B, K), cycles, beta, threshold, zero, w1, b1, w2, b2, w3, b3) with w (A, N,
+    N_in) and b (A, N) -> rates (A, B, N); zero = 1: the reset to zero, 0: subtract."""
 
     @staticmethod
-    def forward(ctx, x, cycles, beta, threshold, w1, b1, w2, b2, w3, b3):
+    def forward(ctx, x, cycles, beta, threshold, zero, w1, b1, w2, b2, w3, b3):
         _check_stack(x, cycles, w2, w3)
         beta_c, thr_c = np.float32(beta), np.float32(threshold)
         i1 = _layer1_currents(x, w1, b1)
@@ -374,18 +394,18 @@ class FusedSpikingStack(torch.autograd.Function):
         record = _POOL.take(shape) if any(ctx.needs_input_grad) else \
             np.empty((0, 0, *shape[2:]), dtype=np.float32)
         _forward_kernel(kernel, _np(i1), _np(w2.transpose(1, 2)), _np(b2),
-                        _np(w3.transpose(1, 2)), _np(b3), cycles, beta_c, thr_c, _np(rates),
-                        record)
+                        _np(w3.transpose(1, 2)), _np(b3), cycles, beta_c, thr_c, int(zero),
+                        _np(rates), record)
         ctx.save_for_backward(x, i1, w2, w3)
-        ctx.record, ctx.constants = record, (kernel, cycles, beta_c, thr_c)
+        ctx.record, ctx.constants = record, (kernel, cycles, beta_c, thr_c, int(zero))
         return rates
 
     @staticmethod
     def backward(ctx, grad_rates):
         x, i1, w2, w3 = ctx.saved_tensors
-        kernel, cycles, beta, threshold = ctx.constants
+        kernel, cycles, beta, threshold, zero = ctx.constants
         gw2t, gb2, gw3t, gb3, gi1 = _backward_kernel(kernel, ctx.record, _np(i1), _np(w2),
-                                                     _np(w3), cycles, beta, threshold,
+                                                     _np(w3), cycles, beta, threshold, zero,
                                                      _np(grad_rates))
         _POOL.give(ctx.record)
         ctx.record = None
@@ -395,4 +415,4 @@ class FusedSpikingStack(torch.autograd.Function):
         grads = (grad_w1, grad_i1.sum(dim=1),
                  torch.from_numpy(gw2t).transpose(1, 2), torch.from_numpy(gb2),
                  torch.from_numpy(gw3t).transpose(1, 2), torch.from_numpy(gb3))
-        return (None, None, None, None, *grads)
+        return (None, None, None, None, None, *grads)

@@ -29,7 +29,7 @@ COMMON_FLAGS = ["-O3", "-march=native", "-fPIC", "-std=gnu11"]
 _ROWS_PER_THREAD = 512  # below this a batch runs in the calling thread (pool hand-off costs)
 
 _FLOAT_P = ctypes.c_void_p
-_SCALARS = [ctypes.c_int, ctypes.c_int, ctypes.c_float, ctypes.c_float]
+_SCALARS = [ctypes.c_int, ctypes.c_int, ctypes.c_float, ctypes.c_float, ctypes.c_int]
 
 
 def _build() -> Path:
@@ -92,20 +92,21 @@ def _ptr(array: np.ndarray, offset_rows: int = 0) -> int:
 RECORDED_LAYERS = 2  # layers 2 and 3; the backward recomputes layer 1 from its current
 
 
-def forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, rates, record, threads):
+def forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, rates, record, threads):
     """As fused_lif.fused_forward, but record is (A, B, 2, C, N) (or empty): layers 2 and 3."""
     lib, keep = _library(), record.shape[0] > 0
     tasks = []
     for a in range(i1.shape[0]):
         for lo, hi in _chunks(i1.shape[1], threads):
             tasks.append(lambda a=a, lo=lo, hi=hi: lib.lif_forward(
-                hi - lo, cycles, beta, threshold, _ptr(i1[a], lo), _ptr(w2t[a]), _ptr(b2[a]),
+                hi - lo, cycles, beta, threshold, zero, _ptr(i1[a], lo), _ptr(w2t[a]),
+                _ptr(b2[a]),
                 _ptr(w3t[a]), _ptr(b3[a]), _ptr(rates[a], lo),
                 _ptr(record[a], lo) if keep else None))
     _run(tasks, threads, i1.shape[0] * i1.shape[1])
 
 
-def backward(record, i1, w2, w3, cycles, beta, threshold, grad_rates, threads):
+def backward(record, i1, w2, w3, cycles, beta, threshold, zero, grad_rates, threads):
     """Gradients from a recorded forward and its layer-1 currents i1 (A, B, N): (dW2^T, db2,
     dW3^T, db3) each (A, ...), summed over rows, and dL/dI1 (A, B, N). w2, w3 (A, N, N) as
     nn.Linear stores them."""
@@ -120,7 +121,7 @@ def backward(record, i1, w2, w3, cycles, beta, threshold, grad_rates, threads):
     for c, (lo, hi) in enumerate(chunks):
         for a in range(n_net):
             tasks.append(lambda c=c, a=a, lo=lo, hi=hi: lib.lif_backward(
-                hi - lo, cycles, beta, threshold, _ptr(record[a], lo), _ptr(i1[a], lo),
+                hi - lo, cycles, beta, threshold, zero, _ptr(record[a], lo), _ptr(i1[a], lo),
                 _ptr(w2[a]), _ptr(w3[a]), _ptr(grad_rates[a], lo), _ptr(gw2t[c, a]),
                 _ptr(gb2[c, a]), _ptr(gw3t[c, a]), _ptr(gb3[c, a]), _ptr(grad_i1[a], lo)))
     _run(tasks, threads, n_net * n_obs)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import snntorch
 import torch
+import torch.nn.functional as F
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
@@ -33,6 +34,12 @@ class SpikingConfig:
     beta: float = 0.999
     threshold: float = 1.0
     hidden: tuple = (64, 64, 64)
+    reset: str = "subtract"  # snnTorch Leaky's reset_mechanism: "subtract" or "zero"
+    target: str | None = None  # trained for this target: the actor's layers 2, 3 on its grid
+
+    @property
+    def zero_reset(self) -> int:
+        return int(self.reset == "zero")
 
 
 def _linears(n_in: int, hidden: tuple) -> nn.ModuleList:
@@ -53,8 +60,8 @@ class SpikingActorCritic(nn.Module):
         self.critic = _linears(feature_dim, config.hidden)
         self.latent_dim_pi = self.latent_dim_vf = config.hidden[-1]
         # Leaky modules hold no parameters; kept out of the state dict so both twins load alike.
-        self._leaky = [snntorch.Leaky(beta=config.beta, threshold=config.threshold)
-                       for _ in config.hidden]
+        self._leaky = [snntorch.Leaky(beta=config.beta, threshold=config.threshold,
+                                      reset_mechanism=config.reset) for _ in config.hidden]
         # energy-aware training: the actor's spike counts per layer, (B, N) each, summed over
         # the cycles, kept (with their surrogate gradients) from the last snnTorch forward
         self.track_actor_spikes = False
@@ -85,14 +92,24 @@ class SpikingActorCritic(nn.Module):
                              f"{WIDTH}, got {self.config.hidden}; use implementation='snntorch'")
         params = []
         for layer in range(len(self.config.hidden)):
-            params.append(torch.stack([net[layer].weight for net in nets]))
+            params.append(torch.stack([self._weight(net, layer) for net in nets]))
             params.append(torch.stack([net[layer].bias for net in nets]))
         return params
+
+    def _weight(self, net: nn.ModuleList, layer: int) -> torch.Tensor:
+        """A layer's weights as the forward uses them: trained for a target, the actor's
+        on-chip synapses (layers 2, 3) on its grid (training/target.py, straight through)."""
+        weight = net[layer].weight
+        if self.config.target is None or layer == 0 or net is not self.actor:
+            return weight
+        from snncompile.training.target import fake_quantize
+
+        return fake_quantize(weight, self.config.target)
 
     def _fused(self, x: torch.Tensor, nets: list) -> torch.Tensor:
         cfg = self.config
         return FusedSpikingStack.apply(x.contiguous(), cfg.cycles, cfg.beta, cfg.threshold,
-                                       *self._fused_params(nets))
+                                       cfg.zero_reset, *self._fused_params(nets))
 
     def fused_trace(self, x: torch.Tensor, network: str = "actor"):
         """(rates (B, N), membranes (3, C, B, N)) of one network from the fused kernels, as
@@ -100,7 +117,7 @@ class SpikingActorCritic(nn.Module):
         cfg = self.config
         net = self.actor if network == "actor" else self.critic
         rates, mems = fused_trace(x, cfg.cycles, cfg.beta, cfg.threshold,
-                                  *self._fused_params([net]))
+                                  *self._fused_params([net]), zero=cfg.zero_reset)
         return rates[0], mems[0]
 
     def _snntorch(self, x: torch.Tensor, net: nn.ModuleList) -> torch.Tensor:
@@ -111,7 +128,8 @@ class SpikingActorCritic(nn.Module):
         for _ in range(self.config.cycles):
             spikes = x
             for layer, (linear, lif) in enumerate(zip(net, self._leaky)):
-                spikes, mems[layer] = lif(linear(spikes), mems[layer])
+                current = F.linear(spikes, self._weight(net, layer), linear.bias)
+                spikes, mems[layer] = lif(current, mems[layer])
                 if track or layer == last:
                     counts[layer] = counts[layer] + spikes
         if track:
@@ -123,9 +141,12 @@ class SpikingActorCriticPolicy(ActorCriticPolicy):
     """ActorCriticPolicy whose actor and critic are the paper's spiking networks."""
 
     def __init__(self, *args, cycles: int = 10, beta: float = 0.999, threshold: float = 1.0,
-                 hidden: tuple | list = (64, 64, 64), implementation: str = "fused", **kwargs):
+                 hidden: tuple | list = (64, 64, 64), implementation: str = "fused",
+                 reset: str = "subtract", target: str | None = None, **kwargs):
+        if reset not in ("subtract", "zero"):
+            raise ValueError(f"reset must be 'subtract' or 'zero', got {reset!r}")
         self.spiking_config = SpikingConfig(int(cycles), float(beta), float(threshold),
-                                            tuple(int(h) for h in hidden))
+                                            tuple(int(h) for h in hidden), reset, target)
         self.spiking_implementation = implementation
         super().__init__(*args, **kwargs)
 

@@ -3,7 +3,8 @@
  * spikes here are the forward's.
  *
  * The adjoint of m[t] = beta m[t-1] + I[t] - thr s[t-1] (reset detached), run in reverse:
- * acc[t] = dL/ds[t] * surrogate(m[t]) + beta acc[t+1] is dL/dI[t]; weight gradients add acc[t]
+ * acc[t] = dL/ds[t] * surrogate(m[t]) + beta acc[t+1] is dL/dI[t] (with the reset to zero,
+ * beta (1 - s[t]) acc[t+1]: a spike cuts the membrane's memory); weight gradients add acc[t]
  * to the rows of the inputs that spiked at t; dL/d(input spikes)[t] = W^T acc[t].
  * Gradients need 1e-5, not bit-exactness: compiled with -ffp-contract=fast (FMA). */
 #include "lif_common.h"
@@ -34,13 +35,15 @@ static inline void add_to_rows(float *grad_w_t, uint64_t mask, const v8 *delta)
 }
 
 /* One reverse step: acc = dL/ds[t] * surrogate(m[t]) + beta acc, kept in acc_all[t]. */
-static inline void adjoint_step(int t, float beta, float thr, const float *grad_spk, int held,
-                                const float *mems, v8 *acc, float *acc_all)
+static inline void adjoint_step(int t, float beta, float thr, int zero_reset,
+                                const float *grad_spk, int held, const float *mems, v8 *acc,
+                                float *acc_all)
 {
     const float *g = grad_spk + (held ? 0 : t * WIDTH);
     for (int v = 0; v < VECS; v++) {
-        acc[v] = load8(g + LANES * v) * surrogate(load8(mems + t * WIDTH + LANES * v), thr)
-                 + splat(beta) * acc[v];
+        v8 m = load8(mems + t * WIDTH + LANES * v);
+        acc[v] = load8(g + LANES * v) * surrogate(m, thr)
+                 + kept_decay(beta, zero_reset, spikes_of(m, thr)) * acc[v];
         store8(acc_all + t * WIDTH + LANES * v, acc[v]);
     }
 }
@@ -49,18 +52,19 @@ static inline void adjoint_step(int t, float beta, float thr, const float *grad_
  * grad_spk (C, W), or one row (W) held for all cycles when held is set. Cycles go in pairs: an
  * input that spiked in both gets the pair's sum in one read-modify-write of its weight row
  * (the row updates are what bounds this loop). */
-static void layer_adjoint(int cycles, float beta, float thr, const float *grad_spk, int held,
-                          const float *mems, const float *input_mems, float *grad_w_t,
-                          float *grad_b, float *acc_all)
+static void layer_adjoint(int cycles, float beta, float thr, int zero_reset,
+                          const float *grad_spk, int held, const float *mems,
+                          const float *input_mems, float *grad_w_t, float *grad_b,
+                          float *acc_all)
 {
     v8 acc[VECS], bias_sum[VECS];
     for (int v = 0; v < VECS; v++) acc[v] = bias_sum[v] = splat(0.0f);
     int t = cycles - 1;
     for (; t >= 1; t -= 2) {
         v8 late[VECS], early[VECS], both[VECS];
-        adjoint_step(t, beta, thr, grad_spk, held, mems, acc, acc_all);
+        adjoint_step(t, beta, thr, zero_reset, grad_spk, held, mems, acc, acc_all);
         for (int v = 0; v < VECS; v++) late[v] = acc[v];
-        adjoint_step(t - 1, beta, thr, grad_spk, held, mems, acc, acc_all);
+        adjoint_step(t - 1, beta, thr, zero_reset, grad_spk, held, mems, acc, acc_all);
         for (int v = 0; v < VECS; v++) {
             early[v] = acc[v];
             both[v] = late[v] + early[v];
@@ -73,7 +77,7 @@ static void layer_adjoint(int cycles, float beta, float thr, const float *grad_s
         add_to_rows(grad_w_t, m_early & ~m_late, early);
     }
     if (t == 0) {
-        adjoint_step(0, beta, thr, grad_spk, held, mems, acc, acc_all);
+        adjoint_step(0, beta, thr, zero_reset, grad_spk, held, mems, acc, acc_all);
         for (int v = 0; v < VECS; v++) bias_sum[v] += acc[v];
         add_to_rows(grad_w_t, mask_of_membranes(input_mems, thr), acc);
     }
@@ -117,7 +121,8 @@ static void input_gradient(int cycles, const float *weight, const float *acc_all
  * (W, W) as nn.Linear stores them (outputs x inputs); grad_rates (n_rows, W). Accumulates gw2t,
  * gw3t (inputs x outputs), gb2, gb3; writes grad_i1 (n_rows, W) = dL/d(layer-1 current),
  * summed over the held cycles. */
-void lif_backward(int n_rows, int cycles, float beta, float thr, const float *record,
+void lif_backward(int n_rows, int cycles, float beta, float thr, int zero_reset,
+                  const float *record,
                   const float *i1, const float *w2, const float *w3, const float *grad_rates,
                   float *gw2t, float *gb2, float *gw3t, float *gb3, float *grad_i1)
 {
@@ -127,19 +132,21 @@ void lif_backward(int n_rows, int cycles, float beta, float thr, const float *re
     for (int r = 0; r < n_rows; r++) {
         const float *rec = record + (size_t)r * RECORDED_LAYERS * layer_size;
         const float *mems2 = rec, *mems3 = rec + layer_size;
-        lif_layer1(cycles, beta, thr, i1 + (size_t)r * WIDTH, mems1, 0);
+        lif_layer1(cycles, beta, thr, zero_reset, i1 + (size_t)r * WIDTH, mems1, 0);
         for (int k = 0; k < WIDTH; k++) grad3[k] = grad_rates[(size_t)r * WIDTH + k] / cycles;
-        layer_adjoint(cycles, beta, thr, grad3, 1, mems3, mems2, gw3t, gb3, acc_all);
+        layer_adjoint(cycles, beta, thr, zero_reset, grad3, 1, mems3, mems2, gw3t, gb3,
+                      acc_all);
         input_gradient(cycles, w3, acc_all, grad_in);
-        layer_adjoint(cycles, beta, thr, grad_in, 0, mems2, mems1, gw2t, gb2, acc_all);
+        layer_adjoint(cycles, beta, thr, zero_reset, grad_in, 0, mems2, mems1, gw2t, gb2,
+                      acc_all);
         input_gradient(cycles, w2, acc_all, grad_in);
         v8 acc[VECS], total[VECS];
         for (int v = 0; v < VECS; v++) acc[v] = total[v] = splat(0.0f);
         for (int t = cycles - 1; t >= 0; t--)
             for (int v = 0; v < VECS; v++) {
-                acc[v] = load8(grad_in + t * WIDTH + LANES * v)
-                         * surrogate(load8(mems1 + t * WIDTH + LANES * v), thr)
-                         + splat(beta) * acc[v];
+                v8 m = load8(mems1 + t * WIDTH + LANES * v);
+                acc[v] = load8(grad_in + t * WIDTH + LANES * v) * surrogate(m, thr)
+                         + kept_decay(beta, zero_reset, spikes_of(m, thr)) * acc[v];
                 total[v] += acc[v]; /* held input: the gradients of all cycles add up */
             }
         for (int v = 0; v < VECS; v++) store8(grad_i1 + (size_t)r * WIDTH + LANES * v, total[v]);

@@ -40,16 +40,20 @@ static inline uint64_t mask_of(const v8 *spikes)
 #else
         unsigned bits = 0;
         for (int l = 0; l < LANES; l++) bits |= (unsigned)(spikes[v][l] != 0.0f) << l;
-void lif_layer1(int cycles, float beta, float thr, const float *i1, float *mems,
-                uint64_t *masks);
-
 #endif
         mask |= (uint64_t)bits << (LANES * v);
     }
     return mask;
 }
 
-void lif_layer1(int cycles, float beta, float thr, const float *i1, float *mems,
-                uint64_t *masks);
+/* The decay of a membrane after the spikes s of its cycle: beta, or with the reset to zero
+ * beta (1 - s) (the membrane restarts from 0 after a spike, snnTorch Leaky's "zero"). */
+static inline v8 kept_decay(float beta, int zero_reset, v8 s)
+{
+    return zero_reset ? splat(beta) * (splat(1.0f) - s) : splat(beta);
+}
+
+void lif_layer1(int cycles, float beta, float thr, int zero_reset, const float *i1,
+                float *mems, uint64_t *masks);
 
 #endif

@@ -3,7 +3,9 @@
  * The same arithmetic as the numba kernels in fused_lif.py, in the same order, so both give the
  * same bits: layer currents are the weight rows of the inputs that spiked, added from zero in
  * ascending input order, then the bias (nn.Linear's order under MKL's sgemm);
- * m[t] = (beta m[t-1] + I[t]) - thr s[t-1]; s[t] = (m[t] - thr > 0).
+ * m[t] = (beta m[t-1] + I[t]) - thr s[t-1] (subtract reset) or (beta (1 - s[t-1]) m[t-1] +
+ * I[t]) - 0 (zero_reset: the same bits as beta m + I where no spike, 0 + I after one);
+ * s[t] = (m[t] - thr > 0).
  * Compile with -ffp-contract=off: a fused multiply-add would round differently.
  *
  * Why C next to numba: GCC's vector types keep a row's 64 currents in registers while the
@@ -14,9 +16,10 @@
 /* Layer 1 of one row, driven by the held current i1; its membranes go to mems (C, W) when
  * mems is not NULL, its spikes to masks. Also called by the backward to recompute layer 1
  * (cheaper than storing it), so it lives here, compiled without contraction. */
-void lif_layer1(int cycles, float beta, float thr, const float *i1, float *mems,
-                uint64_t *masks)
+void lif_layer1(int cycles, float beta, float thr, int zero_reset, const float *i1,
+                float *mems, uint64_t *masks)
 {
+    const float sub = zero_reset ? 0.0f : thr; /* what a spike subtracts */
     v8 x[VECS], m[VECS], prev[VECS];
     for (int v = 0; v < VECS; v++) {
         x[v] = load8(i1 + LANES * v);
@@ -25,7 +28,7 @@ void lif_layer1(int cycles, float beta, float thr, const float *i1, float *mems,
     }
     for (int t = 0; t < cycles; t++) {
         for (int v = 0; v < VECS; v++) {
-            m[v] = splat(beta) * m[v] + x[v] - prev[v] * splat(thr);
+            m[v] = kept_decay(beta, zero_reset, prev[v]) * m[v] + x[v] - prev[v] * splat(sub);
             prev[v] = spikes_of(m[v], thr);
             if (mems) store8(mems + t * WIDTH + LANES * v, m[v]);
         }
@@ -35,10 +38,11 @@ void lif_layer1(int cycles, float beta, float thr, const float *i1, float *mems,
 
 /* A layer driven by the spikes of the one below (in_masks); writes its own spikes to
  * out_masks and, for the last layer, adds them to counts. */
-static void event_layer(int cycles, float beta, float thr, const float *weight_t,
-                        const float *bias, const uint64_t *in_masks, float *rec,
-                        uint64_t *out_masks, v8 *counts)
+static void event_layer(int cycles, float beta, float thr, int zero_reset,
+                        const float *weight_t, const float *bias, const uint64_t *in_masks,
+                        float *rec, uint64_t *out_masks, v8 *counts)
 {
+    const float sub = zero_reset ? 0.0f : thr;
     v8 m[VECS], prev[VECS];
     for (int v = 0; v < VECS; v++) {
         m[v] = splat(0.0f);
@@ -53,7 +57,8 @@ static void event_layer(int cycles, float beta, float thr, const float *weight_t
         }
         for (int v = 0; v < VECS; v++) current[v] += load8(bias + LANES * v);
         for (int v = 0; v < VECS; v++) {
-            m[v] = splat(beta) * m[v] + current[v] - prev[v] * splat(thr);
+            m[v] = kept_decay(beta, zero_reset, prev[v]) * m[v] + current[v]
+                   - prev[v] * splat(sub);
             prev[v] = spikes_of(m[v], thr);
             if (rec) store8(rec + t * WIDTH + LANES * v, m[v]);
             if (counts) counts[v] += prev[v];
@@ -64,7 +69,8 @@ static void event_layer(int cycles, float beta, float thr, const float *weight_t
 
 /* i1 (n_rows, W): layer-1 currents; w2t, w3t (W, W): weights transposed (inputs x outputs);
  * rates (n_rows, W): out; record (n_rows, 2, C, W): the membranes of layers 2 and 3, or NULL. */
-void lif_forward(int n_rows, int cycles, float beta, float thr, const float *i1,
+void lif_forward(int n_rows, int cycles, float beta, float thr, int zero_reset,
+                 const float *i1,
                  const float *w2t, const float *b2, const float *w3t, const float *b3,
                  float *rates, float *record)
 {
@@ -74,9 +80,10 @@ void lif_forward(int n_rows, int cycles, float beta, float thr, const float *i1,
         float *rec = record ? record + (size_t)r * RECORDED_LAYERS * layer_size : 0;
         v8 counts[VECS];
         for (int v = 0; v < VECS; v++) counts[v] = splat(0.0f);
-        lif_layer1(cycles, beta, thr, i1 + (size_t)r * WIDTH, 0, masks1);
-        event_layer(cycles, beta, thr, w2t, b2, masks1, rec, masks2, 0);
-        event_layer(cycles, beta, thr, w3t, b3, masks2, rec ? rec + layer_size : 0, 0, counts);
+        lif_layer1(cycles, beta, thr, zero_reset, i1 + (size_t)r * WIDTH, 0, masks1);
+        event_layer(cycles, beta, thr, zero_reset, w2t, b2, masks1, rec, masks2, 0);
+        event_layer(cycles, beta, thr, zero_reset, w3t, b3, masks2,
+                    rec ? rec + layer_size : 0, 0, counts);
         for (int v = 0; v < VECS; v++)
             store8(rates + (size_t)r * WIDTH + LANES * v, counts[v] / splat((float)cycles));
     }

@@ -1,0 +1,61 @@
+"""Training for the chip a policy will fly on (`train --target PROFILE`).
+
+The spiking actor-critic then computes, in its forward pass, what the target's integer graph
+will compute where the float policy and the target differ most:
+- the reset: the target's own (loihi1 has only the reset to zero; the others keep snnTorch's
+  subtract), so compiling needs no --allow-approx;
+- the decay: beta as the target represents it, 1 - d / 4096 with d = round(4096 (1 - beta))
+  (fixedpoint.decay_constant; for the paper's 0.999, d = 4: beta 0.9990234375);
+- the synapses of layers 2 and 3 on the target's weight grid: fake-quantized, w_q =
+  round(w s) / s with the scale s the compiler gives them (quantize._weight_scale: a power of
+  two per layer on Loihi, per output channel on the MCU), and the gradient straight through
+  (STE: d w_q / d w = 1).
+Layer 1 stays float (the host or the MCU's FPU computes it) and so do the heads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from snncompile.errors import SnnCompileError
+from snncompile.integer.quantize import _weight_scale
+from snncompile.integer.targets import PROFILES, get_profile
+from snncompile.ir import fixedpoint as fx
+
+
+def trainable_targets() -> tuple:
+    """The integer profiles whose spiking semantics training can take on."""
+    return tuple(name for name, p in PROFILES.items() if p.integer and not p.int8_ann)
+
+
+@dataclass(frozen=True)
+class TargetSemantics:
+    """What training under a target changes (see the module docstring)."""
+
+    name: str
+    reset: str
+    beta: float
+
+    @staticmethod
+    def of(name: str, beta: float) -> "TargetSemantics":
+        if name not in trainable_targets():
+            raise SnnCompileError(f"--target {name}: training takes a spiking integer target "
+                                  f"({', '.join(trainable_targets())})")
+        profile = get_profile(name)
+        reset = "subtract" if "subtract" in profile.reset_modes else profile.reset_modes[0]
+        return TargetSemantics(name, reset, fx.effective_beta(fx.decay_constant(beta)))
+
+
+def fake_quantize(weight: torch.Tensor, target: str) -> torch.Tensor:
+    """The weights of one layer (N, N_in) on the target's grid, round(w s) / s with the
+    compiler's scale s, clipped as it clips them; the gradient passes straight through."""
+    profile = get_profile(target)
+    w = weight.detach().to(torch.float64).numpy()
+    scale = _weight_scale(f"a layer trained for {target}", w, profile)  # per layer or channel
+    limit = (1 << (profile.weight_bits - 1)) - 1
+    grid = np.clip(fx.round_to_int(w * scale[:, None]), -limit, limit) / scale[:, None]
+    snapped = torch.from_numpy(grid.astype(np.float32))
+    return weight + (snapped - weight).detach()
