@@ -69,8 +69,9 @@ def test_eval_refuses_a_critic_graph(policy_zips, tmp_path, capsys):
 def test_bench_train_keeps_the_best_of_interleaved_runs(monkeypatch):
     from snncompile.training import bench as bench_train
 
-    # ann, snntorch, fused, stateful snntorch, stateful fused; twice, round-robin
-    runs = iter([40.0, 2.0, 8.0, 1.0, 3.0, 44.0, 1.5, 9.0, 0.5, 3.5])
+    # ann, snntorch, fused, loihi1 snntorch, loihi1 fused, stateful snntorch, stateful fused;
+    # twice, round-robin
+    runs = iter([40.0, 2.0, 8.0, 1.0, 6.0, 1.0, 3.0, 44.0, 1.5, 9.0, 2.0, 5.0, 0.5, 3.5])
     cycles = []
     monkeypatch.setattr(bench_train, "_in_subprocess",
                         lambda kind, c, *args: cycles.append((kind, c)) or next(runs))
@@ -80,6 +81,7 @@ def test_bench_train_keeps_the_best_of_interleaved_runs(monkeypatch):
             result["snn_fused_steps_per_s"]) == (44.0, 2.0, 9.0)
     assert result["fused_over_snntorch"] == 4.5 and result["ann_over_fused"] == 44.0 / 9.0
     assert result["stateful_fused_over_snntorch"] == 3.5
+    assert result["target_fused_over_snntorch"] == 6.0 / 2.0 and result["target"] == "loihi1"
     assert ("stateful-snn", 1) in cycles and ("snn", 10) in cycles
 
 

@@ -461,3 +461,30 @@ def test_per_neuron_time_constants_import_and_round_trip_exactly(tmp_path):
     back = import_nir(export_nir(graph, tmp_path / "again.nir"))
     assert back.text() == graph.text()
     assert all(ops.ops_equal(graph.op(n), back.op(n)) for n in graph.nodes())
+
+
+def test_an_immediate_subtract_reset_is_refused_by_node_at_compile(tmp_path, capsys):
+    """py-spinnaker2's SUBTRACT resets in the spiking step; integer neurons subtract a step
+    later: compile refuses it naming the node (with or without --allow-approx), and the file
+    read with --reset zero compiles."""
+    from snncompile.cli import main
+    from snncompile.ir import serialize
+
+    path, _, _ = _integrator_file(tmp_path / "lif.nir", nir.LIF(
+        tau=np.full(2, 1e-3), r=np.ones(2), v_leak=np.zeros(2), v_threshold=np.ones(2),
+        v_reset=np.zeros(2)))
+    calibration = tmp_path / "x.npy"
+    np.save(calibration, np.random.default_rng(0).uniform(0, 4, (20, 2)))
+    for reset, code in ((None, 2), ("zero", 0)):
+        with pytest.warns(NirAssumptionWarning):
+            graph = import_nir(path, convention="spinnaker2", dt=1e-4, reset=reset)
+        snn = serialize.save(graph, tmp_path / f"g_{reset}.snn")
+        for extra in ([], ["--allow-approx", "reset=zero"]) if code else ([],):
+            capsys.readouterr()
+            assert main(["compile", str(snn), "--target", "cortex-m7", "--calibration",
+                         str(calibration), "-o", str(tmp_path / "out.snn"), *extra]) in \
+                ((None, 0) if code == 0 else (2,))
+            if code:
+                err = capsys.readouterr().err
+                assert "node 'li': subtracts its threshold in the spiking step" in err
+                assert not (tmp_path / "out.snn").exists()

@@ -69,8 +69,8 @@ class Convention:
 
 
 NIR = Convention(
-    name="nir", source="NIR's ODEs (nir/ir/neuron.py), forward Euler as NIR's reference "
-    "implementations (paper/03_rnn/extras/debug_CubaLIF/nir_reference_impl.py)",
+    name="nir", source="NIR's ODEs (nir/ir/neuron.py); NIR's reference implementations "
+    "(paper/03_rnn/extras/debug_CubaLIF/nir_reference_impl.py) integrate by forward Euler",
     dt=1e-4, discretization="euler", lif_uses_r=True, if_uses_dt=True, cuba_current="previous",
     stream=True, dt_note="the NIR paper's time step", leak_as_bias=True)
 NORSE = Convention(

@@ -441,8 +441,8 @@ def _check_options(path: Path, conv, spiking: bool, cycles, reset, reset_timing,
     if conv.stream and (reset_timing or reset and reset not in conv.resets):
         choices = f"; it takes reset {' or '.join(conv.resets)}" if conv.resets else ""
         raise SnnCompileError(f"{path}: convention {conv.name!r} resets each layer by its own "
-                              f"rule ({conv.reset_rule}){choices}; reset and reset_timing apply "
-                              "to the snntorch convention")
+                              f"rule ({conv.reset_rule}){choices}; reset_timing (and any "
+                              f"reset) applies to {_conventions_taking('reset')}")
     if conv.no_dt and (dt is not None or discretization is not None):
         raise SnnCompileError(f"{path}: convention {conv.name!r} takes no time step "
                               f"({conv.dt_note}); dt and discretization do not apply")
@@ -458,13 +458,26 @@ def _check_options(path: Path, conv, spiking: bool, cycles, reset, reset_timing,
                               f"{', '.join(conventions.DISCRETIZATIONS)}")
     if conv.name == "norse" and discretization not in (None, "euler"):
         raise SnnCompileError(f"{path}: Norse's from_nir integrates with forward Euler; "
-                              "--discretization applies to the nir convention")
+                              f"--discretization applies to "
+                              f"{_conventions_taking('discretization')}")
     if not conv.stream and (dt is not None or discretization not in (None, "euler")):
         raise SnnCompileError(f"{path}: the snntorch convention fixes dt = 1e-4 and forward "
-                              "Euler (snnTorch's exporter); dt and discretization apply to the "
-                              "nir and norse conventions")
+                              "Euler (snnTorch's exporter); dt and discretization apply to "
+                              f"{_conventions_taking('dt')}")
     if dt is not None and not (np.isfinite(dt) and dt > 0):
         raise SnnCompileError(f"{path}: dt must be a positive time step in seconds, got {dt}")
+
+
+def _conventions_taking(option: str) -> str:
+    """The conventions an import option applies to, in words (for refusals)."""
+    if option == "reset":
+        names = ["snntorch"] + [c.name for c in conventions.CONVENTIONS.values() if c.resets]
+    elif option == "discretization":
+        names = [c.name for c in conventions.CONVENTIONS.values()
+                 if c.stream and not c.no_dt and not c.refuses and c.name != "norse"]
+    else:
+        names = [c.name for c in conventions.CONVENTIONS.values() if c.stream and not c.no_dt]
+    return "the " + ", ".join(names) + " conventions"
 
 
 def graph_has_neurons(nir_graph) -> bool:

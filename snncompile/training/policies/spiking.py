@@ -125,10 +125,11 @@ class SpikingActorCritic(nn.Module):
         mems = [lif.reset_mem() for lif in self._leaky]
         last, track = len(net) - 1, self.track_actor_spikes and net is self.actor
         counts = [0.0] * len(net)
+        weights = [self._weight(net, layer) for layer in range(len(net))]  # once per forward
         for _ in range(self.config.cycles):
             spikes = x
             for layer, (linear, lif) in enumerate(zip(net, self._leaky)):
-                current = F.linear(spikes, self._weight(net, layer), linear.bias)
+                current = F.linear(spikes, weights[layer], linear.bias)
                 spikes, mems[layer] = lif(current, mems[layer])
                 if track or layer == last:
                     counts[layer] = counts[layer] + spikes
