@@ -181,9 +181,16 @@ def test_nir_semantics_the_convention_cannot_express_are_refused(tmp_path):
                                                      ("lif", "output")]))
     with pytest.raises(SnnCompileError, match="node 'lif': v_leak must be 0"):
         import_nir(path, cycles=1, convention="snntorch")
+    with pytest.warns(NirAssumptionWarning, match="v_leak 0.5 as a constant drive"):
+        import_nir(path, convention="norse", dt=1e-4)  # LIFBox: dv = dt/tau (I + v_leak - v)
+    cuba = nir.CubaLIF(tau_syn=np.full(n, 2e-3), tau_mem=np.full(n, 1e-3), r=np.ones(n),
+                       v_leak=np.full(n, 0.5), v_threshold=np.ones(n), w_in=np.ones(n))
+    nodes["lif"] = cuba
+    nir.write(path, nir.NIRGraph(nodes=nodes, edges=[("input", "fc"), ("fc", "lif"),
+                                                     ("lif", "output")]))
     with pytest.raises(SnnCompileError, match="node 'lif' v_leak 0.5: a non-zero leak potential "
                                               "is not supported"):
-        import_nir(path, convention="norse", dt=1e-4)
+        import_nir(path, convention="norse", dt=1e-4)  # a CubaLIF's: not through its synapse
 
 
 def test_a_leak_potential_drives_the_membrane_as_nirs_ode_says(tmp_path):

@@ -80,6 +80,7 @@ NORSE = Convention(
     dt=1e-3, discretization="euler", lif_uses_r=False, if_uses_dt=False, cuba_current="updated",
     stream=True, dt_note="Norse's from_nir default; the NIR paper's files use 1e-4",
     loop_reads_previous_output=True, reset_rule="zero", resets=("zero", "subtract"),
+    leak_as_bias=True,  # LIFBox: dv = dt / tau (I + v_leak - v), lif_box_feed_forward_step
     chosen_reset_applies_to=("CubaLIF",),  # from_nir's reset_method: CubaLIF's LIFBox only
     imports_integrators=False,
     integrators_note="norse/torch/utils/import_nir.py converts Affine, Conv2d, Flatten, "
