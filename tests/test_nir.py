@@ -495,3 +495,11 @@ def test_an_immediate_subtract_reset_is_refused_by_node_at_compile(tmp_path, cap
                 err = capsys.readouterr().err
                 assert "node 'li': subtracts its threshold in the spiking step" in err
                 assert not (tmp_path / "out.snn").exists()
+
+
+def test_sinabs_refuses_a_tau_under_one_timestep(tmp_path):
+    path, _, _ = _integrator_file(tmp_path / "li.nir", nir.LI(
+        tau=np.full(2, 1e-3), r=np.ones(2), v_leak=np.zeros(2)))
+    with pytest.raises(SnnCompileError, match="node 'li' tau 0.001: sinabs counts tau in "
+                                              "timesteps"):
+        import_nir(path, convention="sinabs")

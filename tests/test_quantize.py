@@ -289,3 +289,15 @@ def test_a_neuron_firing_at_its_threshold_quantizes_to_one_below_it_where_encoda
     assert float_run.spikes["lif"][:, 0, 0].tolist() == [1, 0, 1, 0]
     with pytest.raises(QuantizationError, match="node 'lif': fires at v >= threshold; loihi2"):
         quantize(_inclusive_snn(">="), LOIHI2, obs)
+
+
+def test_a_network_of_integrators_alone_is_refused_as_such_on_the_mcu():
+    """No spiking layer: not an ANN for the int8 path; the integrator needs spikes."""
+    graph = Graph({"cycles": 1, "stream": True})
+    graph.add("x", ops.Input(2))
+    graph.add("fc", ops.Dense(np.eye(2), np.zeros(2)), "x")
+    graph.add("li", ops.LI(2, 0.5), "fc")
+    graph.add("y", ops.Output(2), "li")
+    with pytest.raises(QuantizationError, match="leaky integrator \\(LI\\) fed by one Dense of "
+                                                "a spiking layer"):
+        quantize(graph, CORTEX_M7, np.ones((4, 2)))

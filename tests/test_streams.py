@@ -277,3 +277,15 @@ def test_a_stream_graph_flies_closed_loop_with_its_state_carried_and_reset_per_e
                 x0 = float(toy_envs.IntegratorEnv().reset(seed=seed)[0][0])
                 by_hand = -(2 * abs(x0) + 3 * abs(x0 + 3.0))
                 assert episode.episode_return == pytest.approx(by_hand, abs=1e-5), name
+
+
+@pytest.mark.parametrize("shape, message", [((0, 5, 3), "no rows"), ((2, 0, 3), "no steps"),
+                                            ((0, 3), "no rows")])
+def test_empty_inputs_are_named_as_empty(shape, message):
+    from snncompile.ir.inputs import check_inputs
+
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(3))
+    graph.add("y", ops.Output(3), "x")
+    with pytest.raises(SnnCompileError, match=message):
+        check_inputs(graph, np.zeros(shape))

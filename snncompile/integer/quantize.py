@@ -462,7 +462,9 @@ def quantize(graph: Graph, profile: TargetProfile, calibration: np.ndarray,
     stream), which bounds how long a state integrates."""
     if not profile.integer:
         raise QuantizationError(f"target {profile.name} is a float target: nothing to quantize")
-    if profile.int8_ann and not verify(graph).neuron_nodes():  # an ANN: int8 ops
+    stateless = not verify(graph).neuron_nodes() and \
+        not graph.nodes_where(lambda op: isinstance(op, ops.LI))
+    if profile.int8_ann and stateless:  # an ANN: int8 ops
         from snncompile.integer.quantize_int8 import quantize_int8  # (it imports this module)
 
         return quantize_int8(graph, profile, calibration)

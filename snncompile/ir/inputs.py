@@ -16,6 +16,10 @@ def check_inputs(graph, inputs, source: str = "input") -> np.ndarray:
     x = np.asarray(inputs)
     name = graph.input_node()
     size = graph.op(name).size
+    if x.ndim in (2, 3) and x.shape[-1] == size and 0 in x.shape[:-1]:
+        what = "no rows" if x.shape[0] == 0 else "streams of no steps"
+        raise SnnCompileError(f"{source} of shape {x.shape}: {what}: give at least one "
+                              f"(B >= 1{', T >= 1' if x.ndim == 3 else ''})")
     if x.ndim not in (2, 3) or x.shape[-1] != size or 0 in x.shape:
         raise SnnCompileError(f"{source} of shape {x.shape}: the graph's input node {name!r} "
                               f"takes {size} values: give (B, {size}) observations or "

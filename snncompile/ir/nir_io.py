@@ -272,6 +272,10 @@ class _Importer:
         where = f"{field} {tau.min():g} s"
         if not np.all(np.isfinite(tau) & (tau > 0)):
             self.refuse(name, f"{field} must be positive and finite, got {tau.min():g}")
+        if self.convention.no_dt and np.any(tau < 1.0):
+            self.refuse(name, f"{field} {tau.min():g}: {self.convention.name} counts tau in "
+                              "timesteps, and one under a timestep forgets everything at once "
+                              "(a tau in seconds?)")
         if self.discretization == "euler" and np.any(self.dt > tau):
             self.refuse(name, f"dt {self.dt:g} s exceeds {where}: forward Euler needs dt <= tau "
                               f"(the NIR paper's files use dt = 1e-4: --dt 1e-4)")
