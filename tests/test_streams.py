@@ -94,7 +94,7 @@ def test_every_integer_backend_carries_a_stream_bit_for_bit():
         backends.run("c", int_graph, stream, record=("spikes",))
 
 
-@pytest.mark.parametrize("shape", [(3, 256, 2), (4,), (2, 3, 4, 1), (0, 1)])
+@pytest.mark.parametrize("shape", [(3, 256, 2), (4,), (2, 3, 4, 1), (0, 2)])
 def test_inputs_of_the_wrong_shape_are_named(shape):
     with pytest.raises(SnnCompileError, match=r"the graph's input node 'x' takes 1 values: "
                                               r"give \(B, 1\) observations or \(B, T, 1\)"):
