@@ -55,6 +55,8 @@ ROOT = Path(__file__).resolve().parent.parent
 LAVA_PYTHON = ROOT / ".venv-lava" / "bin" / "python"
 SHIPPED = ROOT / "examples" / "policies" / "snn_c10.zip"
 IN_FLIGHT = ROOT / "tests" / "golden" / "shipped_actions.npz"  # recorded flying the policy
+# train --target loihi1 from the shipped policy, 2e7 steps (examples/training/snn_c10_loihi1)
+TARGET_TRAINED = ROOT / "examples" / "training" / "snn_c10_loihi1_2e7_best.zip"
 RECORD = ("spikes", "membranes")
 RANDOM_SEEDS = range(90)
 ITEMS_PER_GRAPH = 20_000  # Lava's Var.get moves one number at a time: about 25,000 per second
@@ -192,6 +194,24 @@ def _cuba_with_delayed_recurrence(graph: Graph) -> Graph:
     variant.add("rec2", ops.IntDense(weight, np.zeros(64, np.int64), 6, 24), [("lif2", 2)])
     variant.connect("rec2", "lif2")
     return place(variant, get_profile("loihi1"))
+
+
+@needs_lava
+def test_a_policy_trained_for_loihi1_compiles_without_approximation_and_runs_in_lava(tmp_path):
+    """The loihi1 fine-tune (train --target loihi1: reset to zero, integer decay, snapped
+    weights) compiles with no --allow-approx and runs bit for bit in Lava's fixed-point models
+    on 32 in-flight observations."""
+    graph_path, obs_path = tmp_path / "loihi1.snn", tmp_path / "obs.npy"
+    assert main(["compile", str(TARGET_TRAINED), "--target", "loihi1", "-o",
+                 str(graph_path)]) == 0
+    with np.load(IN_FLIGHT) as data:
+        np.save(obs_path, data["snn_c10/obs"][4::8])
+    out = tmp_path / "lava"
+    assert main(["lava", str(graph_path), "-o", str(out), "--obs", str(obs_path)]) == 0
+    graph = serialize.load(graph_path)
+    assert graph.attrs["source"]["trained_for"] == "loihi1"
+    compared = assert_bit_exact(graph, np.load(obs_path), run_in_lava(out), "loihi1-trained")
+    assert compared == 12 * 192 * 32
 
 
 @needs_lava
