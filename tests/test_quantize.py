@@ -263,21 +263,22 @@ def test_relu_graphs_have_no_integer_form():
         quantize(graph, LOIHI2, np.zeros((4, 2)))
 
 
-def _inclusive_snn(compare: str) -> Graph:
-    """x -> fc (w = 1) -> LIF (beta 1/2, threshold 1, compare) -> rate -> y, C = 4."""
+def _inclusive_snn(compare: str, reset: str = "zero") -> Graph:
+    """x -> fc (w = 1) -> LIF (beta 1/2, threshold 1, compare, reset) -> rate -> y, C = 4."""
     graph = Graph({"cycles": 4})
     graph.add("x", ops.Input(1))
     graph.add("fc", ops.Dense(np.ones((1, 1)), np.zeros(1)), "x")
-    graph.add("lif", ops.LIF(1, 0.5, 1.0, compare=compare), "fc")
+    graph.add("lif", ops.LIF(1, 0.5, 1.0, reset, compare=compare), "fc")
     graph.add("rate", ops.RateReadout(1), "lif")
     graph.add("y", ops.Output(1), "rate")
     return graph
 
 
 def test_a_neuron_firing_at_its_threshold_quantizes_to_one_below_it_where_encodable():
-    """v >= T is v > T - 1 in integers: on cortex-m7 the spikes equal the float graph's where
-    a membrane sits exactly on the threshold (x = 1: v = 1 at the first cycle); Loihi's
-    thresholds are multiples of 64, so T - 1 is refused by name."""
+    """v >= T is v > T - 1 in integers: on cortex-m7, reset to zero, the spikes equal the float
+    graph's where a membrane sits exactly on the threshold (x = 1: v = 1 at the first cycle,
+    then 0 + 1 again: every cycle); Loihi's thresholds are multiples of 64, so T - 1 is refused
+    by name, and so is >= with the subtract reset (a spike would subtract T - 1)."""
     obs = np.array([[1.0], [0.5], [2.0]])
     float_run = numpy_ref.run(_inclusive_snn(">="), obs)
     integer, _, notes = quantize(_inclusive_snn(">="), CORTEX_M7, obs)
@@ -286,9 +287,12 @@ def test_a_neuron_firing_at_its_threshold_quantizes_to_one_below_it_where_encoda
     assert any("v > threshold - 1" in note for note in notes)
     ours = numpy_ref.run(integer, obs)
     assert np.array_equal(ours.spikes["lif"], float_run.spikes["lif"])
-    assert float_run.spikes["lif"][:, 0, 0].tolist() == [1, 0, 1, 0]
+    assert float_run.spikes["lif"][:, 0, 0].tolist() == [1, 1, 1, 1]
     with pytest.raises(QuantizationError, match="node 'lif': fires at v >= threshold; loihi2"):
         quantize(_inclusive_snn(">="), LOIHI2, obs)
+    with pytest.raises(QuantizationError, match="node 'lif': fires at v >= threshold and "
+                                                "subtracts it"):
+        quantize(_inclusive_snn(">=", "subtract"), CORTEX_M7, obs)
 
 
 def test_a_network_of_integrators_alone_is_refused_as_such_on_the_mcu():
@@ -301,3 +305,25 @@ def test_a_network_of_integrators_alone_is_refused_as_such_on_the_mcu():
     with pytest.raises(QuantizationError, match="leaky integrator \\(LI\\) fed by one Dense of "
                                                 "a spiking layer"):
         quantize(graph, CORTEX_M7, np.ones((4, 2)))
+
+
+def test_a_biased_dense_into_an_integrator_keeps_its_bias_at_the_integrators_scale():
+    """x -> fc -> LIF -> fc_li (0.3 I, bias 0.5) -> LI(0.8), a stream: with its spikes and a
+    constant drive of 0.5 a step, the integrator settles near (0.5 + 0.3 rate) / 0.2; the
+    integer graph (IntDense adds its bias after the shift) tracks the float one within its
+    decay's rounding, on both families. By hand: the LIF (v = 0.5 v + 0.75, subtract) spikes
+    every third step, so the integrator's mean is (0.5 + 0.3 / 3) / (1 - 0.8) = 3."""
+    graph = Graph({"cycles": 1, "stream": True})
+    graph.add("x", ops.Input(1))
+    graph.add("fc", ops.Dense(np.ones((1, 1)), np.zeros(1)), "x")
+    graph.add("lif", ops.LIF(1, 0.5, 1.0), "fc")
+    graph.add("fc_li", ops.Dense(np.full((1, 1), 0.3), np.full(1, 0.5)), "lif")
+    graph.add("li", ops.LI(1, 0.8), "fc_li")
+    graph.add("y", ops.Output(1), "li")
+    x = np.full((1, 200, 1), 0.75)
+    float_out = numpy_ref.run(graph, x).outputs[0, -50:, 0]
+    assert abs(float_out.mean() - 3.0) < 0.01
+    for profile in (CORTEX_M7, LOIHI2):
+        integer, _, _ = quantize(graph, profile, x[0], stream_steps=200)
+        ours = numpy_ref.run(integer, x).outputs[0, -50:, 0]
+        assert np.abs(ours - float_out).max() < 0.01, profile.name

@@ -8,13 +8,10 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 import torch
 
 from snncompile import api
 from snncompile.cli import main
-from snncompile.integer.quantize import _weight_scale
-from snncompile.integer.targets import get_profile
 from snncompile.ir import fixedpoint as fx
 from snncompile.training.policies.spiking import SpikingActorCritic, SpikingConfig
 from snncompile.training.target import TargetSemantics, fake_quantize
@@ -26,18 +23,34 @@ def test_loihi1s_semantics_are_its_reset_to_zero_and_its_integer_decay():
     assert TargetSemantics.of("loihi2", 0.999).reset == "subtract"
 
 
-@pytest.mark.parametrize("target", ["loihi1", "cortex-m7"])
-def test_fake_quantized_weights_sit_on_the_compilers_grid_and_pass_gradients_straight(target):
-    torch.manual_seed(0)
-    weight = torch.randn(64, 64, requires_grad=True)
-    snapped = fake_quantize(weight, target)
-    scale = _weight_scale("w", weight.detach().double().numpy(), get_profile(target))
-    units = snapped.detach().double().numpy() * scale[:, None]
-    # grid points of the compiler's scale, within the float32 the weights are stored in
-    np.testing.assert_allclose(units, np.round(units), atol=1e-4)
-    assert np.abs(np.round(units)).max() <= 127 and len(np.unique(np.round(units))) > 50
-    (snapped * torch.arange(64.0)).sum().backward()
-    assert torch.equal(weight.grad, torch.arange(64.0).expand(64, 64))
+def test_fake_quantized_weights_sit_on_the_grid_computed_here_and_pass_gradients_straight():
+    """By hand: a loihi1 layer whose largest weight is 0.5 gets the power of two
+    2^floor(log2(127 / 0.5)) = 128, so 0.3 -> round(38.4) / 128 = 0.296875 and -0.5 -> -64 /
+    128; per channel (cortex-m7) a row of peak 0.5 gets 127 / 0.5 = 254: 0.3 -> 76 / 254.
+    The gradient passes straight through."""
+    weight = torch.tensor([[0.3, -0.5], [0.01, 0.2]], requires_grad=True)
+    snapped = fake_quantize(weight, "loihi1")
+    assert snapped.detach().tolist() == [[0.296875, -0.5], [0.0078125, 0.203125]]
+    per_channel = fake_quantize(weight, "cortex-m7").detach().numpy()
+    np.testing.assert_allclose(per_channel[0], [76 / 254, -0.5], rtol=1e-7)
+    np.testing.assert_allclose(per_channel[1], [round(0.01 * 635) / 635, 0.2], rtol=1e-7)
+    (snapped * torch.tensor([[1.0, 2.0], [3.0, 4.0]])).sum().backward()
+    assert weight.grad.tolist() == [[1.0, 2.0], [3.0, 4.0]]
+
+
+def test_a_target_trained_policy_lowers_to_the_network_it_trained():
+    """The float graph of examples/training/snn_c10_loihi1_2e7_best.zip (train --target
+    loihi1) acts as its torch forward, the synapses snapped as training snapped them."""
+    from snncompile import backends
+    from snncompile.flight.evaluate import load_sb3_policy, torch_controller
+
+    zip_path = "examples/training/snn_c10_loihi1_2e7_best.zip"
+    graph = api.load_graph(zip_path)
+    assert graph.attrs["source"]["trained_for"] == "loihi1"
+    obs = np.load("tests/golden/shipped_actions.npz")["snn_c10/obs"][:400]
+    ours = np.clip(backends.run("numpy-f32", graph, obs).outputs, -1, 1)
+    theirs = torch_controller(load_sb3_policy(zip_path), True)(obs)
+    assert np.mean(np.abs(ours - theirs) < 1e-5) > 0.99  # a flip where BLAS rounds apart
 
 
 def test_the_fused_kernels_train_under_the_target_as_snntorch_does():

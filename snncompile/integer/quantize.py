@@ -55,18 +55,14 @@ def _fail(name: str, message: str):
 
 def _weight_scale(name: str, weight: np.ndarray, profile: TargetProfile) -> np.ndarray:
     """Per-output-row scale s with round(W * s) in the weight range (power of two per layer)."""
-    limit = (1 << (profile.weight_bits - 1)) - 1
     peak = np.abs(weight).max(axis=1) if profile.per_channel_weights else \
         np.full(weight.shape[0], np.abs(weight).max())
     if not np.all(peak > 0):
         _fail(name, "a layer (or output channel) whose weights are all zero has no scale; "
                     "remove it or give it weights")
-    if profile.per_channel_weights:
-        return limit / peak
-    # The power-of-two scale is folded into the layer's bias and threshold; whether those fit
+    # A power-of-two scale is folded into the layer's bias and threshold; whether those fit
     # their encodings is checked where they are built (_threshold, _bias) and by the DRC.
-    exponent = int(np.floor(np.log2(limit / peak[0])))
-    return np.full(weight.shape[0], 2.0 ** exponent)
+    return fx.weight_scale(weight, profile.weight_bits, profile.per_channel_weights)
 
 
 def _int_weights(name: str, weight: np.ndarray, scale: np.ndarray, profile) -> tuple:
@@ -161,8 +157,10 @@ def _reset_mode(name: str, op: ops.LIF, profile: TargetProfile, allow: dict, not
 
 def check_resets(graph: Graph, profile: TargetProfile, allow_approx: dict | None = None) -> None:
     """Fail before any calibration on a neuron kind the target does not run, or a reset mode
-    it lacks that no approximation allows (quantize would fail there later)."""
+    it lacks that no approximation allows, or a decay per neuron (quantize would fail there
+    later)."""
     _check_kinds(graph, profile)
+    _check_layer_decays(graph, profile)
     for name in graph.neuron_nodes():
         _reset_mode(name, graph.op(name), profile, dict(allow_approx or {}), [])
 
@@ -319,7 +317,7 @@ class _Builder:
         reset = _reset_mode(name, op, self.profile, self.allow, self.notes)
         thr = _threshold(name, op.threshold, self.scale[name], self.profile)
         if op.compare == ">=":
-            thr = self.inclusive(name, thr)
+            thr = self.inclusive(name, thr, reset)
         int_op, kind_figures = kind_of(op).quantize(op, thr, reset, self.profile)
         self.emit(name, int_op)
         self.report(name, "neurons", threshold_int=[int(thr.min()), int(thr.max())],
@@ -337,9 +335,10 @@ class _Builder:
         p, beta = self.profile, self.src.op(integrator).beta
         w_scale = _weight_scale(fc, op.weight, p)
         w_int, clipped = _int_weights(fc, op.weight, w_scale, p)
-        bias = fx.round_to_int(op.bias * w_scale)
         d = fx.decay_constant(beta)
-        row_sum = np.abs(w_int.astype(np.int64)).sum(axis=1) + np.abs(bias)
+        # in weight units; IntDense adds its bias after the shift, so it is rounded below at
+        # the integrator's own scale
+        row_sum = np.abs(w_int.astype(np.int64)).sum(axis=1) + np.abs(op.bias * w_scale)
         gain = 1.0 / (1.0 - fx.effective_beta(d)) if d else float("inf")
         bound = float(row_sum.max()) * gain
         if not np.isfinite(bound):
@@ -349,10 +348,11 @@ class _Builder:
         if amount < 0:
             _fail(integrator, f"its membrane can reach {bound:.0f} weight units, beyond "
                               f"{p.v_bits} bits")
-        self.scale[integrator] = w_scale * (1 << amount)
+        scale = self.scale[integrator] = w_scale * (1 << amount)
+        bias = fx.round_to_int(op.bias * scale)
         self.emit(fc, ops.IntDense(w_int, bias, amount, p.current_bits))
         self.report(fc, "synapses", **_weight_figures(w_scale, w_int, clipped, p),
-                    bias_max_error=float(np.abs(bias / w_scale - op.bias).max()),
+                    bias_max_error=float(np.abs(bias / scale - op.bias).max()),
                     integrator_shift=amount)
 
     def integrator(self, name: str, op: ops.LI) -> None:
@@ -374,8 +374,14 @@ class _Builder:
         self.report(head, "readout", computed_on="host", head="float32 of the integrator's "
                                                               "membranes")
 
-    def inclusive(self, name: str, thr: np.ndarray) -> np.ndarray:
-        """v >= T is v > T - 1 in integers: exact where any integer threshold is encodable."""
+    def inclusive(self, name: str, thr: np.ndarray, reset: str) -> np.ndarray:
+        """v >= T is v > T - 1 in integers: exact where any integer threshold is encodable and
+        the threshold is not also what a spike subtracts (the reset to zero)."""
+        if reset == "subtract":
+            _fail(name, "fires at v >= threshold and subtracts it: integer neurons subtract the "
+                        "threshold they compare with, and v >= T is v > T - 1, so a spike would "
+                        "leave one unit behind; integer targets take v >= threshold with the "
+                        "reset to zero")
         if self.profile.threshold_shift:
             _fail(name, f"fires at v >= threshold; {self.profile.name}'s integer neurons fire at "
                         f"v > threshold, and T - 1 for a threshold T is not encodable there "

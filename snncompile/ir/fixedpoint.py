@@ -85,6 +85,27 @@ def round_to_int(x: np.ndarray) -> np.ndarray:
     return (np.sign(x) * np.floor(np.abs(x) + 0.5)).astype(np.int64)
 
 
+def weight_scale(weight: np.ndarray, bits: int, per_channel: bool) -> np.ndarray:
+    """Per-output-row scale s with round(W s) in the signed `bits` range: limit / peak per
+    row (per_channel), else one power of two for the layer, 2^floor(log2(limit / peak)).
+    Every peak must be positive (the quantizer names a zero row)."""
+    limit = (1 << (bits - 1)) - 1
+    peak = np.abs(weight).max(axis=1) if per_channel else np.full(weight.shape[0],
+                                                                  np.abs(weight).max())
+    if per_channel:
+        return limit / peak
+    return np.full(weight.shape[0], 2.0 ** int(np.floor(np.log2(limit / peak[0]))))
+
+
+def snap_weights(weight: np.ndarray, bits: int, per_channel: bool) -> np.ndarray:
+    """W on its integer grid, in real units (float64): clip(round(W s), +-limit) / s with
+    weight_scale's s; what a quantized layer computes with (training for a target uses it)."""
+    w = np.asarray(weight, dtype=np.float64)
+    scale = weight_scale(w, bits, per_channel)[:, None]
+    limit = (1 << (bits - 1)) - 1
+    return np.clip(round_to_int(w * scale), -limit, limit) / scale
+
+
 def saturating_round(x: np.ndarray, bits: int) -> tuple[np.ndarray, int]:
     """round_half_away(x) saturated to +-(2^(bits-1) - 1), decided in float64 before any
     conversion to an integer, so every input has one defined result: NaN -> 0, +-inf and

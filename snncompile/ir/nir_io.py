@@ -104,6 +104,8 @@ def _to_nir(graph: Graph, name: str, exporters: dict):
 
 def export_nir(graph: Graph, path: str | Path, snntorch: bool = False) -> Path:
     """Write graph as a NIR file (HDF5) readable by plain NIR readers; returns the path.
+    (A neuron firing at v >= threshold is kept in the metadata only: NIR's LIF fires at
+    v > threshold, which plain readers then compute.)
 
     snntorch=True writes the subset snnTorch's import_from_nir reads: no Scale node for the
     rate readout (the head reads the last layer's spikes; averaging its outputs over the C
@@ -133,6 +135,10 @@ def _snntorch_subset(graph: Graph, nodes: dict, edges: list):
     for name in graph.nodes_where(lambda op: isinstance(op, ops.LI)):
         raise SnnCompileError(f"node {name!r} (LI): snnTorch's import_from_nir reads no leaky "
                               "integrator (snntorch/import_nir.py); export without --snntorch")
+    for name in graph.nodes_where(lambda op: getattr(op, "compare", ">") == ">="):
+        raise SnnCompileError(f"node {name!r}: fires at v >= threshold, which snnTorch's "
+                              "Leaky (v > threshold) does not; export without --snntorch (the "
+                              "metadata keeps it)")
     readouts = {n: graph.source(n) for n in graph.nodes_where(lambda op: op.traits.readout)}
     kept = {k: v for k, v in nodes.items() if k not in readouts}
     for node in kept.values():

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from snncompile.errors import SnnCompileError
+from snncompile.ir import fixedpoint as fx
 from snncompile.lower.builders import policy_attrs, relu_mlp, spiking_mlp
 
 NETWORKS = {"actor": ("actor", "policy_net", "action_net", "action"),
@@ -132,8 +133,9 @@ def lower_sb3_zip(path: str | Path, network: str = "actor"):
     if kind == "snn":
         layers = [_weights(path, state, f"mlp_extractor.{snn_key}.{i}") for i in range(n_layers)]
         _check_inputs(path, layers, obs_size)
-        if kwargs.get("target"):  # trained under a target's semantics (train --target)
+        if kwargs.get("target") and network == "actor":  # trained under a target's semantics
             source["trained_for"] = str(kwargs["target"])
+            layers = _snapped(path, layers, kwargs)
         reset = kwargs.get("reset", "subtract")  # a target-trained policy may reset to zero
         if reset not in ("subtract", "zero"):
             raise SnnCompileError(f"{path}: policy_kwargs reset {reset!r} is not snnTorch "
@@ -147,6 +149,21 @@ def lower_sb3_zip(path: str | Path, network: str = "actor"):
     _check_inputs(path, layers, obs_size)
     attrs = _task_layout(policy_attrs(1, obs_size, head[0].shape[0], source), record)
     return relu_mlp(layers, head, attrs, output)
+
+
+def _snapped(path: Path, layers: list, kwargs: dict) -> list:
+    """A target-trained actor's layers 2.. on the weight grid it trained on (train --target:
+    fixedpoint.snap_weights with the grid its policy_kwargs record), as float32 like the
+    forward that trained them: the float graph is the trained network."""
+    grid = kwargs.get("weight_grid")
+    if not isinstance(grid, dict) or not {"bits", "per_channel"} <= set(grid):
+        raise SnnCompileError(f"{path}: trained for {kwargs['target']} but its policy_kwargs "
+                              "hold no weight_grid (bits, per_channel) to snap its synapses to")
+    snapped = [layers[0]]
+    for weight, bias in layers[1:]:
+        grid_w = fx.snap_weights(weight, int(grid["bits"]), bool(grid["per_channel"]))
+        snapped.append((grid_w.astype(np.float32), bias))
+    return snapped
 
 
 def _stateful_actor(path: Path, state: dict, kwargs: dict, network: str, head, source: dict,

@@ -21,14 +21,13 @@ import numpy as np
 import torch
 
 from snncompile.errors import SnnCompileError
-from snncompile.integer.quantize import _weight_scale
 from snncompile.integer.targets import PROFILES, get_profile
 from snncompile.ir import fixedpoint as fx
 
 
 def trainable_targets() -> tuple:
     """The integer profiles whose spiking semantics training can take on."""
-    return tuple(name for name, p in PROFILES.items() if p.integer and not p.int8_ann)
+    return tuple(name for name, p in PROFILES.items() if p.integer)
 
 
 @dataclass(frozen=True)
@@ -49,13 +48,21 @@ class TargetSemantics:
         return TargetSemantics(name, reset, fx.effective_beta(fx.decay_constant(beta)))
 
 
-def fake_quantize(weight: torch.Tensor, target: str) -> torch.Tensor:
-    """The weights of one layer (N, N_in) on the target's grid, round(w s) / s with the
-    compiler's scale s, clipped as it clips them; the gradient passes straight through."""
+def weight_grid(target: str) -> dict:
+    """The weight grid of a target's on-chip synapses, as policy_kwargs record it (so that the
+    lowering snaps the trained weights as training did, without the target's profile)."""
     profile = get_profile(target)
+    return {"bits": profile.weight_bits, "per_channel": profile.per_channel_weights}
+
+
+def fake_quantize(weight: torch.Tensor, target: str) -> torch.Tensor:
+    """The weights of one layer (N, N_in) on the target's grid, fixedpoint.snap_weights (the
+    compiler's scale and clip), as float32; the gradient passes straight through."""
+    grid = weight_grid(target)
     w = weight.detach().to(torch.float64).numpy()
-    scale = _weight_scale(f"a layer trained for {target}", w, profile)  # per layer or channel
-    limit = (1 << (profile.weight_bits - 1)) - 1
-    grid = np.clip(fx.round_to_int(w * scale[:, None]), -limit, limit) / scale[:, None]
-    snapped = torch.from_numpy(grid.astype(np.float32))
+    if not np.all(np.abs(w).max(axis=1 if grid["per_channel"] else None) > 0):
+        raise SnnCompileError(f"training for {target}: a layer (or output channel) whose "
+                              "weights are all zero has no scale on the target's grid")
+    snapped = torch.from_numpy(fx.snap_weights(w, grid["bits"], grid["per_channel"])
+                               .astype(np.float32))
     return weight + (snapped - weight).detach()

@@ -148,10 +148,11 @@ def policy_spec(kind: str, cycles: int, implementation: str = "fused", readout: 
         kwargs = dict(cycles=cycles, beta=0.999, threshold=1.0, hidden=[64, 64, 64],
                       implementation=implementation, log_std_init=0.0)
         if target is not None:
-            from snncompile.training.target import TargetSemantics
+            from snncompile.training.target import TargetSemantics, weight_grid
 
             semantics = TargetSemantics.of(target, kwargs["beta"])
-            kwargs.update(beta=semantics.beta, reset=semantics.reset, target=target)
+            kwargs.update(beta=semantics.beta, reset=semantics.reset, target=target,
+                          weight_grid=weight_grid(target))
         return SpikingActorCriticPolicy, kwargs
     if kind == "ann":
         return AnnActorCriticPolicy, dict(hidden=[64, 64, 64], activation="relu", log_std_init=0.0)

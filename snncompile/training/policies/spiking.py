@@ -143,9 +143,11 @@ class SpikingActorCriticPolicy(ActorCriticPolicy):
 
     def __init__(self, *args, cycles: int = 10, beta: float = 0.999, threshold: float = 1.0,
                  hidden: tuple | list = (64, 64, 64), implementation: str = "fused",
-                 reset: str = "subtract", target: str | None = None, **kwargs):
+                 reset: str = "subtract", target: str | None = None,
+                 weight_grid: dict | None = None, **kwargs):
         if reset not in ("subtract", "zero"):
             raise ValueError(f"reset must be 'subtract' or 'zero', got {reset!r}")
+        # weight_grid: the target's, recorded for the lowering (target.weight_grid derives it)
         self.spiking_config = SpikingConfig(int(cycles), float(beta), float(threshold),
                                             tuple(int(h) for h in hidden), reset, target)
         self.spiking_implementation = implementation

@@ -29,8 +29,9 @@ def record_layers(net: SpikingActorCritic, obs: np.ndarray, network: str = "acto
     membranes = [[] for _ in layers]
     for _ in range(net.config.cycles):
         s = x
-        for i, (linear, lif) in enumerate(zip(layers, net._leaky)):
-            s, mems[i] = lif(linear(s), mems[i])
+        for i, (linear, lif) in enumerate(zip(layers, net._leaky)):  # as the forward weighs
+            s, mems[i] = lif(torch.nn.functional.linear(s, net._weight(layers, i), linear.bias),
+                             mems[i])
             spikes[i].append(s.numpy().copy())
             membranes[i].append(mems[i].numpy().copy())
     return [np.stack(s) for s in spikes], [np.stack(m) for m in membranes]
