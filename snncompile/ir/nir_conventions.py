@@ -50,8 +50,6 @@ class Convention:
     # a recurrent loop reads its weights' output of the previous step (no bias at the first
     # step), not the weights of the previous step's spikes (nirtorch's GraphExecutor)
     loop_reads_previous_output: bool = False
-    imports_integrators: bool = True  # the framework reads NIR's LI and I
-    integrators_note: str = ""  # where it says it does not
     # how a spike resets: "v_reset" (NIR: to the file's v_reset), "zero" (whatever the file
     # says) or "subtract" (v -= threshold in the spiking step); `resets` the ones a user may
     # choose with --reset (the framework's own configuration)
@@ -68,6 +66,12 @@ class Convention:
     unit_input: bool = False  # the input is added unscaled (no r, no 1 - leak factor)
 
 
+def _no_integrators(why: str) -> tuple:
+    """The `refuses` entries of a framework whose importer reads neither LI nor I."""
+    reason = f"its NIR import has no leaky integrator ({why}); --convention nir reads it"
+    return (("LI", reason), ("I", reason))
+
+
 NIR = Convention(
     name="nir", source="NIR's ODEs (nir/ir/neuron.py); NIR's reference implementations "
     "(paper/03_rnn/extras/debug_CubaLIF/nir_reference_impl.py) integrate by forward Euler",
@@ -82,16 +86,15 @@ NORSE = Convention(
     loop_reads_previous_output=True, reset_rule="zero", resets=("zero", "subtract"),
     leak_as_bias=True,  # LIFBox: dv = dt / tau (I + v_leak - v), lif_box_feed_forward_step
     chosen_reset_applies_to=("CubaLIF",),  # from_nir's reset_method: CubaLIF's LIFBox only
-    imports_integrators=False,
-    integrators_note="norse/torch/utils/import_nir.py converts Affine, Conv2d, Flatten, "
-    "Linear, IF, CubaLIF, LIF and SumPool2d only")
+    refuses=_no_integrators("norse/torch/utils/import_nir.py converts Affine, Conv2d, "
+                            "Flatten, Linear, IF, CubaLIF, LIF and SumPool2d only"))
 SNNTORCH = Convention(
     name="snntorch", source="snnTorch's export_to_nir (dt = 1e-4, tau = dt / (1 - beta), "
     "r = tau / dt) read with snnTorch Leaky's defaults", dt=1e-4, discretization="euler",
     lif_uses_r=True, if_uses_dt=False, cuba_current="updated", stream=False,
-    dt_note="snnTorch's export time step", imports_integrators=False,
-    integrators_note="snntorch/import_nir.py converts Affine, Linear, Conv2d, Flatten, "
-    "AvgPool2d, IF, LIF and CubaLIF; its export_nir writes no LI")
+    dt_note="snnTorch's export time step", refuses=_no_integrators(
+        "snntorch/import_nir.py converts Affine, Linear, Conv2d, Flatten, AvgPool2d, IF, LIF "
+        "and CubaLIF; its export_nir writes no LI"))
 SPINNAKER2 = Convention(
     name="spinnaker2", source="py-spinnaker2's s2_nir (ConversionConfig: dt 1.0, integrator "
     "EXPONENTIAL or FORWARD, reset SUBTRACT or ZERO; convert_LIF, convert_CubaLIF, convert_IF; "
@@ -100,8 +103,8 @@ SPINNAKER2 = Convention(
     "as the chip's neuron model, per aihpi/workshop-spinnaker2's documentation)",
     dt=1.0, discretization="exact", lif_uses_r=True, if_uses_dt=False, cuba_current="updated",
     stream=True, dt_note="py-spinnaker2's default; the NIR paper's scripts set dt = 1e-4",
-    imports_integrators=False, integrators_note="s2_nir's create_populations raises "
-    "NotImplementedError for LI and I", reset_rule="subtract", resets=("subtract", "zero"),
+    refuses=_no_integrators("s2_nir's create_populations raises NotImplementedError for LI "
+                            "and I"), reset_rule="subtract", resets=("subtract", "zero"),
     compare=">=", leak_as_bias=True)
 SINABS = Convention(
     name="sinabs", source="sinabs/nir.py from_nir (LIFSqueeze, IAFSqueeze, ExpLeakSqueeze; "

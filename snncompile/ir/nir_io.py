@@ -207,12 +207,7 @@ class _Importer:
         """NIR's LI (tau dv/dt = (v_leak - v) + r I) or I (dv/dt = r I) as ops.LI: beta and
         the input gain g (folded into the Dense before it) by the convention's integration;
         the node's value is its membrane."""
-        kind = type(node).__name__
-        conv = self.convention
-        if not conv.stream or not conv.imports_integrators:
-            self.refuse(name, f"({kind}): {conv.name}'s NIR import has no leaky integrator "
-                              f"({conv.integrators_note}); --convention nir reads it as NIR "
-                              "defines it")
+        kind, conv = type(node).__name__, self.convention  # refused ones: conv.refuses, op()
         size = int(np.size(node.r))
         r = _array(node.r, size)
         if kind == "I":  # v[t] = v[t-1] + r dt I[t] in either integration
