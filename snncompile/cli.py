@@ -89,6 +89,10 @@ def _cmd_train(args: argparse.Namespace) -> None:
     _quad_only(args, task, "--start")
     energy = _energy_options(args, task)  # every refusal before any note or file
     readout, target = _resumed_choice(args, "readout", "rate"), _resumed_choice(args, "target")
+    timing = _resumed_choice(args, "timing", "aligned")
+    window = _resumed_choice(args, "window", "extend")
+    if args.window is not None and timing != "hardware":
+        raise SnnCompileError(f"--window {args.window}: applies to --timing hardware")
     if readout != "rate" and args.policy != "stateful-snn":
         raise SnnCompileError(f"--readout {readout}: applies to --policy stateful-snn")
     if target is not None and args.policy != "snn":
@@ -102,14 +106,11 @@ def _cmd_train(args: argparse.Namespace) -> None:
         print(f"note: PPO collects whole rollouts of {rollout:,} steps ({settings.n_envs} envs "
               f"x {settings.n_steps}), so --timesteps {args.timesteps:,} trains to {whole:,}",
               file=sys.stderr)
-    if energy.weight and args.impl == "fused":
-        print("note: energy-aware training runs the actor on the snnTorch path (the cost "
-              "needs the hidden layers' surrogate gradients)", file=sys.stderr)
     started = time.monotonic()
     model = train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed,
                   resume=args.resume, implementation=args.impl, start=args.start or "paper",
                   energy=energy, settings=settings, task=task, readout=readout,
-                  target=target)
+                  target=target, timing=timing, window=window)
     return _train_summary(args, model, time.monotonic() - started)
 
 
@@ -268,6 +269,14 @@ def _add_train(sub) -> None:
                         "integer decay and its weight grid for layers 2 and 3 (fake-quantized, "
                         "straight-through gradients), so that compiling for it adds no "
                         "approximation; a resumed run keeps its own")
+    p.add_argument("--timing", choices=["aligned", "hardware"], default=None,
+                   help="with --target a mesh chip: train in its hardware timing too (a spike "
+                        "reaches the next layer one timestep later, as `eval --backend loihi "
+                        "--timing hardware` flies it); default aligned; a resumed run keeps "
+                        "its own")
+    p.add_argument("--window", choices=["extend", "truncate"], default=None,
+                   help="--timing hardware: C + 2 timesteps with the rate over the last C "
+                        "(extend, the default) or C timesteps (truncate)")
     p.add_argument("--readout", choices=["rate", "li"], default=None,
                    help="stateful-snn: what feeds the action head, the last layer's spike rate "
                         "(default) or a leaky integrator of its spikes (r = 0.8 r + 0.2 s, "
@@ -904,10 +913,15 @@ def _compile_integer(graph, profile, args, out) -> None:
 
 def _trained_for_note(graph, profile) -> None:
     """Whether the policy was trained under this target's semantics (train --target)."""
-    trained = (graph.attrs.get("source") or {}).get("trained_for")
+    source = graph.attrs.get("source") or {}
+    trained, timing = source.get("trained_for"), source.get("trained_timing")
     if trained == profile.name:
         print(f"note: trained for {profile.name} (its reset, decay and weight grid): compiled "
               "with no approximation of its neurons", file=sys.stderr)
+    if trained == profile.name and timing:
+        print(f"note: trained in {profile.name}'s hardware timing (window {timing['window']}); "
+              f"the graph is the aligned network: fly it as trained with --backend loihi "
+              f"--timing hardware --window {timing['window']}", file=sys.stderr)
     elif trained is not None:
         print(f"note: trained for {trained}, compiled for {profile.name}: the training's "
               f"semantics are {trained}'s, not this target's", file=sys.stderr)

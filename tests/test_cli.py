@@ -69,20 +69,26 @@ def test_eval_refuses_a_critic_graph(policy_zips, tmp_path, capsys):
 def test_bench_train_keeps_the_best_of_interleaved_runs(monkeypatch):
     from snncompile.training import bench as bench_train
 
-    # ann, snntorch, fused, loihi1 snntorch, loihi1 fused, stateful snntorch, stateful fused;
-    # twice, round-robin
-    runs = iter([40.0, 2.0, 8.0, 1.0, 6.0, 1.0, 3.0, 44.0, 1.5, 9.0, 2.0, 5.0, 0.5, 3.5])
-    cycles = []
+    # every case in CASES' order, twice (round-robin): first round 1.0 each and the fused
+    # cases 4.0, second round the snnTorch cases 2.0 and the fused 6.0 (the ANN 40, then 44)
+    cases = list(bench_train.CASES.values())
+    first = [40.0] + [4.0 if c.implementation == "fused" else 1.0 for c in cases[1:]]
+    second = [44.0] + [6.0 if c.implementation == "fused" else 2.0 for c in cases[1:]]
+    runs, seen = iter(first + second), []
     monkeypatch.setattr(bench_train, "_in_subprocess",
-                        lambda kind, c, *args: cycles.append((kind, c)) or next(runs))
+                        lambda case, c, *args: seen.append((case, c)) or next(runs))
     result = bench_train.bench_train(iterations=1, repeats=2)
-    assert result["samples"]["snn_fused_steps_per_s"] == [8.0, 9.0]
+    assert result["samples"]["snn_fused_steps_per_s"] == [4.0, 6.0]
     assert (result["ann_steps_per_s"], result["snn_snntorch_steps_per_s"],
-            result["snn_fused_steps_per_s"]) == (44.0, 2.0, 9.0)
-    assert result["fused_over_snntorch"] == 4.5 and result["ann_over_fused"] == 44.0 / 9.0
-    assert result["stateful_fused_over_snntorch"] == 3.5
-    assert result["target_fused_over_snntorch"] == 6.0 / 2.0 and result["target"] == "loihi1"
-    assert ("stateful-snn", 1) in cycles and ("snn", 10) in cycles
+            result["snn_fused_steps_per_s"]) == (44.0, 2.0, 6.0)
+    for ratio in bench_train.RATIOS:
+        assert result[ratio] == 3.0
+    assert result["ann_over_fused"] == 44.0 / 6.0 and result["target"] == "loihi1"
+    assert {(case.kind, c) for case, c in seen} == {("ann", 10), ("snn", 10),
+                                                   ("stateful-snn", 1)}
+    assert any(case.env == "Pendulum-v1" for case, _ in seen)
+    assert any(case.timing == "hardware" for case, _ in seen)
+    assert any(case.energy_weight > 0 and case.implementation == "fused" for case, _ in seen)
 
 
 def _wide_float_graph(path, hidden: int):

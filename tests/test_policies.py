@@ -71,7 +71,7 @@ def test_fused_spikes_equal_snntorch_spikes_in_every_layer():
     for row in range(0, 300, 7):
         mems = np.empty((3, 10, 64), np.float32)
         spikes = np.empty_like(mems)
-        fused_lif._row_forward(i1[row], w2t, b2, w3t, b3, 10, np.float32(0.999),
+        fused_lif._row_forward(i1[row], w2t, b2, w3t, b3, 10, 10, 0, np.float32(0.999),
                                np.float32(1.0), 0, mems, spikes, np.empty((3, 64), np.float32))
         for layer in range(3):
             np.testing.assert_array_equal(spikes[layer], ref[layer][:, row])

@@ -8,11 +8,13 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 import torch
 
 from snncompile import api
 from snncompile.cli import main
 from snncompile.ir import fixedpoint as fx
+from snncompile.training.policies import fused_lif, native
 from snncompile.training.policies.spiking import SpikingActorCritic, SpikingConfig
 from snncompile.training.target import TargetSemantics, fake_quantize
 
@@ -105,3 +107,130 @@ def _saved(folder, obs):
     path = folder / "obs.npy"
     np.save(path, obs)
     return path
+
+
+# --- hardware timing and spike totals on the fused kernels --------------------------------
+
+def _relay_net(timing: str, window: str = "extend", implementation: str = "fused"):
+    """A net whose spikes can be followed by hand: neuron 0 of layer 1 gets 1.5 per timestep and
+    layers 2, 3 relay neuron 0 with weight 2 (beta 1, threshold 1, biases 0)."""
+    net = SpikingActorCritic(3, SpikingConfig(cycles=5, beta=1.0, timing=timing, window=window),
+                             implementation)
+    with torch.no_grad():
+        for layers in (net.actor, net.critic):
+            for linear in layers:
+                linear.weight.zero_()
+                linear.bias.zero_()
+            layers[0].weight[0, 0] = 1.5
+            layers[1].weight[0, 0] = layers[2].weight[0, 0] = 2.0
+    return net
+
+
+@pytest.mark.parametrize("implementation", ["snntorch", "fused"])
+def test_hardware_timing_delays_each_layer_by_one_timestep_by_hand(implementation):
+    """By hand: layer 1's neuron 0 fires at every timestep from t = 0 (1.5, then 2, 2.5, ...:
+    above 1 after each subtraction); with a one-timestep delay layer 2 first fires at t = 1,
+    layer 3 at t = 2. C = 5: aligned, layer 3 fires in all 5 cycles (rate 1); hardware timing
+    with the window extend runs 7 timesteps and counts the last 5 (rate 1); truncate runs 5,
+    of which layer 3 fires in 3 (rate 0.6)."""
+    x = torch.tensor([[1.0, 0.0, 0.0]])
+    for timing, window, rate in (("aligned", "extend", 1.0), ("hardware", "extend", 1.0),
+                                 ("hardware", "truncate", 0.6)):
+        net = _relay_net(timing, window, implementation)
+        net.track_actor_spikes = True
+        with torch.no_grad():
+            actor = net.forward_actor(x)
+        assert float(actor[0, 0]) == pytest.approx(rate, abs=1e-7)
+        assert float(actor[0, 1:].abs().sum()) == 0
+        steps = 5 if window == "truncate" or timing == "aligned" else 7
+        delay = int(timing == "hardware")
+        totals = [float(c.sum()) for c in net.actor_spike_counts]
+        assert totals == [steps, steps - delay, steps - 2 * delay]
+
+
+def _random_timed_net(timing, window, reset="subtract", seed=2):
+    torch.manual_seed(seed)
+    net = SpikingActorCritic(20, SpikingConfig(cycles=6, reset=reset, timing=timing,
+                                               window=window))
+    for p in net.parameters():
+        torch.nn.init.normal_(p, 0.0, 0.6)
+    return net, torch.randn(700, 20)
+
+
+def _loss_and_grads(net, x, implementation, energy=0.0):
+    net.implementation = implementation
+    net.track_actor_spikes = bool(energy)
+    net.zero_grad()
+    actor, critic = net(x)
+    loss = actor.sum() * 1.3 + (critic ** 2).sum()
+    if energy:  # as SpikeCost.of: per-layer weights of the spike counts
+        loss = loss + energy * sum(w * c.sum() for w, c in zip((0.3, 0.2, 0.1),
+                                                                net.actor_spike_counts))
+    loss.backward()
+    return actor.detach(), [p.grad.clone() for p in net.parameters()]
+
+
+@pytest.mark.parametrize("kernel", fused_lif.KERNELS)
+@pytest.mark.parametrize("timing,window,reset", [("hardware", "extend", "subtract"),
+                                                 ("hardware", "truncate", "zero"),
+                                                 ("aligned", "extend", "zero")])
+@pytest.mark.parametrize("energy", [0.0, 0.05])
+def test_fused_kernels_equal_snntorch_in_hardware_timing_and_with_spike_costs(
+        kernel, timing, window, reset, energy, monkeypatch):
+    """The oracle: snnTorch Leaky modules stepped with the delay (spiking.py's snnTorch path);
+    rates bit for bit, gradients (through the rates and the spike totals) within 1e-5."""
+    if kernel == "c" and not native.available():
+        pytest.skip(f"C kernels need a C compiler (gcc): {native.unavailable_reason()}")
+    monkeypatch.setenv("SNNCOMPILE_KERNELS", kernel)
+    net, x = _random_timed_net(timing, window, reset)
+    ref_actor, ref_grads = _loss_and_grads(net, x, "snntorch", energy)
+    actor, grads = _loss_and_grads(net, x, "fused", energy)
+    assert torch.equal(actor, ref_actor)
+    assert 0.05 < float(actor.mean()) < 0.95
+    for mine, reference in zip(grads, ref_grads):
+        assert float((mine - reference).abs().max()) <= 1e-5 * float(reference.abs().max())
+
+
+def _timed_shipped_zip(folder, timing, window):
+    """The shipped SNN C = 10's parameters in a policy trained for loihi2 with this timing."""
+    from snncompile.quad.vecenv import QuadVecEnv
+    from snncompile.training.bench import small_settings
+    from snncompile.training.train import _initialized, make_model
+
+    model = make_model("snn", 10, QuadVecEnv(2, seed=0), 0, small_settings(2, 32),
+                       target="loihi2", timing=timing, window=window)
+    model = _initialized(model, "examples/policies/snn_c10.zip", "snn", 10)
+    path = folder / f"{timing}_{window}.zip"
+    model.save(path)
+    return path
+
+
+def test_a_hardware_timed_policy_is_the_network_the_chip_flies_in_hardware_timing(tmp_path,
+                                                                                  capsys):
+    """The oracle is the chip model's hardware timing (backends/loihi/sim.py). Integer
+    rounding of the layer-1 current flips some spikes whatever the timing (the baseline: the
+    aligned policy against the chip's aligned run); trained in hardware timing, the torch
+    forward agrees with the chip's hardware timing as well as that, and not with its aligned."""
+    from snncompile.backends.loihi import make_controller
+    from snncompile.flight.evaluate import load_sb3_policy, torch_controller
+
+    obs = np.load("tests/golden/shipped_actions.npz")["snn_c10/obs"][:600]
+    agree = {}
+    for timing, window in (("aligned", "extend"), ("hardware", "extend"),
+                           ("hardware", "truncate")):
+        path = _timed_shipped_zip(tmp_path, timing, window)
+        graph = api.load_graph(str(path))
+        compiled, _ = api.compile_graph(graph, "loihi2", obs[:200])
+        torch_actions = torch_controller(load_sb3_policy(path), True)(obs[200:])
+        for chip_timing in ("aligned", "hardware"):
+            chip = make_controller(compiled, chip_timing, window)(obs[200:])
+            agree[timing, window, chip_timing] = np.mean(np.abs(chip - torch_actions) < 1e-2)
+    baseline = agree["aligned", "extend", "aligned"]
+    assert baseline > 0.5
+    for window in ("extend", "truncate"):
+        assert agree["hardware", window, "hardware"] >= 0.85 * baseline
+        assert agree["hardware", window, "aligned"] <= 0.25 * agree["hardware", window,
+                                                                     "hardware"]
+    graph = api.load_graph(str(_timed_shipped_zip(tmp_path, "hardware", "truncate")))
+    assert graph.attrs["source"]["trained_timing"] == {"timing": "hardware",
+                                                       "window": "truncate"}

@@ -135,6 +135,9 @@ def lower_sb3_zip(path: str | Path, network: str = "actor"):
         _check_inputs(path, layers, obs_size)
         if kwargs.get("target") and network == "actor":  # trained under a target's semantics
             source["trained_for"] = str(kwargs["target"])
+            if kwargs.get("timing", "aligned") != "aligned":  # the graph itself is aligned
+                source["trained_timing"] = {"timing": str(kwargs["timing"]),
+                                            "window": str(kwargs.get("window", "extend"))}
             layers = _snapped(path, layers, kwargs)
         reset = kwargs.get("reset", "subtract")  # a target-trained policy may reset to zero
         if reset not in ("subtract", "zero"):

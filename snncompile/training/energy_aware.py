@@ -5,10 +5,11 @@ W times the actor's estimated cost per inference on a target (training/energy_co
 
 The update follows the PPO settings SB3 uses for the paper's runs: n_epochs passes over
 minibatches of the rollout, advantages normalized per minibatch, a fixed clip range, no value
-clipping, gradient norm clipped at max_grad_norm. The cost needs the hidden layers' spikes
-with their surrogate gradients, so the actor runs the snnTorch path (the fused kernels return
-the last layer's rates only). Each update logs train/energy_nj (the mean cost of the minibatch
-inferences) beside SB3's figures, so progress.csv has it per rollout.
+clipping, gradient norm clipped at max_grad_norm. The cost needs the hidden layers' spike
+counts with their surrogate gradients: both paths give them (the fused kernels return each
+layer's spike total and take its gradient back into every spike's dL/ds). Each update logs
+train/energy_nj (the mean cost of the minibatch inferences) beside SB3's figures, so
+progress.csv has it per rollout.
 """
 
 from __future__ import annotations
@@ -28,9 +29,8 @@ class EnergyAwarePPO(PPO):
     spike_cost: SpikeCost | None = None
 
     def configure_energy(self, weight: float, cost: SpikeCost) -> None:
-        """Set W and the target's per-spike costs; the actor switches to the snnTorch path."""
+        """Set W and the target's per-spike costs (on the policy's own implementation)."""
         self.energy_weight, self.spike_cost = float(weight), cost
-        self.policy.set_implementation("snntorch")
         self.policy.mlp_extractor.track_actor_spikes = True
 
     def _minibatch_loss(self, batch, clip_range: float) -> tuple[torch.Tensor, dict]:

@@ -11,6 +11,10 @@ will compute where the float policy and the target differ most:
   two per layer on Loihi, per output channel on the MCU), and the gradient straight through
   (STE: d w_q / d w = 1).
 Layer 1 stays float (the host or the MCU's FPU computes it) and so do the heads.
+With `--timing hardware` (a mesh chip), also the chip's timing: a spike reaches the next layer
+one timestep after it is sent, every layer runs C + 2 timesteps and the rate counts the last C
+(window "extend"), or C timesteps in which the deeper layers see fewer cycles of input
+("truncate"), as the chip model's hardware timing (backends/loihi/sim.py) runs them.
 """
 
 from __future__ import annotations
@@ -23,6 +27,9 @@ import torch
 from snncompile.errors import SnnCompileError
 from snncompile.integer.targets import PROFILES, get_profile
 from snncompile.ir import fixedpoint as fx
+
+TIMINGS = ("aligned", "hardware")  # as the chip model's (backends/loihi/sim.py)
+WINDOWS = ("extend", "truncate")
 
 
 def trainable_targets() -> tuple:
@@ -37,15 +44,25 @@ class TargetSemantics:
     name: str
     reset: str
     beta: float
+    timing: str = "aligned"
+    window: str = "extend"
 
     @staticmethod
-    def of(name: str, beta: float) -> "TargetSemantics":
+    def of(name: str, beta: float, timing: str = "aligned",
+           window: str = "extend") -> "TargetSemantics":
         if name not in trainable_targets():
             raise SnnCompileError(f"--target {name}: training takes a spiking integer target "
                                   f"({', '.join(trainable_targets())})")
         profile = get_profile(name)
+        if timing not in TIMINGS or window not in WINDOWS:
+            raise SnnCompileError(f"--timing must be one of {', '.join(TIMINGS)} and --window "
+                                  f"one of {', '.join(WINDOWS)}; got {timing}, {window}")
+        if timing == "hardware" and not profile.mesh:
+            raise SnnCompileError(f"--timing hardware: {name} is not a mesh chip (its spikes "
+                                  "take no timestep between layers); train it aligned")
         reset = "subtract" if "subtract" in profile.reset_modes else profile.reset_modes[0]
-        return TargetSemantics(name, reset, fx.effective_beta(fx.decay_constant(beta)))
+        return TargetSemantics(name, reset, fx.effective_beta(fx.decay_constant(beta)), timing,
+                               window)
 
 
 def weight_grid(target: str) -> dict:

@@ -124,11 +124,14 @@ POLICY_KINDS = ("snn", "stateful-snn", "ann")
 
 
 def policy_spec(kind: str, cycles: int, implementation: str = "fused", readout: str = "rate",
-                target: str | None = None):
+                target: str | None = None, timing: str = "aligned", window: str = "extend"):
     """(policy class, policy_kwargs) for 'snn', 'stateful-snn' or 'ann'; kwargs are plain JSON
     values. `readout` (stateful only): "rate" or "li" (training/policies/stateful.py);
-    `target` (snn only): train under that target's reset, decay and weight grid
-    (training/target.py)."""
+    `target` (snn only): train under that target's reset, decay and weight grid, and with
+    `timing` "hardware" its one-timestep spike delay in `window` (training/target.py)."""
+    if timing != "aligned" and target is None:
+        raise SnnCompileError(f"--timing {timing}: needs --target (the chip whose timing "
+                              "training takes on)")
     if target is not None and kind != "snn":
         raise SnnCompileError(f"--target {target}: applies to --policy snn (the held-input "
                               "spiking actor)")
@@ -150,9 +153,11 @@ def policy_spec(kind: str, cycles: int, implementation: str = "fused", readout: 
         if target is not None:
             from snncompile.training.target import TargetSemantics, weight_grid
 
-            semantics = TargetSemantics.of(target, kwargs["beta"])
+            semantics = TargetSemantics.of(target, kwargs["beta"], timing, window)
             kwargs.update(beta=semantics.beta, reset=semantics.reset, target=target,
                           weight_grid=weight_grid(target))
+            if timing != "aligned":  # (recorded only where not the default: older zips load)
+                kwargs.update(timing=timing, window=window)
         return SpikingActorCriticPolicy, kwargs
     if kind == "ann":
         return AnnActorCriticPolicy, dict(hidden=[64, 64, 64], activation="relu", log_std_init=0.0)
@@ -161,10 +166,11 @@ def policy_spec(kind: str, cycles: int, implementation: str = "fused", readout: 
 
 def make_model(kind: str, cycles: int, env, seed: int, settings: PPOSettings,
                implementation: str = "fused", tensorboard_log: str | None = None,
-               algorithm=PPO, readout: str = "rate", target: str | None = None) -> PPO:
+               algorithm=PPO, readout: str = "rate", target: str | None = None,
+               timing: str = "aligned", window: str = "extend") -> PPO:
     """A fresh PPO (or `algorithm`, a PPO subclass; sb3-contrib's RecurrentPPO for stateful
     policies) model on env with the paper's settings."""
-    policy, kwargs = policy_spec(kind, cycles, implementation, readout, target)
+    policy, kwargs = policy_spec(kind, cycles, implementation, readout, target, timing, window)
     if kind == "stateful-snn":
         from sb3_contrib import RecurrentPPO as algorithm
     ppo_args = {k: v for k, v in asdict(settings).items() if k != "n_envs"}
@@ -323,13 +329,15 @@ def save_checkpoint(model: PPO, out: Path, best_reward: float, run: dict) -> Non
 def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0,
           resume: bool = False, implementation: str = "fused", settings=PPOSettings(),
           start: str = "paper", energy: EnergyOptions = EnergyOptions(),
-          task: Task = QUAD, readout: str = "rate", target: str | None = None) -> PPO:
+          task: Task = QUAD, readout: str = "rate", target: str | None = None,
+          timing: str = "aligned", window: str = "extend") -> PPO:
     """Train (or resume) a policy until `timesteps` total env steps; returns the model.
 
     Domain randomization is on (paper Sec. 2.6); `start` picks the episode start mode;
     `energy` adds the energy term (SNN only) and may start from a policy's parameters; `task`:
     the env (its PPO settings come in `settings`, see ppo_settings); `readout`: a stateful
-    SNN's, "rate" or "li"; `target`: train under that chip's semantics (training/target.py)."""
+    SNN's, "rate" or "li"; `target`: train under that chip's semantics, `timing` and `window`
+    its timing (training/target.py)."""
     out = Path(out)
     if energy.weight and kind != "snn":
         raise SnnCompileError("--energy-weight applies to spiking policies (--policy snn)")
@@ -337,12 +345,14 @@ def train(kind: str, cycles: int, timesteps: int, out: str | Path, seed: int = 0
     if energy.init and not resume:
         check_init(energy.init, kind, cycles, (description["obs_size"],
                                                description["action_size"]))
-    policy_spec(kind, cycles, implementation, readout, target)  # what the kind has not: refused
+    policy_spec(kind, cycles, implementation, readout, target, timing, window)  # refusals
     run = {"policy": kind, "cycles": cycles if kind != "ann" else None, "start": start}
     if readout != "rate":  # (recorded only where it is not the default: older runs resume)
         run["readout"] = readout
     if target is not None:
         run["target"] = target
+    if timing != "aligned":
+        run.update(timing=timing, window=window)
     if energy.weight or energy.init:
         run.update(energy.as_run())
     if not task.is_quad:  # quadcopter runs keep the keys they resumed with before tasks
@@ -440,7 +450,8 @@ def _load_or_create(kind, cycles, env, seed, settings, implementation, out: Path
                                   "--out")
         model = make_model(kind, cycles, env, seed, settings, implementation,
                            algorithm=algorithm, readout=run.get("readout", "rate"),
-                           target=run.get("target"))
+                           target=run.get("target"), timing=run.get("timing", "aligned"),
+                           window=run.get("window", "extend"))
         if energy.init:
             model = _initialized(model, energy.init, kind, cycles)
         best = float("-inf")

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -49,7 +50,7 @@ from snncompile.training.policies import native
 ATAN_ALPHA = 2.0  # snntorch.surrogate.atan default
 WIDTH = 64  # neurons per layer the kernels are compiled for
 LAYERS = 3
-MAX_CYCLES = 256  # the C kernels' per-row buffers (csrc/lif_common.h)
+MAX_CYCLES = 256  # timesteps: the C kernels' per-row buffers (csrc/lif_common.h)
 # error_model="numpy": Python's ZeroDivisionError check on every float division is a branch in
 # each loop, which keeps LLVM from vectorizing the surrogate (measured: scalar vdivss loops).
 _KERNEL = dict(cache=True, error_model="numpy")
@@ -105,20 +106,29 @@ def _event_current(mask, weight_t, bias, out):
         out[k] += bias[k]
 
 
+@njit(**_KERNEL, inline="always")
+def _arriving_mask(mems, t, delay, threshold):
+    """The spikes a layer reads at timestep t: the layer below's (membranes mems (T, N)) of
+    t - delay, none before the first arrives."""
+    return _mask_of_membranes(mems[t - delay], threshold) if t >= delay else np.uint64(0)
+
+
 @njit(**_KERNEL)
-def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, mems, spikes, scratch):
-    """Forward of one row; mems/spikes (3, C, N) record every layer and cycle.
+def _row_forward(i1, w2t, b2, w3t, b3, cycles, timesteps, delay, beta, threshold, zero, mems,
+                 spikes, scratch):
+    """Forward of one row over `timesteps`; mems/spikes (3, T, N) record every layer and
+    timestep; layer l + 1 reads layer l's spikes `delay` timesteps late (StackSemantics).
 
     scratch (3, N) is caller-owned so that rows do not allocate."""
     mem, prev, current = scratch[0], scratch[1], scratch[2]
     for layer in range(LAYERS):
         for k in range(WIDTH):
             mem[k], prev[k] = 0.0, 0.0
-        for t in range(cycles):
+        for t in range(timesteps):
             if layer == 0:
                 current[:] = i1
             else:
-                _event_current(_mask_of_membranes(mems[layer - 1, t], threshold),
+                _event_current(_arriving_mask(mems[layer - 1], t, delay, threshold),
                                w2t if layer == 1 else w3t, b2 if layer == 1 else b3, current)
             _lif_step(mem, prev, current, beta, threshold, zero)
             for k in range(WIDTH):
@@ -127,27 +137,32 @@ def _row_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, mems, spik
 
 
 @njit(**_KERNEL, parallel=True)
-def fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, rates, record, n_parts):
-    """Spike rates of the last layer, (A, B, N), for every (network, observation) row.
+def fused_forward(i1, w2t, b2, w3t, b3, cycles, timesteps, delay, beta, threshold, zero, rates,
+                  totals, record, n_parts):
+    """Spike rates of the last layer over its last `cycles` timesteps, (A, B, N), and each
+    layer's spike total (A, B, 3), for every (network, observation) row.
 
-    record is (A, B, 3, C, N) to keep every row's membranes for the backward, or (0, 0, 3, C, N)
-    to keep none. Rows are dealt to n_parts workers (one per thread) that own their scratch."""
+    record is (A, B, 3, T, N) to keep every row's membranes for the backward, or (0, 0, 3, T,
+    N) to keep none. Rows are dealt to n_parts workers (one per thread) that own their
+    scratch."""
     n_net, n_obs, _ = i1.shape
     keep = record.shape[0] > 0
     for part in prange(n_parts):
-        own_mems = np.empty((LAYERS, cycles, WIDTH), dtype=i1.dtype)
-        spikes = np.empty((LAYERS, cycles, WIDTH), dtype=i1.dtype)
+        own_mems = np.empty((LAYERS, timesteps, WIDTH), dtype=i1.dtype)
+        spikes = np.empty((LAYERS, timesteps, WIDTH), dtype=i1.dtype)
         scratch = np.empty((3, WIDTH), dtype=i1.dtype)
         for row in range(part, n_net * n_obs, n_parts):
             a, b = row // n_obs, row % n_obs
             mems = record[a, b] if keep else own_mems
-            _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, beta, threshold, zero,
-                         mems, spikes, scratch)
+            _row_forward(i1[a, b], w2t[a], b2[a], w3t[a], b3[a], cycles, timesteps, delay, beta,
+                         threshold, zero, mems, spikes, scratch)
             for k in range(WIDTH):  # float32 count / C: snnTorch's rounding, bit for bit
                 total = np.float32(0.0)
-                for t in range(cycles):
+                for t in range(timesteps - cycles, timesteps):
                     total += spikes[2, t, k]
                 rates[a, b, k] = total / np.float32(cycles)
+            for layer in range(LAYERS):
+                totals[a, b, layer] = spikes[layer].sum()
 
 
 _SLOPE = np.float32(math.pi * ATAN_ALPHA / 2.0)
@@ -179,63 +194,73 @@ def _transposed_product(weight_t, vector, out):
 # Gradients may be reassociated (fastmath): they need 1e-5, not bit-exactness; the spikes the
 # backward uses come from the recorded membranes, compared exactly as in the forward.
 @njit(**_KERNEL, fastmath=True)
-def _layer_backward(grad_spk, mems, input_mems, weight_t, beta, threshold, zero, grad_w_t,
-                    grad_b, grad_in, acc):
+def _layer_backward(grad_spk, mems, input_mems, weight_t, delay, beta, threshold, zero,
+                    grad_w_t, grad_b, grad_in, acc):
     """Reverse-time adjoint of one layer for one row (weight_t is W transposed, inputs x outputs).
 
-    grad_spk (C, N) = dL/ds; input_mems (C, N_in) are the recorded membranes of the layer below,
-    whose spikes drove this one. Accumulates dW^T (inputs x outputs) event-driven over those
-    spikes and db; writes dL/d(input spikes) (C, N_in) into grad_in. acc (N,) is scratch."""
-    cycles = grad_spk.shape[0]
+    grad_spk (T, N) = dL/ds; input_mems (T, N_in) are the recorded membranes of the layer below,
+    whose spikes drove this one `delay` timesteps later. Accumulates dW^T (inputs x outputs)
+    event-driven over those spikes and db; writes dL/d(input spikes) (T, N_in) into grad_in
+    (zero for spikes sent too late to arrive). acc (N,) is scratch."""
+    timesteps = grad_spk.shape[0]
     for k in range(WIDTH):
         acc[k] = 0.0
-    for t in range(cycles - 1, -1, -1):
+    for t in range(timesteps - delay, timesteps):
+        for k in range(WIDTH):
+            grad_in[t, k] = 0.0
+    for t in range(timesteps - 1, -1, -1):
         for k in range(WIDTH):
             spike = np.float32(mems[t, k] - threshold > 0)
             acc[k] = grad_spk[t, k] * _surrogate(mems[t, k], threshold) + \
                 _kept(beta, zero, spike) * acc[k]
         for k in range(WIDTH):
             grad_b[k] += acc[k]
-        mask = _mask_of_membranes(input_mems[t], threshold)
+        if t < delay:
+            continue
+        mask = _mask_of_membranes(input_mems[t - delay], threshold)
         while mask:
             j, mask = _next_input(mask)
             row = grad_w_t[j]
             for k in range(WIDTH):
                 row[k] += acc[k]
-        _transposed_product(weight_t, acc, grad_in[t])
+        _transposed_product(weight_t, acc, grad_in[t - delay])
 
 
 @njit(**_KERNEL, parallel=True, fastmath=True)
-def fused_backward(record, w2t, w3t, cycles, beta, threshold, zero, grad_rates,
-                   grad_w2t, grad_b2, grad_w3t, grad_b3, grad_i1):
+def fused_backward(record, w2t, w3t, cycles, delay, beta, threshold, zero, grad_rates,
+                   grad_totals, grad_w2t, grad_b2, grad_w3t, grad_b3, grad_i1):
     """Gradients for every row of a recorded forward; per-thread partial sums in grad_* (P, A,
-    ...) arrays."""
-    n_net, n_obs = record.shape[0], record.shape[1]
+    ...) arrays. grad_totals (A, B, 3): the gradients of each layer's spike total (added to
+    dL/ds of every spike of that layer)."""
+    n_net, n_obs, _, timesteps, _ = record.shape
     n_parts = grad_w2t.shape[0]
     inv_cycles = np.float32(1.0) / np.float32(cycles)  # a float32 multiply, not a float64 divide
     for part in prange(n_parts):
-        g3 = np.empty((cycles, WIDTH), dtype=record.dtype)
-        g2 = np.empty((cycles, WIDTH), dtype=record.dtype)
-        g1 = np.empty((cycles, WIDTH), dtype=record.dtype)
+        g3 = np.empty((timesteps, WIDTH), dtype=record.dtype)
+        g2 = np.empty((timesteps, WIDTH), dtype=record.dtype)
+        g1 = np.empty((timesteps, WIDTH), dtype=record.dtype)
         acc = np.empty(WIDTH, dtype=record.dtype)
         for row in range(part, n_net * n_obs, n_parts):
             a, b = row // n_obs, row % n_obs
-            mems = record[a, b]
-            for t in range(cycles):
+            mems, gt = record[a, b], grad_totals[a, b]
+            for t in range(timesteps):
+                counted = t >= timesteps - cycles
                 for k in range(WIDTH):
-                    g3[t, k] = grad_rates[a, b, k] * inv_cycles
-            _layer_backward(g3, mems[2], mems[1], w3t[a], beta, threshold, zero,
+                    g3[t, k] = (grad_rates[a, b, k] * inv_cycles if counted else 0.0) + gt[2]
+            _layer_backward(g3, mems[2], mems[1], w3t[a], delay, beta, threshold, zero,
                             grad_w3t[part, a], grad_b3[part, a], g2, acc)
-            _layer_backward(g2, mems[1], mems[0], w2t[a], beta, threshold, zero,
+            g2 += gt[1]
+            _layer_backward(g2, mems[1], mems[0], w2t[a], delay, beta, threshold, zero,
                             grad_w2t[part, a], grad_b2[part, a], g1, acc)
+            g1 += gt[0]
             for k in range(WIDTH):
                 acc[k] = 0.0
-            for t in range(cycles - 1, -1, -1):
+            for t in range(timesteps - 1, -1, -1):
                 for k in range(WIDTH):
                     spike = np.float32(mems[0, t, k] - threshold > 0)
                     acc[k] = g1[t, k] * _surrogate(mems[0, t, k], threshold) + \
                         _kept(beta, zero, spike) * acc[k]
-                for k in range(WIDTH):  # held input: the gradients of all cycles add up
+                for k in range(WIDTH):  # held input: the gradients of all timesteps add up
                     grad_i1[a, b, k] += acc[k]
 
 
@@ -281,28 +306,65 @@ def kernel_name() -> str:
     return choice
 
 
-def _forward_kernel(kernel, i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, rates,
-                    record):
+@dataclass(frozen=True)
+class StackSemantics:
+    """What one fused forward computes besides its weights: C cycles of rate, the neurons'
+    beta, threshold and reset (zero = 1: to zero, 0: subtract), and its timing: every layer
+    runs `timesteps` timesteps (default C) and a spike reaches the next layer `delay`
+    timesteps after it is sent; the rate counts the last C timesteps of the last layer.
+    delay 0 and timesteps C: snnTorch's cycles; delay 1: Loihi's hardware timing (C + 2
+    timesteps: the window "extend"; C: "truncate")."""
+
+    cycles: int
+    beta: float
+    threshold: float
+    zero: int = 0
+    delay: int = 0
+    timesteps: int | None = None
+
+    @property
+    def steps(self) -> int:
+        return self.cycles if self.timesteps is None else self.timesteps
+
+    def native(self) -> native.LifParams:
+        return native.LifParams(self.cycles, self.steps, self.delay, self.zero,
+                                np.float32(self.beta), np.float32(self.threshold))
+
+    def numba_args(self) -> tuple:
+        """(cycles, timesteps, delay, beta, threshold, zero) as the numba kernels take them."""
+        return (self.cycles, self.steps, self.delay, np.float32(self.beta),
+                np.float32(self.threshold), self.zero)
+
+    def check(self) -> None:
+        if not 1 <= self.cycles <= self.steps <= MAX_CYCLES or self.delay not in (0, 1):
+            raise ValueError(f"the fused kernels run 1 to {MAX_CYCLES} timesteps, at least "
+                             f"the {self.cycles} cycles of the rate, with a delay of 0 or 1; "
+                             f"got {self.steps} timesteps, delay {self.delay}")
+
+
+def _forward_kernel(kernel, i1, w2t, b2, w3t, b3, sem: StackSemantics, rates, totals, record):
     threads = numba.get_num_threads()
     if kernel == "c":
-        native.forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, rates, record,
-                       threads)
+        native.forward(i1, w2t, b2, w3t, b3, sem.native(), rates, totals, record, threads)
     else:
-        fused_forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, rates, record,
-                      min(threads, i1.shape[0] * i1.shape[1]))
+        fused_forward(i1, w2t, b2, w3t, b3, *sem.numba_args(), rates,
+                      np.empty((*i1.shape[:2], LAYERS), np.float32) if totals is None
+                      else totals, record, min(threads, i1.shape[0] * i1.shape[1]))
 
 
-def _record_shape(kernel, n_net, n_obs, cycles) -> tuple:
+def _record_shape(kernel, n_net, n_obs, timesteps) -> tuple:
     """What a differentiated forward keeps per row: the C kernels recompute layer 1."""
     layers = native.RECORDED_LAYERS if kernel == "c" else LAYERS
-    return (n_net, n_obs, layers, cycles, WIDTH)
+    return (n_net, n_obs, layers, timesteps, WIDTH)
 
 
-def _backward_kernel(kernel, record, i1, w2, w3, cycles, beta, threshold, zero, grad_rates):
-    """(dW2^T, db2, dW3^T, db3, dL/dI1) from a recorded forward, w2, w3 as nn.Linear holds them."""
+def _backward_kernel(kernel, record, i1, w2, w3, sem: StackSemantics, grad_rates,
+                     grad_totals):
+    """(dW2^T, db2, dW3^T, db3, dL/dI1) from a recorded forward, w2, w3 as nn.Linear holds them;
+    grad_totals (A, B, 3) or None."""
     threads = numba.get_num_threads()
     if kernel == "c":
-        return native.backward(record, i1, w2, w3, cycles, beta, threshold, zero, grad_rates,
+        return native.backward(record, i1, w2, w3, sem.native(), grad_rates, grad_totals,
                                threads)
     n_net, n_obs = record.shape[:2]
     new = lambda *shape: np.zeros(shape, dtype=np.float32)  # noqa: E731
@@ -310,19 +372,20 @@ def _backward_kernel(kernel, record, i1, w2, w3, cycles, beta, threshold, zero, 
     gb2, gb3, gi1 = new(threads, n_net, WIDTH), new(threads, n_net, WIDTH), \
         new(n_net, n_obs, WIDTH)
     fused_backward(record, np.ascontiguousarray(w2.transpose(0, 2, 1)),
-                   np.ascontiguousarray(w3.transpose(0, 2, 1)), cycles, beta, threshold, zero,
-                   grad_rates, gw2t, gb2, gw3t, gb3, gi1)
+                   np.ascontiguousarray(w3.transpose(0, 2, 1)), sem.cycles, sem.delay,
+                   np.float32(sem.beta), np.float32(sem.threshold), sem.zero, grad_rates,
+                   new(n_net, n_obs, LAYERS) if grad_totals is None else grad_totals,
+                   gw2t, gb2, gw3t, gb3, gi1)
     return gw2t.sum(0), gb2.sum(0), gw3t.sum(0), gb3.sum(0), gi1
 
 
-def _check_stack(x, cycles, w2, w3) -> None:
+def _check_stack(x, sem: StackSemantics, w2, w3) -> None:
     if x.dtype != torch.float32:
         raise TypeError(f"the fused spiking kernels run in float32, got {x.dtype}")
     if w2.shape[1:] != (WIDTH, WIDTH) or w3.shape[1:] != (WIDTH, WIDTH):
         raise ValueError(f"the fused kernels are compiled for {WIDTH} neurons per layer, got "
                          f"{tuple(w2.shape[1:])}; use implementation='snntorch'")
-    if not 1 <= cycles <= MAX_CYCLES:
-        raise ValueError(f"the fused kernels run 1 to {MAX_CYCLES} cycles, got {cycles}")
+    sem.check()
 
 
 def _layer1_currents(x, w1, b1) -> torch.Tensor:
@@ -331,14 +394,15 @@ def _layer1_currents(x, w1, b1) -> torch.Tensor:
     return torch.stack([F.linear(x, w1[a], b1[a]) for a in range(w1.shape[0])])
 
 
-def _layer1_membranes(i1: np.ndarray, cycles: int, beta, threshold, zero: int) -> np.ndarray:
-    """(C, B, N) membranes of layer 1 from its held current i1 (B, N): the C kernels' lif_layer1
+def _layer1_membranes(i1: np.ndarray, sem: StackSemantics) -> np.ndarray:
+    """(T, B, N) membranes of layer 1 from its held current i1 (B, N): the C kernels' lif_layer1
     arithmetic, (kept m + I) - sub s, float32 without contraction (they record layers 2, 3)."""
+    beta, threshold = np.float32(sem.beta), np.float32(sem.threshold)
     mem, prev = np.zeros_like(i1), np.zeros_like(i1)
-    out = np.empty((cycles, *i1.shape), dtype=np.float32)
-    sub = np.float32(0.0) if zero else threshold
-    for t in range(cycles):
-        kept = beta * (np.float32(1.0) - prev) if zero else beta
+    out = np.empty((sem.steps, *i1.shape), dtype=np.float32)
+    sub = np.float32(0.0) if sem.zero else threshold
+    for t in range(sem.steps):
+        kept = beta * (np.float32(1.0) - prev) if sem.zero else beta
         mem = kept * mem + i1 - prev * sub
         prev = (mem - threshold > 0).astype(np.float32)
         out[t] = mem
@@ -346,67 +410,63 @@ def _layer1_membranes(i1: np.ndarray, cycles: int, beta, threshold, zero: int) -
 
 
 @torch.no_grad()
-def fused_trace(x, cycles, beta, threshold, w1, b1, w2, b2, w3, b3, chunk: int = 4096,
-                zero: int = 0):
+def fused_trace(x, sem: StackSemantics, w1, b1, w2, b2, w3, b3, chunk: int = 4096):
     """The kernel's own view of a stacked forward (arguments as FusedSpikingStack.forward):
-    (rates (A, B, N), membranes (A, 3, C, B, N)), from the kernels that run (kernel_name()), so
+    (rates (A, B, N), membranes (A, 3, T, B, N)), from the kernels that run (kernel_name()), so
     a check can see which membrane sat at the threshold. Spikes are membranes - thr > 0."""
-    _check_stack(x, cycles, w2, w3)
-    beta_c, thr_c = np.float32(beta), np.float32(threshold)
+    _check_stack(x, sem, w2, w3)
     i1 = _np(_layer1_currents(x.contiguous(), w1, b1))  # the whole batch, as the forward does
     n_net, n_obs = i1.shape[:2]
     kernel = kernel_name()
     w2t, w3t = _np(w2.transpose(1, 2)), _np(w3.transpose(1, 2))
     rates = np.empty_like(i1)
-    mems = np.empty((n_net, LAYERS, cycles, n_obs, WIDTH), dtype=np.float32)
+    mems = np.empty((n_net, LAYERS, sem.steps, n_obs, WIDTH), dtype=np.float32)
     for lo in range(0, n_obs, chunk):
         hi = min(n_obs, lo + chunk)
         part = np.ascontiguousarray(i1[:, lo:hi])
-        record = np.empty(_record_shape(kernel, n_net, hi - lo, cycles), dtype=np.float32)
+        record = np.empty(_record_shape(kernel, n_net, hi - lo, sem.steps), dtype=np.float32)
         part_rates = np.empty_like(part)
-        _forward_kernel(kernel, part, w2t, _np(b2), w3t, _np(b3), cycles, beta_c, thr_c, zero,
-                        part_rates, record)
+        _forward_kernel(kernel, part, w2t, _np(b2), w3t, _np(b3), sem, part_rates, None, record)
         rates[:, lo:hi] = part_rates
-        recorded = record.transpose(0, 2, 3, 1, 4)  # (A, layers, C, rows, N)
+        recorded = record.transpose(0, 2, 3, 1, 4)  # (A, layers, T, rows, N)
         mems[:, LAYERS - recorded.shape[1]:, :, lo:hi] = recorded
         if recorded.shape[1] < LAYERS:  # the C kernels keep layers 2 and 3
             for a in range(n_net):
-                mems[a, 0, :, lo:hi] = _layer1_membranes(part[a], cycles, beta_c, thr_c, zero)
+                mems[a, 0, :, lo:hi] = _layer1_membranes(part[a], sem)
     return rates, mems
 
 
 class FusedSpikingStack(torch.autograd.Function):
-    """A stacked networks of three Linear -> LIF layers (WIDTH each), observation held for C
-    cycles, rate readout of the last layer.
+    """A stacked networks of three Linear -> LIF layers (WIDTH each), observation held for the
+    timesteps, rate readout of the last layer.
 
-    forward(x (B, K), cycles, beta, threshold, zero, w1, b1, w2, b2, w3, b3) with w (A, N,
-    N_in) and b (A, N) -> rates (A, B, N); zero = 1: the reset to zero, 0: subtract."""
+    forward(x (B, K), sem (StackSemantics), w1, b1, w2, b2, w3, b3) with w (A, N, N_in) and b
+    (A, N) -> (rates (A, B, N), spike totals (A, B, 3): each layer's spikes summed over its
+    timesteps and neurons, for a loss that prices spikes)."""
 
     @staticmethod
-    def forward(ctx, x, cycles, beta, threshold, zero, w1, b1, w2, b2, w3, b3):
-        _check_stack(x, cycles, w2, w3)
-        beta_c, thr_c = np.float32(beta), np.float32(threshold)
+    def forward(ctx, x, sem, w1, b1, w2, b2, w3, b3):
+        _check_stack(x, sem, w2, w3)
         i1 = _layer1_currents(x, w1, b1)
         rates = torch.empty_like(i1)
-        n_net, n_obs = i1.shape[0], i1.shape[1]
+        totals = torch.empty((*i1.shape[:2], LAYERS), dtype=torch.float32)
         kernel = kernel_name()
-        shape = _record_shape(kernel, n_net, n_obs, cycles)
+        shape = _record_shape(kernel, i1.shape[0], i1.shape[1], sem.steps)
         record = _POOL.take(shape) if any(ctx.needs_input_grad) else \
             np.empty((0, 0, *shape[2:]), dtype=np.float32)
         _forward_kernel(kernel, _np(i1), _np(w2.transpose(1, 2)), _np(b2),
-                        _np(w3.transpose(1, 2)), _np(b3), cycles, beta_c, thr_c, int(zero),
-                        _np(rates), record)
+                        _np(w3.transpose(1, 2)), _np(b3), sem, _np(rates), _np(totals), record)
         ctx.save_for_backward(x, i1, w2, w3)
-        ctx.record, ctx.constants = record, (kernel, cycles, beta_c, thr_c, int(zero))
-        return rates
+        ctx.record, ctx.kernel, ctx.sem = record, kernel, sem
+        return rates, totals
 
     @staticmethod
-    def backward(ctx, grad_rates):
+    def backward(ctx, grad_rates, grad_totals):
         x, i1, w2, w3 = ctx.saved_tensors
-        kernel, cycles, beta, threshold, zero = ctx.constants
-        gw2t, gb2, gw3t, gb3, gi1 = _backward_kernel(kernel, ctx.record, _np(i1), _np(w2),
-                                                     _np(w3), cycles, beta, threshold, zero,
-                                                     _np(grad_rates))
+        priced = grad_totals is not None and bool(torch.any(grad_totals != 0))
+        gw2t, gb2, gw3t, gb3, gi1 = _backward_kernel(
+            ctx.kernel, ctx.record, _np(i1), _np(w2), _np(w3), ctx.sem, _np(grad_rates),
+            _np(grad_totals) if priced else None)
         _POOL.give(ctx.record)
         ctx.record = None
         grad_i1 = torch.from_numpy(gi1)
@@ -415,4 +475,4 @@ class FusedSpikingStack(torch.autograd.Function):
         grads = (grad_w1, grad_i1.sum(dim=1),
                  torch.from_numpy(gw2t).transpose(1, 2), torch.from_numpy(gb2),
                  torch.from_numpy(gw3t).transpose(1, 2), torch.from_numpy(gb3))
-        return (None, None, None, None, None, *grads)
+        return (None, None, *grads)

@@ -29,7 +29,14 @@ COMMON_FLAGS = ["-O3", "-march=native", "-fPIC", "-std=gnu11"]
 _ROWS_PER_THREAD = 512  # below this a batch runs in the calling thread (pool hand-off costs)
 
 _FLOAT_P = ctypes.c_void_p
-_SCALARS = [ctypes.c_int, ctypes.c_int, ctypes.c_float, ctypes.c_float, ctypes.c_int]
+
+
+class LifParams(ctypes.Structure):
+    """csrc/lif_common.h's lif_params: a forward's timesteps and neuron constants."""
+
+    _fields_ = [("cycles", ctypes.c_int), ("timesteps", ctypes.c_int), ("delay", ctypes.c_int),
+                ("zero_reset", ctypes.c_int), ("beta", ctypes.c_float),
+                ("thr", ctypes.c_float)]
 
 
 def _build() -> Path:
@@ -50,8 +57,8 @@ def _library():
         return f"{compiler()} failed: {first[0] if first else err}"
     except OSError as err:
         return f"cannot build or load the C kernels: {err}"
-    lib.lif_forward.argtypes = _SCALARS + [_FLOAT_P] * 7
-    lib.lif_backward.argtypes = _SCALARS + [_FLOAT_P] * 10
+    lib.lif_forward.argtypes = [ctypes.c_int, ctypes.POINTER(LifParams)] + [_FLOAT_P] * 8
+    lib.lif_backward.argtypes = [ctypes.c_int, ctypes.POINTER(LifParams)] + [_FLOAT_P] * 11
     return lib
 
 
@@ -92,24 +99,25 @@ def _ptr(array: np.ndarray, offset_rows: int = 0) -> int:
 RECORDED_LAYERS = 2  # layers 2 and 3; the backward recomputes layer 1 from its current
 
 
-def forward(i1, w2t, b2, w3t, b3, cycles, beta, threshold, zero, rates, record, threads):
-    """As fused_lif.fused_forward, but record is (A, B, 2, C, N) (or empty): layers 2 and 3."""
+def forward(i1, w2t, b2, w3t, b3, params: LifParams, rates, totals, record, threads):
+    """As fused_lif.fused_forward, but record is (A, B, 2, T, N) (or empty): layers 2 and 3;
+    totals (A, B, 3) or None."""
     lib, keep = _library(), record.shape[0] > 0
     tasks = []
     for a in range(i1.shape[0]):
         for lo, hi in _chunks(i1.shape[1], threads):
             tasks.append(lambda a=a, lo=lo, hi=hi: lib.lif_forward(
-                hi - lo, cycles, beta, threshold, zero, _ptr(i1[a], lo), _ptr(w2t[a]),
-                _ptr(b2[a]),
+                hi - lo, ctypes.byref(params), _ptr(i1[a], lo), _ptr(w2t[a]), _ptr(b2[a]),
                 _ptr(w3t[a]), _ptr(b3[a]), _ptr(rates[a], lo),
+                _ptr(totals[a], lo) if totals is not None else None,
                 _ptr(record[a], lo) if keep else None))
     _run(tasks, threads, i1.shape[0] * i1.shape[1])
 
 
-def backward(record, i1, w2, w3, cycles, beta, threshold, zero, grad_rates, threads):
+def backward(record, i1, w2, w3, params: LifParams, grad_rates, grad_totals, threads):
     """Gradients from a recorded forward and its layer-1 currents i1 (A, B, N): (dW2^T, db2,
     dW3^T, db3) each (A, ...), summed over rows, and dL/dI1 (A, B, N). w2, w3 (A, N, N) as
-    nn.Linear stores them."""
+    nn.Linear stores them; grad_totals (A, B, 3), the spike totals' gradients, or None."""
     lib = _library()
     n_net, n_obs, n = grad_rates.shape
     chunks = _chunks(n_obs, threads)
@@ -121,8 +129,10 @@ def backward(record, i1, w2, w3, cycles, beta, threshold, zero, grad_rates, thre
     for c, (lo, hi) in enumerate(chunks):
         for a in range(n_net):
             tasks.append(lambda c=c, a=a, lo=lo, hi=hi: lib.lif_backward(
-                hi - lo, cycles, beta, threshold, zero, _ptr(record[a], lo), _ptr(i1[a], lo),
-                _ptr(w2[a]), _ptr(w3[a]), _ptr(grad_rates[a], lo), _ptr(gw2t[c, a]),
-                _ptr(gb2[c, a]), _ptr(gw3t[c, a]), _ptr(gb3[c, a]), _ptr(grad_i1[a], lo)))
+                hi - lo, ctypes.byref(params), _ptr(record[a], lo), _ptr(i1[a], lo),
+                _ptr(w2[a]), _ptr(w3[a]), _ptr(grad_rates[a], lo),
+                _ptr(grad_totals[a], lo) if grad_totals is not None else None,
+                _ptr(gw2t[c, a]), _ptr(gb2[c, a]), _ptr(gw3t[c, a]), _ptr(gb3[c, a]),
+                _ptr(grad_i1[a], lo)))
     _run(tasks, threads, n_net * n_obs)
     return gw2t.sum(0), gb2.sum(0), gw3t.sum(0), gb3.sum(0), grad_i1

@@ -21,7 +21,13 @@ import torch.nn.functional as F
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
-from snncompile.training.policies.fused_lif import LAYERS, WIDTH, FusedSpikingStack, fused_trace
+from snncompile.training.policies.fused_lif import (
+    LAYERS,
+    WIDTH,
+    FusedSpikingStack,
+    StackSemantics,
+    fused_trace,
+)
 
 IMPLEMENTATIONS = ("snntorch", "fused")
 
@@ -36,10 +42,27 @@ class SpikingConfig:
     hidden: tuple = (64, 64, 64)
     reset: str = "subtract"  # snnTorch Leaky's reset_mechanism: "subtract" or "zero"
     target: str | None = None  # trained for this target: the actor's layers 2, 3 on its grid
+    timing: str = "aligned"  # or "hardware": a spike reaches the next layer a timestep later
+    window: str = "extend"  # hardware timing: C + depth - 1 timesteps, or C ("truncate")
 
     @property
     def zero_reset(self) -> int:
         return int(self.reset == "zero")
+
+    @property
+    def delay(self) -> int:
+        return int(self.timing == "hardware")
+
+    @property
+    def timesteps(self) -> int:
+        """Timesteps per control step: C, or in hardware timing with the window "extend" C +
+        the layers - 1 (the chip model's, backends/loihi/sim.py), so the last layer sees C."""
+        extend = self.timing == "hardware" and self.window == "extend"
+        return self.cycles + (len(self.hidden) - 1 if extend else 0)
+
+    def stack(self) -> StackSemantics:
+        return StackSemantics(self.cycles, self.beta, self.threshold, self.zero_reset,
+                              self.delay, self.timesteps)
 
 
 def _linears(n_in: int, hidden: tuple) -> nn.ModuleList:
@@ -107,35 +130,44 @@ class SpikingActorCritic(nn.Module):
         return fake_quantize(weight, self.config.target)
 
     def _fused(self, x: torch.Tensor, nets: list) -> torch.Tensor:
-        cfg = self.config
-        return FusedSpikingStack.apply(x.contiguous(), cfg.cycles, cfg.beta, cfg.threshold,
-                                       cfg.zero_reset, *self._fused_params(nets))
+        rates, totals = FusedSpikingStack.apply(x.contiguous(), self.config.stack(),
+                                                *self._fused_params(nets))
+        if self.track_actor_spikes and nets[0] is self.actor:  # (B, 1) per layer
+            self.actor_spike_counts = [totals[0, :, layer:layer + 1] for layer in range(LAYERS)]
+        return rates
 
     def fused_trace(self, x: torch.Tensor, network: str = "actor"):
         """(rates (B, N), membranes (3, C, B, N)) of one network from the fused kernels, as
         forward_actor / forward_critic would compute them with implementation='fused'."""
-        cfg = self.config
         net = self.actor if network == "actor" else self.critic
-        rates, mems = fused_trace(x, cfg.cycles, cfg.beta, cfg.threshold,
-                                  *self._fused_params([net]), zero=cfg.zero_reset)
+        rates, mems = fused_trace(x, self.config.stack(), *self._fused_params([net]))
         return rates[0], mems[0]
 
     def _snntorch(self, x: torch.Tensor, net: nn.ModuleList) -> torch.Tensor:
-        """The paper's loop: for each cycle, each layer: Linear then Leaky; rate of the last."""
+        """The paper's loop: for each cycle, each layer: Linear then Leaky; rate of the last.
+        In hardware timing a layer reads the spikes the layer below sent a timestep before."""
+        cfg = self.config
         mems = [lif.reset_mem() for lif in self._leaky]
         last, track = len(net) - 1, self.track_actor_spikes and net is self.actor
         counts = [0.0] * len(net)
+        rate_sum = 0.0
         weights = [self._weight(net, layer) for layer in range(len(net))]  # once per forward
-        for _ in range(self.config.cycles):
-            spikes = x
+        sent = [x.new_zeros(x.shape[0], width) for width in cfg.hidden]
+        for t in range(cfg.timesteps):
+            now = []
             for layer, (linear, lif) in enumerate(zip(net, self._leaky)):
-                current = F.linear(spikes, weights[layer], linear.bias)
-                spikes, mems[layer] = lif(current, mems[layer])
-                if track or layer == last:
+                source = x if layer == 0 else (sent if cfg.delay else now)[layer - 1]
+                spikes, mems[layer] = lif(F.linear(source, weights[layer], linear.bias),
+                                          mems[layer])
+                now.append(spikes)
+                if track:
                     counts[layer] = counts[layer] + spikes
+            if t >= cfg.timesteps - cfg.cycles:
+                rate_sum = rate_sum + now[last]
+            sent = now
         if track:
             self.actor_spike_counts = counts
-        return counts[last] / self.config.cycles
+        return rate_sum / cfg.cycles
 
 
 class SpikingActorCriticPolicy(ActorCriticPolicy):
@@ -144,12 +176,17 @@ class SpikingActorCriticPolicy(ActorCriticPolicy):
     def __init__(self, *args, cycles: int = 10, beta: float = 0.999, threshold: float = 1.0,
                  hidden: tuple | list = (64, 64, 64), implementation: str = "fused",
                  reset: str = "subtract", target: str | None = None,
-                 weight_grid: dict | None = None, **kwargs):
+                 weight_grid: dict | None = None, timing: str = "aligned",
+                 window: str = "extend", **kwargs):
         if reset not in ("subtract", "zero"):
             raise ValueError(f"reset must be 'subtract' or 'zero', got {reset!r}")
+        if timing not in ("aligned", "hardware") or window not in ("extend", "truncate"):
+            raise ValueError(f"timing must be aligned or hardware and window extend or "
+                             f"truncate, got {timing!r}, {window!r}")
         # weight_grid: the target's, recorded for the lowering (target.weight_grid derives it)
         self.spiking_config = SpikingConfig(int(cycles), float(beta), float(threshold),
-                                            tuple(int(h) for h in hidden), reset, target)
+                                            tuple(int(h) for h in hidden), reset, target,
+                                            timing, window)
         self.spiking_implementation = implementation
         super().__init__(*args, **kwargs)
 

@@ -24,14 +24,17 @@ def record_layers(net: SpikingActorCritic, obs: np.ndarray, network: str = "acto
     if implementation != "snntorch":
         raise ValueError(f"implementation must be 'snntorch' or 'fused', got {implementation!r}")
     layers = net.actor if network == "actor" else net.critic
+    cfg = net.config
     mems = [lif.reset_mem() for lif in net._leaky]
     spikes = [[] for _ in layers]
     membranes = [[] for _ in layers]
-    for _ in range(net.config.cycles):
-        s = x
+    for _ in range(cfg.timesteps):  # as the forward: hardware timing reads last timestep's
+        sent = [s[-1] if s else torch.zeros(x.shape[0], w) for s, w in zip(spikes, cfg.hidden)]
         for i, (linear, lif) in enumerate(zip(layers, net._leaky)):  # as the forward weighs
-            s, mems[i] = lif(torch.nn.functional.linear(s, net._weight(layers, i), linear.bias),
-                             mems[i])
+            source = x if i == 0 else torch.as_tensor(sent[i - 1] if cfg.delay
+                                                      else spikes[i - 1][-1])
+            s, mems[i] = lif(torch.nn.functional.linear(source, net._weight(layers, i),
+                                                        linear.bias), mems[i])
             spikes[i].append(s.numpy().copy())
             membranes[i].append(mems[i].numpy().copy())
     return [np.stack(s) for s in spikes], [np.stack(m) for m in membranes]

@@ -12,7 +12,21 @@
 #define VECS (WIDTH / LANES)
 #define LAYERS 3
 #define RECORDED_LAYERS 2 /* layers 2 and 3; layer 1 is recomputed by the backward */
-#define MAX_CYCLES 256
+#define MAX_CYCLES 256 /* timesteps per row: the per-row buffers */
+
+/* One forward's shape and neuron constants. Every layer runs `timesteps` timesteps (the held
+ * layer-1 current throughout); delay = 1 makes a spike reach the next layer one timestep after
+ * it is sent (Loihi's hardware timing), so layer l + 1 at t reads layer l's spikes of t - 1
+ * (none at t = 0: its bias alone). The rate counts the last layer's spikes of the last `cycles`
+ * timesteps. timesteps = cycles and delay = 0: the reference's aligned cycles. */
+typedef struct {
+    int cycles;
+    int timesteps;
+    int delay;
+    int zero_reset;
+    float beta;
+    float thr;
+} lif_params;
 
 typedef float v8 __attribute__((vector_size(32)));
 typedef int32_t vi8 __attribute__((vector_size(32)));
@@ -53,7 +67,12 @@ static inline v8 kept_decay(float beta, int zero_reset, v8 s)
     return zero_reset ? splat(beta) * (splat(1.0f) - s) : splat(beta);
 }
 
-void lif_layer1(int cycles, float beta, float thr, int zero_reset, const float *i1,
-                float *mems, uint64_t *masks);
+/* The mask of input spikes a layer reads at timestep t: the layer below's of t - delay. */
+static inline uint64_t arriving(const uint64_t *masks, int t, int delay)
+{
+    return t >= delay ? masks[t - delay] : 0;
+}
+
+void lif_layer1(const lif_params *p, const float *i1, float *mems, uint64_t *masks);
 
 #endif

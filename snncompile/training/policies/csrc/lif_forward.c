@@ -13,78 +13,88 @@
  * arrays do not alias, so it stores and reloads the currents for every input spike). */
 #include "lif_common.h"
 
-/* Layer 1 of one row, driven by the held current i1; its membranes go to mems (C, W) when
- * mems is not NULL, its spikes to masks. Also called by the backward to recompute layer 1
- * (cheaper than storing it), so it lives here, compiled without contraction. */
-void lif_layer1(int cycles, float beta, float thr, int zero_reset, const float *i1,
-                float *mems, uint64_t *masks)
+/* Layer 1 of one row, driven by the held current i1 for p->timesteps; its membranes go to mems
+ * (T, W) when mems is not NULL, its spikes to masks. Also called by the backward to recompute
+ * layer 1 (cheaper than storing it), so it lives here, compiled without contraction. */
+void lif_layer1(const lif_params *p, const float *i1, float *mems, uint64_t *masks)
 {
-    const float sub = zero_reset ? 0.0f : thr; /* what a spike subtracts */
+    const float sub = p->zero_reset ? 0.0f : p->thr; /* what a spike subtracts */
     v8 x[VECS], m[VECS], prev[VECS];
     for (int v = 0; v < VECS; v++) {
         x[v] = load8(i1 + LANES * v);
         m[v] = splat(0.0f);
         prev[v] = splat(0.0f);
     }
-    for (int t = 0; t < cycles; t++) {
+    for (int t = 0; t < p->timesteps; t++) {
         for (int v = 0; v < VECS; v++) {
-            m[v] = kept_decay(beta, zero_reset, prev[v]) * m[v] + x[v] - prev[v] * splat(sub);
-            prev[v] = spikes_of(m[v], thr);
+            m[v] = kept_decay(p->beta, p->zero_reset, prev[v]) * m[v] + x[v]
+                   - prev[v] * splat(sub);
+            prev[v] = spikes_of(m[v], p->thr);
             if (mems) store8(mems + t * WIDTH + LANES * v, m[v]);
         }
         if (masks) masks[t] = mask_of(prev);
     }
 }
 
-/* A layer driven by the spikes of the one below (in_masks); writes its own spikes to
- * out_masks and, for the last layer, adds them to counts. */
-static void event_layer(int cycles, float beta, float thr, int zero_reset,
-                        const float *weight_t, const float *bias, const uint64_t *in_masks,
-                        float *rec, uint64_t *out_masks, v8 *counts)
+/* A layer driven by the spikes of the one below (in_masks, read with the delay); writes its
+ * own spikes to out_masks and, when counts is not NULL (the last layer), adds those of the
+ * rate's window (the last p->cycles timesteps) to counts. */
+static void event_layer(const lif_params *p, const float *weight_t, const float *bias,
+                        const uint64_t *in_masks, float *rec, uint64_t *out_masks, v8 *counts)
 {
-    const float sub = zero_reset ? 0.0f : thr;
+    const float sub = p->zero_reset ? 0.0f : p->thr;
+    const int counted_from = p->timesteps - p->cycles;
     v8 m[VECS], prev[VECS];
     for (int v = 0; v < VECS; v++) {
         m[v] = splat(0.0f);
         prev[v] = splat(0.0f);
     }
-    for (int t = 0; t < cycles; t++) {
+    for (int t = 0; t < p->timesteps; t++) {
         v8 current[VECS];
         for (int v = 0; v < VECS; v++) current[v] = splat(0.0f);
-        for (uint64_t mask = in_masks[t]; mask; mask &= mask - 1) {
+        for (uint64_t mask = arriving(in_masks, t, p->delay); mask; mask &= mask - 1) {
             const float *row = weight_t + (size_t)__builtin_ctzll(mask) * WIDTH;
             for (int v = 0; v < VECS; v++) current[v] += load8(row + LANES * v);
         }
         for (int v = 0; v < VECS; v++) current[v] += load8(bias + LANES * v);
         for (int v = 0; v < VECS; v++) {
-            m[v] = kept_decay(beta, zero_reset, prev[v]) * m[v] + current[v]
+            m[v] = kept_decay(p->beta, p->zero_reset, prev[v]) * m[v] + current[v]
                    - prev[v] * splat(sub);
-            prev[v] = spikes_of(m[v], thr);
+            prev[v] = spikes_of(m[v], p->thr);
             if (rec) store8(rec + t * WIDTH + LANES * v, m[v]);
-            if (counts) counts[v] += prev[v];
+            if (counts && t >= counted_from) counts[v] += prev[v];
         }
-        if (out_masks) out_masks[t] = mask_of(prev);
+        out_masks[t] = mask_of(prev);
     }
 }
 
-/* i1 (n_rows, W): layer-1 currents; w2t, w3t (W, W): weights transposed (inputs x outputs);
- * rates (n_rows, W): out; record (n_rows, 2, C, W): the membranes of layers 2 and 3, or NULL. */
-void lif_forward(int n_rows, int cycles, float beta, float thr, int zero_reset,
-                 const float *i1,
-                 const float *w2t, const float *b2, const float *w3t, const float *b3,
-                 float *rates, float *record)
+static float spikes_in(const uint64_t *masks, int timesteps)
 {
-    uint64_t masks1[MAX_CYCLES], masks2[MAX_CYCLES];
-    size_t layer_size = (size_t)cycles * WIDTH;
+    long total = 0;
+    for (int t = 0; t < timesteps; t++) total += __builtin_popcountll(masks[t]);
+    return (float)total;
+}
+
+/* i1 (n_rows, W): layer-1 currents; w2t, w3t (W, W): weights transposed (inputs x outputs);
+ * rates (n_rows, W): out; totals (n_rows, 3): each layer's spikes over all timesteps and
+ * neurons, or NULL; record (n_rows, 2, T, W): the membranes of layers 2 and 3, or NULL. */
+void lif_forward(int n_rows, const lif_params *p, const float *i1,
+                 const float *w2t, const float *b2, const float *w3t, const float *b3,
+                 float *rates, float *totals, float *record)
+{
+    uint64_t masks[LAYERS][MAX_CYCLES];
+    size_t layer_size = (size_t)p->timesteps * WIDTH;
     for (int r = 0; r < n_rows; r++) {
         float *rec = record ? record + (size_t)r * RECORDED_LAYERS * layer_size : 0;
         v8 counts[VECS];
         for (int v = 0; v < VECS; v++) counts[v] = splat(0.0f);
-        lif_layer1(cycles, beta, thr, zero_reset, i1 + (size_t)r * WIDTH, 0, masks1);
-        event_layer(cycles, beta, thr, zero_reset, w2t, b2, masks1, rec, masks2, 0);
-        event_layer(cycles, beta, thr, zero_reset, w3t, b3, masks2,
-                    rec ? rec + layer_size : 0, 0, counts);
+        lif_layer1(p, i1 + (size_t)r * WIDTH, 0, masks[0]);
+        event_layer(p, w2t, b2, masks[0], rec, masks[1], 0);
+        event_layer(p, w3t, b3, masks[1], rec ? rec + layer_size : 0, masks[2], counts);
         for (int v = 0; v < VECS; v++)
-            store8(rates + (size_t)r * WIDTH + LANES * v, counts[v] / splat((float)cycles));
+            store8(rates + (size_t)r * WIDTH + LANES * v, counts[v] / splat((float)p->cycles));
+        if (totals)
+            for (int l = 0; l < LAYERS; l++)
+                totals[(size_t)r * LAYERS + l] = spikes_in(masks[l], p->timesteps);
     }
 }
