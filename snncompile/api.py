@@ -252,3 +252,49 @@ def result_cost(graph, result, table: str | None = None) -> dict:
     return inference_report(sim, hw["total"], hw["per_core"], hw["critical_ns"],
                             hw["batch"] * steps, period, table,
                             timesteps=sim.cycles if "steps" in hw else None)
+
+
+def exported_flight(graph_path: str | Path, episodes: int, seed: int = 0,
+                    float_policy: str | Path | None = None, progress: bool = False) -> dict:
+    """How a Lava export of the graph at `graph_path` flies: the graph on the loihi backend in
+    hardware timing (what Lava computes, bit for bit: tests/test_lava.py), and the float policy
+    it was compiled from (`float_policy`, a zip or float graph; default: the source file named
+    in the graph, found beside it with the recorded sha256), on the same seeds. Returns
+    {"exported": summary, "float": summary or None, "float_policy": path or None}."""
+    from snncompile.backends import controller_factory
+    from snncompile.backends.loihi import make_controller
+    from snncompile.flight.evaluate import fly_episodes, summarize
+
+    graph = load_graph(graph_path)
+    task = task_of(graph_path, graph=graph)
+    fly = lambda controller: summarize(fly_episodes(  # noqa: E731
+        controller, episodes, seed=seed, task=task, progress=progress)[0])
+    found = float_policy if float_policy is not None else _source_beside(graph_path, graph)
+    reference = float_reference(found) if found is not None else None
+    return {"exported": fly(make_controller(graph, "hardware")),
+            "float": fly(controller_factory("numpy-f32")(reference)) if found else None,
+            "float_policy": str(found) if found else None}
+
+
+def float_reference(path: str | Path):
+    """The float graph of a policy zip or float graph, or a one-line error."""
+    if not Path(path).is_file():
+        raise SnnCompileError(f"--float {path}: no such file")
+    reference = load_graph(path)
+    if reference.nodes_where(lambda op: op.traits.integer):
+        raise SnnCompileError(f"--float {path}: an integer graph; give the float policy (its "
+                              "zip or float graph)")
+    return reference
+
+
+def _source_beside(graph_path: str | Path, graph) -> Path | None:
+    """The policy file the graph was compiled from, where it lies beside the graph (or at the
+    path recorded) with the sha256 the graph records; else None."""
+    source = graph.attrs.get("source") or {}
+    name, digest = source.get("file"), source.get("sha256")
+    if not name or not digest:
+        return None
+    for candidate in (Path(graph_path).parent / name, Path(name)):
+        if candidate.is_file() and hashlib.sha256(candidate.read_bytes()).hexdigest() == digest:
+            return candidate
+    return None

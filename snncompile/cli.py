@@ -915,6 +915,10 @@ def _trained_for_note(graph, profile) -> None:
     """Whether the policy was trained under this target's semantics (train --target)."""
     source = graph.attrs.get("source") or {}
     trained, timing = source.get("trained_for"), source.get("trained_timing")
+    if trained is not None and trained != profile.name:
+        print(f"note: trained for {trained}, compiled for {profile.name}: the training's "
+              f"semantics are {trained}'s, not this target's", file=sys.stderr)
+        return
     if trained == profile.name:
         print(f"note: trained for {profile.name} (its reset, decay and weight grid): compiled "
               "with no approximation of its neurons", file=sys.stderr)
@@ -922,9 +926,6 @@ def _trained_for_note(graph, profile) -> None:
         print(f"note: trained in {profile.name}'s hardware timing (window {timing['window']}); "
               f"the graph is the aligned network: fly it as trained with --backend loihi "
               f"--timing hardware --window {timing['window']}", file=sys.stderr)
-    elif trained is not None:
-        print(f"note: trained for {trained}, compiled for {profile.name}: the training's "
-              f"semantics are {trained}'s, not this target's", file=sys.stderr)
 
 
 def _with_task(graph, args: argparse.Namespace):
@@ -1370,6 +1371,10 @@ def _cmd_lava(args: argparse.Namespace) -> None:
 
     graph = _load_graph(args.file)
     obs = load_observations(args.obs) if args.obs else None
+    if args.float is not None and args.episodes:
+        from snncompile.api import float_reference
+
+        float_reference(args.float)  # refused before anything is written
     network = export(graph, args.output, obs)
     if obs is not None:
         from snncompile.ir.inputs import input_warnings
@@ -1379,10 +1384,41 @@ def _cmd_lava(args: argparse.Namespace) -> None:
     steps = f"{obs.shape[1] if obs is not None else 1} steps of {network.timesteps} timestep(s), " \
         "the state carried" if network.stream else \
         f"{network.timesteps} timesteps per control step"
+    run = f"{args.output}/policy.py --obs OBS.npy (observations -> actions)" \
+        if not network.stream else f"{args.output}/run_lava.py"
     print(f"wrote {args.output}: {len(network.layers)} LIF, {len(network.connections)} Dense "
           f"processes, {network.neurons} neurons, {steps}; run it in Lava: "
-          f".venv-lava/bin/python {args.output}/run_lava.py (any Python with lava-nc 0.10; "
+          f".venv-lava/bin/python {run} (any Python with lava-nc 0.10; "
           "`make .venv-lava/.installed` in the snncompile checkout makes one)")
+    if not network.stream and args.episodes:
+        _print_exported_flight(args, graph)
+
+
+def _print_exported_flight(args: argparse.Namespace, graph) -> None:
+    """The export's flight (the loihi backend in hardware timing: what Lava computes) against
+    the float policy's, on the same seeds; a graph that is no policy of its task is said so."""
+    from snncompile.api import exported_flight, task_of
+
+    try:
+        _check_sizes(args.file, graph, task_of(args.file, graph=graph), "flying", " (no flight)")
+    except SnnCompileError as err:
+        print(f"note: {err}", file=sys.stderr)
+        return
+    flights = exported_flight(args.file, args.episodes, args.seed, args.float,
+                              progress=not args.json)
+    if args.json:
+        print(json.dumps(flights, indent=2))
+        return
+    line = lambda s: f"{s['mean_reward']:.2f} +- {s['sem_reward']:.2f}, "  # noqa: E731
+    crashes = lambda s: f"{s['crash_rate']:.1f} % crashes"  # noqa: E731
+    exported = flights["exported"]
+    text = f"flight ({args.episodes} episodes, seed {args.seed}): the export (hardware " \
+        f"timing) {line(exported)}{crashes(exported)}"
+    if flights["float"] is None:
+        print(text + "; no float policy to compare (give --float POLICY.zip)")
+    else:
+        print(text + f"; float policy ({flights['float_policy']}) {line(flights['float'])}"
+                     f"{crashes(flights['float'])}")
 
 
 def _add_lava(sub) -> None:
@@ -1396,6 +1432,14 @@ def _add_lava(sub) -> None:
                    help="observations (batch, inputs) whose layer-1 currents the host writes "
                         "into inputs.npz, or for a stream graph streams (batch, steps, inputs) "
                         "(default: one observation, or one step, of zeros)")
+    p.add_argument("--episodes", type=_non_negative, default=20,
+                   help="then fly the exported graph this many episodes in hardware timing "
+                        "(what Lava computes) beside the float policy (default 20; 0: none)")
+    p.add_argument("--seed", type=_non_negative, default=0, help="the flights' first seed")
+    p.add_argument("--float", default=None, metavar="POLICY",
+                   help="the float policy to compare (default: the graph's source file, "
+                        "where it lies beside the graph with its recorded sha256)")
+    p.add_argument("--json", action="store_true", help="print the flights as JSON")
     p.set_defaults(func=_cmd_lava)
 
 

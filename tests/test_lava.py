@@ -55,8 +55,8 @@ ROOT = Path(__file__).resolve().parent.parent
 LAVA_PYTHON = ROOT / ".venv-lava" / "bin" / "python"
 SHIPPED = ROOT / "examples" / "policies" / "snn_c10.zip"
 IN_FLIGHT = ROOT / "tests" / "golden" / "shipped_actions.npz"  # recorded flying the policy
-# train --target loihi1 from the shipped policy, 2e7 steps (examples/training/snn_c10_loihi1)
-TARGET_TRAINED = ROOT / "examples" / "training" / "snn_c10_loihi1_2e7_best.zip"
+# train --target loihi1 from the shipped policy, 4e7 steps (examples/training/snn_c10_loihi1)
+TARGET_TRAINED = ROOT / "examples" / "policies" / "snn_c10_loihi1.zip"
 RECORD = ("spikes", "membranes")
 RANDOM_SEEDS = range(90)
 ITEMS_PER_GRAPH = 20_000  # Lava's Var.get moves one number at a time: about 25,000 per second
@@ -196,22 +196,70 @@ def _cuba_with_delayed_recurrence(graph: Graph) -> Graph:
     return place(variant, get_profile("loihi1"))
 
 
+def exported_policy(export_dir: Path):
+    """The export's own policy.py (host part and head), imported from the folder."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"policy_{abs(hash(export_dir))}",
+                                                  export_dir / "policy.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.ExportedPolicy(export_dir)
+
+
+def simulator_trace(graph: Graph, obs: np.ndarray) -> dict:
+    """{"<layer>.spikes": (T, B, N)} of the loihi backend in hardware timing."""
+    spikes = Simulator(graph, graph.attrs["target"], timing="hardware").run(obs, ("spikes",))
+    return {f"{name}.spikes": spikes.spikes[name].astype(np.int64)
+            for name in graph.neuron_nodes()}
+
+
+def test_the_exports_host_part_computes_the_simulators_actions(shipped, tmp_path):
+    """The export's policy.py, host_ops.py and host.json, given the spikes Lava computes (the
+    simulator's hardware timing: equal bit for bit, the tests above), produce the simulator's
+    actions bit for bit, and its biases equal the export's inputs.npz."""
+    graph = serialize.load(shipped["loihi1"])
+    with np.load(IN_FLIGHT) as data:
+        obs = data["snn_c10/obs"][::16]
+    export(graph, tmp_path / "lava", obs)
+    policy = exported_policy(tmp_path / "lava")
+    with np.load(tmp_path / "lava" / "inputs.npz") as written:
+        for key, value in policy.inputs(obs).items():
+            assert np.array_equal(value, written[key]), key
+    from snncompile.backends.loihi import make_controller
+
+    theirs = make_controller(graph, "hardware")(obs)
+    assert np.array_equal(policy.actions(simulator_trace(graph, obs)), theirs)
+    assert np.abs(theirs).max() > 0
+
+
 @needs_lava
 def test_a_policy_trained_for_loihi1_compiles_without_approximation_and_runs_in_lava(tmp_path):
     """The loihi1 fine-tune (train --target loihi1: reset to zero, integer decay, snapped
-    weights) compiles with no --allow-approx and runs bit for bit in Lava's fixed-point models
-    on 32 in-flight observations."""
+    weights) compiles with no --allow-approx, runs bit for bit in Lava's fixed-point models
+    on 32 in-flight observations, and the export alone (policy.py: its host part, Lava, its
+    head) computes the simulator's actions."""
     graph_path, obs_path = tmp_path / "loihi1.snn", tmp_path / "obs.npy"
     assert main(["compile", str(TARGET_TRAINED), "--target", "loihi1", "-o",
                  str(graph_path)]) == 0
     with np.load(IN_FLIGHT) as data:
         np.save(obs_path, data["snn_c10/obs"][4::8])
     out = tmp_path / "lava"
-    assert main(["lava", str(graph_path), "-o", str(out), "--obs", str(obs_path)]) == 0
+    assert main(["lava", str(graph_path), "-o", str(out), "--obs", str(obs_path),
+                 "--episodes", "0"]) == 0
     graph = serialize.load(graph_path)
     assert graph.attrs["source"]["trained_for"] == "loihi1"
-    compared = assert_bit_exact(graph, np.load(obs_path), run_in_lava(out), "loihi1-trained")
+    actions, trace_path = tmp_path / "actions.npy", tmp_path / "trace.npz"
+    done = subprocess.run([str(LAVA_PYTHON), str(out / "policy.py"), "--obs", str(obs_path),
+                           "--out", str(actions), "--trace", str(trace_path)],
+                          capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    with np.load(trace_path) as trace:
+        compared = assert_bit_exact(graph, np.load(obs_path), dict(trace), "loihi1-trained")
     assert compared == 12 * 192 * 32
+    from snncompile.backends.loihi import make_controller
+
+    assert np.array_equal(np.load(actions), make_controller(graph, "hardware")(np.load(obs_path)))
 
 
 @needs_lava
@@ -454,3 +502,25 @@ def test_a_failure_while_writing_leaves_no_folder_behind(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="disk full"):
         export(_tiny_loihi1_graph(), tmp_path / "lava")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_lava_prints_the_exports_flight_against_the_float_policy(shipped, tmp_path, capsys):
+    """The export's flight is the loihi backend's in hardware timing (what Lava computes) on
+    the same seeds as the float policy's; a graph that flies no task says so."""
+    from snncompile.api import exported_flight
+
+    assert main(["lava", str(shipped["loihi1"]), "-o", str(tmp_path / "a"), "--episodes", "2",
+                 "--float", str(SHIPPED)]) == 0
+    out = capsys.readouterr().out
+    assert "flight (2 episodes, seed 0): the export (hardware timing)" in out
+    assert f"float policy ({SHIPPED})" in out
+    flights = exported_flight(shipped["loihi1"], 2, float_policy=SHIPPED)
+    assert flights["exported"]["mean_reward"] != flights["float"]["mean_reward"]
+    assert exported_flight(shipped["loihi1"], 1)["float"] is None  # no source beside it
+    graph = serialize.save(_tiny_loihi1_graph(), tmp_path / "g.snn")
+    assert main(["lava", str(graph), "-o", str(tmp_path / "b")]) == 0
+    assert "(no flight)" in capsys.readouterr().err
+    assert main(["lava", str(shipped["loihi1"]), "-o", str(tmp_path / "c"), "--episodes", "1",
+                 "--float", str(shipped["loihi2"])]) == 2
+    assert "an integer graph; give the float policy" in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()  # refused before writing

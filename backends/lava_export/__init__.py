@@ -6,7 +6,9 @@ compute exactly is refused with one line naming the node and the reason (network
 This package never imports lava (it needs Python < 3.11; the project runs on 3.11): it writes
 a folder (folder.py) whose run_lava.py (script/) builds the processes and runs them in a
 Python 3.10 venv with lava-nc (`make .venv-lava/.installed`). The host's part of a control
-step, the layer-1 current of each observation, is computed here (host.py) into inputs.npz.
+step, the layer-1 current of each observation, is computed here (host.py) into inputs.npz; a
+policy's export also carries that part and the readout head as code (host_part.py), so its
+policy.py turns observations into actions from the folder alone.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 
 from snncompile.backends.lava_export.folder import check_destination, write_export
 from snncompile.backends.lava_export.host import checked_inputs, host_biases, stream_a_in
+from snncompile.backends.lava_export.host_part import host_program
 from snncompile.backends.lava_export.network import LavaExportError, LavaNetwork, lava_network
 
 __all__ = ["LavaExportError", "LavaNetwork", "export", "lava_network", "load_observations"]
@@ -38,7 +41,8 @@ def export(graph, folder: str | Path, observations: np.ndarray | None = None) ->
     else:
         inputs = host_biases(graph, network, observations)
     inputs["observations"] = observations
-    write_export(graph, network, inputs, folder)
+    host = None if network.stream else host_program(graph, network)
+    write_export(graph, network, inputs, folder, host)
     return network
 
 

@@ -1,6 +1,8 @@
 """The export folder: network.json (structure and scalars), arrays/*.npy (weights, constant
 biases), inputs.npz (the host's biases per observation) and run_lava.py (builds the processes
-in Lava and runs them). Written into a temporary folder beside the target and renamed into
+in Lava and runs them); for a policy (a held graph) also its host part, host.json and
+host_ops.py (host_part.py), and policy.py, which turns observations into actions from the
+folder alone. Written into a temporary folder beside the target and renamed into
 place, so an error or a kill leaves the old folder or the new one, never a half-written one."""
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from snncompile.errors import SnnCompileError
 
 FORMAT = "snncompile-lava"
 VERSION = 1
-SCRIPT = Path(__file__).with_name("script") / "run_lava.py"
+SCRIPTS = Path(__file__).with_name("script")
 RUN_CONFIG = "Loihi2SimCfg(select_tag='fixed_pt')"
 TIMING = ("Lava timestep k + 1 is timestep k of snncompile's loihi backend in hardware timing "
           "(every spike edge one timestep late, as Lava's Dense); states start at 0 in every "
@@ -63,13 +65,17 @@ def network_json(graph, network: LavaNetwork, batch: int) -> dict:
             "layers": layers, "connections": connections}
 
 
-def write_export(graph, network: LavaNetwork, inputs: dict, folder: str | Path) -> Path:
-    """Write the export into `folder` atomically (check_destination first); returns it."""
+def write_export(graph, network: LavaNetwork, inputs: dict, folder: str | Path,
+                 host: tuple | None = None) -> Path:
+    """Write the export into `folder` atomically (check_destination first); returns it.
+    `host`: (host.json's content, its arrays) of a policy's host part (host_part.py)."""
     folder = Path(folder)
     check_destination(folder)
     staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
     try:
         _fill(staging, graph, network, inputs)
+        if host is not None:
+            _fill_host(staging, *host)
         _replace(staging, folder)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
@@ -89,10 +95,20 @@ def _fill(staging: Path, graph, network: LavaNetwork, inputs: dict) -> None:
     batch = int(inputs["observations"].shape[0])
     text = json.dumps(network_json(graph, network, batch), indent=1, sort_keys=True)
     (staging / "network.json").write_text(text + "\n")
-    shutil.copyfile(SCRIPT, staging / "run_lava.py")
+    shutil.copyfile(SCRIPTS / "run_lava.py", staging / "run_lava.py")
     mask = os.umask(0)  # mkdtemp makes 0700 folders; give the usual 0777 & ~umask
     os.umask(mask)
     staging.chmod(0o777 & ~mask)
+
+
+def _fill_host(staging: Path, program: dict, arrays: dict) -> None:
+    from snncompile.backends.lava_export.host_part import host_ops_source
+
+    for name, array in arrays.items():
+        np.save(staging / name, array, allow_pickle=False)
+    (staging / "host.json").write_text(json.dumps(program, indent=1) + "\n")
+    (staging / "host_ops.py").write_text(host_ops_source())
+    shutil.copyfile(SCRIPTS / "policy.py", staging / "policy.py")
 
 
 def _replace(staging: Path, folder: Path) -> None:

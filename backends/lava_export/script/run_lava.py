@@ -112,8 +112,14 @@ def run(folder: Path, inputs_path: Path) -> dict:
                        (inputs_path, "the inputs (inputs.npz)")):
         if not path.is_file():
             raise SystemExit(f"{path}: no such file: give {what}")
+    with np.load(inputs_path, allow_pickle=False) as inputs:
+        return run_inputs(folder, dict(inputs))
+
+
+def run_inputs(folder: Path, inputs: dict) -> dict:
+    """The trace of one run of the export in `folder` on `inputs` (as inputs.npz holds them:
+    "observations" and each host-fed layer's biases, or a stream's a_in and "steps")."""
     network = load_network(folder)
-    inputs = np.load(inputs_path, allow_pickle=False)
     batch = int(inputs["observations"].shape[0])
     layers = build(network, inputs, batch)
     timesteps = network["timesteps"] * int(inputs["steps"]) if network.get("stream") \
