@@ -1056,6 +1056,11 @@ def _cmd_check(args: argparse.Namespace) -> int:
     task = _task(args, args.against)
     graph, model = _load_graph(args.file), load_sb3_policy(args.against, task)
     _check_same_policy(args, graph)
+    targets = _check_targets(args, graph)  # every refusal before anything flies
+    if targets:
+        from snncompile.demo import quantization_loss as ql
+
+        trained = ql.trained_targets(args.trained or [])
     dtype = {"numpy": "float64", "numpy-f32": "float32"}[args.backend]
     run = lambda g, o: numpy_ref.run(g, o, dtype, membranes=True)  # noqa: E731
     if check.is_stateful(model):  # whole episodes as streams, the state carried
@@ -1072,12 +1077,40 @@ def _cmd_check(args: argparse.Namespace) -> int:
         controller = backends.controller_factory(args.backend)(graph)
         report["closed_loop"] = check.closed_loop(model, controller, args.episodes, args.seed,
                                                   not args.json, task)
+    if targets:
+        report["quantization"] = ql.target_losses(graph, targets, trained,
+                                                  args.episodes or 100, args.seed, task,
+                                                  progress=not args.json)
     lines = check.verdict(report)
     report["verdict"] = "PASS" if all(line.startswith("PASS") for line in lines) else "FAIL"
     report["verdict_lines"] = lines
+    extra = ql.format_losses(report["quantization"], targets) if targets else []
     print(json.dumps(report, indent=2) if args.json else
-          _check_summary(report) + "\n" + "\n".join(lines))
+          "\n".join([_check_summary(report), *extra, *lines]))
     return 0 if report["verdict"] == "PASS" else 1
+
+
+def _check_targets(args, graph) -> list:
+    """The integer targets --targets names (checked before anything flies); --trained needs
+    them."""
+    from snncompile.integer.targets import integer_targets
+
+    if args.targets is None:
+        if args.trained:
+            raise SnnCompileError("--trained: give --targets too (the targets to compare on)")
+        return []
+    if graph.nodes_where(lambda op: op.traits.integer):
+        raise SnnCompileError(f"--targets: {args.file} is an integer graph; give the float "
+                              "policy (check compiles it for each target)")
+    targets = [t.strip() for t in args.targets.split(",") if t.strip()]
+    known = integer_targets()
+    for target in targets:
+        if target not in known:
+            raise SnnCompileError(f"--targets: unknown integer target {target!r}; one of "
+                                  f"{', '.join(known)}")
+    if len(set(targets)) != len(targets) or not targets:
+        raise SnnCompileError(f"--targets {args.targets!r}: name each target once")
+    return targets
 
 
 def _check_same_policy(args, graph) -> None:
@@ -1123,6 +1156,13 @@ def _add_check(sub) -> None:
     p.add_argument("--episodes", type=_non_negative, default=0,
                    help="closed-loop episodes (0: skip)")
     p.add_argument("--seed", type=_non_negative, default=0, help=SEED_HELP)
+    p.add_argument("--targets", default=None, metavar="T1,T2",
+                   help="also compile the policy for these integer targets and fly each (the "
+                        "closed-loop episodes, 100 if 0): the post-training quantization loss "
+                        "against the float graph, beside the --trained policy's")
+    p.add_argument("--trained", action="append", default=None, metavar="POLICY.zip",
+                   help="a policy trained for one of --targets (train --target), flown "
+                        "compiled for it beside the post-training graph; repeatable")
     p.add_argument("--json", action="store_true", help="print the verdict and figures as JSON")
     _add_env_options(p)
     p.set_defaults(func=_cmd_check)

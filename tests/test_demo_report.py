@@ -67,3 +67,17 @@ def test_the_cost_table_puts_each_snn_beside_the_int8_ann_on_the_mcu():
         in lines
     assert "| snn | loihi (aligned) on loihi1 | - | 32 us | - | 464 nJ | 0.0193x |" in lines
     assert cost_table(ROWS) == []  # no int8 ANN on the MCU: no table
+
+
+def test_the_target_training_table_puts_post_training_beside_target_trained_by_hand():
+    """Losses by hand against snn's float graph (64.0 +- 1.0): post-training 56.0 +- 2.0 ->
+    loss +8.00 +- 2.24; trained 63.0 +- 1.0 -> loss +1.00 +- 1.41."""
+    from snncompile.demo.report import target_training_table
+
+    trained = Row("snn_l1", "numpy-int", "loihi1", _flight(63.0, 1.0, 6.0, 2.0))
+    lines = target_training_table(ROWS + [trained], {"snn_l1": ("loihi1", "snn")})
+    assert "| loihi1 | numpy-int | 56.00 (loss +8.00 +- 2.24), 10.0 % crashes | snn_l1: 63.00 " \
+        "(loss +1.00 +- 1.41), 6.0 % crashes |" in lines
+    assert target_training_table(ROWS, {"snn_l1": ("loihi1", "snn")}) == []
+    assert "Post-training quantization against training" in markdown(
+        ROWS + [trained], 20, "", {"snn_l1": ("loihi1", "snn")})

@@ -234,3 +234,54 @@ def test_a_hardware_timed_policy_is_the_network_the_chip_flies_in_hardware_timin
     graph = api.load_graph(str(_timed_shipped_zip(tmp_path, "hardware", "truncate")))
     assert graph.attrs["source"]["trained_timing"] == {"timing": "hardware",
                                                        "window": "truncate"}
+
+
+def test_check_sets_the_post_training_loss_beside_the_target_trained_one():
+    """Per target: the float graph's flight minus each compiled graph's, on the same seeds
+    (the loss's SE: the two SEs in quadrature); loihi1's post-training graph has its reset
+    approximated, the target-trained one compiles as it trained."""
+    from snncompile.demo import quantization_loss as ql
+    from snncompile.task import QUAD
+
+    graph = api.load_graph("examples/policies/snn_c10.zip")
+    trained = ql.trained_targets(["examples/policies/snn_c10_loihi1.zip"])
+    result = ql.target_losses(graph, ["loihi1"], trained, 3, 0, QUAD)
+    row, ref = result["loihi1"], result["float"]
+    for side in ("post_training", "target_trained"):
+        flight = row[side]
+        assert flight["loss"] == pytest.approx(ref["mean_reward"] - flight["mean_reward"])
+        assert flight["loss_se"] == pytest.approx(np.hypot(ref["sem_reward"],
+                                                           flight["sem_reward"]))
+    assert row["backend"] == "numpy-int"
+    assert row["post_training"]["mean_reward"] != row["target_trained"]["mean_reward"]
+    text = "\n".join(ql.format_losses(result, ["loihi1"]))
+    assert "loihi1     numpy-int: post-training" in text and "target-trained" in text
+
+
+@pytest.mark.parametrize("extra,message", [
+    (["--trained", "examples/policies/snn_c10_loihi1.zip"], "--trained: give --targets too"),
+    (["--targets", "loihi9"], "--targets: unknown integer target 'loihi9'"),
+    (["--targets", "loihi1,loihi1"], "name each target once"),
+    (["--targets", "loihi1", "--trained", "examples/policies/snn_c10.zip"],
+     "not trained for a target"),
+])
+def test_check_refuses_wrong_targets_in_one_line(extra, message, capsys):
+    argv = ["check", "examples/policies/snn_c10.zip", "--against",
+            "examples/policies/snn_c10.zip", "--observations", "20", *extra]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_hardware_timing_needs_a_mesh_target_and_a_window_needs_hardware_timing(tmp_path,
+                                                                               capsys):
+    base = ["train", "--policy", "snn", "--timesteps", "64", "--env", "Pendulum-v1"]
+    cases = [(["--timing", "hardware", "--out", str(tmp_path / "a")], "needs --target"),
+             (["--target", "cortex-m7", "--timing", "hardware", "--out", str(tmp_path / "b")],
+              "cortex-m7 is not a mesh chip"),
+             (["--target", "loihi2", "--window", "truncate", "--out", str(tmp_path / "c")],
+              "--window truncate: applies to --timing hardware")]
+    for extra, message in cases:
+        assert main(base + extra) == 2
+        assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

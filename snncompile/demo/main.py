@@ -7,7 +7,7 @@ from pathlib import Path
 from snncompile import backends
 from snncompile.backends.c import mcu
 from snncompile.demo import pictures, report
-from snncompile.demo.run import POLICIES, SHIPPED, Demo
+from snncompile.demo.run import POLICIES, SHIPPED, TRAINED, Demo
 from snncompile.flight.evaluate import load_sb3_policy, torch_controller
 
 
@@ -31,4 +31,4 @@ def demo(out: Path, episodes: int = 20, policies_dir: Path = SHIPPED) -> list[Pa
              pictures.actions(snn, out, seed), pictures.training(policies_dir, POLICIES, out)]
     note = "" if done.with_mcu else f"(Cortex-M7 not measured: install {mcu.PACKAGES}.)"
     frontier = policies_dir.parent / "training" / "frontier"  # `snncompile frontier`'s output
-    return report.write(done.rows, out, episodes, note, drawn, frontier) + drawn
+    return report.write(done.rows, out, episodes, note, drawn, frontier, TRAINED) + drawn

@@ -138,6 +138,39 @@ def cost_table(rows) -> list[str]:
     return ["### What each costs, against the int8 ANN on the Cortex-M7\n", *lines, ""]
 
 
+def target_training_table(rows, trained: dict) -> list[str]:
+    """Per target and backend: the base policy compiled after training (post-training
+    quantization) beside the policy trained for that target (train --target), each against the
+    base policy's float graph: Markdown lines, empty without target-trained rows."""
+    lines = []
+    for name, (target, base) in trained.items():
+        ref = next((r for r in rows if (r.policy, r.backend, r.target) ==
+                    (base, "numpy", "float")), None)
+        mine = [r for r in rows if r.policy == name and r.target == target]
+        for row in mine:
+            post = next((r for r in rows if (r.policy, r.backend, r.target) ==
+                         (base, row.backend, target)), None)
+            if ref is None or post is None:
+                continue
+            lines.append(f"| {target} | {row.backend} | {_loss_cell(post, ref)} | "
+                         f"{name}: {_loss_cell(row, ref)} |")
+    if not lines:
+        return []
+    return ["### Post-training quantization against training for the target\n",
+            "Loss = the float graph's reward - the compiled one's (+- the two standard errors "
+            "in quadrature), the same seeded episodes; `train --target` trains under the "
+            "target's reset, integer decay and weight grid (and its hardware timing for a "
+            "`_hw` policy), so compiling it approximates nothing.\n",
+            "| target | backend | post-training | target-trained |", "|---|---|---|---|",
+            *lines, ""]
+
+
+def _loss_cell(row, ref) -> str:
+    reward, se = _delta(row, ref, "mean_reward", "sem_reward")
+    return (f"{row.flight['mean_reward']:.2f} (loss {-reward:+.2f} +- {se:.2f}), "
+            f"{row.flight['crash_rate']:.1f} % crashes")
+
+
 def verdict_paragraphs(rows) -> list[str]:
     """Per policy, in words: does each target still fly (against the float graph, with
     standard errors), how fast, at what energy; then every SNN against the ANN."""
@@ -162,11 +195,12 @@ def verdict_paragraphs(rows) -> list[str]:
     return out + ([ann + "\n"] if ann else [])
 
 
-def markdown(rows, episodes: int, mcu_note: str) -> str:
+def markdown(rows, episodes: int, mcu_note: str, trained: dict | None = None) -> str:
     """The table, with what was flown and how to read it."""
     head = ["# snncompile demo: does it still fly, how fast, at what energy?\n",
             f"## Verdict ({episodes} episodes a row; +- one standard error)\n",
-            *verdict_paragraphs(rows), *cost_table(rows), "## How the figures were made\n",
+            *verdict_paragraphs(rows), *cost_table(rows),
+            *target_training_table(rows, trained or {}), "## How the figures were made\n",
             f"Every shipped policy on every backend and target over the same {episodes} seeded "
             "episodes (paper start box, nominal parameters, deterministic actions); a small "
             "sample: rerun with `--episodes` for tighter figures. `max |a - a_float|` is the "
@@ -191,11 +225,11 @@ def markdown(rows, episodes: int, mcu_note: str) -> str:
 
 
 def write(rows, out: Path, episodes: int, mcu_note: str, pictures: list[Path],
-          frontier: Path | None = None) -> list[Path]:
+          frontier: Path | None = None, trained: dict | None = None) -> list[Path]:
     """report.md and report.json in out (with the energy-aware frontier's table and picture
     when a `snncompile frontier` result folder is given); returns the paths."""
     out.mkdir(parents=True, exist_ok=True)
-    text = markdown(rows, episodes, mcu_note)
+    text = markdown(rows, episodes, mcu_note, trained)
     text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pictures) + "\n"
     if frontier is not None and (frontier / "frontier.md").is_file():
         import shutil

@@ -27,6 +27,8 @@ from snncompile.lower import lower_sb3_zip
 
 SHIPPED = Path(__file__).resolve().parents[2] / "examples" / "policies"
 POLICIES = ("snn_c10", "snn_c5", "ann")
+# policies trained for a target (train --target): name -> (target, the policy it was tuned from)
+TRAINED = {"snn_c10_loihi1": ("loihi1", "snn_c10"), "snn_c10_loihi2_hw": ("loihi2", "snn_c10")}
 INT_TARGETS = {"loihi1": {"reset": "zero"}, "loihi2": {}, "cortex-m7": {}}
 FLIGHT_KEYS = ("mean_reward", "sem_reward", "crash_rate", "crash_rate_se", "mean_gates",
                "mean_speed")
@@ -77,12 +79,19 @@ class Demo:
         self.with_mcu = not mcu.missing_tools() if with_mcu is None else with_mcu
         self.rows: list[Row] = []
         self.runs: dict[str, PolicyRun] = {}
+        self.trained_runs: dict[str, PolicyRun] = {}  # kept apart from the pictures' runs
 
-    def run(self, policies=POLICIES) -> "Demo":
-        steps = sum(2 + (8 if n.startswith("snn") else 3) for n in policies)
+    def run(self, policies=POLICIES, trained=TRAINED) -> "Demo":
+        """Every policy on every backend and target; then each target-trained policy whose
+        zip is there (and whose base policy ran) on its own target."""
+        trained = {n: t for n, t in trained.items()
+                   if t[1] in policies and (self.dir / f"{n}.zip").is_file()}
+        steps = sum(2 + (8 if n.startswith("snn") else 3) for n in policies) + 4 * len(trained)
         with tqdm(total=steps, desc="demo", unit="run") as self.bar:
             for name in policies:
                 self._policy(name)
+            for name, (target, _) in trained.items():
+                self._trained_policy(name, target)
         return self
 
     def _tick(self, label: str) -> None:
@@ -106,6 +115,18 @@ class Demo:
             return self._integer(run, "cortex-m7", {}, float_actions)
         for target, allow in INT_TARGETS.items():
             self._integer(run, target, allow, float_actions)
+
+    def _trained_policy(self, name: str, target: str) -> None:
+        """A policy trained for `target`: its float graph, then compiled for that target with
+        no approximation, on the target's backends."""
+        graph = lower_sb3_zip(self.dir / f"{name}.zip")
+        _, probe = fly_episodes(numpy_ref.make_controller(graph), 4, seed=self.seed + 20_000,
+                                record_obs=500)
+        run = self.trained_runs[name] = PolicyRun(name, graph, probe)
+        float_actions = numpy_ref.run(graph, probe, record=()).outputs
+        self._add(name, "numpy", "float", numpy_ref.make_controller(graph), float_actions,
+                  float_actions)
+        self._integer(run, target, {}, float_actions)
 
     def _add(self, policy, backend, target, controller, actions, float_actions):
         flight = _flight(controller, self.episodes, self.seed)

@@ -167,6 +167,11 @@ def mesh_chips() -> tuple:
     return tuple(p.name for p in PROFILES.values() if p.mesh)
 
 
+def integer_targets() -> tuple:
+    """The names of the integer profiles (what `compile --target` makes integer graphs for)."""
+    return tuple(p.name for p in PROFILES.values() if p.integer)
+
+
 def in_words(names) -> str:
     """Names as a message lists them: "a", "a or b", "a, b or c"."""
     names = list(names)
