@@ -102,13 +102,21 @@ def test_non_finite_self_test_observations_are_written_exactly():
     assert HostPolicy(graph, files).selftest() == 0
 
 
-def test_bench_train_runs_in_a_small_form(capsys):
-    """The README's `snncompile bench train --json`, on a rollout of 4 envs x 32 steps."""
+def test_bench_train_runs_in_a_small_form(capsys, monkeypatch):
+    """The README's `snncompile bench train --json`, on a rollout of 4 envs x 32 steps, its
+    cases the paper's SNN pair, the ANN and the fused energy-aware and Pendulum-v1 ones (each a
+    fresh process; every case's bookkeeping: tests/test_cli.py)."""
+    from snncompile.training import bench as bench_train
+
+    kept = ("ann_steps_per_s", "snn_snntorch_steps_per_s", "snn_fused_steps_per_s",
+            "energy_fused_steps_per_s", "pendulum_fused_steps_per_s")
+    monkeypatch.setattr(bench_train, "CASES", {k: bench_train.CASES[k] for k in kept})
+    monkeypatch.setattr(bench_train, "RATIOS", {"fused_over_snntorch": "snn"})
     assert main(["bench", "train", "--json", "--iterations", "1", "--repeats", "1",
                  "--num-envs", "4", "--rollout-steps", "32"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert (result["num_envs"], result["rollout_steps"]) == (4, 32)
-    for key in ("ann_steps_per_s", "snn_snntorch_steps_per_s", "snn_fused_steps_per_s"):
+    for key in kept:
         assert math.isfinite(result[key]) and result[key] > 0
     assert result["fused_over_snntorch"] == pytest.approx(
         result["snn_fused_steps_per_s"] / result["snn_snntorch_steps_per_s"])
