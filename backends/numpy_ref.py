@@ -14,7 +14,7 @@ import numpy as np
 from snncompile.backends.result import Activity, Result, check_inputs, check_record
 from snncompile.errors import SnnCompileError
 from snncompile.ir import fixedpoint as fx
-from snncompile.ir import ops
+from snncompile.ir import ops, spatial
 from snncompile.ir.executor import DelayLines, Executor, Run
 from snncompile.ir.graph import Graph
 from snncompile.ir.neurons import KINDS, kind_of, sum_float_inputs
@@ -33,6 +33,18 @@ def _dense(op: ops.Dense, xs, state, act: Activity, spiking_input: bool):
         dense = fx.spike_dense_float32 if spiking_input else fx.dense_float32
         return dense(xs[0], op.weight, op.bias)
     return xs[0] @ state["weight_t"] + state["bias"]
+
+
+def _conv2d(op: ops.Conv2d, xs, state, act: Activity, spiking_input: bool):
+    if spiking_input:
+        act.synaptic_events += spatial.synaptic_events(xs[0], op)
+    else:
+        act.macs += xs[0].shape[0] * op.size * int(np.prod(op.weight.shape[1:]))
+    return spatial.conv2d(xs[0], op)
+
+
+def _pool2d(op: ops.SumPool2d, xs, state, act, spiking_input):
+    return spatial.pool2d(xs[0], op)
 
 
 def _relu(op, xs, state, act, spiking_input):
@@ -128,7 +140,8 @@ def _int8_dequantize(op: ops.Int8Dequantize, xs, state, act, spiking_input):
     return fx.dequantize_int8(xs[0], op.scale, op.zero_point)
 
 
-EVAL = {ops.Input: _identity, ops.Dense: _dense, ops.ReLU: _relu,
+EVAL = {ops.Input: _identity, ops.Dense: _dense, ops.ReLU: _relu, ops.Conv2d: _conv2d,
+        ops.SumPool2d: _pool2d, ops.Flatten: _identity,
         ops.RateReadout: _readout, ops.Output: _identity, ops.LI: _li, ops.IntLI: _int_li,
         ops.HostDense: _host_dense, ops.Quantize: _quantize, ops.IntDense: _int_dense,
         ops.IntRateReadout: _int_readout,
@@ -189,6 +202,11 @@ class Interpreter(Executor):
         if sequential and self.dtype is not np.float32:
             raise SnnCompileError("the sequential float order is defined for float32")
         self.sequential = sequential
+        convolutions = graph.nodes_where(lambda op: isinstance(op, ops.Conv2d))
+        if sequential and convolutions:
+            raise SnnCompileError(f"{graph.line(convolutions[0])}: numpy-f32-seq has no fixed "
+                                  "summation order for a Conv2d yet (the emitted float C has "
+                                  "no convolution); run it on numpy or numpy-f32")
         spiking = set(graph.nodes_where(lambda op: op.traits.emits == "spikes"))
         self.spike_fed = {n: any(e.source in spiking for e in es) for n, es in self.edges.items()}
         self.traced = [n for n in self.plan.cycle if n in spiking]

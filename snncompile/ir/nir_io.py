@@ -14,6 +14,7 @@ the loop's Dense, as snnTorch computes it (the recurrent term reads the previous
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import warnings
 from pathlib import Path
@@ -87,6 +88,14 @@ def _nir_exporters():
         # plain readers see an identity scale of the spikes
         ops.RateReadout: lambda op, m: nir.Scale(scale=np.ones(op.size), **m),
         ops.LI: lambda op, m: _li_to_nir(op, m, nir),
+        ops.Conv2d: lambda op, m: nir.Conv2d(
+            input_shape=op.in_shape[1:], weight=op.weight, stride=op.stride,
+            padding=op.padding, dilation=op.dilation, groups=op.groups, bias=op.bias, **m),
+        ops.SumPool2d: lambda op, m: (nir.AvgPool2d if op.average else nir.SumPool2d)(
+            kernel_size=np.array(op.kernel_size), stride=np.array(op.stride),
+            padding=np.array(op.padding), **m),
+        ops.Flatten: lambda op, m: nir.Flatten(input_type={"input": np.array([op.size])},
+                                               start_dim=0, end_dim=-1, **m),
     }
 
 
@@ -100,6 +109,53 @@ def _to_nir(graph: Graph, name: str, exporters: dict):
         raise SnnCompileError(f"node {name!r} ({type(op).__name__}) has no NIR primitive; "
                               f"NIR export supports {known}{hint}")
     return export(op, _meta(graph, name))
+
+
+_SPATIAL = (ops.Conv2d, ops.SumPool2d)
+
+
+def _value_shapes(graph: Graph) -> dict:
+    """The (channels, rows, columns) of every node whose values are images: the input of a
+    convolution or pool, their outputs, and what elementwise nodes they feed (a Flatten or a
+    Dense makes values flat again)."""
+    shapes = {}
+    for name in graph.nodes():  # a node's sources come first, recurrent edges aside
+        op = graph.op(name)
+        if isinstance(op, _SPATIAL):
+            shapes[name] = op.out_shape
+            shapes.setdefault(graph.inputs(name)[0], op.in_shape)
+        elif not isinstance(op, (ops.Dense, ops.Flatten)) and graph.inputs(name) and \
+                graph.inputs(name)[0] in shapes:
+            shapes[name] = shapes[graph.inputs(name)[0]]
+    return shapes
+
+
+def _with_spatial_shapes(graph: Graph, nodes: dict) -> dict:
+    """NIR types values by shape: an image-valued node's per-neuron arrays and types take the
+    image's (channels, rows, columns) shape (the same values, channel-major)."""
+    import nir
+
+    shapes = _value_shapes(graph)
+    for name in graph.nodes_where(lambda op: isinstance(op, ops.Flatten)):
+        if graph.inputs(name)[0] in shapes:
+            nodes[name] = nir.Flatten(input_type={"input": np.array(
+                shapes[graph.inputs(name)[0]])}, start_dim=0, end_dim=-1,
+                metadata=nodes[name].metadata)
+    for name, shape in shapes.items():
+        node = nodes[name]
+        if isinstance(node, (nir.Conv2d, nir.SumPool2d, nir.AvgPool2d)):
+            continue
+        if isinstance(node, nir.Input):
+            nodes[name] = nir.Input(input_type={"input": np.array(shape)},
+                                    metadata=node.metadata)
+            continue
+        size = int(np.prod(shape))
+        changes = {f.name: getattr(node, f.name).reshape(shape)
+                   for f in dataclasses.fields(node) if isinstance(getattr(node, f.name),
+                                                                   np.ndarray)
+                   and getattr(node, f.name).size == size}
+        nodes[name] = dataclasses.replace(node, **changes)
+    return nodes
 
 
 def export_nir(graph: Graph, path: str | Path, snntorch: bool = False) -> Path:
@@ -117,6 +173,7 @@ def export_nir(graph: Graph, path: str | Path, snntorch: bool = False) -> Path:
     verify(graph)
     exporters = _nir_exporters()
     nodes = {name: _to_nir(graph, name, exporters) for name in graph.nodes()}
+    nodes = _with_spatial_shapes(graph, nodes)
     meta = {META_KEY: json.dumps({"attrs": graph.attrs, "dt": NIR_DT, "order": graph.nodes()},
                                  sort_keys=True)}
     edges = [(e.source, e.target) for e in graph.edges()]
@@ -186,6 +243,9 @@ class _Importer:
                                                              "per_neuron")}
         if cls is ops.Dense:
             return ops.Dense(np.asarray(node.weight), np.asarray(node.bias))
+        if cls is ops.Conv2d:  # its arrays are the NIR node's
+            return ops.Conv2d(weight=np.asarray(node.weight), bias=np.asarray(node.bias),
+                              **fields)
         fields.update({k: np.asarray(v, dtype=np.float64)
                        for k, v in meta.get("per_neuron", {}).items()})
         return cls(**fields)
@@ -201,7 +261,44 @@ class _Importer:
                     node.weight.shape[0], dtype=np.asarray(node.weight).dtype)),
                 **{getattr(nir, cls): self._neuron_importer(convert)
                    for kind in KINDS.values() for cls, convert in kind.nir_import},
-                nir.LI: self.integrator, nir.I: self.integrator}
+                nir.LI: self.integrator, nir.I: self.integrator,
+                nir.Conv2d: self.conv2d, nir.SumPool2d: self.pool2d,
+                nir.AvgPool2d: self.pool2d, nir.Flatten: self.flatten}
+
+    def conv2d(self, name: str, node) -> ops.Conv2d:
+        """NIR's Conv2d (input_shape = rows, columns; channels from the weight and groups);
+        padding as numbers, or "valid" (none) or "same" where the kernel is odd at stride 1."""
+        weight, groups = np.asarray(node.weight), int(node.groups)
+        dilation, stride = _pair(node.dilation), _pair(node.stride)
+        padding = self.padding(name, node.padding, weight.shape[2:], stride, dilation)
+        in_shape = (weight.shape[1] * groups, *_pair(node.input_shape))
+        bias = np.zeros(weight.shape[0]) if node.bias is None else np.asarray(node.bias)
+        return ops.Conv2d(in_shape, weight, np.broadcast_to(bias, (weight.shape[0],)).copy(),
+                          stride, padding, dilation, groups)
+
+    def padding(self, name: str, value, kernel, stride, dilation) -> tuple:
+        if isinstance(value, str):
+            if value == "valid":
+                return (0, 0)
+            if value == "same" and stride == (1, 1) and all(k % 2 for k in kernel):
+                return tuple(d * (k - 1) // 2 for k, d in zip(kernel, dilation))
+            self.refuse(name, f"padding {value!r}: only 'valid', numbers, or 'same' with an "
+                              "odd kernel at stride 1 (symmetric zero padding) are computed")
+        return _pair(value)
+
+    def pool2d(self, name: str, node) -> ops.SumPool2d:
+        """NIR's SumPool2d or AvgPool2d (the mean over the whole window, padding counted);
+        the input's (channels, rows, columns) from its input_type."""
+        shape = tuple(int(v) for v in np.asarray(node.input_type.get("input", [])).reshape(-1))
+        if len(shape) != 3:
+            self.refuse(name, f"({type(node).__name__}): its input_type {shape} is not "
+                              "(channels, rows, columns); run nir's infer_types on the graph")
+        return ops.SumPool2d(shape, _pair(node.kernel_size), _pair(node.stride),
+                             _pair(node.padding), type(node).__name__ == "AvgPool2d")
+
+    def flatten(self, name: str, node) -> ops.Flatten:
+        """Values are flat channel-major vectors throughout, so a Flatten moves nothing."""
+        return ops.Flatten(int(np.prod(np.asarray(node.input_type["input"]))))
 
     def integrator(self, name: str, node) -> ops.LI:
         """NIR's LI (tau dv/dt = (v_leak - v) + r I) or I (dv/dt = r I) as ops.LI: beta and
@@ -587,15 +684,32 @@ def _fold_gains(graph: Graph, importer: _Importer) -> Graph:
         if g is None and c is None:
             return op
         g = np.ones(op.size) if g is None else g
+        if isinstance(op, ops.Conv2d):  # one gain per output channel (checked foldable)
+            g = g.reshape(op.weight.shape[0], -1)[:, 0]
+            return dataclasses.replace(op, weight=op.weight * g[:, None, None, None],
+                                       bias=op.bias * g)
         return ops.Dense(op.weight * g[:, None], op.bias * g + (0.0 if c is None else c))
 
     return graph.map_ops(fold)
 
 
 def _check_foldable(graph: Graph, importer, neuron: str, source: str, what: str) -> None:
-    if not isinstance(graph.op(source), ops.Dense) or graph.consumers(source) != [neuron]:
-        importer.refuse(neuron, f"has {what} but its input {source!r} is not a Dense feeding "
-                                "it alone, so it has no weights to go into")
+    op = graph.op(source)
+    if not isinstance(op, (ops.Dense, ops.Conv2d)) or graph.consumers(source) != [neuron]:
+        importer.refuse(neuron, f"has {what} but its input {source!r} is not a Dense or "
+                                "Conv2d feeding it alone, so it has no weights to go into")
+    if isinstance(op, ops.Conv2d):
+        gains = importer.gains.get(neuron, np.ones(op.size)).reshape(op.weight.shape[0], -1)
+        if neuron in importer.drives or np.any(gains != gains[:, :1]):
+            importer.refuse(neuron, f"has {what} varying within a channel of the Conv2d "
+                                    f"{source!r} feeding it (its kernel is shared across "
+                                    "positions, so it has one gain per channel)")
+
+
+def _pair(value) -> tuple:
+    """NIR's 2-D geometry (an int, or one or two numbers) as (rows, columns)."""
+    values = [int(v) for v in np.asarray(value).reshape(-1)]
+    return (values[0], values[0]) if len(values) == 1 else tuple(values[:2])
 
 
 def _inputs(nir_graph, names: dict, importer) -> dict[str, list]:

@@ -351,9 +351,150 @@ class Int8Dequantize(_Vector):
         _check_scales(self)
 
 
-OP_CLASSES = (Input, Dense, ReLU, *FLOAT_NEURON_OPS, LI, RateReadout, Output, HostDense,
-              Quantize, IntDense, *INT_NEURON_OPS, IntLI, IntRateReadout, Dequantize,
-              Int8Quantize, Int8Dense, Int8Dequantize)
+# ---- convolution and pooling (values flattened channel-major: (channel, row, column)) ----
+
+
+def _pairs(op, *names: str) -> None:
+    """Normalize 2-D geometry fields to tuples of two ints (JSON gives lists)."""
+    for name in names:
+        value = getattr(op, name)
+        if not (isinstance(value, (tuple, list)) and len(value) == 2 and
+                all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+                    for v in value)):
+            _fail(op, f"{name} must be two integers (rows, columns), got {value!r}")
+        object.__setattr__(op, name, tuple(int(v) for v in value))
+
+
+def _in_shape(op) -> None:
+    shape = op.in_shape
+    if not (isinstance(shape, (tuple, list)) and len(shape) == 3 and
+            all(isinstance(v, (int, np.integer)) and v >= 1 for v in shape)):
+        _fail(op, f"in_shape must be three positive integers (channels, rows, columns), got "
+                  f"{shape!r}")
+    object.__setattr__(op, "in_shape", tuple(int(v) for v in shape))
+
+
+def conv_out_side(side: int, kernel: int, stride: int, padding: int, dilation: int = 1) -> int:
+    """Output rows (or columns) of a convolution or pooling: torch.nn.Conv2d's formula,
+    floor((side + 2 padding - dilation (kernel - 1) - 1) / stride) + 1."""
+    return (side + 2 * padding - dilation * (kernel - 1) - 1) // stride + 1
+
+
+@dataclass(frozen=True, eq=False)
+class Conv2d:
+    """2-D cross-correlation, as torch.nn.Conv2d and NIR's Conv2d compute it:
+
+    y[o, i, j] = b[o] + sum_{c, u, v} W[o, c, u, v] x[g(o) C_in/groups + c, s_r i + d_r u - p_r,
+                                                     s_c j + d_c v - p_c]
+    with x zero outside its rows and columns (zero padding), g(o) = o // (C_out / groups) the
+    group of output channel o, W (C_out, C_in / groups, k_r, k_c). x and y are flat vectors in
+    channel-major order (channel, row, column), the order of torch's and NIR's (C, H, W)."""
+
+    in_shape: tuple
+    weight: np.ndarray
+    bias: np.ndarray
+    stride: tuple = (1, 1)
+    padding: tuple = (0, 0)
+    dilation: tuple = (1, 1)
+    groups: int = 1
+    traits = Traits(timing="inherit", consumes="any")
+
+    def __post_init__(self):
+        _in_shape(self)
+        _pairs(self, "stride", "padding", "dilation")
+        if min(self.stride) < 1 or min(self.dilation) < 1 or min(self.padding) < 0:
+            _fail(self, f"stride and dilation must be at least 1 and padding not negative, got "
+                        f"{self.stride}, {self.dilation}, {self.padding}")
+        w, b = self.weight, self.bias
+        if not isinstance(w, np.ndarray) or w.ndim != 4:
+            _fail(self, f"weight must be a 4-D array (out, in / groups, rows, columns), got "
+                        f"shape {np.shape(w)}")
+        channels = self.in_shape[0]
+        if not isinstance(self.groups, (int, np.integer)) or self.groups < 1 or \
+                channels % self.groups or w.shape[0] % self.groups or \
+                w.shape[1] * self.groups != channels:
+            _fail(self, f"groups {self.groups!r} does not divide {channels} input channels "
+                        f"and {w.shape[0]} output channels into weight {w.shape}")
+        if not isinstance(b, np.ndarray) or b.shape != (w.shape[0],):
+            _fail(self, f"bias shape {np.shape(b)} does not match {w.shape[0]} output channels")
+        if min(self.out_shape[1:]) < 1:
+            _fail(self, f"a {w.shape[2]}x{w.shape[3]} kernel leaves no output of input "
+                        f"{self.in_shape}")
+        for name, values in (("weight", w), ("bias", b)):
+            if values.dtype.kind == "f" and not np.isfinite(values).all():
+                _fail(self, f"{name} holds NaN or infinite values")
+
+    @property
+    def out_shape(self) -> tuple:
+        return (int(self.weight.shape[0]), *(
+            conv_out_side(self.in_shape[k + 1], self.weight.shape[k + 2], self.stride[k],
+                          self.padding[k], self.dilation[k]) for k in range(2)))
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.out_shape))
+
+    @property
+    def input_size(self) -> int:
+        return int(np.prod(self.in_shape))
+
+
+@dataclass(frozen=True, eq=False)
+class SumPool2d:
+    """Sum over each window, per channel (sinabs' SumPool2d, NIR's SumPool2d):
+
+    y[c, i, j] = sum_{u < k_r, v < k_c} x[c, s_r i + u - p_r, s_c j + v - p_c], zero padding;
+    flat channel-major vectors as Conv2d's. `average`: y is that sum / (k_r k_c) (torch's
+    AvgPool2d with count_include_pad=True, NIR's AvgPool2d)."""
+
+    in_shape: tuple
+    kernel_size: tuple
+    stride: tuple
+    padding: tuple = (0, 0)
+    average: bool = False
+    traits = Traits(timing="inherit", consumes="any")
+
+    def __post_init__(self):
+        _in_shape(self)
+        _pairs(self, "kernel_size", "stride", "padding")
+        if min(self.kernel_size) < 1 or min(self.stride) < 1 or min(self.padding) < 0:
+            _fail(self, f"kernel_size and stride must be at least 1 and padding not negative, "
+                        f"got {self.kernel_size}, {self.stride}, {self.padding}")
+        if not isinstance(self.average, bool):
+            _fail(self, f"average must be true or false, got {self.average!r}")
+        if min(self.out_shape[1:]) < 1:
+            _fail(self, f"a {self.kernel_size} window leaves no output of input {self.in_shape}")
+
+    @property
+    def out_shape(self) -> tuple:
+        return (self.in_shape[0], *(
+            conv_out_side(self.in_shape[k + 1], self.kernel_size[k], self.stride[k],
+                          self.padding[k]) for k in range(2)))
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.out_shape))
+
+    @property
+    def input_size(self) -> int:
+        return int(np.prod(self.in_shape))
+
+
+@dataclass(frozen=True, eq=False)
+class Flatten(_Sized):
+    """y = x: values are flat channel-major vectors throughout, so flattening a (channels,
+    rows, columns) value moves nothing (kept as a node: NIR's Flatten, torch's nn.Flatten)."""
+
+    size: int
+    traits = Traits(timing="inherit", consumes="any")
+
+    def __post_init__(self):
+        _check_size(self)
+
+
+OP_CLASSES = (Input, Dense, ReLU, Conv2d, SumPool2d, Flatten, *FLOAT_NEURON_OPS, LI,
+              RateReadout, Output, HostDense, Quantize, IntDense, *INT_NEURON_OPS, IntLI,
+              IntRateReadout, Dequantize, Int8Quantize, Int8Dense, Int8Dequantize)
 OP_TYPES = {cls.__name__: cls for cls in OP_CLASSES}
 
 

@@ -1,0 +1,53 @@
+"""The arithmetic of convolution and pooling (ops.Conv2d, ops.SumPool2d) on flat channel-major
+vectors (batch, channels x rows x columns), in the dtype of the input: float32 or float64 for
+float graphs, int64 (exact) for integers.
+
+Both gather each output's window with numpy's sliding_window_view over the zero-padded input
+and reduce it: a convolution as one tensor contraction per group (numpy's einsum: a BLAS-
+dependent order in float, like the float Dense), a pool as a sum over the window.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+
+def _windows(x: np.ndarray, in_shape: tuple, kernel: tuple, stride: tuple, padding: tuple,
+             dilation: tuple = (1, 1)) -> np.ndarray:
+    """(B, C, out_rows, out_cols, k_r, k_c) windows of the flat input x (B, C H W)."""
+    images = x.reshape(x.shape[0], *in_shape)
+    padded = np.pad(images, ((0, 0), (0, 0), (padding[0], padding[0]), (padding[1], padding[1])))
+    span = tuple(dilation[k] * (kernel[k] - 1) + 1 for k in range(2))
+    views = sliding_window_view(padded, span, axis=(2, 3))
+    return views[:, :, ::stride[0], ::stride[1], ::dilation[0], ::dilation[1]]
+
+
+def conv2d(x: np.ndarray, op) -> np.ndarray:
+    """y = op's cross-correlation of x (ops.Conv2d's equation), flat (B, C_out H_out W_out)."""
+    weight = op.weight.astype(x.dtype, copy=False)
+    windows = _windows(x, op.in_shape, op.weight.shape[2:], op.stride, op.padding, op.dilation)
+    per_in, per_out = op.in_shape[0] // op.groups, op.weight.shape[0] // op.groups
+    groups = [np.einsum("bcijuv,ocuv->boij", windows[:, g * per_in:(g + 1) * per_in],
+                        weight[g * per_out:(g + 1) * per_out], optimize=True)
+              for g in range(op.groups)]
+    y = np.concatenate(groups, axis=1) + op.bias.astype(x.dtype)[None, :, None, None]
+    return y.reshape(x.shape[0], -1)
+
+
+def pool2d(x: np.ndarray, op) -> np.ndarray:
+    """y = the window sums of x per channel (ops.SumPool2d), or their means (average)."""
+    windows = _windows(x, op.in_shape, op.kernel_size, op.stride, op.padding)
+    y = windows.sum(axis=(4, 5))
+    if op.average:
+        y = y / x.dtype.type(op.kernel_size[0] * op.kernel_size[1])
+    return y.reshape(x.shape[0], -1)
+
+
+def synaptic_events(spikes: np.ndarray, op) -> int:
+    """Synaptic events of a convolution fed by spikes: every input spike reaches each output
+    (position and channel of its group) whose window holds it."""
+    windows = _windows(spikes, op.in_shape, op.weight.shape[2:], op.stride, op.padding,
+                       op.dilation)
+    per_out = op.weight.shape[0] // op.groups
+    return int(np.count_nonzero(windows)) * per_out

@@ -1,0 +1,151 @@
+"""Convolution and pooling (issue 30, first part: the float ops, the numpy reference and NIR).
+
+Oracles: torch's F.conv2d and F.avg_pool2d for the ops' arithmetic (stride, padding, dilation,
+groups), and Norse 1.1.0 running the NIR paper's N-MNIST network (tests/nir_paper/
+cnn_sinabs.nir, exported by Sinabs) itself: imported with --convention norse, the numpy
+backend's spikes equal Norse's at every timestep, in the first spiking layer and at the output.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from snncompile import backends
+from snncompile.cli import main
+from snncompile.errors import SnnCompileError
+from snncompile.ir import ops, serialize, spatial
+from snncompile.ir.nir_io import export_nir, import_nir
+
+CNN = Path(__file__).parent / "nir_paper" / "cnn_sinabs.nir"
+
+
+@pytest.mark.parametrize("cin,cout,kernel,stride,padding,dilation,groups,rows,cols", [
+    (2, 16, (5, 5), (2, 2), (1, 1), (1, 1), 1, 34, 34),  # the N-MNIST network's first layer
+    (16, 8, (3, 3), (1, 1), (1, 1), (1, 1), 1, 8, 8),
+    (4, 6, (3, 2), (2, 1), (2, 0), (2, 1), 2, 11, 9),
+    (3, 3, (1, 3), (1, 2), (0, 1), (1, 1), 3, 7, 8),  # depthwise
+])
+def test_conv2d_computes_torchs_cross_correlation(cin, cout, kernel, stride, padding, dilation,
+                                                  groups, rows, cols):
+    rng = np.random.default_rng(0)
+    weight, bias = rng.normal(size=(cout, cin // groups, *kernel)), rng.normal(size=cout)
+    op = ops.Conv2d((cin, rows, cols), weight, bias, stride, padding, dilation, groups)
+    x = rng.normal(size=(5, cin * rows * cols))
+    theirs = F.conv2d(torch.tensor(x).reshape(5, cin, rows, cols), torch.tensor(weight),
+                      torch.tensor(bias), stride, padding, dilation, groups)
+    assert op.out_shape == tuple(theirs.shape[1:])
+    np.testing.assert_allclose(spatial.conv2d(x, op), theirs.reshape(5, -1).numpy(),
+                               rtol=0, atol=1e-12)
+    spikes = (rng.random(x.shape) < 0.2).astype(np.float64)
+    by_hand = F.conv2d(torch.tensor(spikes).reshape(5, cin, rows, cols), torch.ones_like(
+        torch.tensor(weight)), None, stride, padding, dilation, groups)  # inputs per window
+    assert spatial.synaptic_events(spikes, op) == int(by_hand.sum())
+
+
+@pytest.mark.parametrize("average", [False, True])
+def test_pooling_sums_or_averages_each_window_as_torch(average):
+    rng = np.random.default_rng(1)
+    op = ops.SumPool2d((3, 9, 8), (2, 3), (2, 2), (1, 1), average)
+    x = rng.normal(size=(4, 3 * 9 * 8))
+    mean = F.avg_pool2d(torch.tensor(x).reshape(4, 3, 9, 8), (2, 3), (2, 2), (1, 1),
+                        count_include_pad=True)
+    expected = mean if average else mean * 6
+    assert op.out_shape == tuple(mean.shape[1:])
+    np.testing.assert_allclose(spatial.pool2d(x, op), expected.reshape(4, -1).numpy(),
+                               rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("build,message", [
+    (lambda: ops.Conv2d((3, 8, 8), np.ones((4, 2, 3, 3)), np.zeros(4)), "groups 1 does not"),
+    (lambda: ops.Conv2d((2, 4, 4), np.ones((4, 2, 5, 5)), np.zeros(4)), "leaves no output"),
+    (lambda: ops.Conv2d((2, 8, 8), np.ones((4, 2, 3, 3)), np.zeros(3)), "bias shape"),
+    (lambda: ops.Conv2d((2, 8), np.ones((4, 2, 3, 3)), np.zeros(4)), "in_shape must be"),
+    (lambda: ops.SumPool2d((2, 8, 8), (2, 2), (0, 2)), "stride must be at least 1"),
+])
+def test_bad_geometry_is_refused_naming_the_field(build, message):
+    with pytest.raises(ops.OpError, match=message):
+        build()
+
+
+def _streams(batch: int = 3, steps: int = 25, density: float = 0.15) -> np.ndarray:
+    """Seeded event frames (batch, steps, 2 x 34 x 34): the polarity channels of N-MNIST."""
+    rng = np.random.default_rng(7)
+    return (rng.random((batch, steps, 2 * 34 * 34)) < density).astype(np.float64)
+
+
+def _norse_run(path: Path, streams: np.ndarray) -> dict:
+    """Norse's own run of a NIR file (from_nir, its dt 1e-3), one stream at a time (its
+    Flatten flattens from the batch dimension): outputs and the first IF layer's spikes."""
+    import nir
+    import norse.torch
+
+    module = norse.torch.from_nir(nir.read(path), dt=1e-3)
+    batch, steps = streams.shape[:2]
+    outputs, first = np.zeros((batch, steps, 10)), np.zeros((steps, batch, 16 * 16 * 16))
+    with torch.no_grad():
+        for b in range(batch):
+            state = None
+            for t in range(steps):
+                x = torch.as_tensor(streams[b, t].reshape(1, 2, 34, 34), dtype=torch.float32)
+                out, state = module(x, state)
+                outputs[b, t], first[t, b] = out.reshape(-1), state.cache["1"].reshape(-1)
+    return {"outputs": outputs, "first": first}
+
+
+def test_the_nir_papers_cnn_equals_norses_own_run_of_the_file(tmp_path):
+    pytest.importorskip("norse", reason="needs the norse package (make test installs "
+                                        "norse==1.1.0 --no-deps)")
+    streams = _streams()
+    graph = import_nir(CNN, convention="norse")
+    assert [type(graph.op(n)).__name__ for n in ("0", "4", "8")] == ["Conv2d", "SumPool2d",
+                                                                     "Flatten"]
+    ours = backends.run("numpy", graph, streams, record=("spikes",))
+    theirs = _norse_run(CNN, streams)
+    assert np.array_equal(ours.spikes["1"], theirs["first"])
+    assert np.array_equal(ours.outputs, theirs["outputs"])
+    assert ours.spikes["1"].sum() > 10_000 and ours.outputs.sum() > 0  # it spikes
+    # our NIR export of it: plain readers (Norse) run it as the file
+    export_nir(graph, tmp_path / "back.nir")
+    assert np.array_equal(_norse_run(tmp_path / "back.nir", streams)["outputs"],
+                          theirs["outputs"])
+
+
+def test_the_cnn_round_trips_through_nir_and_graph_files(tmp_path):
+    graph = import_nir(CNN, convention="norse")
+    streams = _streams(2, 6)
+    expected = backends.run("numpy", graph, streams).outputs
+    again = import_nir(export_nir(graph, tmp_path / "cnn.nir"))
+    loaded = serialize.load(serialize.save(graph, tmp_path / "cnn.snn"))
+    for other in (again, loaded):
+        assert other.nodes() == graph.nodes()
+        assert np.array_equal(other.op("0").weight, graph.op("0").weight)
+        assert other.op("0").in_shape == (2, 34, 34) and other.op("4").kernel_size == (2, 2)
+        assert np.array_equal(backends.run("numpy", other, streams).outputs, expected)
+    import nir
+
+    plain = nir.read(tmp_path / "cnn.nir")
+    assert list(plain.nodes["input"].input_type["input"]) == [2, 34, 34]
+    assert plain.nodes["1"].v_threshold.shape == (16, 16, 16)
+
+
+def test_nirs_own_convention_folds_the_if_gain_into_the_convolution():
+    """Under NIR's ODE an IF integrates r dt I: dt = 1e-4 folds 1e-4 into each Conv2d."""
+    graph = import_nir(CNN)
+    norse = import_nir(CNN, convention="norse")  # Norse's IAF: v += I
+    # the file's r is float32, so is the folded gain
+    np.testing.assert_allclose(graph.op("0").weight, 1e-4 * norse.op("0").weight, rtol=1e-6)
+
+
+def test_what_cannot_run_a_convolution_refuses_it_by_node(tmp_path, capsys):
+    graph = import_nir(CNN, convention="norse")
+    with pytest.raises(SnnCompileError, match="numpy-f32-seq has no fixed summation order"):
+        backends.run("numpy-f32-seq", graph, _streams(1, 2))
+    path = serialize.save(graph, tmp_path / "cnn.snn")
+    np.save(tmp_path / "calib.npy", _streams(4, 3))
+    assert main(["compile", str(path), "--target", "loihi2", "--calibration",
+                 str(tmp_path / "calib.npy"), "-o", str(tmp_path / "l2.snn")]) == 2
+    assert "node '0' (Conv2d) has no integer form on loihi2" in capsys.readouterr().err
+    assert not (tmp_path / "l2.snn").exists()
