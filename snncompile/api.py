@@ -271,9 +271,12 @@ def exported_flight(graph_path: str | Path, episodes: int, seed: int = 0,
         controller, episodes, seed=seed, task=task, progress=progress)[0])
     found = float_policy if float_policy is not None else _source_beside(graph_path, graph)
     reference = float_reference(found) if found is not None else None
+    digest = (graph.attrs.get("source") or {}).get("sha256")
     return {"exported": fly(make_controller(graph, "hardware")),
             "float": fly(controller_factory("numpy-f32")(reference)) if found else None,
-            "float_policy": str(found) if found else None}
+            "float_policy": str(found) if found else None,
+            "float_is_source": bool(found) and digest is not None and hashlib.sha256(
+                Path(found).read_bytes()).hexdigest() == digest}
 
 
 def float_reference(path: str | Path):

@@ -1449,7 +1449,8 @@ def _print_exported_flight(args: argparse.Namespace, graph) -> None:
     if args.json:
         print(json.dumps(flights, indent=2))
         return
-    line = lambda s: f"{s['mean_reward']:.2f} +- {s['sem_reward']:.2f}, "  # noqa: E731
+    line = lambda s: f"{s['mean_reward']:.2f}" + (  # noqa: E731 (no SE of one episode)
+        f" +- {s['sem_reward']:.2f}, " if s["sem_reward"] is not None else ", ")
     crashes = lambda s: f"{s['crash_rate']:.1f} % crashes"  # noqa: E731
     exported = flights["exported"]
     text = f"flight ({args.episodes} episodes, seed {args.seed}): the export (hardware " \
@@ -1457,8 +1458,10 @@ def _print_exported_flight(args: argparse.Namespace, graph) -> None:
     if flights["float"] is None:
         print(text + "; no float policy to compare (give --float POLICY.zip)")
     else:
-        print(text + f"; float policy ({flights['float_policy']}) {line(flights['float'])}"
-                     f"{crashes(flights['float'])}")
+        other = "" if flights["float_is_source"] else ", not the policy the graph was " \
+            "compiled from"
+        print(text + f"; float policy ({flights['float_policy']}{other}) "
+                     f"{line(flights['float'])}{crashes(flights['float'])}")
 
 
 def _add_lava(sub) -> None:

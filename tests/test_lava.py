@@ -513,7 +513,10 @@ def test_lava_prints_the_exports_flight_against_the_float_policy(shipped, tmp_pa
                  "--float", str(SHIPPED)]) == 0
     out = capsys.readouterr().out
     assert "flight (2 episodes, seed 0): the export (hardware timing)" in out
-    assert f"float policy ({SHIPPED})" in out
+    assert f"float policy ({SHIPPED})" in out  # the graph's own source: no remark
+    assert main(["lava", str(shipped["loihi1"]), "-o", str(tmp_path / "d"), "--episodes", "1",
+                 "--float", str(ROOT / "examples" / "policies" / "ann.zip")]) == 0
+    assert "not the policy the graph was compiled from" in capsys.readouterr().out
     flights = exported_flight(shipped["loihi1"], 2, float_policy=SHIPPED)
     assert flights["exported"]["mean_reward"] != flights["float"]["mean_reward"]
     assert exported_flight(shipped["loihi1"], 1)["float"] is None  # no source beside it
