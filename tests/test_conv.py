@@ -1,9 +1,11 @@
-"""Convolution and pooling (issue 30, first part: the float ops, the numpy reference and NIR).
+"""Convolution and pooling (issue 30, first part: the float ops, the numpy reference, NIR and
+the lowering of torch / snnTorch Sequentials).
 
 Oracles: torch's F.conv2d and F.avg_pool2d for the ops' arithmetic (stride, padding, dilation,
 groups), and Norse 1.1.0 running the NIR paper's N-MNIST network (tests/nir_paper/
 cnn_sinabs.nir, exported by Sinabs) itself: imported with --convention norse, the numpy
-backend's spikes equal Norse's at every timestep, in the first spiking layer and at the output.
+backend's spikes equal Norse's at every timestep, in the first spiking layer and at the output;
+and snnTorch's Leaky stepped by hand through a Sequential with Conv2d and AvgPool2d.
 """
 
 from pathlib import Path
@@ -149,3 +151,71 @@ def test_what_cannot_run_a_convolution_refuses_it_by_node(tmp_path, capsys):
                  str(tmp_path / "calib.npy"), "-o", str(tmp_path / "l2.snn")]) == 2
     assert "node '0' (Conv2d) has no integer form on loihi2" in capsys.readouterr().err
     assert not (tmp_path / "l2.snn").exists()
+
+
+def _snntorch_conv_net():
+    import snntorch
+
+    torch.manual_seed(3)
+    net = torch.nn.Sequential(
+        torch.nn.Conv2d(2, 6, 3, stride=2, padding=1), snntorch.Leaky(beta=0.9),
+        torch.nn.AvgPool2d(2), torch.nn.Conv2d(6, 4, 3, padding=1, groups=2),
+        snntorch.Leaky(beta=0.8), torch.nn.Flatten(), torch.nn.Linear(4 * 4 * 4, 5),
+        snntorch.Leaky(beta=0.95))
+    with torch.no_grad():  # weights that make every layer spike
+        for module in net:
+            if isinstance(module, (torch.nn.Conv2d, torch.nn.Linear)):
+                torch.nn.init.normal_(module.weight, 0.0, 0.6)
+    return net
+
+
+def _snntorch_rates(net, x: np.ndarray, cycles: int) -> np.ndarray:
+    """The oracle: the Sequential's modules stepped by hand for C cycles of the held input,
+    each Leaky with its own membrane, the last layer's spike rate."""
+    import snntorch
+
+    mems, total = {}, 0.0
+    with torch.no_grad():
+        for _ in range(cycles):
+            h = torch.as_tensor(x, dtype=torch.float32).reshape(len(x), 2, 16, 16)
+            for i, module in enumerate(net):
+                if isinstance(module, snntorch.Leaky):
+                    h, mems[i] = module(h, mems.get(i, module.reset_mem()))
+                else:
+                    h = module(h)
+            total = total + h
+    return (total / cycles).numpy()
+
+
+def test_an_snntorch_conv_net_lowers_to_the_network_snntorch_runs():
+    """Conv2d (stride, padding, groups), Leaky, AvgPool2d, Flatten, Linear: the lowered float32
+    graph's rates equal snnTorch's (a spike flips only where a membrane sits within float32
+    rounding of the threshold)."""
+    from snncompile.lower.torch_seq import lower_sequential
+
+    net, cycles = _snntorch_conv_net(), 8
+    rng = np.random.default_rng(2)
+    x = rng.random((40, 2 * 16 * 16)) * 2
+    graph = lower_sequential(net, 2 * 16 * 16, cycles, input_shape=(2, 16, 16))
+    assert graph.op("conv0").out_shape == (6, 8, 8) and graph.op("pool2").out_shape == (6, 4, 4)
+    ours = backends.run("numpy-f32", graph, x).outputs
+    theirs = _snntorch_rates(net, x, cycles)
+    assert 0.05 < theirs.mean() < 0.95
+    assert np.mean(np.abs(ours - theirs) < 1e-6) > 0.99
+
+
+def test_lowering_refuses_what_it_cannot_compute_by_module():
+    from snncompile.lower.torch_seq import lower_sequential
+
+    cases = [(torch.nn.Sequential(torch.nn.MaxPool2d(2)), (1, 4, 4), "no spike-preserving"),
+             (torch.nn.Sequential(torch.nn.Conv2d(1, 2, 3)), None, "needs image-shaped input"),
+             (torch.nn.Sequential(torch.nn.AvgPool2d(2, ceil_mode=True)), (1, 5, 5),
+              "ceil_mode"),
+             (torch.nn.Sequential(torch.nn.Conv2d(1, 2, 3, padding="same")), (1, 6, 6),
+              "padding 'same'")]
+    for model, shape, message in cases:
+        size = int(np.prod(shape)) if shape else 16
+        with pytest.raises(SnnCompileError, match=message):
+            lower_sequential(model, size, input_shape=shape)
+    with pytest.raises(SnnCompileError, match="holds 12 values, not obs_size 10"):
+        lower_sequential(torch.nn.Sequential(torch.nn.Flatten()), 10, input_shape=(3, 2, 2))

@@ -86,14 +86,66 @@ def _refuse_late_zero_reset(path: str, module) -> None:
                               "'subtract' or 'none'")
 
 
-class _Lowering:
-    """Adds the nodes of one Sequential to a graph, module by module."""
+def _pair(value) -> tuple:
+    return (value, value) if isinstance(value, int) else tuple(value)
 
-    def __init__(self, graph: Graph, name: str):
-        self.graph, self.name = graph, name
+
+class _Lowering:
+    """Adds the nodes of one Sequential to a graph, module by module; `shape` is the
+    (channels, rows, columns) of the values so far, or None where they are flat."""
+
+    def __init__(self, graph: Graph, name: str, shape: tuple | None = None):
+        self.graph, self.name, self.shape = graph, name, shape
 
     def linear(self, index: int, module: nn.Linear, prev: str) -> str:
+        self.shape = None
         return self.graph.add(f"fc{index}", _linear_op(module), prev)
+
+    def _image(self, index: int, module) -> tuple:
+        if self.shape is None:
+            raise SnnCompileError(f"module {self.name}.{index} ({type(module).__name__}) needs "
+                                  "image-shaped input: give input_shape=(channels, rows, "
+                                  "columns) (and no Linear or Flatten before it)")
+        return self.shape
+
+    def conv2d(self, index: int, module: nn.Conv2d, prev: str) -> str:
+        path = f"{self.name}.{index}"
+        if module.padding_mode != "zeros" or isinstance(module.padding, str):
+            raise SnnCompileError(f"module {path} (Conv2d): padding {module.padding!r} "
+                                  f"({module.padding_mode}); numbers with zero padding only")
+        weight = module.weight.detach().numpy().astype(np.float64)
+        bias = np.zeros(weight.shape[0]) if module.bias is None else \
+            module.bias.detach().numpy().astype(np.float64)
+        op = ops.Conv2d(self._image(index, module), weight, bias, _pair(module.stride),
+                        _pair(module.padding), _pair(module.dilation), module.groups)
+        self.shape = op.out_shape
+        return self.graph.add(f"conv{index}", op, prev)
+
+    def avg_pool2d(self, index: int, module: nn.AvgPool2d, prev: str) -> str:
+        path = f"{self.name}.{index}"
+        if module.ceil_mode or not module.count_include_pad or module.divisor_override:
+            raise SnnCompileError(f"module {path} (AvgPool2d): ceil_mode, count_include_pad="
+                                  "False and divisor_override are not computed")
+        kernel = _pair(module.kernel_size)
+        stride = _pair(module.stride if module.stride is not None else kernel)
+        op = ops.SumPool2d(self._image(index, module), kernel, stride, _pair(module.padding),
+                           average=True)
+        self.shape = op.out_shape
+        return self.graph.add(f"pool{index}", op, prev)
+
+    def max_pool2d(self, index: int, module, prev: str) -> str:
+        raise SnnCompileError(f"module {self.name}.{index} (MaxPool2d): the max of a window's "
+                              "spikes is their OR, of membranes no spike rule; no spike-"
+                              "preserving rule is stated for it, so it is refused (use "
+                              "AvgPool2d, or a SumPool2d through NIR)")
+
+    def flatten(self, index: int, module: nn.Flatten, prev: str) -> str:
+        if module.start_dim != 1 or module.end_dim != -1:
+            raise SnnCompileError(f"module {self.name}.{index} (Flatten): start_dim "
+                                  f"{module.start_dim}, end_dim {module.end_dim}; the batch "
+                                  "stays apart (start_dim=1, end_dim=-1) only")
+        self.shape = None
+        return self.graph.add(f"flat{index}", ops.Flatten(self.graph.op(prev).size), prev)
 
     def relu(self, index: int, module: nn.ReLU, prev: str) -> str:
         return self.graph.add(f"relu{index}", ops.ReLU(self.graph.op(prev).size), prev)
@@ -127,6 +179,8 @@ class _Lowering:
 
 
 LOWERINGS = {nn.Linear: _Lowering.linear, nn.ReLU: _Lowering.relu,
+             nn.Conv2d: _Lowering.conv2d, nn.AvgPool2d: _Lowering.avg_pool2d,
+             nn.MaxPool2d: _Lowering.max_pool2d, nn.Flatten: _Lowering.flatten,
              snntorch.Leaky: _Lowering.leaky, snntorch.Synaptic: _Lowering.synaptic,
              snntorch.RLeaky: _Lowering.rleaky}
 
@@ -140,13 +194,19 @@ def _check_supported(model: nn.Sequential, name: str) -> None:
 
 
 def lower_sequential(model: nn.Sequential, obs_size: int, cycles: int = 1,
-                     output: str = "action", name: str = "model") -> Graph:
-    """Graph of `model` run with the observation held for `cycles` cycles (see module doc)."""
+                     output: str = "action", name: str = "model",
+                     input_shape: tuple | None = None) -> Graph:
+    """Graph of `model` run with the observation held for `cycles` cycles (see module doc);
+    `input_shape` (channels, rows, columns) of an image input, flattened channel-major."""
     if not isinstance(model, nn.Sequential):
         raise SnnCompileError(f"{name} ({type(model).__name__}) must be an nn.Sequential")
+    if input_shape is not None and int(np.prod(input_shape)) != obs_size:
+        raise SnnCompileError(f"input_shape {tuple(input_shape)} holds "
+                              f"{int(np.prod(input_shape))} values, not obs_size {obs_size}")
     _check_supported(model, name)
     body = Graph()
-    lowering, prev = _Lowering(body, name), body.add("obs", ops.Input(obs_size))
+    lowering = _Lowering(body, name, tuple(input_shape) if input_shape is not None else None)
+    prev = body.add("obs", ops.Input(obs_size))
     outputs = []
     for index, module in enumerate(model):
         prev = LOWERINGS[type(module)](lowering, index, module, prev)
