@@ -147,6 +147,12 @@ def test_demo_writes_the_report_and_its_pictures(tmp_path, capsys):
     assert ("ann", "c", "cortex-m7-float") in backends
     assert all(r["agreement"] == 0 for r in rows if r["backend"] == "numpy")
     assert "| snn_c10 | c | cortex-m7 |" in (out / "report.md").read_text()
+    # the shipped fine-tunes beside the post-training graphs of their targets
+    assert ("snn_c10_loihi1", "numpy-int", "loihi1") in backends
+    assert ("snn_c10_loihi2_hw", "loihi (hardware)", "loihi2") in backends
+    text = (out / "report.md").read_text()
+    assert "### Post-training quantization against training for the target" in text
+    assert "| loihi1 | numpy-int |" in text and "snn_c10_loihi1: " in text
 
 
 def test_sweep_trains_evaluates_and_resumes(tmp_path, capsys, monkeypatch):
