@@ -1061,6 +1061,10 @@ def _cmd_check(args: argparse.Namespace) -> int:
         from snncompile.demo import quantization_loss as ql
 
         trained = ql.trained_targets(args.trained or [])
+        for target, (path, _) in trained.items():
+            if target not in targets:
+                raise SnnCompileError(f"--trained {path}: trained for {target}, which "
+                                      f"--targets {args.targets} leaves out")
     dtype = {"numpy": "float64", "numpy-f32": "float32"}[args.backend]
     run = lambda g, o: numpy_ref.run(g, o, dtype, membranes=True)  # noqa: E731
     if check.is_stateful(model):  # whole episodes as streams, the state carried

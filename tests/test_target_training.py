@@ -264,6 +264,8 @@ def test_check_sets_the_post_training_loss_beside_the_target_trained_one():
     (["--targets", "loihi1,loihi1"], "name each target once"),
     (["--targets", "loihi1", "--trained", "examples/policies/snn_c10.zip"],
      "not trained for a target"),
+    (["--targets", "loihi1", "--trained", "examples/policies/snn_c10_loihi2_hw.zip"],
+     "trained for loihi2, which --targets loihi1 leaves out"),
 ])
 def test_check_refuses_wrong_targets_in_one_line(extra, message, capsys):
     argv = ["check", "examples/policies/snn_c10.zip", "--against",
