@@ -133,12 +133,6 @@ class _Lowering:
         self.shape = op.out_shape
         return self.graph.add(f"pool{index}", op, prev)
 
-    def max_pool2d(self, index: int, module, prev: str) -> str:
-        raise SnnCompileError(f"module {self.name}.{index} (MaxPool2d): the max of a window's "
-                              "spikes is their OR, of membranes no spike rule; no spike-"
-                              "preserving rule is stated for it, so it is refused (use "
-                              "AvgPool2d, or a SumPool2d through NIR)")
-
     def flatten(self, index: int, module: nn.Flatten, prev: str) -> str:
         if module.start_dim != 1 or module.end_dim != -1:
             raise SnnCompileError(f"module {self.name}.{index} (Flatten): start_dim "
@@ -180,13 +174,22 @@ class _Lowering:
 
 LOWERINGS = {nn.Linear: _Lowering.linear, nn.ReLU: _Lowering.relu,
              nn.Conv2d: _Lowering.conv2d, nn.AvgPool2d: _Lowering.avg_pool2d,
-             nn.MaxPool2d: _Lowering.max_pool2d, nn.Flatten: _Lowering.flatten,
+             nn.Flatten: _Lowering.flatten,
              snntorch.Leaky: _Lowering.leaky, snntorch.Synaptic: _Lowering.synaptic,
              snntorch.RLeaky: _Lowering.rleaky}
 
 
+# modules refused with their reason, not only as unknown
+REFUSED = {nn.MaxPool2d: "the max of a window's spikes is their OR, of membranes no spike rule; "
+                         "no spike-preserving rule is stated for it (use AvgPool2d, or a "
+                         "SumPool2d through NIR)"}
+
+
 def _check_supported(model: nn.Sequential, name: str) -> None:
     for index, module in enumerate(model):
+        if type(module) in REFUSED:
+            raise SnnCompileError(f"module {name}.{index} ({type(module).__name__}): "
+                                  f"{REFUSED[type(module)]}")
         if type(module) not in LOWERINGS:
             supported = ", ".join(cls.__name__ for cls in LOWERINGS)
             raise SnnCompileError(f"module {name}.{index} ({type(module).__name__}) is not "
