@@ -779,22 +779,15 @@ def _simulated_graph(args: argparse.Namespace, task):
     if graph.cycles == 1:
         raise SnnCompileError(f"{args.policy}: a non-spiking policy; the Loihi chip runs "
                               "spiking ones (the ANN's targets: cortex-m7, cortex-m7-float)")
-    approx = _reset_approximation(target)
+    from snncompile.integer.targets import reset_approximation
+
+    approx = reset_approximation(target)
     approximated = f", reset approximated by {approx['reset']}" if approx else ""
     print(f"note: compiling {args.policy} for {target} (50 calibration episodes{approximated})",
           file=sys.stderr)
     _check_sizes(args.policy, graph, task, "calibrating in")
     obs = calibration_observations(numpy_ref.make_controller(graph), 50, task=task)
     return compile_graph(graph, target, obs, approx)[0]
-
-
-def _reset_approximation(target: str) -> dict | None:
-    """{"reset": "zero"} on a chip with no subtract reset (loihi1), the approximation simulate
-    makes in memory (as `compile --allow-approx reset=zero`); None on the others."""
-    from snncompile.integer.targets import get_profile
-
-    modes = get_profile(target).reset_modes
-    return {"reset": "zero"} if "subtract" not in modes and "zero" in modes else None
 
 
 def _add_simulate(sub) -> None:

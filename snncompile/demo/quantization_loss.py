@@ -81,14 +81,13 @@ def target_losses(graph, targets: list, trained: dict, episodes: int, seed: int,
     flight + loss (where `trained` has one)}} for the float `graph` (trained: as
     trained_targets returns it)."""
     from snncompile.backends import numpy_ref
-    from snncompile.integer.targets import get_profile
+    from snncompile.integer.targets import reset_approximation
 
     reference = _summary(numpy_ref.make_float32_controller(graph), episodes, seed, task,
                          progress)
     result = {"float": reference, "episodes": episodes, "seed": seed}
     for target in targets:
-        modes = get_profile(target).reset_modes
-        approx = {"reset": "zero"} if "subtract" not in modes and "zero" in modes else None
+        approx = reset_approximation(target)
         own = trained.get(target)
         timing = (own[1].attrs.get("source") or {}).get("trained_timing") if own else None
         controller, backend = _controller(_compiled(graph, target, task, approx), timing)

@@ -167,6 +167,14 @@ def mesh_chips() -> tuple:
     return tuple(p.name for p in PROFILES.values() if p.mesh)
 
 
+def reset_approximation(target: str) -> dict | None:
+    """{"reset": "zero"} on a chip with no subtract reset (loihi1): the approximation a
+    post-training compile makes there (as `compile --allow-approx reset=zero`); None on the
+    others."""
+    modes = get_profile(target).reset_modes
+    return {"reset": "zero"} if "subtract" not in modes and "zero" in modes else None
+
+
 def integer_targets() -> tuple:
     """The names of the integer profiles (what `compile --target` makes integer graphs for)."""
     return tuple(p.name for p in PROFILES.values() if p.integer)

@@ -380,8 +380,20 @@ def conv_out_side(side: int, kernel: int, stride: int, padding: int, dilation: i
     return (side + 2 * padding - dilation * (kernel - 1) - 1) // stride + 1
 
 
+class _Spatial:
+    """Ops on (channels, rows, columns) values stored flat: sizes from in_shape, out_shape."""
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.out_shape))
+
+    @property
+    def input_size(self) -> int:
+        return int(np.prod(self.in_shape))
+
+
 @dataclass(frozen=True, eq=False)
-class Conv2d:
+class Conv2d(_Spatial):
     """2-D cross-correlation, as torch.nn.Conv2d and NIR's Conv2d compute it:
 
     y[o, i, j] = b[o] + sum_{c, u, v} W[o, c, u, v] x[g(o) C_in/groups + c, s_r i + d_r u - p_r,
@@ -430,17 +442,9 @@ class Conv2d:
             conv_out_side(self.in_shape[k + 1], self.weight.shape[k + 2], self.stride[k],
                           self.padding[k], self.dilation[k]) for k in range(2)))
 
-    @property
-    def size(self) -> int:
-        return int(np.prod(self.out_shape))
-
-    @property
-    def input_size(self) -> int:
-        return int(np.prod(self.in_shape))
-
 
 @dataclass(frozen=True, eq=False)
-class SumPool2d:
+class SumPool2d(_Spatial):
     """Sum over each window, per channel (sinabs' SumPool2d, NIR's SumPool2d):
 
     y[c, i, j] = sum_{u < k_r, v < k_c} x[c, s_r i + u - p_r, s_c j + v - p_c], zero padding;
@@ -470,14 +474,6 @@ class SumPool2d:
         return (self.in_shape[0], *(
             conv_out_side(self.in_shape[k + 1], self.kernel_size[k], self.stride[k],
                           self.padding[k]) for k in range(2)))
-
-    @property
-    def size(self) -> int:
-        return int(np.prod(self.out_shape))
-
-    @property
-    def input_size(self) -> int:
-        return int(np.prod(self.in_shape))
 
 
 @dataclass(frozen=True, eq=False)
