@@ -169,14 +169,16 @@ def test_random_float_conv_graphs_in_c_equal_the_fixed_order_reference(seed):
                           backends.run("numpy-f32-seq", graph, events).outputs, equal_nan=True)
 
 
-def test_what_cannot_run_a_convolution_refuses_it_by_node(tmp_path, capsys):
+def test_the_cnn_in_norses_reading_compiles_and_simulates_on_loihi1(tmp_path, capsys):
+    """One-bit IF neurons with a reset to zero: Loihi 1's own compartments run the CNN."""
     graph = import_nir(CNN, convention="norse")
     path = serialize.save(graph, tmp_path / "cnn.snn")
     np.save(tmp_path / "calib.npy", _streams(4, 3))
-    assert main(["compile", str(path), "--target", "loihi2", "--calibration",
-                 str(tmp_path / "calib.npy"), "-o", str(tmp_path / "l2.snn")]) == 2
-    assert "node '0': convolutions are not placed onto loihi2 cores yet" in capsys.readouterr().err
-    assert not (tmp_path / "l2.snn").exists()
+    assert main(["compile", str(path), "--target", "loihi1", "--calibration",
+                 str(tmp_path / "calib.npy"), "-o", str(tmp_path / "l1.snn")]) == 0
+    assert main(["simulate", str(tmp_path / "l1.snn"), "--input", str(tmp_path / "calib.npy"),
+                 "--verify"]) == 0
+    assert "PASS: 4 of 4 streams bit-identical to numpy-int" in capsys.readouterr().out
 
 
 def _snntorch_conv_net():

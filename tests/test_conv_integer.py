@@ -135,11 +135,11 @@ def test_the_integer_cnn_in_c_is_bit_exact_with_numpy_int(cnn_for_the_mcu):
     assert oracle.spikes["3"].max() > 1  # counts, not one-bit spikes
 
 
-def test_what_cannot_run_the_integer_cnn_yet_refuses_it_by_node(cnn_for_the_mcu, tmp_path):
+def test_a_chip_without_the_cnns_neurons_refuses_it_by_node(cnn_for_the_mcu, tmp_path):
     graph, int_graph, _ = cnn_for_the_mcu
-    with pytest.raises(SnnCompileError, match="node '0': convolutions are not placed onto "
-                                              "loihi2 cores yet"):
-        compile_graph(graph, "loihi2", _streams(2, 10))
+    with pytest.raises(SnnCompileError, match="node '1': loihi1 has no 'multispike-lif' "
+                                              "neurons"):
+        compile_graph(graph, "loihi1", _streams(2, 10))
     loaded = serialize.load(serialize.save(int_graph, tmp_path / "cnn_m7.snn"))
     assert np.array_equal(backends.run("numpy-int", loaded, _streams(2, 5)).outputs,
                           backends.run("numpy-int", int_graph, _streams(2, 5)).outputs)

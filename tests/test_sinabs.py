@@ -212,10 +212,11 @@ def test_the_integer_multi_spike_neuron_fires_its_hand_computed_counts(backend, 
     assert result.outputs[0, 0] == sum(spikes) / 4
 
 
-def test_graded_spikes_on_loihi2_and_one_bit_chips_refusing_them():
+def test_graded_spikes_on_loihi2_repeated_ones_on_spinnaker2_and_loihi1_refusing_them():
     """Loihi 2's graded spikes carry a neuron's count in one message: the chip model fires
-    the hand-computed counts with one message per firing; a chip whose spikes carry one bit
-    (loihi1) refuses the kind naming the node, and so does compiling for it (spinnaker2)."""
+    the hand-computed counts with one message per firing. SpiNNaker2's software sends a count
+    of k as k packets (10 here). A chip whose spikes carry one bit (loihi1) refuses the kind
+    naming the node, and so does compiling for it."""
     from snncompile.api import compile_graph
     from snncompile.backends.loihi.sim import Simulator
     from snncompile.integer.placement import place
@@ -231,9 +232,15 @@ def test_graded_spikes_on_loihi2_and_one_bit_chips_refusing_them():
                                               "carry one bit"):
         Simulator(graph, "loihi1")
     float_graph = _float_graph(MultiSpikeLIF(1, 1.0, 1.0, -1.0), 4)
-    with pytest.raises(SnnCompileError, match="node 'n': 'multispike-lif' neurons fire spike "
-                                              "counts, and spinnaker2's spikes carry one bit"):
-        compile_graph(float_graph, "spinnaker2", np.array([[2.5], [1.0]]))
+    with pytest.raises(SnnCompileError, match="node 'n': loihi1 has no 'multispike-lif' "
+                                              "neurons"):
+        compile_graph(float_graph, "loihi1", np.array([[2.5], [1.0]]))
+    on_spinnaker, _ = compile_graph(float_graph, "spinnaker2", np.array([[2.5], [1.0]]))
+    repeated = Simulator(on_spinnaker, "spinnaker2").run(np.array([[2.5]]), ("spikes",))
+    assert repeated.spikes["n"][:, 0, 0].tolist() == [2, 3, 2, 3]
+    assert repeated.hardware["total"]["spikes"] == 10  # one spike event per spike of a count
+    assert np.array_equal(repeated.outputs,
+                          backends.run("numpy-int", on_spinnaker, np.array([[2.5]])).outputs)
 
 
 @pytest.mark.parametrize("field,value,message", [

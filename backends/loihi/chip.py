@@ -12,12 +12,16 @@ readout) is one more core of compartments that integrate the last layer's spikes
 deployment that keeps its outputs on chip (and SANA-FE) has them: the last layer's spikes are
 messages to it, on the last layer's tile when that tile has a free core, else on the first
 free spot of the mesh.
+
+A convolution's input neuron reaches only some cores of the next layer, and a pool folds into
+the synapses after it: their fan-out is per neuron (backends.loihi.reach, `reaches`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from snncompile.backends.loihi import reach
 from snncompile.errors import SnnCompileError
 from snncompile.integer.placement import place
 from snncompile.integer.targets import TargetProfile, in_words, mesh_chips
@@ -72,6 +76,7 @@ class Chip:
             for head, layer in readout_heads(graph).items():
                 self._add_output_core(head, layer, graph.op(head).size)
         self.tiles = len({c.tile for c in self.cores})
+        self.reaches = reach.build(graph, self)  # convolutions and pooled synapses, by source
 
     def _add_output_core(self, head: str, layer: str, size: int) -> None:
         tile, x, y = self._free_spot(self.layer_cores[layer][-1])
@@ -114,8 +119,8 @@ class Chip:
         for layer in self.layer_cores:
             for synapses in graph.consumers(layer):
                 targets = [n for n in graph.consumers(synapses) if graph.op(n).traits.neurons]
-                if not targets:
-                    continue  # e.g. the readout: counted as host messages
+                if not targets or reach.needs_reach(graph, synapses):
+                    continue  # the readout (host messages), or a convolution (self.reaches)
                 dest = [c for t in targets for c in self.layer_cores[t]]
                 routes.setdefault(layer, []).extend(
                     self._route(src, synapses, dest) for src in self.layer_cores[layer])

@@ -26,7 +26,7 @@ import os
 
 import numpy as np
 
-from snncompile.backends.loihi import sim_native
+from snncompile.backends.loihi import reach, sim_native
 from snncompile.backends.loihi.chip import Chip
 from snncompile.backends.result import Activity, Result, check_inputs, check_record
 from snncompile.errors import SnnCompileError
@@ -34,7 +34,7 @@ from snncompile.integer import energy
 from snncompile.integer.energy import CHIP_COUNTERS, COUNTERS
 from snncompile.integer.targets import in_words, mesh_chips
 from snncompile.ir import fixedpoint as fx
-from snncompile.ir import ops
+from snncompile.ir import ops, spatial
 from snncompile.ir.executor import DelayLines, Executor, Run
 from snncompile.ir.graph import Graph
 from snncompile.ir.neurons import KINDS, kind_of
@@ -56,12 +56,16 @@ def _with_hardware_delays(graph: Graph) -> Graph:
 
 
 def _on_chip_spike_edge(graph: Graph, edge) -> bool:
-    """Spikes of a neuron layer travelling to synapses that feed a neuron layer."""
-    return graph.op(edge.source).traits.neurons and any(
-        graph.op(c).traits.neurons for c in graph.consumers(edge.target))
+    """Spikes of a neuron layer travelling to synapses (or a pool before them) that feed a
+    neuron layer."""
+    return graph.op(edge.source).traits.neurons and _feeds_neurons(graph, edge.target)
 
 
 def _feeds_neurons(graph: Graph, name: str) -> bool:
+    """Whether `name` feeds a neuron layer: directly, or, as a pool, through the synapses it
+    folds into."""
+    if isinstance(graph.op(name), ops.IntSumPool2d):
+        return any(_feeds_neurons(graph, c) for c in graph.consumers(name))
     return any(graph.op(c).traits.neurons for c in graph.consumers(name))
 
 
@@ -146,12 +150,19 @@ class Simulator(Executor):
         # a leaky integrator (IntLI: no compartment of the chip's kinds), are the host's
         self.on_chip = {n for n in self.plan.cycle if type(self.graph.op(n)) in CHIP_OPS and
                         (self.graph.op(n).traits.neurons or _feeds_neurons(self.graph, n))}
+        # a convolution of the input: its events enter the chip as spikes, every timestep
+        self.event_inputs = [n for n in self.plan.held if isinstance(self.graph.op(n),
+                                                                     ops.IntConv2d)]
+        self.on_chip.update(self.event_inputs)
         self.timing, self.window = timing, window
         # Loihi does a spike's synaptic work in the timestep it is sent (SANA-FE models it so):
         # in hardware timing a spike sent in the last timestep still costs its synaptic ops
         self.count_at_send = timing == "hardware"
         self.weight_t = {n: self.graph.op(n).weight.T.astype(np.int64) for n in
-                         self.graph.nodes_where(lambda op: op.traits.consumes == "any")}
+                         self.graph.nodes_where(lambda op: isinstance(op, ops.IntDense))}
+        # what a neuron's spike sends: one message (a graded one carries its count), or, on a
+        # chip sending counts as repeated spikes, one message per spike
+        self.sent = (lambda s: s) if profile.repeated_spikes else (lambda s: (s != 0) * 1)
         self.routes_by = {}
         for layer, routes in self.chip.routes.items():
             for r in routes:
@@ -203,6 +214,8 @@ class Simulator(Executor):
         step.host_messages(self.plan.held)
 
     def end_cycle(self, t: int, step) -> None:
+        for conv in self.event_inputs:  # held: the host sends its events again every timestep
+            _book_input_events(self, conv, step)
         step.end_timestep()
 
     def counts_readout(self, t: int, step) -> bool:
@@ -271,7 +284,9 @@ def _synapses(sim: Simulator, name: str, op: ops.IntDense, xs, step) -> np.ndarr
     spikes = xs[0]
     target = next(n for n in sim.graph.consumers(name) if sim.graph.op(n).traits.neurons)
     out = np.zeros((spikes.shape[0], op.size), dtype=np.int64)
-    delivered = (spikes != 0).sum(axis=1)  # messages per drone (a graded one: its count)
+    delivered = sim.sent(spikes).sum(axis=1)  # messages per drone
+    if reach.needs_reach(sim.graph, name):  # pooled spikes: counted when sent (_book_reach)
+        delivered = np.zeros_like(delivered)
     weight_t = step.state[name]["weight_t"]
     for core in sim.chip.layer_cores[target]:
         sl = slice(core.lo, core.hi)
@@ -313,7 +328,7 @@ def _neurons(sim: Simulator, name: str, op, xs, step) -> np.ndarray:
         step.activity[name].saturations += saturated
         step.activity[name].wraps += wrapped
         # one message per neuron that fired (a graded spike carries its count), per drone
-        spikes, active = (s_new[:, sl] != 0).sum(axis=1), busy.sum(axis=1)
+        spikes, active = sim.sent(s_new[:, sl]).sum(axis=1), busy.sum(axis=1)
         step.count(core.index, neuron_updates_active=active,
                    neuron_updates_idle=(core.hi - core.lo) - active, spikes=spikes)
         for route in step.routes_of(name, core.index):
@@ -325,11 +340,61 @@ def _neurons(sim: Simulator, name: str, op, xs, step) -> np.ndarray:
     act.neuron_updates += s_new.size
     act.spikes += int(s_new.sum())
     if sim.count_at_send:
-        _count_sent_synops(sim, name, (s_new != 0).sum(axis=1), step)
+        _count_sent_synops(sim, name, sim.sent(s_new).sum(axis=1), step)
+    for fan_out in sim.chip.reaches.get(name, ()):
+        _book_reach(fan_out, sim.sent(s_new), step)
     return s_new
 
 
-CHIP_OPS = {ops.IntDense: _synapses, **{kind.int_op: _neurons for kind in KINDS.values()}}
+def _book_reach(fan_out: reach.Reach, sent: np.ndarray, step) -> None:
+    """The events of the messages `sent` (B, source neurons) along a convolution's (or a
+    pooled) fan-out, in the timestep they are sent: messages and hops on the source cores,
+    received messages and one synaptic op per tap met on the destination cores. A host
+    source's events are host messages."""
+    sent = sent.astype(np.int64)
+    cores = list(fan_out.cores)
+    step.now[:, cores, _SYNOPS] += sent @ fan_out.synapses
+    step.now[:, cores, _RECEIVED] += sent @ fan_out.reached
+    step.activity[fan_out.node].synaptic_events += int((sent @ fan_out.synapses).sum())
+    if not fan_out.source_cores:
+        step.host += int((sent @ fan_out.messages).sum())
+        return
+    src = list(fan_out.source_cores)
+    for counter, per_neuron in ((_MESSAGES, fan_out.messages), (_IN_TILE, fan_out.in_tile),
+                                (_HOPS_EW, fan_out.hops_ew), (_HOPS_NS, fan_out.hops_ns)):
+        step.now[:, src, counter] += np.add.reduceat(sent * per_neuron, fan_out.source_starts,
+                                                     axis=1)
+
+
+def _convolution(sim: Simulator, name: str, op: ops.IntConv2d, xs, step) -> np.ndarray:
+    """The convolution's currents (fixedpoint.int_conv2d); the events of spikes reaching it
+    were booked when sent, those of the host's input events are booked here."""
+    out, wrapped = fx.int_conv2d(xs[0], op)
+    step.activity[name].wraps += wrapped
+    if name not in sim.event_inputs:
+        _book_input_events(sim, name, step, xs[0])
+    return out
+
+
+def _book_input_events(sim: Simulator, conv: str, step, events=None) -> None:
+    """The host's input events reaching a convolution (none if it is fed by neurons: their
+    spikes were booked when sent)."""
+    source = sim.graph.inputs(conv)[0]
+    for fan_out in sim.chip.reaches.get(source, ()):
+        if fan_out.node == conv and not fan_out.source_cores:
+            _book_reach(fan_out, sim.sent(step.values[source] if events is None else events),
+                        step)
+
+
+def _window_sums(sim: Simulator, name: str, op: ops.IntSumPool2d, xs, step) -> np.ndarray:
+    """A pool folded into the synapses it feeds: the sums they see, no events of its own."""
+    return spatial.pool2d(xs[0], op)
+
+
+_SYNOPS, _RECEIVED, _MESSAGES, _IN_TILE, _HOPS_EW, _HOPS_NS = (CHIP_COUNTERS.index(k) for k in (
+    "synaptic_ops", "messages_received", "messages", "messages_in_tile", "hops_ew", "hops_ns"))
+CHIP_OPS = {ops.IntDense: _synapses, ops.IntConv2d: _convolution,
+            ops.IntSumPool2d: _window_sums, **{kind.int_op: _neurons for kind in KINDS.values()}}
 
 
 ENGINES = ("auto", "kernel", "model")
@@ -362,7 +427,7 @@ def _require_chip_graph(graph: Graph, profile=None) -> None:
         raise SnnCompileError(f"{graph.line(foreign[0])}: no form on the chip or its host (the "
                               f"loihi backend runs spiking integer graphs for {CHIPS})")
     counted = graph.nodes_where(lambda op: op.traits.neurons and kind_of(op).spike_counts)
-    if counted and not getattr(profile, "graded_spike_bits", 0):
+    if counted and not getattr(profile, "carries_spike_counts", False):
         chip = profile.name if profile is not None else "this chip"
         raise SnnCompileError(f"{graph.line(counted[0])}: neuron kind "
                               f"{kind_of(graph.op(counted[0])).name!r} fires spike counts; "
@@ -442,7 +507,8 @@ class _Step(Run):
         current (a stream's synaptic input: every timestep), reads of the readouts' counters
         (or, with no readout, of the output layer's spikes at every timestep)."""
         sim, g = self.sim, self.sim.graph
-        injected = [n for n in held if any(g.op(c).traits.neurons for c in g.consumers(n))]
+        injected = [n for n in held if any(g.op(c).traits.neurons for c in g.consumers(n))
+                    and n not in sim.event_inputs]  # events: booked as they are sent
         read = sim.chip.output_cores or sim.plan.readouts
         reads = sum(g.op(r).size for r in read) if read else \
             sum(g.op(n).size for n in host_read_layers(g)) * self.timesteps

@@ -154,7 +154,9 @@ def pack(sim) -> Packed | str:
     g, plan = sim.graph, sim.plan
     layers = [n for n in plan.cycle if g.op(n).traits.neurons]
     synapses = [n for n in plan.cycle if not g.op(n).traits.neurons and n in sim.on_chip]
-    reason = _unsupported(g, plan, layers, synapses)
+    reason = _unsupported(g, plan, layers, synapses) or next(
+        (f"{n}: input events through a convolution run in the Python model"
+         for n in sim.event_inputs), None)
     if reason:
         return reason
     held_nodes = sorted({e.source for n in layers for e in g.input_edges(n)

@@ -4,9 +4,12 @@ Neuromorphic targets (profile.core_per_layer): each layer of neurons gets cores 
 split into equal slices so that every core stays within the profile's limits:
 - neurons per core;
 - synapse memory: a neuron's synapses (the weight columns of its spike-fed inputs) live on its
-  core, fan-in x weight_bits per neuron;
+  core, fan-in x weight_bits per neuron; a convolution's kernels are shared, each output
+  channel's stored once on every core holding some of its outputs (what the profile says of
+  its chip: sPyNNaker's local-only convolution on SpiNNaker2, an assumption on Loihi 2);
 - input axons: every core of a layer receives all of its presynaptic neurons (fan-in), which
-  splitting cannot reduce: a layer whose fan-in exceeds the limit is refused;
+  splitting cannot reduce: a layer whose fan-in exceeds the limit is refused; a pool before
+  synapses folds into them, so the neurons before the pool are their axons;
 - output axons: a neuron sends one axon to each core of each layer it feeds (fan-out in cores;
   a readout counts as one destination), so slices shrink until neurons x fan-out fits.
 The layer-1 current computed on the host arrives as an injected bias, not through axons.
@@ -19,6 +22,7 @@ from __future__ import annotations
 import math
 
 import networkx as nx
+import numpy as np
 
 from snncompile.errors import SnnCompileError
 from snncompile.integer import mcu_layout
@@ -51,18 +55,31 @@ def _synaptic_inputs(graph: Graph, neuron: str) -> list[str]:
     return [d for d in graph.inputs(neuron) if spike_fed(d)]
 
 
+def _spike_source(graph: Graph, synapses: str) -> str:
+    """The node whose spikes (or events) reach `synapses`, through any window sums: a pool
+    folds into the synapses after it, so its input neurons are their axons."""
+    source = graph.inputs(synapses)[0]
+    while isinstance(graph.op(source), ops.IntSumPool2d):
+        source = graph.inputs(source)[0]
+    return source
+
+
 def _fan_in(graph: Graph, neuron: str) -> int:
-    return sum(graph.op(d).input_size for d in _synaptic_inputs(graph, neuron))
+    return sum(graph.op(_spike_source(graph, d)).size for d in _synaptic_inputs(graph, neuron))
 
 
 def _destinations(graph: Graph, neuron: str) -> list[str]:
-    """Neuron layers fed by this layer's spikes through a Dense, and readouts (host)."""
+    """Neuron layers fed by this layer's spikes through synapses (and any pools before them),
+    and readouts (host)."""
     found = []
     for consumer in graph.consumers(neuron):
-        traits = graph.op(consumer).traits
-        if traits.readout:
+        op = graph.op(consumer)
+        if op.traits.readout:
             found.append(consumer)
-        found += [n for n in graph.consumers(consumer) if graph.op(n).traits.neurons]
+        elif isinstance(op, ops.IntSumPool2d):
+            found += _destinations(graph, consumer)
+        else:
+            found += [n for n in graph.consumers(consumer) if graph.op(n).traits.neurons]
     return found
 
 
@@ -70,12 +87,54 @@ def _fan_out_cores(graph: Graph, neuron: str, cores: dict) -> int:
     return sum(cores.get(d, 1) for d in _destinations(graph, neuron))
 
 
+def _kernel_bits(op: ops.IntConv2d, lo: int, hi: int, p: TargetProfile) -> int:
+    """A convolution's synapses on a core holding its outputs [lo, hi): the kernels of the
+    output channels those span, each stored once (shared by the channel's positions)."""
+    positions = op.size // op.weight.shape[0]
+    channels = (hi - 1) // positions - lo // positions + 1
+    return channels * int(np.prod(op.weight.shape[1:])) * p.weight_bits
+
+
+def _synapse_bits(graph: Graph, neuron: str, lo: int, hi: int, p: TargetProfile) -> int:
+    """The bits of synapse memory neurons [lo, hi) of the layer take on their core: a
+    Dense's weight column per neuron, a convolution's shared kernels."""
+    bits = 0
+    for d in _synaptic_inputs(graph, neuron):
+        op = graph.op(d)
+        bits += _kernel_bits(op, lo, hi, p) if isinstance(op, ops.IntConv2d) else \
+            (hi - lo) * op.input_size * p.weight_bits
+    return bits
+
+
+def _by_memory(graph: Graph, neuron: str, p: TargetProfile) -> int:
+    """Most neurons of the layer whose synapses fit one core's memory wherever the slice
+    starts (a convolution's slice may straddle one more channel), 0 if not one."""
+    def fits(n: int) -> bool:
+        return all(_synapse_bits(graph, neuron, lo, lo + n, p) <= p.synapse_memory_bits
+                   for lo in _slice_starts(graph, neuron, n))
+
+    lo, hi = 0, min(p.neurons_per_core, graph.op(neuron).size)
+    while lo < hi:  # the memory taken grows with the slice: the largest n that fits
+        mid = (lo + hi + 1) // 2
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid - 1)
+    return lo
+
+
+def _slice_starts(graph: Graph, neuron: str, n: int) -> range:
+    """Where a slice of n neurons may start: every channel offset matters to a convolution
+    (its kernels per channel spanned); a Dense's memory is the same anywhere."""
+    convs = [graph.op(d) for d in _synaptic_inputs(graph, neuron)
+             if isinstance(graph.op(d), ops.IntConv2d)]
+    positions = min((op.size // op.weight.shape[0] for op in convs), default=1)
+    return range(0, max(1, positions) if convs else 1)
+
+
 def _per_core(graph: Graph, neuron: str, fan_out: int, p: TargetProfile) -> int:
     """Most neurons of this layer one core can hold."""
-    synapse_bits = _fan_in(graph, neuron) * p.weight_bits
-    by_memory = p.synapse_memory_bits // synapse_bits if synapse_bits else p.neurons_per_core
+    by_memory = _by_memory(graph, neuron, p)
     by_axons = p.output_axons_per_core // max(fan_out, 1)
     if by_memory < 1:
+        synapse_bits = _synapse_bits(graph, neuron, 0, 1, p)
         _fail(neuron, f"one neuron's {synapse_bits // 8} bytes of synapses exceed the "
                       f"{p.synapse_memory_bits // 8}-byte synapse memory of a {p.name} core")
     if by_axons < 1:
@@ -120,7 +179,7 @@ def _segments(graph: Graph, neuron: str, count: int, first_core: int, cores: dic
     out = []
     for k, lo in enumerate(range(0, size, width)):
         hi = min(lo + width, size)
-        stored = (hi - lo) * fan_in * p.weight_bits // 8 if p.core_per_layer \
+        stored = _synapse_bits(graph, neuron, lo, hi, p) // 8 if p.core_per_layer \
             else _mcu_synapse_bytes(graph, neuron)
         out.append({"core": first_core + k, "node": neuron, "neurons": [lo, hi],
                     "input_axons": fan_in, "output_axons": (hi - lo) * fan_out,
@@ -138,10 +197,6 @@ def _check_fan_in(graph: Graph, p: TargetProfile) -> None:
 
 
 def _neuromorphic(graph: Graph, p: TargetProfile) -> list:
-    convolutions = graph.nodes_where(lambda op: isinstance(op, (ops.IntConv2d, ops.IntSumPool2d)))
-    if convolutions:  # a kernel shared by a channel's neurons is not one column per neuron
-        _fail(convolutions[0], f"convolutions are not placed onto {p.name} cores yet (shared "
-                               "kernels); compile for cortex-m7, or run the float graph")
     _check_fan_in(graph, p)
     cores = _core_counts(graph, p)
     total = sum(cores.values())

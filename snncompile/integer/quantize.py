@@ -509,7 +509,7 @@ def _check_kinds(graph: Graph, profile: TargetProfile) -> None:
         if not profile.runs(kind.name):
             raise QuantizationError(f"node {name!r}: {profile.name} has no {kind.name!r} neurons "
                                     f"(it runs {in_words(profile.neuron_kinds)})")
-        if kind.spike_counts and profile.mesh and not profile.graded_spike_bits:
+        if kind.spike_counts and profile.mesh and not profile.carries_spike_counts:
             raise QuantizationError(f"node {name!r}: {kind.name!r} neurons fire spike counts, "
                                     f"and {profile.name}'s spikes carry one bit (no graded "
                                     "spikes)")

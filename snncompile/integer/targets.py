@@ -70,6 +70,9 @@ class TargetProfile:
     # a graded spike's payload: a neuron's spike count in one message (0: one-bit spikes only;
     # a kind firing counts, multispike-lif, then has no form on the chip)
     graded_spike_bits: int = 0
+    # a spike count of k sent as k one-bit messages (software neurons that send one packet per
+    # spike); with graded_spike_bits, what lets a chip run a kind firing counts
+    repeated_spikes: bool = False
     first_layer_on: str = "host"  # where W1 x + b1 of the float observation is computed
     int8_ann: bool = False  # ANNs (Dense, ReLU) compile to int8 ops (TFLite/CMSIS-NN scheme)
     sources: tuple = ()
@@ -85,6 +88,12 @@ class TargetProfile:
     def runs(self, kind: str) -> bool:
         """Whether the chip runs neurons of this kind (snncompile.ir.neurons)."""
         return self.neuron_kinds is None or kind in self.neuron_kinds
+
+    @property
+    def carries_spike_counts(self) -> bool:
+        """Whether a neuron's spike count reaches its synapses: in one graded message, or as
+        that many one-bit messages."""
+        return bool(self.graded_spike_bits) or self.repeated_spikes
 
     @property
     def mesh(self) -> bool:
@@ -108,7 +117,9 @@ LOIHI2 = TargetProfile(
     sources=("Intel21",),
     notes="Programmable (microcode) neurons allow subtract reset; graded spikes up to 24 bits; "
           "8192 neurons per core, 128 cores, 6 embedded x86 cores [Intel21]. Synapse memory per "
-          "core is not published; 128 KB (Loihi 1) is assumed.")
+          "core is not published; 128 KB (Loihi 1) is assumed. A convolution's kernels are "
+          "assumed stored once per core for the output channels it holds (shared weights; no "
+          "published figure for how Loihi 2 stores them).")
 
 CORTEX_M7 = TargetProfile(
     name="cortex-m7", integer=True, family="cortex-m", per_channel_weights=True,
@@ -145,7 +156,7 @@ SPINNAKER2 = TargetProfile(
     bias_mant_bits=32, bias_exp_bits=0, reset_modes=("subtract", "zero"),
     neurons_per_core=256, input_axons_per_core=1 << 20, output_axons_per_core=1 << 20,
     synapse_memory_bits=128 * 1024 * 8, cores_per_chip=152, cores_per_tile=4, mesh_tiles_x=7,
-    first_layer_on="host", energy_tables=("spinnaker2-keras-spiking",),
+    first_layer_on="host", energy_tables=("spinnaker2-keras-spiking",), repeated_spikes=True,
     sources=("S2", "sPyNNaker"),
     notes="One SpiNNaker2 chip: 152 Cortex-M4F processing elements (PEs) with 128 KB each for "
           "code and data, in quads (QPEs) of 4 on a 7-wide grid of 38 QPEs [S2]. Neurons are "
@@ -153,7 +164,13 @@ SPINNAKER2 = TargetProfile(
           "neurons per PE [sPyNNaker]; either reset is code. No per-core axon table (routing by "
           "multicast keys, 16,384 router entries per chip [S2]): the axon limits are left open. "
           "The 128 KB also holds the PE's code, so the synapse memory check is an upper bound. "
-          "Layer 1 of the float observation is computed by the host here, as for Loihi.")
+          "Layer 1 of the float observation is computed by the host here, as for Loihi. A spike "
+          "count of k (multi-spike neurons) is sent as k multicast packets, one per spike as "
+          "sPyNNaker sends them (an assumption: sPyNNaker's own neurons fire at most once a "
+          "timestep). Convolutions keep each kernel once per PE, as sPyNNaker's local-only "
+          "convolution does (neural_modelling/src/neuron/local_only/local_only_conv_impl.c: "
+          "a connector's kernel in DTCM, applied per incoming spike; a pool before it folds "
+          "into the spike's coordinates) [sPyNNaker].")
 
 PROFILES = {p.name: p for p in (LOIHI1, LOIHI2, CORTEX_M7, CORTEX_M7_FLOAT, SPINNAKER2)}
 

@@ -27,17 +27,11 @@ class Case:
     membranes: dict = field(default_factory=dict)
     integer: bool = False
     int8: bool = False  # an int8 ANN (no neurons): integer, for the MCU targets
-    spatial: bool = False  # convolution or pooling (exclusions.NOT_YET: who refuses it today)
 
     @property
     def kind(self) -> str:
         """"float", "integer" (spiking) or "int8-ann": what a backend may exclude."""
         return "int8-ann" if self.int8 else "integer" if self.integer else "float"
-
-    @property
-    def spatial_kind(self) -> str | None:
-        """"float-spatial" or "integer-spatial" for a convolutional case, else None."""
-        return f"{self.kind}-spatial" if self.spatial else None
 
 
 def _one(value) -> np.ndarray:
@@ -441,14 +435,14 @@ def _int_counts_pool() -> Graph:
 
 CONV_CASES = [
     Case("conv_stride_padding", _float_conv, X3, (1 / 3, 2 / 3, 1.0, 1 / 3),
-         {"lif": CONV_SPIKES}, {"lif": CONV_MEMBRANES}, spatial=True),
+         {"lif": CONV_SPIKES}, {"lif": CONV_MEMBRANES}),
     Case("conv_groups_sum_pool", _float_groups_pool, (1, 2, 3, 4, 1, 0, 0, 1), (1.0, 0.0),
-         {"lif": [[1, 1], [0, 0]]}, {"lif": [[24, 28], [-4, -8]]}, spatial=True),
+         {"lif": [[1, 1], [0, 0]]}, {"lif": [[24, 28], [-4, -8]]}),
     Case("int_conv_stride_padding", _int_conv, X3, (1 / 3, 2 / 3, 1.0, 1 / 3),
-         {"lif": CONV_SPIKES}, {"lif": CONV_MEMBRANES}, True, spatial=True),
+         {"lif": CONV_SPIKES}, {"lif": CONV_MEMBRANES}, True),
     Case("int_conv_spike_counts_pool", _int_counts_pool, (1, 0, 2, 1), (1.0,),
          {"ms": [[1, 2], [0, 0], [3, 3], [1, 2]], "lif": [1, 1]},
-         {"ms": [[1, 0], [0, 0], [0, 0], [1, 0]], "lif": [5, 8]}, True, spatial=True),
+         {"ms": [[1, 0], [0, 0], [0, 0], [1, 0]], "lif": [5, 8]}, True),
 ]
 
 CASES = FLOAT_CASES + INT_CASES + LI_CASES + INT8_CASES + CONV_CASES

@@ -13,11 +13,3 @@ EXCLUDED = {
     ("loihi", "int8-ann"): "the chip runs spiking integer graphs; int8 ANNs are for the MCU "
                            "targets (cortex-m7)",
 }
-
-# What a backend refuses today, by node, that it is meant to run (issue 30: convolution on
-# every target): (backend, Case.spatial_kind) -> why. test_conformance holds each refusal, so a
-# backend that learns the op fails that test until its line here is removed.
-NOT_YET = {
-    ("loihi", "integer-spatial"): "the chip model does not place convolutions onto cores yet "
-                                  "(kernels shared by a channel's neurons)",
-}

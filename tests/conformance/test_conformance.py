@@ -11,12 +11,9 @@ from snncompile.errors import SnnCompileError
 from snncompile.ir import ops
 from snncompile.ir.lint import verify
 from tests.conformance.cases import CASES, HARDWARE_CASES, INT_CASES, STREAM_CASES
-from tests.conformance.exclusions import EXCLUDED, NOT_YET
+from tests.conformance.exclusions import EXCLUDED
 
-PAIRS = [(b, c) for b in backends.BACKENDS for c in CASES if (b, c.kind) not in EXCLUDED
-         and (b, c.spatial_kind) not in NOT_YET]
-REFUSED = [(b, c) for b in backends.BACKENDS for c in CASES if (b, c.kind) not in EXCLUDED
-           and (b, c.spatial_kind) in NOT_YET]
+PAIRS = [(b, c) for b in backends.BACKENDS for c in CASES if (b, c.kind) not in EXCLUDED]
 ENGINES = ("kernel", "model")
 
 
@@ -46,17 +43,6 @@ def test_case(backend, case):
     graph = verify(case.build())
     _check(backends.run(backend, graph, np.array([case.obs]), record=("spikes", "membranes")),
            case)
-
-
-@pytest.mark.parametrize("backend,case", REFUSED, ids=[f"{b}-{c.name}" for b, c in REFUSED])
-def test_what_a_backend_cannot_run_yet_it_refuses_by_node(backend, case):
-    """exclusions.NOT_YET: the backend refuses the case with a one-line error naming a node."""
-    graph = verify(case.build())
-    with pytest.raises(SnnCompileError) as refused:
-        backends.run(backend, graph, np.array([case.obs]))
-    message = str(refused.value)
-    assert "\n" not in message and any(message.startswith(f"{n} = ") or f"{n!r}" in message
-                                       for n in graph.nodes())
 
 
 @pytest.mark.parametrize("engine", ENGINES)

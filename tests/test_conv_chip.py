@@ -1,0 +1,242 @@
+"""Convolutions on the chip model (issue 30): kernels placed onto cores, each spike's fan-out
+as the chip routes it, and the NIR paper's N-MNIST network on loihi2 and spinnaker2.
+
+Oracles: torch's F.conv2d and F.avg_pool2d of one-hot inputs with all-ones kernels (which
+outputs, on which cores, a spike's taps meet); hand-counted messages and synaptic ops on a
+two-core chip; numpy-int (the reference backend: outputs and every layer's spikes);
+spatial.synaptic_events (the windows' own count of taps) for the CNN's synaptic ops.
+"""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from snncompile import backends
+from snncompile.api import compile_graph
+from snncompile.backends.loihi import reach
+from snncompile.backends.loihi.chip import Chip
+from snncompile.backends.loihi.sim import Simulator
+from snncompile.cli import main
+from snncompile.integer.placement import cores_per_layer, place
+from snncompile.integer.targets import LOIHI2, SPINNAKER2
+from snncompile.ir import ops, serialize, spatial
+from snncompile.ir.graph import Graph
+from snncompile.ir.nir_io import import_nir
+
+CNN = Path(__file__).parent / "nir_paper" / "cnn_sinabs.nir"
+# two cores of two neurons each, one core per tile, tiles side by side (then a second row)
+SMALL = replace(LOIHI2, neurons_per_core=2, cores_per_tile=1, mesh_tiles_x=2)
+
+
+def _torch_reach(op, pool=None, cores=((0, None),)) -> np.ndarray:
+    """(inputs, cores): per input neuron, the outputs on each core its one-hot input meets
+    through an all-ones kernel (after a sum pool when given), by torch."""
+    shape = pool.in_shape if pool else op.in_shape
+    size = int(np.prod(shape))
+    eye = torch.eye(size, dtype=torch.float64).reshape(size, *shape)
+    if pool:
+        eye = F.avg_pool2d(eye, pool.kernel_size, pool.stride, pool.padding,
+                           count_include_pad=True) * float(np.prod(pool.kernel_size))
+    ones = torch.ones(op.weight.shape, dtype=torch.float64)
+    out = F.conv2d(eye, ones, None, op.stride, op.padding, op.dilation, op.groups)
+    out = out.reshape(size, -1).numpy()
+    return np.stack([out[:, lo:hi].sum(axis=1) for lo, hi in cores], axis=1)
+
+
+@pytest.mark.parametrize("in_shape,out_c,kernel,stride,padding,dilation,groups", [
+    ((2, 6, 5), 4, (3, 3), (1, 1), (1, 1), (1, 1), 1),
+    ((4, 7, 6), 6, (3, 2), (2, 1), (2, 0), (2, 1), 2),
+])
+def test_a_spikes_taps_per_core_equal_torch(in_shape, out_c, kernel, stride, padding, dilation,
+                                            groups):
+    op = ops.IntConv2d(in_shape, np.ones((out_c, in_shape[0] // groups, *kernel), np.int8),
+                       np.zeros(out_c, np.int64), 0, 24, stride, padding, dilation, groups)
+    cores = [(0, 7), (7, 40), (40, op.size)]  # slices straddling channels
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(op.input_size))
+    graph.add("conv", op, "x")
+    per_core = reach._synapses_per_core(graph, "conv", [_Slice(lo, hi) for lo, hi in cores])
+    assert np.array_equal(per_core, _torch_reach(op, cores=cores))
+
+
+def test_a_pool_folds_into_the_taps_after_it_as_torch_composes_them():
+    pool = ops.IntSumPool2d((3, 8, 8), (2, 2), (2, 2))
+    op = ops.IntConv2d((3, 4, 4), np.ones((2, 3, 3, 3), np.int8), np.zeros(2, np.int64), 0, 24,
+                       padding=(1, 1))
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(pool.input_size))
+    graph.add("pool", pool, "x")
+    graph.add("conv", op, "pool")
+    cores = [(0, 20), (20, op.size)]
+    per_core = reach._synapses_per_core(graph, "conv", [_Slice(lo, hi) for lo, hi in cores])
+    source, composed = reach._through_pools(graph, "conv", per_core)
+    assert source == "x" and np.array_equal(composed, _torch_reach(op, pool, cores))
+
+
+class _Slice:
+    def __init__(self, lo, hi):
+        self.lo, self.hi = lo, hi
+
+
+def _events_conv(threshold: int) -> Graph:
+    """events (1 x 3 x 3) -> 2x2 ones kernel -> 4 IntLIF (2 per core: rows 0 and 1) -> head."""
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(9))
+    graph.add("events", ops.Quantize(np.ones(9), 16), "x")
+    graph.add("conv", ops.IntConv2d((1, 3, 3), np.ones((1, 1, 2, 2), np.int8),
+                                    np.zeros(1, np.int64), 0, 24), "events")
+    graph.add("lif", ops.IntLIF(np.full(4, threshold), 0, "subtract", 24), "conv")
+    graph.add("rate", ops.IntRateReadout(4), "lif")
+    graph.add("head", ops.IntDense(np.eye(4, dtype=np.int8), np.zeros(4, np.int64), 0, 32),
+              "rate")
+    graph.add("y", ops.Output(4), "head")
+    return graph
+
+
+@pytest.mark.parametrize("event,count,synops,received,host", [
+    (4, 1, [2, 2], [1, 1], 2),  # the centre meets all four outputs: two on each core
+    (0, 1, [1, 0], [1, 0], 1),  # a corner meets output 0 only
+    (1, 1, [2, 0], [1, 0], 1),  # the top edge's middle meets outputs 0 and 1 (row 0)
+    (4, 3, [2, 2], [1, 1], 2),  # a count of 3: one graded message per core on loihi2
+])
+def test_an_input_events_messages_and_synaptic_ops_equal_hand_counts(event, count, synops,
+                                                                     received, host):
+    graph = place(_events_conv(1 << 20), SMALL)
+    x = np.zeros((1, 9))
+    x[0, event] = count
+    hw = Simulator(graph, SMALL).run(x).hardware
+    per_core = hw["per_core"][:2]
+    assert [c["synaptic_ops"] for c in per_core] == synops
+    assert [c["messages_received"] for c in per_core] == received
+    assert hw["total"]["host_messages"] == host + 4  # + the 4 readout counters read
+
+
+def test_repeated_spikes_send_a_count_as_that_many_messages():
+    """SpiNNaker2 (software neurons): an event count of 3 is 3 packets to each core."""
+    chip = replace(SPINNAKER2, neurons_per_core=2)
+    graph = place(_events_conv(1 << 20), chip)
+    x = np.zeros((1, 9))
+    x[0, 4] = 3
+    hw = Simulator(graph, chip).run(x).hardware
+    assert [c["synaptic_ops"] for c in hw["per_core"][:2]] == [6, 6]
+    assert [c["messages_received"] for c in hw["per_core"][:2]] == [3, 3]
+
+
+def test_spikes_through_a_pool_cost_one_message_and_the_taps_they_meet():
+    """lif1 (2 x 2, on two cores) -> 2x2 sum pool -> one weight -> lif2 (a third core): every
+    lif1 spike is one message to lif2's core and meets its one synapse; hops from the cores'
+    mesh positions."""
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(4))
+    graph.add("events", ops.Quantize(np.ones(4), 16), "x")
+    graph.add("conv", ops.IntConv2d((1, 2, 2), np.full((1, 1, 1, 1), 8, np.int8),
+                                    np.zeros(1, np.int64), 0, 24), "events")
+    graph.add("lif1", ops.IntLIF(np.full(4, 4), 0, "subtract", 24), "conv")
+    graph.add("pool", ops.IntSumPool2d((1, 2, 2), (2, 2), (2, 2)), "lif1")
+    graph.add("fc", ops.IntDense(np.ones((1, 1), np.int8), np.zeros(1, np.int64), 0, 24), "pool")
+    graph.add("lif2", ops.IntLIF(np.full(1, 1 << 20), 0, "subtract", 24), "fc")
+    graph.add("rate", ops.IntRateReadout(1), "lif2")
+    graph.add("head", ops.IntDense(np.eye(1, dtype=np.int8), np.zeros(1, np.int64), 0, 32),
+              "rate")
+    graph.add("y", ops.Output(1), "head")
+    placed = place(graph, SMALL)
+    chip = Chip(placed, SMALL)
+    hw = Simulator(placed, SMALL).run(np.array([[1, 0, 1, 1]])).hardware
+    lif1, lif2 = chip.layer_cores["lif1"], chip.layer_cores["lif2"][0]
+    fired = [1, 2]  # lif1 fires 0 | 2, 3: one spike on core 0, two on core 1
+    for core, n in zip(lif1, fired):
+        counts = hw["per_core"][core.index]
+        assert counts["spikes"] == n and counts["messages"] == n
+        assert counts["hops_ew"] == n * abs(core.x - lif2.x)
+        assert counts["hops_ns"] == n * abs(core.y - lif2.y)
+    assert hw["per_core"][lif2.index]["synaptic_ops"] == 3
+    assert hw["per_core"][lif2.index]["messages_received"] == 3
+
+
+def _streams(batch: int, steps: int, density: float = 0.05) -> np.ndarray:
+    rng = np.random.default_rng(11)
+    return (rng.random((batch, steps, 2 * 34 * 34)) < density).astype(np.float64)
+
+
+@pytest.fixture(scope="module", params=["loihi2", "spinnaker2"])
+def cnn_on_a_chip(request):
+    graph = import_nir(CNN, convention="sinabs")
+    int_graph, _ = compile_graph(graph, request.param, _streams(4, 40))
+    return request.param, int_graph
+
+
+def test_the_nir_papers_cnn_places_its_shared_kernels_per_core(cnn_on_a_chip):
+    target, graph = cnn_on_a_chip
+    cores = cores_per_layer(graph)
+    stored = {}
+    for seg in graph.attrs["placement"]["cores"]:
+        stored.setdefault(seg["node"], []).append(seg["synapse_bytes"])
+    if target == "loihi2":  # 8192 neurons a core: one core a layer; int8 kernels, 16 x 2 x 5 x 5
+        assert cores == {"1": 1, "3": 1, "6": 1, "10": 1, "12": 1}
+        assert stored["1"] == [16 * 2 * 5 * 5] and stored["3"] == [16 * 16 * 3 * 3]
+    else:  # 256 neurons a PE: one 16 x 16 channel each; int16 kernels, one per PE
+        assert cores == {"1": 16, "3": 16, "6": 2, "10": 1, "12": 1}
+        assert stored["1"] == [2 * 5 * 5 * 2] * 16 and stored["3"] == [16 * 3 * 3 * 2] * 16
+        assert stored["6"] == [4 * 16 * 3 * 3 * 2] * 2  # 4 channels of 8 x 8 per PE
+
+
+def test_the_cnn_on_the_chip_equals_numpy_int_at_every_layer(cnn_on_a_chip):
+    target, graph = cnn_on_a_chip
+    streams = _streams(3, 12)
+    chip = Simulator(graph, target).run(streams, record=("spikes",))
+    oracle = backends.run("numpy-int", graph, streams, record=("spikes",))
+    assert np.array_equal(chip.outputs, oracle.outputs) and oracle.outputs.sum() > 0
+    for name in ("1", "3", "6", "10", "12"):
+        assert np.array_equal(chip.spikes[name], oracle.spikes[name]), name
+
+
+def test_the_cnns_synaptic_ops_equal_the_windows_count_of_taps(cnn_on_a_chip):
+    """Per timestep, every message's taps: input events through conv 0, layer 1's spikes
+    through conv 2, layer 3's through pool 4 and conv 5, layer 6's through pool 7 into 256
+    dense synapses, layer 10's into 10 (a spike: one message however many it counts on
+    loihi2; as many as it counts on spinnaker2)."""
+    target, graph = cnn_on_a_chip
+    streams = _streams(2, 6)
+    result = Simulator(graph, target).run(streams, record=("spikes",))
+    sent = (lambda s: s) if target == "spinnaker2" else (lambda s: (s != 0) * 1)
+    op = graph.op
+    expected = sum(spatial.synaptic_events(sent(streams[:, t]), op("0")) for t in range(6))
+    for t in range(6):
+        s = {n: sent(result.spikes[n][t]).astype(np.int64) for n in ("1", "3", "6", "10")}
+        expected += spatial.synaptic_events(s["1"], op("2"))
+        expected += spatial.synaptic_events(spatial.pool2d(s["3"], op("4")), op("5"))
+        expected += int(s["6"].sum()) * 256 + int(s["10"].sum()) * 10
+    assert result.hardware["total"]["synaptic_ops"] == expected
+
+
+def test_the_cnn_in_hardware_timing_equals_numpy_int_with_a_timestep_per_hop(cnn_on_a_chip):
+    """Every spike edge (a pool's input edge where a pool comes first) waits a timestep: the
+    chip equals numpy-int on the graph with those delays."""
+    target, graph = cnn_on_a_chip
+    streams = _streams(2, 10)
+    sim = Simulator(graph, target, timing="hardware")
+    assert sim.graph.input_edges("4")[0].delay == 1 and sim.graph.input_edges("5")[0].delay == 0
+    ours = sim.run(streams, record=("spikes",))
+    oracle = backends.run("numpy-int", sim.graph, streams, record=("spikes",))
+    assert np.array_equal(ours.outputs, oracle.outputs)
+    assert not np.array_equal(ours.outputs, backends.run("numpy-int", graph, streams).outputs)
+
+
+def test_simulate_reports_the_cnns_cores_synops_energy_and_latency(cnn_on_a_chip, tmp_path,
+                                                                   capsys):
+    target, graph = cnn_on_a_chip
+    path = serialize.save(graph, tmp_path / f"cnn_{target}.snn")
+    np.save(tmp_path / "streams.npy", _streams(2, 8))
+    assert main(["simulate", str(path), "--input", str(tmp_path / "streams.npy"), "--json",
+                 "--verify"]) == 0
+    import json
+
+    report = json.loads(capsys.readouterr().out)
+    hw = report["hardware"]
+    assert report["inferences"] == 16 and hw["cores_used"] == sum(cores_per_layer(graph).values())
+    assert hw["synops_per_inference"] > 0 and report["energy_per_inference_j"] > 0
+    assert report["latency_per_inference_s"] > 0 and report["verify"]["verdict"] == "PASS"
