@@ -246,7 +246,8 @@ def result_cost(graph, result, table: str | None = None) -> dict:
     if "critical_ns" not in hw:
         raise SnnCompileError("result: no chip counters (a Result of the loihi backend has "
                               "them)")
-    sim = Simulator(graph, profile_of(graph), hw["timing"], hw["window"], hw["readout"])
+    sim = Simulator(graph, profile_of(graph), hw["timing"], hw["window"], hw["readout"],
+                    hw.get("detailed_timing", False))
     period = float(graph.attrs.get("control_period_s", 0.01))
     steps = hw.get("steps", 1)  # a stream: one inference per timestep, of C chip timesteps
     return inference_report(sim, hw["total"], hw["per_core"], hw["critical_ns"],

@@ -415,6 +415,10 @@ def _controller(args: argparse.Namespace, graph=None, task=None):
             raise SnnCompileError(f"{', '.join(given)} applies to --backend loihi only")
         return backends.controller_factory(name)(graph), name
     options = {k: v for k, v in chip_options.items() if v is not None}
+    from snncompile.integer.energy import DETAILED
+
+    if args.energy_table == DETAILED:  # each message timed: the Python model runs
+        options["detailed_timing"] = True
     controller = backends.controller_factory(name)(graph, **options)
     if args.energy_table:  # refused before flying, not after
         controller.report(args.energy_table)
@@ -669,8 +673,10 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
     if args.window is not None and (args.timing != "hardware" or inputs.ndim == 3):
         raise SnnCompileError("--window applies to --timing hardware on observations (B, in); "
                               "a stream runs C timesteps per input")
+    from snncompile.integer.energy import DETAILED
+
     sim = Simulator(graph, profile_of(graph), args.timing or "aligned", args.window or "extend",
-                    args.readout or "host")
+                    args.readout or "host", detailed_timing=args.energy_table == DETAILED)
     result = sim.run(inputs, ())
     hw = result_cost(graph, result, args.energy_table)
     steps = inputs.shape[1] if inputs.ndim == 3 else 1

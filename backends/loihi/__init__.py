@@ -38,12 +38,12 @@ class LoihiController:
     """Closed-loop controller that accumulates the chip's counters over every inference."""
 
     def __init__(self, graph, timing: str = "aligned", window: str = "extend",
-                 target=None, readout: str = "host"):
+                 target=None, readout: str = "host", detailed_timing: bool = False):
         """`target`: a chip name (checked against the graph's own), or a TargetProfile as
-        is (a chip of other core sizes or mesh, as the placement was made for); `readout`:
-        see Simulator."""
+        is (a chip of other core sizes or mesh, as the placement was made for); `readout`
+        and `detailed_timing`: see Simulator."""
         profile = target if isinstance(target, TargetProfile) else profile_of(graph, target)
-        self.sim = Simulator(graph, profile, timing, window, readout)
+        self.sim = Simulator(graph, profile, timing, window, readout, detailed_timing)
         self.inferences, self.total, self.per_core = 0, {}, None
         self.critical_ns = dict.fromkeys(energy.TABLES, 0.0)
         self.control_period_s = float(graph.attrs.get("control_period_s", 0.01))
@@ -95,8 +95,8 @@ class CarriedLoihiController(LoihiController):
     counted (the counters are per row, and integer rows are independent)."""
 
     def __init__(self, graph, timing: str = "aligned", window: str = "extend", target=None,
-                 readout: str = "host"):
-        super().__init__(graph, timing, window, target, readout)
+                 readout: str = "host", detailed_timing: bool = False):
+        super().__init__(graph, timing, window, target, readout, detailed_timing)
         self.reset()
 
     def reset(self) -> None:
@@ -159,6 +159,9 @@ def inference_report(sim: Simulator, total: dict, per_core: list, critical_ns: d
         energy.get_table(table)  # an unknown name is a named error
     own = sim.chip.profile.energy_tables
     names = dict.fromkeys([table or own[0], *own])
+    if energy.DETAILED in names and not sim.detailed:
+        raise SnnCompileError(f"energy table {energy.DETAILED!r} times each message: simulate "
+                              "with the detailed timing (Simulator(..., detailed_timing=True))")
     costs = {name: energy.inference_cost(per_inference, critical_ns[name] / n,
                                          timesteps, energy.get_table(name),
                                          control_period_s, sim.chip.tiles)
@@ -205,7 +208,8 @@ def inference_report(sim: Simulator, total: dict, per_core: list, critical_ns: d
 
 
 def make_controller(graph, timing: str = "aligned", window: str = "extend",
-                    target: str | None = None, readout: str = "host"):
+                    target: str | None = None, readout: str = "host",
+                    detailed_timing: bool = False):
     """The registry's `loihi` controller factory (a stream graph's carries its state)."""
     controller = CarriedLoihiController if graph.attrs.get("stream") else LoihiController
-    return controller(graph, timing, window, target, readout)
+    return controller(graph, timing, window, target, readout, detailed_timing)

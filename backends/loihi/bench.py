@@ -68,7 +68,9 @@ def shipped_policy(repeats: int) -> dict:
             "batch_1": _compare(sim, int_graph, obs[:1], repeats, 200)}
 
 
-def _large_graph(bias: float, width: int = 4096, layers: int = 4, seed: int = 0):
+def synthetic_mlp(bias: float, width: int = 4096, layers: int = 4, seed: int = 0):
+    """A float spiking MLP 20 - width x layers - 4 (seeded normal weights, one bias for all,
+    subtract reset, C = 10): the benchmark's large networks and the multi-tile comparisons."""
     rng = np.random.default_rng(seed)
     sizes = [20] + [width] * layers
     weights = [(rng.normal(0, 1.5 / np.sqrt(a), (b, a)), np.full(b, bias))
@@ -86,7 +88,7 @@ def large_network(repeats: int, batch: int = 4, bar=None) -> list[dict]:
     for bias in (-0.4, -0.05):  # about 7 % and 18 % of neuron-timesteps spike
         if bar is not None:
             bar.set_postfix_str(f"4 x 4096 LIF, bias {bias}")
-        graph = _large_graph(bias)
+        graph = synthetic_mlp(bias)
         obs = rng.normal(0, 1, (batch, 20))
         int_graph = place(quantize(graph, MULTI_CHIP, obs)[0], MULTI_CHIP)
         sim = Simulator(int_graph, MULTI_CHIP)

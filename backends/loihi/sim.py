@@ -28,6 +28,7 @@ import numpy as np
 
 from snncompile.backends.loihi import reach, sim_native
 from snncompile.backends.loihi.chip import Chip
+from snncompile.backends.loihi.detailed import DetailedTiming
 from snncompile.backends.result import Activity, Result, check_inputs, check_record
 from snncompile.errors import SnnCompileError
 from snncompile.integer import energy
@@ -119,11 +120,14 @@ class Simulator(Executor):
     counting from `readout_from`."""
 
     def __init__(self, graph: Graph, profile, timing: str = "aligned", window: str = "extend",
-                 readout: str = "host"):
+                 readout: str = "host", detailed_timing: bool = False):
         """`readout`: "host" reads the last layer's spike counters and computes the head
         there; "chip" keeps the head's outputs on chip as compartments (counted: the messages
         to them, their synaptic ops and updates) and the host reads those. The actions are the
-        same bits either way: both sum the head's weights over the spikes, wrapped alike."""
+        same bits either way: both sum the head's weights over the spikes, wrapped alike.
+        `detailed_timing`: also time every timestep message by message (SANA-FE's detailed
+        model, backends/loihi/detailed.py; the energy table "sanafe-detailed"), in the Python
+        model."""
         if timing not in TIMINGS or window not in WINDOWS or readout not in READOUTS:
             raise SnnCompileError(f"timing must be one of {TIMINGS}, window one of {WINDOWS} "
                                   f"and readout one of {READOUTS}, got {timing!r}, {window!r}, "
@@ -167,7 +171,9 @@ class Simulator(Executor):
         for layer, routes in self.chip.routes.items():
             for r in routes:
                 self.routes_by.setdefault((r.source, layer), []).append(r)
-        self.kernel, self.kernel_reason = _choose_kernel(self)
+        self.detailed = detailed_timing
+        self.kernel, self.kernel_reason = (None, "the detailed timing runs in the Python model") \
+            if detailed_timing else _choose_kernel(self)
 
     def run(self, obs: np.ndarray, record=("spikes",), engine: str = "auto") -> Result:
         """Outputs, trace, per-node activity and per-core hardware counters for a batch.
@@ -331,6 +337,8 @@ def _neurons(sim: Simulator, name: str, op, xs, step) -> np.ndarray:
         spikes, active = sim.sent(s_new[:, sl]).sum(axis=1), busy.sum(axis=1)
         step.count(core.index, neuron_updates_active=active,
                    neuron_updates_idle=(core.hi - core.lo) - active, spikes=spikes)
+        if step.detailed:
+            step.detailed.record(core, busy, s_new[:, sl] != 0)
         for route in step.routes_of(name, core.index):
             step.count(core.index, messages=spikes * len(route.destinations),
                        messages_in_tile=spikes * route.in_tile, hops_ew=spikes * route.hops_ew,
@@ -478,6 +486,7 @@ class _Step(Run):
         self.critical_ns = dict.fromkeys(energy.TABLES, 0.0)
         self.trace = {n: ([], []) for n in sim.plan.cycle if g.op(n).traits.neurons}
         self.batch, self.host = batch, 0
+        self.detailed = DetailedTiming(sim) if sim.detailed else None
 
     def routes_of(self, layer: str, core: int) -> list:
         return self.sim.routes_by.get((core, layer), [])
@@ -496,7 +505,8 @@ class _Step(Run):
             counts = counts * rows[:, None, None, None]
         self.totals += counts.reshape(-1, *counts.shape[-2:]).sum(axis=0)
         for name, table in energy.TABLES.items():
-            self.critical_ns[name] += float(energy.timestep_critical_ns(table, counts).sum())
+            if name != energy.DETAILED:  # timed message by message as the timesteps run
+                self.critical_ns[name] += float(energy.timestep_critical_ns(table, counts).sum())
 
     @property
     def per_core(self) -> list[dict]:
@@ -527,6 +537,8 @@ class _Step(Run):
     def end_timestep(self) -> None:
         """The timestep's barrier, its counters kept, the trace of its spikes and membranes."""
         self.now[:, :, CHIP_COUNTERS.index("barrier_syncs")] += 1
+        if self.detailed:
+            self.critical_ns[energy.DETAILED] += float(self.detailed.end_timestep().sum())
         self.timestep_counts.append(self.now.copy())
         self.now[:] = 0
         for n, (spikes, membranes) in self.trace.items():
@@ -549,5 +561,6 @@ class _Step(Run):
         out.hardware = {"per_core": per_core, "total": total, "batch": self.batch,
                         "timesteps": self.timesteps, "timing": self.sim.timing,
                         "window": self.sim.window, "readout": self.sim.readout,
+                        "detailed_timing": self.sim.detailed,
                         "critical_ns": dict(self.critical_ns)}
         return out

@@ -108,6 +108,13 @@ SANAFE = EnergyTable("sanafe", "SANA-FE, Boyle et al. 2025, IEEE TCAD, arch/loih
 }, sync_ns=((1, 600.0), (2, 1000.0), (4, 1400.0), (29, 1800.0)), sync_rule="step",
     describes=("loihi1",))
 
+# the sanafe table's events, each timestep timed message by message as SANA-FE's detailed model
+# does (integer/noc_timing.py): the network's queueing and congestion, not only the slowest core
+DETAILED = "sanafe-detailed"
+SANAFE_DETAILED = EnergyTable(DETAILED, SANAFE.source + "; timing: SANA-FE's detailed model "
+                              "(src/schedule.cpp), integer/noc_timing.py", SANAFE.costs,
+                              SANAFE.sync_ns, SANAFE.sync_rule, describes=("loihi1",))
+
 LOIHI2_ESTIMATE = EnergyTable("loihi2-estimate", "estimate: the Loihi 1 figures of Davies et "
                               "al. 2018 Table 2; Intel publishes no Loihi 2 per-op table",
                               DAVIES2018.costs, DAVIES2018.sync_ns, DAVIES2018.sync_rule,
@@ -121,7 +128,8 @@ SPINNAKER2_KERAS_SPIKING = EnergyTable(
         "neuron_updates_active": EventCost(2190.0, 0.0),
         "neuron_updates_idle": EventCost(2190.0, 0.0),
     }, sync_ns=((1, 1e6),), sync_rule="step", estimate=True, describes=("spinnaker2",))
-TABLES = {t.name: t for t in (DAVIES2018, SANAFE, LOIHI2_ESTIMATE, SPINNAKER2_KERAS_SPIKING)}
+TABLES = {t.name: t for t in (DAVIES2018, SANAFE, SANAFE_DETAILED, LOIHI2_ESTIMATE,
+                              SPINNAKER2_KERAS_SPIKING)}
 # which tables price which chip, its own first: TargetProfile.energy_tables (targets.py); every
 # table prices the events of any Loihi-family chip, and one that describes another chip (or is
 # an estimate) is labelled so in each report (EnergyTable.estimate_for)
