@@ -231,7 +231,10 @@ def chip_cost(graph, obs: np.ndarray, table: str | None = None, timing: str = "a
         raise SnnCompileError(f"obs: chip_cost takes observations (B, in), got shape "
                               f"{np.shape(obs)}; for streams run backends.run('loihi', graph, "
                               "streams) and price it with api.result_cost")
-    controller = LoihiController(graph, timing, window, readout=readout)
+    from snncompile.integer.energy import DETAILED
+
+    controller = LoihiController(graph, timing, window, readout=readout,
+                                 detailed_timing=table == DETAILED)
     controller(np.asarray(obs, dtype=np.float64))
     return controller.report(table)
 

@@ -54,3 +54,24 @@ def test_a_route_runs_x_first_through_the_links_sanafe_counts():
     m = Message(0, (0, 0, 1), 1, (2, 1), 0.0)
     assert route_links(m) == [(0, 0, 5), (1, 0, EAST), (2, 0, EAST), (2, 1, NORTH)]
     assert route_links(Message(0, (3, 3, 2), 1, (3, 3), 0.0)) == [(3, 3, 6)]
+
+
+def test_chip_cost_prices_a_graph_by_the_detailed_timing_when_asked():
+    """api.chip_cost with table "sanafe-detailed": the same events (so the same energy) as
+    the sanafe table, each timestep timed message by message (never below the slowest stage,
+    which every message waits for in this model)."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from snncompile.api import chip_cost
+    from snncompile.ir import serialize
+
+    golden = Path(__file__).parent / "golden"
+    graph = serialize.load(golden / "snn_c10_loihi2.v1.snn")
+    with np.load(golden / "shipped_actions.npz") as data:
+        obs = data["snn_c10/obs"][:5]
+    simple = chip_cost(graph, obs, table="sanafe", timing="hardware")["energy"]
+    queued = chip_cost(graph, obs, table="sanafe-detailed", timing="hardware")["energy"]
+    assert queued["energy_per_inference_j"] == pytest.approx(simple["energy_per_inference_j"])
+    assert queued["latency_per_inference_s"] >= 0.99 * simple["latency_per_inference_s"]
