@@ -77,6 +77,25 @@ def test_a_pool_folds_into_the_taps_after_it_as_torch_composes_them():
     assert source == "x" and np.array_equal(composed, _torch_reach(op, pool, cores))
 
 
+def test_the_weighted_synapses_of_a_pooled_convolution_equal_torch():
+    """What the SANA-FE bridge builds synapse by synapse: the pool composed into the kernel's
+    weights, from the neurons before the pool (x @ M equals torch's pool then convolution)."""
+    rng = np.random.default_rng(0)
+    weight = rng.integers(-5, 6, (2, 3, 3, 3)).astype(np.int8)
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(192))
+    graph.add("pool", ops.IntSumPool2d((3, 8, 8), (2, 2), (2, 2)), "x")
+    graph.add("conv", ops.IntConv2d((3, 4, 4), weight, np.zeros(2, np.int64), 0, 24,
+                                    padding=(1, 1)), "pool")
+    source, src, dst, w = reach.weighted_pairs(graph, "conv")
+    matrix = np.zeros((192, graph.op("conv").size))
+    np.add.at(matrix, (src, dst), w)
+    x = rng.integers(0, 2, (5, 192))
+    pooled = F.avg_pool2d(torch.tensor(x, dtype=torch.float64).reshape(5, 3, 8, 8), 2, 2) * 4
+    expected = F.conv2d(pooled, torch.tensor(weight, dtype=torch.float64), None, 1, 1)
+    assert source == "x" and np.array_equal(x @ matrix, expected.reshape(5, -1).numpy())
+
+
 class _Slice:
     def __init__(self, lo, hi):
         self.lo, self.hi = lo, hi

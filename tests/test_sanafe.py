@@ -173,3 +173,64 @@ def test_outputs_kept_on_chip_agree_with_sanafe():
     assert ours["latency_per_inference_s"] == pytest.approx(np.mean(theirs["sim_time_s"]),
                                                             rel=0.05)
     assert figures["host"]["energy_per_inference_j"] < 0.95 * ours["energy_per_inference_j"]
+
+
+@pytest.fixture(scope="module")
+def cnn_in_both():
+    """The NIR paper's N-MNIST network in Norse's one-bit reading (IF neurons, reset to zero)
+    compiled for loihi1 (1,024 neurons a core: 11 cores, 3 more of input-event generators),
+    built into SANA-FE with its synapses one by one and input neurons on the same cores; 2
+    seeded 12-step 5 %-dense event streams, each starting empty."""
+    from snncompile.api import compile_graph
+    from snncompile.backends.loihi.sanafe_bridge import SanafeChip
+    from snncompile.ir.nir_io import import_nir
+
+    rng = np.random.default_rng(5)
+    calibration = (rng.random((4, 30, 2312)) < 0.05).astype(float)
+    with pytest.warns(Warning):
+        graph = import_nir(Path(__file__).parent / "nir_paper" / "cnn_sinabs.nir",
+                           convention="norse")
+    graph, _ = compile_graph(graph, "loihi1", calibration)
+    streams = (rng.random((2, 12, 2312)) < 0.05).astype(float)
+    streams[:, 0] = 0
+    chip = SanafeChip(graph)
+    return graph, streams, chip.run_events(streams), chip.run_events(streams, "detailed")
+
+
+def test_the_cnn_on_the_chip_model_agrees_with_sanafe(cnn_in_both):
+    """Every layer's spikes, the messages and hops equal SANA-FE's (integer weights x 2^6, no
+    leak: its float soma is exact here), the chip energy within 0.5 % (measured +0.008 % on 3
+    x 30 steps), latency within 5 % in both timing models (measured -1.5 % on 3 x 30 steps:
+    SANA-FE's generators fire each frame a timestep ahead, so a frame's messages fall in the
+    timestep before; AMD EPYC, 2 cores)."""
+    from snncompile.api import result_cost
+
+    graph, streams, simple, detailed = cnn_in_both
+    sim = Simulator(graph, "loihi1", timing="hardware", detailed_timing=True,
+                    event_inputs="chip")
+    ours = sim.run(streams, ("spikes",))
+    assert len(sim.chip.cores) == 14 and sim.chip.tiles == 4
+    for layer in graph.neuron_nodes():
+        assert ours.spikes[layer].sum() == sum(c[layer] for c in simple["spikes"]), layer
+    for key in ("messages", "hops_ew"):
+        assert ours.hardware["total"][key] == sum(m[key] for m in simple["messages"]), key
+    steps = streams.shape[1]
+    for table, theirs in (("sanafe", simple), ("sanafe-detailed", detailed)):
+        cost = result_cost(graph, ours, table)["energy"]
+        assert cost["energy_per_inference_j"] * steps == pytest.approx(
+            np.mean(theirs["energy_j"]), rel=0.005)
+        assert cost["latency_per_inference_s"] * steps == pytest.approx(
+            np.mean(theirs["sim_time_s"]), rel=0.05), table
+
+
+def test_the_bridge_refuses_event_streams_it_cannot_feed(cnn_in_both):
+    from snncompile.backends.loihi.sanafe_bridge import SanafeChip
+    from snncompile.errors import SnnCompileError
+
+    graph, streams, _, _ = cnn_in_both
+    chip = SanafeChip.__new__(SanafeChip)
+    chip.events = ["0_events"]
+    with pytest.raises(SnnCompileError, match="starting with an empty frame"):
+        chip.run_events(np.ones((1, 3, 2312)))
+    with pytest.raises(SnnCompileError, match="one-bit events"):
+        chip.run_events(streams * 2)

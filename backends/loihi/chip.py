@@ -14,7 +14,9 @@ messages to it, on the last layer's tile when that tile has a free core, else on
 free spot of the mesh.
 
 A convolution's input neuron reaches only some cores of the next layer, and a pool folds into
-the synapses after it: their fan-out is per neuron (backends.loihi.reach, `reaches`).
+the synapses after it: their fan-out is per neuron (backends.loihi.reach, `reaches`). Input
+events reach the cores of the first convolution from the host, or, with `inputs_on_chip`, from
+cores of spike generators of their own.
 """
 
 from __future__ import annotations
@@ -58,7 +60,8 @@ class Route:
 class Chip:
     """Cores of a placed graph and the routing tables between them."""
 
-    def __init__(self, graph: Graph, profile: TargetProfile, outputs_on_chip: bool = False):
+    def __init__(self, graph: Graph, profile: TargetProfile, outputs_on_chip: bool = False,
+                 inputs_on_chip: bool = False):
         placement = graph.attrs.get("placement") or {}
         if placement.get("target") != profile.name:
             graph = place(graph, profile)
@@ -75,6 +78,9 @@ class Chip:
         if outputs_on_chip:
             for head, layer in readout_heads(graph).items():
                 self._add_output_core(head, layer, graph.op(head).size)
+        if inputs_on_chip:
+            for source in event_sources(graph):
+                self._add_input_cores(source, graph.op(source).size)
         self.tiles = len({c.tile for c in self.cores})
         self.reaches = reach.build(graph, self)  # convolutions and pooled synapses, by source
 
@@ -85,6 +91,18 @@ class Chip:
         self.output_cores[head] = (core, layer)
         self.routes.setdefault(layer, []).extend(
             self._route(src, head, [core]) for src in self.layer_cores[layer])
+
+    def _add_input_cores(self, source: str, size: int) -> None:
+        """Spike generators for the input events (`source`), neurons_per_core a core, on the
+        first free spots after the cores placed (as SANA-FE's Loihi preset has input neurons
+        on cores): their messages and hops are counted as a layer's, their updates cost
+        nothing."""
+        width = self.profile.neurons_per_core
+        for lo in range(0, size, width):
+            tile, x, y = self._free_spot(self.cores[-1])
+            core = Core(len(self.cores), source, lo, min(lo + width, size), tile, x, y)
+            self.cores.append(core)
+            self.layer_cores.setdefault(source, []).append(core)
 
     def _free_spot(self, near: Core) -> tuple[int, int, int]:
         """(tile, x, y) for one more core: `near`'s tile if it has room, else the first mesh
@@ -138,6 +156,14 @@ class Chip:
                 "tiles_used": self.tiles,
                 "cores": [{"core": c.index, "node": c.node, "neurons": [c.lo, c.hi],
                            "tile": c.tile, "x": c.x, "y": c.y} for c in self.cores]}
+
+
+def event_sources(graph: Graph) -> list[str]:
+    """The host nodes whose values are input events into a convolution (the quantized
+    event counts before it): what enters the chip as spikes."""
+    return [graph.inputs(n)[0] for n in graph.nodes_where(lambda op: isinstance(op, ops.IntConv2d))
+            if not graph.op(graph.inputs(n)[0]).traits.neurons
+            and not isinstance(graph.op(graph.inputs(n)[0]), ops.IntSumPool2d)]
 
 
 def readout_heads(graph: Graph) -> dict[str, str]:

@@ -33,9 +33,10 @@ class DetailedTiming:
             slots[(core.x, core.y)] += 1
         self.events: list = []
 
-    def record(self, core, busy: np.ndarray, fired: np.ndarray) -> None:
-        """One core's neurons this timestep: (B, n) updated and fired flags."""
-        self.events.append((core, busy, fired))
+    def record(self, core, busy: np.ndarray, fired: np.ndarray, costless: bool = False) -> None:
+        """One core's neurons this timestep: (B, n) updated and fired flags; `costless`:
+        spike generators (input events), whose neurons take no time, their messages do."""
+        self.events.append((core, busy, fired, costless))
 
     def end_timestep(self) -> np.ndarray:
         """Each drone's detailed latency (ns, sync excluded) of the timestep just run."""
@@ -46,9 +47,9 @@ class DetailedTiming:
 
     def _queues(self, events: list, b: int) -> list[list[Message]]:
         queues = [[] for _ in self.chip.cores]
-        for core, busy, fired in events:
+        for core, busy, fired, costless in events:
             costs = np.where(busy[b], COST["neuron_updates_active"], COST["neuron_updates_idle"])
-            costs = costs + fired[b] * COST["spikes"]
+            costs = np.zeros(len(costs)) if costless else costs + fired[b] * COST["spikes"]
             since, start = 0.0, 0
             for i in np.flatnonzero(fired[b]):
                 since += float(costs[start:i + 1].sum())

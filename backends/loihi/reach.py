@@ -50,9 +50,10 @@ class Reach:
         return (self.synapses > 0).astype(np.int64)
 
 
-def tap_pairs(op) -> tuple[np.ndarray, np.ndarray]:
+def tap_pairs(op, with_weights: bool = False) -> tuple:
     """(input index, output index) of every tap of a convolution or pool window inside the
-    input (padding's taps meet no neuron), on flat channel-major vectors."""
+    input (padding's taps meet no neuron), on flat channel-major vectors; `with_weights`: and
+    each tap's kernel weight (a convolution's)."""
     size = int(np.prod(op.in_shape))
     index = np.arange(1, size + 1, dtype=np.int64)[None]  # 0 marks padding
     kernel = op.weight.shape[2:] if hasattr(op, "weight") else op.kernel_size
@@ -64,14 +65,46 @@ def tap_pairs(op) -> tuple[np.ndarray, np.ndarray]:
         groups, per_in = op.groups, op.in_shape[0] // op.groups
         per_out = out_c // groups
         pairs = [(taps[(o // per_out) * per_in:(o // per_out + 1) * per_in],
-                  o * rows * cols + positions[None, :, :, None, None]) for o in range(out_c)]
+                  o * rows * cols + positions[None, :, :, None, None],
+                  op.weight[o][:, None, None].astype(np.int64)) for o in range(out_c)]
     else:  # a pool: each channel its own window
-        pairs = [(taps[c:c + 1], c * rows * cols + positions[None, :, :, None, None])
-                 for c in range(out_c)]
-    src = np.concatenate([np.broadcast_to(t, t.shape).ravel() for t, _ in pairs])
-    dst = np.concatenate([np.broadcast_to(d, t.shape).ravel() for t, d in pairs])
+        pairs = [(taps[c:c + 1], c * rows * cols + positions[None, :, :, None, None],
+                  np.ones(1, np.int64)) for c in range(out_c)]
+    src = np.concatenate([t.ravel() for t, _, _ in pairs])
+    dst = np.concatenate([np.broadcast_to(d, t.shape).ravel() for t, d, _ in pairs])
     inside = src > 0
-    return src[inside] - 1, dst[inside]
+    if not with_weights:
+        return src[inside] - 1, dst[inside]
+    weight = np.concatenate([np.broadcast_to(w, t.shape).ravel() for t, _, w in pairs])
+    return src[inside] - 1, dst[inside], weight[inside]
+
+
+def weighted_pairs(graph, node: str) -> tuple:
+    """(source, source index, target index, weight) of every synapse of `node` (an IntConv2d,
+    or an IntDense after pools) from the neurons before any pools: a pool's window sum
+    composed into the weights after it (summed where windows overlap)."""
+    op = graph.op(node)
+    if isinstance(op, ops.IntConv2d):
+        src, dst, weight = tap_pairs(op, with_weights=True)
+    else:
+        dst, src = np.indices(op.weight.shape).reshape(2, -1)
+        weight = op.weight.astype(np.int64).ravel()
+    source = graph.inputs(node)[0]
+    while isinstance(graph.op(source), ops.IntSumPool2d):
+        before, pooled = tap_pairs(graph.op(source))
+        order = np.argsort(pooled, kind="stable")  # each pooled value's window, grouped
+        starts = np.searchsorted(pooled[order], src)
+        ends = np.searchsorted(pooled[order], src, side="right")
+        counts = ends - starts
+        picks = np.concatenate([order[a:b] for a, b in zip(starts, ends)]) if len(src) else \
+            np.zeros(0, np.int64)
+        src, dst, weight = before[picks], np.repeat(dst, counts), np.repeat(weight, counts)
+        source = graph.inputs(source)[0]
+    key = src * (int(dst.max(initial=0)) + 1) + dst  # one synapse per pair, weights summed
+    unique, where = np.unique(key, return_inverse=True)
+    summed = np.bincount(where, weights=weight).astype(np.int64)
+    width = int(dst.max(initial=0)) + 1
+    return source, unique // width, unique % width, summed
 
 
 def _synapses_per_core(graph, node: str, target_cores: list) -> np.ndarray:

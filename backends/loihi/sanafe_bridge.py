@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from snncompile.backends.loihi.chip import Chip
+from snncompile.backends.loihi import reach
+from snncompile.backends.loihi.chip import Chip, event_sources
 from snncompile.errors import SnnCompileError
 from snncompile.integer.targets import get_profile
 from snncompile.ir import fixedpoint as fx
@@ -35,6 +36,10 @@ def _sanafe():
         raise SnnCompileError("the SANA-FE cross-check needs the package sanafe "
                               "(pip install sanafe)") from None
     return sanafe
+
+
+def _events_of(graph) -> list[str]:
+    return event_sources(graph)
 
 
 def _chip_layers(graph) -> list[str]:
@@ -57,7 +62,11 @@ class SanafeChip:
     def __init__(self, graph, profile=None, outputs_on_chip: bool = False):
         """`profile`: the chip the placement was made for (default: the graph's target);
         `outputs_on_chip`: the readout heads as non-spiking, non-leaking compartments on the
-        output cores our chip model gives them (Chip(..., outputs_on_chip=True))."""
+        output cores our chip model gives them (Chip(..., outputs_on_chip=True)). A graph
+        whose input events feed a convolution gets SANA-FE input neurons for them, on the
+        generator cores our chip model gives them (Chip(..., inputs_on_chip=True)), each on
+        its own input soma (the preset's loihi_inputs[k]: an input unit holds one spike
+        train)."""
         profile = profile or get_profile(graph.attrs.get("target", "loihi2"))
         if profile.family != "loihi":
             raise SnnCompileError(f"the SANA-FE bridge builds SANA-FE's Loihi preset; "
@@ -65,7 +74,8 @@ class SanafeChip:
         sanafe = _sanafe()
         self.graph, self.layers = graph, _chip_layers(graph)
         self.first = self.layers[0]
-        self.ours = Chip(graph, profile, outputs_on_chip)
+        self.events = _events_of(graph)
+        self.ours = Chip(graph, profile, outputs_on_chip, inputs_on_chip=bool(self.events))
         self.arch = sanafe.load_loihi()
         self.chip = sanafe.SpikingChip(self.arch)
         self.chip.load(self._network(sanafe))
@@ -80,8 +90,14 @@ class SanafeChip:
                 log_spikes=True)
             for i, neuron in enumerate(groups[name]):
                 neuron.set_attributes(model_attributes={"threshold": float(op.threshold[i])})
-        for syn in g.nodes_where(lambda op: isinstance(op, ops.IntDense)):
-            source, targets = g.source(syn), [n for n in g.consumers(syn) if n in groups]
+        for name in self.events:
+            groups[name] = net.create_neuron_group(name, g.op(name).size, log_spikes=False)
+        for syn in g.nodes_where(lambda op: isinstance(op, (ops.IntDense, ops.IntConv2d))):
+            targets = [n for n in g.consumers(syn) if n in groups]
+            if targets and reach.needs_reach(g, syn):
+                self._connect_sparse(groups, syn, targets[0])
+                continue
+            source = g.source(syn)
             if source not in groups or not targets:
                 continue  # the readout head runs on the host
             op = g.op(syn)
@@ -97,6 +113,19 @@ class SanafeChip:
         self._map(groups)
         return net
 
+    def _connect_sparse(self, groups, syn: str, target: str) -> None:
+        """A convolution (or synapses after pools) as its synapses one by one, weights times
+        2^shift, the bias per output channel (or neuron) on the target's neurons."""
+        op = self.graph.op(syn)
+        source, src, dst, weight = reach.weighted_pairs(self.graph, syn)
+        scaled = weight.astype(np.float64) * 2.0 ** op.shift
+        groups[source].connect_neurons_sparse(groups[target], {"weight": scaled.tolist()},
+                                              list(zip(src.tolist(), dst.tolist())))
+        bias = op.bias.astype(np.float64)
+        per_neuron = np.repeat(bias, op.size // len(bias))
+        for i, neuron in enumerate(groups[target]):
+            neuron.set_attributes(model_attributes={"bias": float(per_neuron[i])})
+
     def _add_outputs(self, net, groups, head: str, layer: str) -> None:
         """The head's outputs: compartments that never spike nor leak, fed by `layer`."""
         op = self.graph.op(head)
@@ -108,7 +137,9 @@ class SanafeChip:
 
     def _map(self, groups) -> None:
         for ours, core in zip(self.ours.cores, self._cores()):
-            for neuron in list(groups[ours.node])[ours.lo:ours.hi]:
+            for k, neuron in enumerate(list(groups[ours.node])[ours.lo:ours.hi]):
+                if ours.node in self.events:
+                    neuron.set_attributes(soma_hw_name=f"loihi_inputs[{k}]")
                 neuron.map_to_core(core)
 
     def _cores(self) -> list:
@@ -132,25 +163,52 @@ class SanafeChip:
         """For each row of layer 1's injected currents: spikes per layer, messages and their
         east-west / north-south hops, SANA-FE's energy (J, by component) and simulated time (s)
         in its `timing_model` ("simple" or "detailed"). Returns lists, one entry per row."""
-        timesteps = timesteps or self.graph.cycles
-        out = {key: [] for key in ("spikes", "messages", "energy_j", "energy_by_part_j",
-                                   "sim_time_s")}
+        out = _results()
         for row in np.asarray(injected):
             for i, neuron in enumerate(self.mapped[self.first]):
                 neuron.set_attributes(model_attributes={"bias": float(row[i])})
-            self.chip.reset()
-            result = self.chip.sim(timesteps, timing_model=timing_model, spike_trace=True,
-                                   message_trace=True)
-            counts = dict.fromkeys(self.layers, 0)
-            for step in result["spike_trace"]:
-                for neuron in step:
-                    counts[neuron.group_name] += 1
-            out["spikes"].append(counts)
-            out["messages"].append(_message_counts(result["message_trace"]))
-            out["energy_j"].append(result["energy"]["total"])
-            out["energy_by_part_j"].append(dict(result["energy"]))
-            out["sim_time_s"].append(result["sim_time"])
+            self._simulate(timesteps or self.graph.cycles, timing_model, out)
         return out
+
+    def run_events(self, streams: np.ndarray, timing_model: str = "simple") -> dict:
+        """For each stream (T, inputs) of one-bit input events (a convolution's input):
+        `run`'s figures over its T timesteps. A generator's spike reaches layer 1 a timestep
+        later in SANA-FE, so generator k fires event k + 1 at timestep k: layer 1 gets frame t
+        at timestep t as in our model, frame 0 being none (a stream must start empty)."""
+        streams = np.asarray(streams)
+        if not self.events:
+            raise SnnCompileError("run_events takes graphs whose input events feed a convolution")
+        if streams.ndim != 3 or np.any(streams[:, 0] != 0) or \
+                not np.isin(streams, (0, 1)).all():
+            raise SnnCompileError("streams must be (B, T, inputs) one-bit events, each "
+                                  "starting with an empty frame")
+        out = _results()
+        for stream in streams:
+            ahead = np.concatenate([stream[1:], np.zeros_like(stream[:1])]) != 0
+            for i, neuron in enumerate(self.mapped[self.events[0]]):
+                neuron.set_attributes(model_attributes={"spikes": ahead[:, i].tolist()})
+            self._simulate(len(stream), timing_model, out)
+        return out
+
+    def _simulate(self, timesteps: int, timing_model: str, out: dict) -> None:
+        self.chip.reset()
+        result = self.chip.sim(timesteps, timing_model=timing_model, spike_trace=True,
+                               message_trace=True)
+        counts = dict.fromkeys(self.layers, 0)
+        for step in result["spike_trace"]:
+            for neuron in step:
+                if neuron.group_name in counts:
+                    counts[neuron.group_name] += 1
+        out["spikes"].append(counts)
+        out["messages"].append(_message_counts(result["message_trace"]))
+        out["energy_j"].append(result["energy"]["total"])
+        out["energy_by_part_j"].append(dict(result["energy"]))
+        out["sim_time_s"].append(result["sim_time"])
+
+
+def _results() -> dict:
+    return {key: [] for key in ("spikes", "messages", "energy_j", "energy_by_part_j",
+                                "sim_time_s")}
 
 
 def _message_counts(trace) -> dict:

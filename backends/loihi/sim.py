@@ -120,14 +120,17 @@ class Simulator(Executor):
     counting from `readout_from`."""
 
     def __init__(self, graph: Graph, profile, timing: str = "aligned", window: str = "extend",
-                 readout: str = "host", detailed_timing: bool = False):
+                 readout: str = "host", detailed_timing: bool = False,
+                 event_inputs: str = "host"):
         """`readout`: "host" reads the last layer's spike counters and computes the head
         there; "chip" keeps the head's outputs on chip as compartments (counted: the messages
         to them, their synaptic ops and updates) and the host reads those. The actions are the
         same bits either way: both sum the head's weights over the spikes, wrapped alike.
         `detailed_timing`: also time every timestep message by message (SANA-FE's detailed
         model, backends/loihi/detailed.py; the energy table "sanafe-detailed"), in the Python
-        model."""
+        model. `event_inputs`: a convolution's input events come from the "host" straight to
+        the cores they reach, or from spike generators on cores of their own ("chip", as
+        SANA-FE's Loihi preset has them)."""
         if timing not in TIMINGS or window not in WINDOWS or readout not in READOUTS:
             raise SnnCompileError(f"timing must be one of {TIMINGS}, window one of {WINDOWS} "
                                   f"and readout one of {READOUTS}, got {timing!r}, {window!r}, "
@@ -141,7 +144,10 @@ class Simulator(Executor):
         if own is not None and own != profile.name:
             raise SnnCompileError(f"graph compiled for {own}, simulated as {profile.name}: "
                                   f"compile it for {profile.name}")
-        self.chip = Chip(graph, profile, outputs_on_chip=readout == "chip")
+        if event_inputs not in ("host", "chip"):
+            raise SnnCompileError(f"event_inputs must be host or chip, got {event_inputs!r}")
+        self.chip = Chip(graph, profile, outputs_on_chip=readout == "chip",
+                         inputs_on_chip=event_inputs == "chip")
         self.readout = readout
         self.cycles = graph.cycles
         self.graph = _with_hardware_delays(graph) if timing == "hardware" else graph
@@ -357,8 +363,8 @@ def _neurons(sim: Simulator, name: str, op, xs, step) -> np.ndarray:
 def _book_reach(fan_out: reach.Reach, sent: np.ndarray, step) -> None:
     """The events of the messages `sent` (B, source neurons) along a convolution's (or a
     pooled) fan-out, in the timestep they are sent: messages and hops on the source cores,
-    received messages and one synaptic op per tap met on the destination cores. A host
-    source's events are host messages."""
+    received messages and one synaptic op per tap met on the destination cores. Input events
+    without cores of their own are host messages to each core they reach."""
     sent = sent.astype(np.int64)
     cores = list(fan_out.cores)
     step.now[:, cores, _SYNOPS] += sent @ fan_out.synapses
@@ -385,13 +391,22 @@ def _convolution(sim: Simulator, name: str, op: ops.IntConv2d, xs, step) -> np.n
 
 
 def _book_input_events(sim: Simulator, conv: str, step, events=None) -> None:
-    """The host's input events reaching a convolution (none if it is fed by neurons: their
-    spikes were booked when sent)."""
+    """The input events reaching a convolution (none if it is fed by neurons: their spikes
+    were booked when sent): from the host, or from their generators' cores (one host message
+    per event to its generator)."""
     source = sim.graph.inputs(conv)[0]
+    if sim.graph.op(source).traits.neurons or isinstance(sim.graph.op(source), ops.IntSumPool2d):
+        return
+    sent = sim.sent(step.values[source] if events is None else events)
     for fan_out in sim.chip.reaches.get(source, ()):
-        if fan_out.node == conv and not fan_out.source_cores:
-            _book_reach(fan_out, sim.sent(step.values[source] if events is None else events),
-                        step)
+        if fan_out.node == conv:
+            _book_reach(fan_out, sent, step)
+    for core in sim.chip.layer_cores.get(source, ()):  # generators: messages, no updates
+        sl = slice(core.lo, core.hi)
+        step.host += int(sent[:, sl].sum())
+        if step.detailed:
+            step.detailed.record(core, np.zeros(sent[:, sl].shape, bool), sent[:, sl] != 0,
+                                 costless=True)
 
 
 def _window_sums(sim: Simulator, name: str, op: ops.IntSumPool2d, xs, step) -> np.ndarray:
