@@ -130,12 +130,12 @@ def extreme_observations(calibration: np.ndarray, seed: int) -> np.ndarray:
     return np.concatenate([calibration[:8], wide, special])
 
 
-def random_conv_case(seed: int):
+def random_conv_case(seed: int, multi_spike: bool = True):
     """(float graph, calibration) of a seeded random convolutional spiking network for
     cortex-m7 (issue 30): event counts in (1-3 channels, 3-12 rows and columns), 1-2 Conv2d
     (kernels 1-5, stride 1-2, padding 0-2, dilation 1-2, groups 1 or depthwise) each into
-    LIF or multi-spike neurons (reset by subtraction), a SumPool2d after some, then Flatten,
-    a Dense into 1-4 neurons and their rate readout, held over 1-6 cycles."""
+    LIF or (`multi_spike`) multi-spike neurons (reset by subtraction), a SumPool2d after some,
+    then Flatten, a Dense into 1-4 neurons and their rate readout, held over 1-6 cycles."""
     from snncompile.ir import ops
     from snncompile.ir.graph import Graph
     from snncompile.ir.neurons import MultiSpikeLIF
@@ -149,7 +149,7 @@ def random_conv_case(seed: int):
 
     def neurons(size: int, current: float):
         threshold = current * float(10.0 ** rng.uniform(-0.5, 0.5))
-        if rng.random() < 0.5:
+        if rng.random() < 0.5 and multi_spike:
             return MultiSpikeLIF(size, float(rng.uniform(0.6, 1.0)), threshold,
                                  -threshold if rng.random() < 0.5 else None)
         return ops.LIF(size, float(rng.uniform(0.6, 1.0)), threshold, "subtract")

@@ -259,3 +259,58 @@ def test_simulate_reports_the_cnns_cores_synops_energy_and_latency(cnn_on_a_chip
     assert report["inferences"] == 16 and hw["cores_used"] == sum(cores_per_layer(graph).values())
     assert hw["synops_per_inference"] > 0 and report["energy_per_inference_j"] > 0
     assert report["latency_per_inference_s"] > 0 and report["verify"]["verdict"] == "PASS"
+
+
+def _engines_agree(sim, inputs) -> None:
+    """The C kernel and the Python model: outputs, every layer's spikes, every core's
+    counters and each table's critical path."""
+    kernel = sim.run(inputs, ("spikes",), engine="kernel")
+    model = sim.run(inputs, ("spikes",), engine="model")
+    assert np.array_equal(kernel.outputs, model.outputs, equal_nan=True)
+    for name, spikes in model.spikes.items():
+        assert np.array_equal(kernel.spikes[name], spikes), name
+    assert kernel.hardware["per_core"] == model.hardware["per_core"]
+    assert kernel.hardware["total"] == model.hardware["total"]
+    assert kernel.hardware["critical_ns"] == pytest.approx(model.hardware["critical_ns"])
+
+
+@pytest.fixture(scope="module")
+def cnn_one_bit():
+    """The CNN in Norse's reading (one-bit IF neurons, reset to zero) for loihi1: the C
+    kernel's convolutions (sparse synapses, pools folded) run it."""
+    with pytest.warns(Warning):
+        graph = import_nir(CNN, convention="norse")
+    int_graph, _ = compile_graph(graph, "loihi1", _streams(4, 30))
+    return int_graph
+
+
+@pytest.mark.parametrize("timing", ["aligned", "hardware"])
+@pytest.mark.parametrize("event_inputs", ["host", "chip"])
+def test_the_chip_kernel_runs_the_cnn_as_the_python_model(cnn_one_bit, timing, event_inputs):
+    sim = Simulator(cnn_one_bit, "loihi1", timing=timing, event_inputs=event_inputs)
+    assert sim.kernel is not None, sim.kernel_reason
+    _engines_agree(sim, _streams(3, 8))
+    if timing == "aligned":
+        assert np.array_equal(sim.run(_streams(3, 8)).outputs,
+                              backends.run("numpy-int", cnn_one_bit, _streams(3, 8)).outputs)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_conv_graphs_on_the_chip_equal_numpy_int_with_both_engines(seed):
+    """tests/graphs.random_conv_case compiled for loihi2 (held event inputs over 1-6 cycles,
+    LIF or multi-spike layers (one-bit only at odd seeds), pools), on extreme events (up to
+    1e6, +-inf, NaN): the model equals numpy-int; where the kernel runs the graph (one-bit
+    layers), it equals the model in both timings."""
+    from tests.graphs import extreme_events, random_conv_case
+
+    graph, calibration = random_conv_case(seed, multi_spike=seed % 2 == 0)
+    int_graph, _ = compile_graph(graph, "loihi2", calibration)
+    events = extreme_events(calibration, seed)
+    sim = Simulator(int_graph, "loihi2")
+    assert np.array_equal(sim.run(events, engine="model").outputs,
+                          backends.run("numpy-int", int_graph, events).outputs)
+    if sim.kernel is None:
+        assert "graded spikes" in sim.kernel_reason
+        return
+    _engines_agree(sim, events)
+    _engines_agree(Simulator(int_graph, "loihi2", timing="hardware"), events)

@@ -23,6 +23,7 @@ event is counted from the delivered spikes.
 from __future__ import annotations
 
 import os
+from collections import defaultdict
 
 import numpy as np
 
@@ -246,15 +247,19 @@ class Simulator(Executor):
         steps = inputs.transpose(1, 0, 2) if stream else inputs[None]
         step = _Step(self, steps[0], stream)
         held = {n: [] for n in self.kernel.held_nodes}
+        events = {conv: [] for conv in self.event_inputs}  # each step's input events
         for x in steps:
             step.values[self.graph.input_node()] = x
             self.evaluate_all(self.plan.held, step)
             step.host_messages(self.plan.held)
             for n in held:
                 held[n].append(step.values[n])
+            for conv, per_step in events.items():
+                per_step.append(step.values[self.graph.inputs(conv)[0]])
         counts, traces = sim_native.run(
             self.kernel, self, [np.stack(v, axis=1) for v in held.values()], inputs.shape[0],
-            record, fold=step.fold_timesteps, stream=stream)
+            record, fold=step.fold_timesteps, stream=stream,
+            book=lambda counters, lo: self._book_events(step, events, counters, lo))
         outputs = [self._after_kernel(step, counts[:, k]) for k in range(len(steps))]
         step.per_core_activity(self.chip)
         result = step.result(())
@@ -265,6 +270,18 @@ class Simulator(Executor):
         if stream:
             result.hardware["steps"] = len(steps)
         return result
+
+    def _book_events(self, step, events: dict, counters: np.ndarray, lo: int) -> None:
+        """The kernel's counters (rows from `lo`, steps x timesteps, cores, counters) plus
+        the input events' (the Python model books them as they are sent): the same every
+        timestep of a step, a step's events re-sent each."""
+        rows, per_step = counters.shape[0], self.cycles if step.stream else self.timesteps
+        for conv, per_step_events in events.items():
+            for k, values in enumerate(per_step_events):
+                tally = _Tally(rows, len(self.chip.cores))
+                _book_input_events(self, conv, tally, values[lo:lo + rows])
+                counters[:, k * per_step:(k + 1) * per_step] += tally.now[:, None]
+                step.host += tally.host * per_step
 
     def _after_kernel(self, step, counts: np.ndarray) -> np.ndarray:
         """One step's outputs from its readout counts (B, ro_total): the step group on the
@@ -474,6 +491,16 @@ def _book_output_compartments(sim: Simulator, counts: np.ndarray) -> None:
             arrived = np.concatenate([np.zeros_like(arrived[:, :1]), arrived[:, :-1]], axis=1)
         counts[:, :, core.index, k["neuron_updates_active"]] += size * arrived
         counts[:, :, core.index, k["neuron_updates_idle"]] += size * ~arrived
+
+
+class _Tally:
+    """The counters _book_input_events writes, for one timestep of some drones, apart from a
+    run (the C kernel's path: added to its counters)."""
+
+    def __init__(self, rows: int, cores: int):
+        self.now = np.zeros((rows, cores, len(CHIP_COUNTERS)), np.int64)
+        self.activity = defaultdict(Activity)
+        self.host, self.detailed = 0, None
 
 
 class _Step(Run):

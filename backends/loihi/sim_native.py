@@ -2,8 +2,12 @@
 
 `pack(sim)` flattens a Simulator's layers, cores (with their per-spike route totals), synapses
 and program into int64 tables when the graph has the shape the kernel knows (every cycle-group
-node an IntDense fed by a neuron layer or a neuron layer fed by held currents and synapses;
-int8 weights); otherwise it returns the reason and the Python model runs. Neuron kinds with a
+node synapses fed by a neuron layer, or a neuron layer fed by held currents and synapses; a
+Dense of int8 rows, or, for a convolution or synapses after pools, sparse rows: per source
+neuron its (target, weight) pairs with the pools composed in, and its spike's per-neuron
+fan-out); otherwise it returns the reason and the Python model runs. Input events into a
+convolution stay held currents (computed on the host side, exactly); their messages are added
+to the kernel's counters (Simulator._book_events). Neuron kinds with a
 chip-kernel row (snncompile.ir.neurons: lif, cuba-lif) run the kernel's vectorized loops; every
 other kind runs its own integer C template, generated into chip_kinds.h (kinds_header) and
 compiled with the kernel, one step function per kind.
@@ -25,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from snncompile.backends.loihi import reach
 from snncompile.cbuild import build_library, cache_dir, compiler
 from snncompile.integer.energy import CHIP_COUNTERS
 from snncompile.ir import ops
@@ -153,10 +158,9 @@ def pack(sim) -> Packed | str:
     """Tables for the kernel, or why this graph needs the Python model."""
     g, plan = sim.graph, sim.plan
     layers = [n for n in plan.cycle if g.op(n).traits.neurons]
-    synapses = [n for n in plan.cycle if not g.op(n).traits.neurons and n in sim.on_chip]
-    reason = _unsupported(g, plan, layers, synapses) or next(
-        (f"{n}: input events through a convolution run in the Python model"
-         for n in sim.event_inputs), None)
+    synapses = [n for n in plan.cycle if n in sim.on_chip and not g.op(n).traits.neurons
+                and not isinstance(g.op(n), ops.IntSumPool2d)]  # pools: folded into synapses
+    reason = _unsupported(g, plan, layers, synapses)
     if reason:
         return reason
     held_nodes = sorted({e.source for n in layers for e in g.input_edges(n)
@@ -176,24 +180,30 @@ def pack(sim) -> Packed | str:
                    [1, synapses.index(e.source), e.delay] for e in edges]
     for core in sim.chip.cores:
         cores.append([core.lo, core.hi, *_route_totals(sim, core.node, core.index)])
-    weights, biases, syn_rows = [], [], []
+    weights, biases, syn_rows, sparse = [], [], [], _SparseTables()
     for name in synapses:
-        op, edge = g.op(name), g.input_edges(name)[0]
+        op = g.op(name)
+        source, delay = _spike_source(g, name)
         target = next(n for n in g.consumers(name) if g.op(n).traits.neurons)
-        syn_rows.append([layers.index(edge.source), edge.delay, layers.index(target),
+        folded = reach.needs_reach(g, name)
+        syn_rows.append([layers.index(source), delay, layers.index(target),
                          sum(w.size for w in weights), sum(b.size for b in biases), op.shift,
-                         op.current_bits])
-        weights.append(np.ascontiguousarray(op.weight.T.astype(np.int8)).reshape(-1))
-        biases.append(op.bias.astype(np.int64))
+                         op.current_bits, int(folded), len(sparse.ptr)])
+        if folded:
+            sparse.add(g, name)
+        else:
+            weights.append(np.ascontiguousarray(op.weight.T.astype(np.int8)).reshape(-1))
+        biases.append(np.repeat(op.bias.astype(np.int64), op.size // len(op.bias)))
     readouts, offset = [], 0
     for r in _read_layers(g, plan):
         readouts.append([layers.index(g.source(r)), offset])
         offset += g.op(r).size
     program = [[1, layers.index(n)] if n in layers else [0, synapses.index(n)]
-               for n in plan.cycle if n in sim.on_chip]
+               for n in plan.cycle if n in layers or n in synapses]
     ring = max([2] + [keep + 1 for keep in plan.keep.values()])  # the delay lines' length
     tables = {"layers": _i64(rows), "cores": _i64(cores), "inputs": _i64(inputs or [[0, 0, 0]]),
-              "syns": _i64(syn_rows or [[0] * 7]), "program": _i64(program),
+              "syns": _i64(syn_rows or [[0] * 9]), "program": _i64(program),
+              **sparse.tables(), **_fan_out_tables(sim, layers),
               "readouts": _i64(readouts or [[0, 0]]),
               "weights": np.concatenate(weights or [np.zeros(1, np.int8)]),
               "biases": np.concatenate(biases or [np.zeros(1, np.int64)]),
@@ -201,6 +211,61 @@ def pack(sim) -> Packed | str:
               "n_syn": len(synapses), "n_ro": len(readouts), "ro_total": offset}
     return Packed(layers, tables, held_nodes, [g.op(n).size for n in held_nodes],
                   list(plan.readouts), len(sim.chip.cores), len(program))
+
+
+def _spike_source(g, synapses: str) -> tuple[str, int]:
+    """The neuron layer whose spikes reach `synapses` through any pools, and the delays summed
+    along the way (a hardware delay sits on the layer's edge into the pool)."""
+    edge = g.input_edges(synapses)[0]
+    source, delay = edge.source, edge.delay
+    while isinstance(g.op(source), ops.IntSumPool2d):
+        edge = g.input_edges(source)[0]
+        source, delay = edge.source, delay + edge.delay
+    return source, delay
+
+
+class _SparseTables:
+    """The sparse synapses' entries: per source neuron, (target, weight) pairs (reach.
+    weighted_pairs: a convolution's taps, pools composed in), rows at sp_ptr."""
+
+    def __init__(self):
+        self.ptr, self.dst, self.weight, self.entries = [], [], [], 0
+
+    def add(self, g, name: str) -> None:
+        source, src, dst, weight = reach.weighted_pairs(g, name)
+        order = np.argsort(src, kind="stable")
+        starts = np.searchsorted(src[order], np.arange(g.op(source).size + 1))
+        self.ptr += (starts + self.entries).tolist()
+        self.dst.append(dst[order].astype(np.int32))
+        self.weight.append(weight[order].astype(np.int32))
+        self.entries += len(src)
+
+    def tables(self) -> dict:
+        return {"sp_ptr": _i64(self.ptr or [0]),
+                "sp_dst": np.concatenate(self.dst or [np.zeros(1, np.int32)]),
+                "sp_w": np.concatenate(self.weight or [np.zeros(1, np.int32)])}
+
+
+def _fan_out_tables(sim, layers: list) -> dict:
+    """Per neuron of every layer (at its offset), the extra events of its spike along the
+    chip's reaches (convolutions, pooled synapses): [core, messages, in_tile, hops_ew,
+    hops_ns], and (destination core, synaptic ops) entries from reach_ptr."""
+    fan, ptr, cores, synops = [], [0], [], []
+    for layer in layers:
+        fans = sim.chip.reaches.get(layer, ())
+        for core in sim.chip.layer_cores[layer]:
+            for i in range(core.lo, core.hi):
+                fan.append([core.index, *(sum(int(getattr(f, k)[i]) for f in fans)
+                                          for k in ("messages", "in_tile", "hops_ew",
+                                                    "hops_ns"))])
+                for f in fans:
+                    hit = np.flatnonzero(f.synapses[i])
+                    cores += [f.cores[j] for j in hit]
+                    synops += f.synapses[i, hit].tolist()
+                ptr.append(len(cores))
+    return {"fan": _i64(fan or [[0] * 5]), "reach_ptr": _i64(ptr),
+            "reach_core": np.asarray(cores or [0], np.int32),
+            "reach_syn": _i64(synops or [0])}
 
 
 def _read_layers(g, plan) -> list:
@@ -245,13 +310,15 @@ def _templated_reason(name: str, op) -> str | None:
 
 def _unsupported(g, plan, layers, synapses) -> str | None:
     for name in (n for n in plan.cycle if n not in layers and n not in synapses):
-        if g.op(name).traits.role != "output":
+        if g.op(name).traits.role != "output" and not isinstance(g.op(name), ops.IntSumPool2d):
             return f"{name}: a host op inside the timestep loop"
     for name in synapses:
-        op, edges = g.op(name), g.input_edges(name)
-        if type(op) is not ops.IntDense or not g.op(edges[0].source).traits.neurons:
-            return f"{name}: only IntDense synapses fed by a neuron layer run in the kernel"
-        if np.abs(op.weight.astype(np.int64)).max(initial=0) > 127:
+        op = g.op(name)
+        if type(op) not in (ops.IntDense, ops.IntConv2d) or \
+                not g.op(_spike_source(g, name)[0]).traits.neurons:
+            return f"{name}: only synapses fed by a neuron layer (through any pools) run in the " \
+                "kernel"
+        if not reach.needs_reach(g, name) and np.abs(op.weight.astype(np.int64)).max(initial=0) > 127:
             return f"{name}: weights wider than 8 bits"
         if sum(g.op(c).traits.neurons for c in g.consumers(name)) != 1 or \
                 len(g.consumers(name)) != 1:
@@ -275,8 +342,10 @@ def _call(lib, packed: Packed, sim, held: np.ndarray, counts: np.ndarray,
     held_off = _i64(np.cumsum([0] + packed.held_sizes)[:-1] if packed.held_sizes else [0])
     p = [np.ascontiguousarray(x) for x in (t["layers"], t["cores"], t["inputs"], t["syns"],
                                              t["program"], t["readouts"], t["weights"],
-                                             t["biases"], t["thresholds"], t["params"], held,
-                                             held_off)]
+                                             t["biases"], t["thresholds"], t["params"],
+                                             t["sp_ptr"], t["sp_dst"], t["sp_w"], t["fan"],
+                                             t["reach_ptr"], t["reach_core"], t["reach_syn"],
+                                             held, held_off)]
     ptr = [ctypes.c_void_p(x.ctypes.data) for x in p]
     batch, steps, timesteps = held.shape[0], held.shape[1], counters.shape[1] // held.shape[1]
     # a stream counts every timestep; no rate readout: the output layer's spikes of each
@@ -304,13 +373,14 @@ COUNTER_BYTES = 64 << 20  # per chunk of drones: the per-timestep counters stay 
 
 
 def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int, record: tuple = (),
-        fold=None, stream: bool = False) -> tuple[np.ndarray, dict]:
+        fold=None, stream: bool = False, book=None) -> tuple[np.ndarray, dict]:
     """(readout counts (B, steps, ro_total) int64, traces). held_values: per held node, its
     injected currents (B, steps, n), one control step per entry of axis 1, the state carried
     from step to step; each step runs sim.timesteps, or, for a `stream`, C timesteps, all of
     them counted. The counters of
     every drone, timestep and core (rows, steps x timesteps, n_cores, CHIP_COUNTERS) int64 go to
-    `fold` chunk by chunk (at most COUNTER_BYTES each). The traces, for what `record` names,
+    `fold` chunk by chunk (at most COUNTER_BYTES each), after `book(counters, first row)`
+    has added what the kernel does not count (the input events). The traces, for what `record` names,
     are {"spikes" | "membranes": {layer: (steps x timesteps, B, n)}} as the Python model
     records them."""
     timesteps = sim.cycles if stream else sim.timesteps
@@ -329,6 +399,8 @@ def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int, record: 
         counters = np.zeros((hi - lo, *shape), np.int64)
         _run_rows(packed, sim, held[lo:hi], counts[lo:hi], counters,
                   tuple(None if x is None else x[lo:hi] for x in (trace_s, trace_v)), stream)
+        if book is not None:
+            book(counters, lo)
         if fold is not None:
             fold(counters)
     return counts, _per_layer(sim, packed, trace_s, trace_v)

@@ -23,9 +23,16 @@ def windows(x: np.ndarray, in_shape: tuple, kernel: tuple, stride: tuple, paddin
     return views[:, :, ::stride[0], ::stride[1], ::dilation[0], ::dilation[1]]
 
 
+EXACT_IN_FLOAT64 = 2 ** 53  # integers below this are exact in float64, sums of them too
+
+
 def correlate(x: np.ndarray, op) -> np.ndarray:
     """The sum of ops.Conv2d's equation without its bias, (B, C_out, H_out, W_out), in x's
-    dtype (int64: exact, the integer IntConv2d's sum)."""
+    dtype (int64: exact, the integer IntConv2d's sum). Integer sums whose every partial sum
+    is bounded below 2^53 (max |x| x the largest kernel's sum of |w|) are computed in float64
+    (BLAS) and are exact all the same; larger ones in int64."""
+    if x.dtype == np.int64 and _bounded(x, op.weight):
+        return correlate(x.astype(np.float64), op).astype(np.int64)
     weight = op.weight.astype(x.dtype, copy=False)
     taps = windows(x, op.in_shape, op.weight.shape[2:], op.stride, op.padding, op.dilation)
     per_in, per_out = op.in_shape[0] // op.groups, op.weight.shape[0] // op.groups
@@ -33,6 +40,12 @@ def correlate(x: np.ndarray, op) -> np.ndarray:
                         weight[g * per_out:(g + 1) * per_out], optimize=True)
               for g in range(op.groups)]
     return np.concatenate(groups, axis=1)
+
+
+def _bounded(x: np.ndarray, weight: np.ndarray) -> bool:
+    largest = float(np.abs(x).max(initial=0))
+    per_output = np.abs(weight.astype(np.float64)).reshape(weight.shape[0], -1).sum(axis=1)
+    return largest * float(per_output.max(initial=0)) < EXACT_IN_FLOAT64
 
 
 def conv2d(x: np.ndarray, op) -> np.ndarray:

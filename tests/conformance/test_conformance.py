@@ -10,7 +10,7 @@ from snncompile.backends.loihi.sim import Simulator
 from snncompile.errors import SnnCompileError
 from snncompile.ir import ops
 from snncompile.ir.lint import verify
-from tests.conformance.cases import CASES, HARDWARE_CASES, INT_CASES, STREAM_CASES
+from tests.conformance.cases import CASES, CONV_CASES, HARDWARE_CASES, INT_CASES, STREAM_CASES
 from tests.conformance.exclusions import EXCLUDED
 
 PAIRS = [(b, c) for b in backends.BACKENDS for c in CASES if (b, c.kind) not in EXCLUDED]
@@ -53,6 +53,22 @@ def test_both_chip_engines_meet_every_integer_case(case, engine):
     graph = verify(case.build())
     sim = Simulator(graph, profile_of(graph))
     _check(sim.run(np.array([case.obs]), ("spikes", "membranes"), engine=engine), case)
+
+
+INT_CONV_CASES = [c for c in CONV_CASES if c.integer]
+
+
+@pytest.mark.parametrize("case", INT_CONV_CASES, ids=[c.name for c in INT_CONV_CASES])
+def test_both_chip_engines_meet_the_integer_conv_cases(case):
+    """Sparse synapses (a convolution's taps, a pool folded in) in the C kernel; graded
+    spikes run in the Python model only, and the kernel says so by node."""
+    graph = verify(case.build())
+    sim = Simulator(graph, profile_of(graph))
+    _check(sim.run(np.array([case.obs]), ("spikes", "membranes"), engine="model"), case)
+    if sim.kernel is None:
+        assert sim.kernel_reason == "ms: graded spikes (spike counts) run in the Python model"
+        return
+    _check(sim.run(np.array([case.obs]), ("spikes", "membranes"), engine="kernel"), case)
 
 
 @pytest.mark.parametrize("engine", ENGINES)

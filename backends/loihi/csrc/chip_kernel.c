@@ -4,7 +4,8 @@
  * integer semantics) function for function; the tests check outputs and every counter against
  * the Python model. Drone by drone, timestep by timestep, the program (the schedule's cycle
  * group) runs in order: a synapse step adds the weight row of every delivered spike (a list of
- * spiking source neurons, current or delayed) and wraps; a neuron step sums its inputs, updates
+ * spiking source neurons, current or delayed; a sparse synapse: the spike's own entries) and
+ * wraps; a neuron step sums its inputs, updates
  * decay / saturation / threshold / reset and writes its spike list. Counters are per core.
  *
  * Layout (all arrays flat, described by the Python side in sim_native.py):
@@ -15,7 +16,15 @@
  *   params  : per templated layer, its op's integer fields and reset code (chip_kinds.h)
  *   cores   : per core   [lo, hi, msgs, in_tile, hops_ew, hops_ns] (route totals per spike)
  *   inputs  : per layer input [kind (0 held, 1 synapse), index, delay (timesteps; synapses)]
- *   syns    : per synapse [src_layer, delay, dst_layer, w_off, b_off, shift, bits]
+ *   syns    : per synapse [src_layer, delay, dst_layer, w_off, b_off, shift, bits, sparse,
+ *                          ptr_off]: dense (sparse 0): int8 rows at w_off, one per source
+ *                          neuron; sparse (1: a convolution, or synapses after pools, folded
+ *                          into one weight per (source neuron, target) pair): source neuron i's
+ *                          entries sp_dst / sp_w [sp_ptr[ptr_off + i], sp_ptr[ptr_off + i + 1])
+ *   fan-out : per neuron (all layers at their offsets) of a layer feeding sparse synapses, its
+ *             spike's extra events: fan[5 i ..] = [core, messages, in_tile, hops_ew, hops_ns],
+ *             and its synaptic ops per destination core: reach_core / reach_syn entries
+ *             [reach_ptr[i], reach_ptr[i + 1]) (booked when the spike is sent)
  *   program : per step   [kind (0 synapse, 1 layer), index]
  *   readouts: per readout [layer, out_off]
  * Counters per drone, timestep and core (batch x timesteps x cores x K_FIELDS, written, not
@@ -36,7 +45,8 @@ enum { L_SIZE, L_KIND, L_RESET, L_DV, L_DU, L_VBITS, L_UBITS, L_THR, L_CORE0, L_
        L_NIN, L_PAR, L_FIELDS };
 enum { KIND_LIF, KIND_CUBA, KIND_TEMPLATED };
 enum { C_LO, C_HI, C_MSGS, C_TILE, C_EW, C_NS, C_FIELDS };
-enum { S_SRC, S_DELAY, S_DST, S_W, S_B, S_SHIFT, S_BITS, S_FIELDS };
+enum { S_SRC, S_DELAY, S_DST, S_W, S_B, S_SHIFT, S_BITS, S_SPARSE, S_PTR, S_FIELDS };
+enum { F_CORE, F_MSG, F_TILE, F_EW, F_NS, F_FIELDS };
 enum { K_SYN, K_ACT, K_IDLE, K_SPK, K_MSG, K_TILE, K_EW, K_NS, K_RCV, K_BAR, K_FIELDS };
 
 static inline int64_t wrap_bits(int64_t x, int bits) {  /* bits in [1, 63]; 64: identity */
@@ -73,6 +83,8 @@ typedef struct {
     const int64_t *layers, *cores, *inputs, *syns, *program, *readouts;
     const int8_t *weights;
     const int64_t *biases, *thresholds, *params;
+    const int64_t *sp_ptr; const int32_t *sp_dst, *sp_w;   /* sparse synapses */
+    const int64_t *fan, *reach_ptr; const int32_t *reach_core; const int64_t *reach_syn;
 } Net;
 
 typedef struct {            /* one drone's state */
@@ -83,6 +95,7 @@ typedef struct {            /* one drone's state */
     int64_t *syn_out;       /* ring x synapse outputs, each at its offset: a delayed input
                                reads an earlier timestep's */
     int32_t *acc;
+    int64_t *acc64;         /* a sparse synapse's sums (int64: exact however many taps) */
     int64_t *current;       /* the layer being updated: its summed input */
 } Drone;
 
@@ -97,9 +110,35 @@ static void count_synops(const Net *net, const int64_t *s, int64_t n_spk, int64_
     }
 }
 
+/* A sparse synapse: each delivered spike adds its entries (target, weight) into int64 sums;
+ * its events were booked when sent (book_fan_out). */
+static void sparse_step(const Net *net, const int64_t *s, int64_t t, const int64_t *layer_off,
+                        Drone *d, int64_t *out) {
+    const int64_t width = net->layers[s[S_DST] * L_FIELDS + L_SIZE];
+    const int64_t total = layer_off[net->n_layers];
+    memset(d->acc64, 0, sizeof(int64_t) * width);
+    if (t - s[S_DELAY] >= 0) {
+        const int slot = (int)((t - s[S_DELAY]) % net->ring);
+        const int32_t *spikes = d->list + (int64_t)slot * total + layer_off[s[S_SRC]];
+        const int32_t n_spk = d->count[slot * net->n_layers + s[S_SRC]];
+        const int64_t *ptr = net->sp_ptr + s[S_PTR];
+        for (int32_t q = 0; q < n_spk; q++)
+            for (int64_t e = ptr[spikes[q]]; e < ptr[spikes[q] + 1]; e++)
+                d->acc64[net->sp_dst[e]] += net->sp_w[e];
+    }
+    const int64_t *bias = net->biases + s[S_B];
+    for (int64_t i = 0; i < width; i++)
+        out[i] = wrap_bits(shift_by(d->acc64[i], (int)s[S_SHIFT]) + bias[i], (int)s[S_BITS]);
+}
+
 static void synapse_step(const Net *net, int k, int64_t t, const int64_t *layer_off,
                          const int64_t *syn_off, Drone *d, int64_t *counters) {
     const int64_t *s = net->syns + k * S_FIELDS;
+    if (s[S_SPARSE]) {
+        sparse_step(net, s, t, layer_off,
+                    d, d->syn_out + (int64_t)(t % net->ring) * syn_off[net->n_syn] + syn_off[k]);
+        return;
+    }
     const int64_t *dst = net->layers + s[S_DST] * L_FIELDS;
     const int64_t width = dst[L_SIZE], total = layer_off[net->n_layers];
     int64_t *out = d->syn_out + (int64_t)(t % net->ring) * syn_off[net->n_syn] + syn_off[k];
@@ -208,6 +247,26 @@ static int64_t core_update(const int64_t *L, const int64_t *core, const int64_t 
     return spikes;
 }
 
+/* The per-neuron events of the spikes sent into sparse synapses (a convolution's fan-out):
+ * messages and hops on the sending core, a received message and the synaptic ops on each
+ * destination core the spike reaches. */
+static void book_fan_out(const Net *net, const int32_t *spikes, int32_t n_spk, int64_t off,
+                         int64_t *counters) {
+    for (int32_t q = 0; q < n_spk; q++) {
+        const int64_t i = off + spikes[q];
+        const int64_t *f = net->fan + i * F_FIELDS;
+        int64_t *k = counters + f[F_CORE] * K_FIELDS;
+        k[K_MSG] += f[F_MSG];
+        k[K_TILE] += f[F_TILE];
+        k[K_EW] += f[F_EW];
+        k[K_NS] += f[F_NS];
+        for (int64_t e = net->reach_ptr[i]; e < net->reach_ptr[i + 1]; e++) {
+            counters[(int64_t)net->reach_core[e] * K_FIELDS + K_SYN] += net->reach_syn[e];
+            counters[(int64_t)net->reach_core[e] * K_FIELDS + K_RCV] += 1;
+        }
+    }
+}
+
 static void layer_step(const Net *net, int l, int64_t t, const int64_t *layer_off,
                        const int64_t *held, const int64_t *held_off, const int64_t *syn_off,
                        Drone *d, int64_t *counters) {
@@ -233,8 +292,9 @@ static void layer_step(const Net *net, int l, int64_t t, const int64_t *layer_of
     d->count[slot * net->n_layers + l] = n_spk;
     if (net->count_at_send)
         for (int k = 0; k < net->n_syn; k++)
-            if (net->syns[k * S_FIELDS + S_SRC] == l)
+            if (net->syns[k * S_FIELDS + S_SRC] == l && !net->syns[k * S_FIELDS + S_SPARSE])
                 count_synops(net, net->syns + k * S_FIELDS, n_spk, counters);
+    book_fan_out(net, d->list + (int64_t)slot * total + off, n_spk, off, counters);
 }
 
 /* Copies one timestep's spikes and membranes of every neuron into the traces. */
@@ -254,12 +314,16 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
              int n_ro, int ring, int n_cores, int count_at_send, const int64_t *layers, const int64_t *cores,
              const int64_t *inputs, const int64_t *syns, const int64_t *program,
              const int64_t *readouts, const int8_t *weights, const int64_t *biases,
-             const int64_t *thresholds, const int64_t *params, const int64_t *held,
+             const int64_t *thresholds, const int64_t *params, const int64_t *sp_ptr,
+             const int32_t *sp_dst, const int32_t *sp_w, const int64_t *fan,
+             const int64_t *reach_ptr, const int32_t *reach_core, const int64_t *reach_syn,
+             const int64_t *held,
              const int64_t *held_off,
              int64_t held_total, int64_t *counts, int64_t ro_total, int64_t *counters,
              uint8_t *trace_s, int64_t *trace_v) {
     Net net = {n_layers, n_syn, n_prog, n_ro, ring, count_at_send, layers, cores, inputs, syns,
-               program, readouts, weights, biases, thresholds, params};
+               program, readouts, weights, biases, thresholds, params, sp_ptr, sp_dst, sp_w,
+               fan, reach_ptr, reach_core, reach_syn};
     int64_t layer_off[n_layers + 1], syn_off[n_syn + 1];
     layer_off[0] = 0;
     for (int l = 0; l < n_layers; l++) layer_off[l + 1] = layer_off[l] + layers[l * L_FIELDS];
@@ -273,12 +337,14 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
     const int64_t total = layer_off[n_layers];
     Drone d = {calloc(total, 8), calloc(total, 8), calloc((size_t)ring * total, 1),
                calloc((size_t)ring * total, 4), calloc((size_t)ring * n_layers, 4),
-               calloc((size_t)ring * syn_off[n_syn] + 1, 8), calloc(widest, 4), NULL};
+               calloc((size_t)ring * syn_off[n_syn] + 1, 8), calloc(widest, 4), calloc(widest, 8),
+               NULL};
     int64_t widest_layer = 1;
     for (int l = 0; l < n_layers; l++)
         widest_layer = layers[l * L_FIELDS] > widest_layer ? layers[l * L_FIELDS] : widest_layer;
     d.current = calloc(widest_layer, 8);
-    if (!d.v || !d.u || !d.mask || !d.list || !d.count || !d.syn_out || !d.acc || !d.current)
+    if (!d.v || !d.u || !d.mask || !d.list || !d.count || !d.syn_out || !d.acc || !d.acc64 ||
+        !d.current)
         return -1;
     const int64_t span = (int64_t)steps * timesteps;  /* timesteps per drone */
     for (int b = 0; b < batch; b++) {
@@ -318,6 +384,6 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
         }
     }
     free(d.v); free(d.u); free(d.mask); free(d.list); free(d.count); free(d.syn_out);
-    free(d.acc); free(d.current);
+    free(d.acc); free(d.acc64); free(d.current);
     return 0;
 }
