@@ -25,7 +25,8 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     elif args.what == "sim":
         from snncompile.backends.loihi.bench import bench_sim
 
-        result = bench_sim(repeats=args.repeats or 2, large=not args.no_large)
+        result = bench_sim(repeats=args.repeats or 2, large=not args.no_large,
+                           sanafe=not args.no_sanafe)
     else:
         from snncompile.training import bench as bench_train
 
@@ -35,20 +36,24 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     if args.json:
         _print_json(result)
     else:
+        for row in result.get("sanafe", {}).get("networks", ()):
+            print(f"{row['network']:>44}: ours {row['ours_synops_per_s'] / 1e6:,.1f} M synaptic "
+                  f"events/s, SANA-FE {row['sanafe_synops_per_s'] / 1e6:,.2f} M "
+                  f"({row['speedup_vs_sanafe']:,.0f}x)")
         for key, value in result.items():
-            if key not in ("samples", "shipped", "large_network"):
+            if key not in ("samples", "shipped", "large_network", "sanafe"):
                 print(f"{key:>28}: {value:,.1f}" if isinstance(value, float) else
                       f"{key:>28}: {value}")
 
 
 BENCH_OPTIONS = {"env": ("num_envs", "seconds"),
                  "train": ("iterations", "repeats", "num_envs", "rollout_steps"),
-                 "sim": ("repeats", "no_large")}
+                 "sim": ("repeats", "no_large", "no_sanafe")}
 
 
 def _bench_options(args: argparse.Namespace) -> None:
     wrong = [f"--{k.replace('_', '-')}" for k in ("num_envs", "seconds", "iterations", "repeats",
-                                                  "no_large", "rollout_steps")
+                                                  "no_large", "no_sanafe", "rollout_steps")
              if getattr(args, k) not in (None, False) and k not in BENCH_OPTIONS[args.what]]
     if wrong:
         raise SnnCompileError(f"{', '.join(wrong)} does not apply to bench {args.what}")
@@ -72,6 +77,8 @@ def _add_bench(sub) -> None:
                    help="train, sim: interleaved runs per case, best kept (2)")
     p.add_argument("--no-large", action="store_true",
                    help="sim: skip the large synthetic network")
+    p.add_argument("--no-sanafe", action="store_true",
+                   help="sim: skip SANA-FE against the chip model on three networks")
     p.set_defaults(func=_cmd_bench)
 
 def _cmd_train(args: argparse.Namespace) -> None:

@@ -303,10 +303,10 @@ def test_bench_sim_json_in_a_small_form(monkeypatch, capsys):
                         lambda controller, episodes, **kw: fly(controller, min(episodes, 8), **kw))
     monkeypatch.setattr(bench, "calibration_observations",
                         lambda controller, episodes: calibrate(controller, min(episodes, 2)))
-    assert main(["bench", "sim", "--json", "--repeats", "1", "--no-large"]) == 0
+    assert main(["bench", "sim", "--json", "--repeats", "1", "--no-large", "--no-sanafe"]) == 0
     result = json.loads(capsys.readouterr().out)
     shipped_file = _load_json(EXAMPLES / "bench_sim.json")
-    assert set(result) == set(shipped_file) - {"large_network"}
+    assert set(result) == set(shipped_file) - {"large_network", "sanafe"}
     assert set(result["shipped"]) == set(shipped_file["shipped"])
     shipped = result["shipped"]
     assert (shipped["policy"], shipped["target"]) == ("snn_c10.zip", "loihi2")

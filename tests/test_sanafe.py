@@ -234,3 +234,24 @@ def test_the_bridge_refuses_event_streams_it_cannot_feed(cnn_in_both):
         chip.run_events(np.ones((1, 3, 2312)))
     with pytest.raises(SnnCompileError, match="one-bit events"):
         chip.run_events(streams * 2)
+
+
+def test_bench_sims_sanafe_rows_in_a_small_form():
+    """bench sim's SANA-FE part (backends/loihi/bench_sanafe.py) on 5 observations of the
+    shipped graph: the keys of examples/bench_sim.json's rows, rates that agree with the
+    counts and times, the same synaptic events both runs."""
+    import json
+
+    from snncompile.backends.loihi import bench_sanafe
+
+    graph = place(serialize.load(GOLDEN / "snn_c10_loihi2.v1.snn"), get_profile("loihi2"))
+    with np.load(GOLDEN / "shipped_actions.npz") as data:
+        obs = data["snn_c10/obs"][:5]
+    row = bench_sanafe.shipped(graph, obs, repeats=1)
+    shipped_file = json.loads((Path(__file__).parent.parent / "examples" / "bench_sim.json")
+                              .read_text())
+    assert set(row) == set(shipped_file["sanafe"]["networks"][0])
+    assert row["engine"] == "c" and row["synaptic_events"] > 1000
+    assert row["ours_synops_per_s"] == pytest.approx(row["synaptic_events"] / row["ours_s"])
+    assert row["sanafe_synops_per_s"] == pytest.approx(row["synaptic_events"] / row["sanafe_s"])
+    assert row["speedup_vs_sanafe"] == pytest.approx(row["sanafe_s"] / row["ours_s"])

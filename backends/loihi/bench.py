@@ -2,9 +2,10 @@
 reference on the same work, in the same run (interleaved repeats, best of each kept).
 
 Cases: the shipped SNN C = 10 compiled for loihi2 on in-flight observations (batch 100 and 1),
-and a large synthetic network (four layers of 4096 LIF neurons, seeded random weights, two
+a large synthetic network (four layers of 4096 LIF neurons, seeded random weights, two
 activity levels) placed over many cores of a multi-chip loihi2 profile (the cores one chip
-lacks are stated in the output)."""
+lacks are stated in the output), and SANA-FE against the chip model on three networks
+(bench_sanafe.py)."""
 
 from __future__ import annotations
 
@@ -53,14 +54,18 @@ def _compare(sim: Simulator, graph, obs: np.ndarray, repeats: int, calls: int) -
             "numpy_int_control_steps_per_s": obs.shape[0] / ref}
 
 
-def shipped_policy(repeats: int) -> dict:
-    """The shipped SNN C = 10 on loihi2, in-flight observations."""
+def shipped_setup() -> tuple:
+    """(the shipped SNN C = 10 compiled for loihi2, 100 in-flight observations)."""
     graph = lower_sb3_zip(SHIPPED)
     calibration = calibration_observations(numpy_ref.make_controller(graph), 20)
     int_graph = place(quantize(graph, LOIHI2, calibration)[0], LOIHI2)
     _, seen = fly_episodes(numpy_ref.make_int_controller(int_graph), 100, seed=1,
                            record_obs=20_000)
-    obs = seen[-100:]  # late in flight: drones at speed through the track
+    return int_graph, seen[-100:]  # late in flight: drones at speed through the track
+
+
+def shipped_policy(repeats: int, int_graph, obs: np.ndarray) -> dict:
+    """The shipped SNN C = 10 on loihi2, in-flight observations."""
     sim = Simulator(int_graph, LOIHI2)
     return {"policy": SHIPPED.name, "target": "loihi2", "cores_used": len(sim.chip.cores),
             "kernel": "c" if sim.kernel else f"python ({sim.kernel_reason})",
@@ -104,16 +109,22 @@ def large_network(repeats: int, batch: int = 4, bar=None) -> list[dict]:
     return rows
 
 
-def bench_sim(repeats: int = 3, large: bool = True) -> dict:
-    """The benchmark's JSON-ready result; a progress bar per case on stderr."""
+def bench_sim(repeats: int = 3, large: bool = True, sanafe: bool = True) -> dict:
+    """The benchmark's JSON-ready result; a progress bar per case on stderr. `sanafe`: also
+    SANA-FE against the chip model on three networks (bench_sanafe.py)."""
     from tqdm import tqdm
 
-    with tqdm(total=3 if large else 1, desc="bench sim", unit="case") as bar:
+    from snncompile.backends.loihi.bench_sanafe import sanafe_comparison
+
+    with tqdm(total=1 + 2 * large + 3 * sanafe, desc="bench sim", unit="case") as bar:
         bar.set_postfix_str("shipped SNN C = 10: compile, fly, time")
-        result = {"shipped": shipped_policy(repeats)}
+        int_graph, obs = shipped_setup()
+        result = {"shipped": shipped_policy(repeats, int_graph, obs)}
         bar.update()
         if large:
             result["large_network"] = large_network(repeats, bar=bar)
+        if sanafe:
+            result["sanafe"] = sanafe_comparison(int_graph, obs, repeats, bar=bar)
     shipped = result["shipped"]["batch_100"]
     result.update(synops_per_s=shipped["synops_per_s"],
                   numpy_int_synops_per_s=shipped["numpy_int_synops_per_s"],

@@ -17,6 +17,10 @@ not bit for bit. Only integer LIF graphs (no CubaLIF, no delays) are built.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+
 import numpy as np
 
 from snncompile.backends.loihi import reach
@@ -159,18 +163,20 @@ class SanafeChip:
         return cores
 
     def run(self, injected: np.ndarray, timesteps: int | None = None,
-            timing_model: str = "simple") -> dict:
+            timing_model: str = "simple", traces: bool = True) -> dict:
         """For each row of layer 1's injected currents: spikes per layer, messages and their
-        east-west / north-south hops, SANA-FE's energy (J, by component) and simulated time (s)
-        in its `timing_model` ("simple" or "detailed"). Returns lists, one entry per row."""
+        east-west / north-south hops (None without `traces`), SANA-FE's energy (J, by
+        component) and simulated time (s) in its `timing_model` ("simple" or "detailed").
+        Returns lists, one entry per row."""
         out = _results()
         for row in np.asarray(injected):
             for i, neuron in enumerate(self.mapped[self.first]):
                 neuron.set_attributes(model_attributes={"bias": float(row[i])})
-            self._simulate(timesteps or self.graph.cycles, timing_model, out)
+            self._simulate(timesteps or self.graph.cycles, timing_model, out, traces)
         return out
 
-    def run_events(self, streams: np.ndarray, timing_model: str = "simple") -> dict:
+    def run_events(self, streams: np.ndarray, timing_model: str = "simple",
+                   traces: bool = True) -> dict:
         """For each stream (T, inputs) of one-bit input events (a convolution's input):
         `run`'s figures over its T timesteps. A generator's spike reaches layer 1 a timestep
         later in SANA-FE, so generator k fires event k + 1 at timestep k: layer 1 gets frame t
@@ -187,23 +193,38 @@ class SanafeChip:
             ahead = np.concatenate([stream[1:], np.zeros_like(stream[:1])]) != 0
             for i, neuron in enumerate(self.mapped[self.events[0]]):
                 neuron.set_attributes(model_attributes={"spikes": ahead[:, i].tolist()})
-            self._simulate(len(stream), timing_model, out)
+            self._simulate(len(stream), timing_model, out, traces)
         return out
 
-    def _simulate(self, timesteps: int, timing_model: str, out: dict) -> None:
+    def _simulate(self, timesteps: int, timing_model: str, out: dict, traces: bool) -> None:
         self.chip.reset()
-        result = self.chip.sim(timesteps, timing_model=timing_model, spike_trace=True,
-                               message_trace=True)
-        counts = dict.fromkeys(self.layers, 0)
-        for step in result["spike_trace"]:
+        with _quiet_stdout():  # SANA-FE's C++ prints its progress on stdout (JSON goes there)
+            result = self.chip.sim(timesteps, timing_model=timing_model,
+                                   spike_trace=traces or None, message_trace=traces or None)
+        counts = dict.fromkeys(self.layers, 0) if traces else None
+        for step in result["spike_trace"] if traces else ():
             for neuron in step:
                 if neuron.group_name in counts:
                     counts[neuron.group_name] += 1
         out["spikes"].append(counts)
-        out["messages"].append(_message_counts(result["message_trace"]))
+        out["messages"].append(_message_counts(result["message_trace"]) if traces else None)
         out["energy_j"].append(result["energy"]["total"])
         out["energy_by_part_j"].append(dict(result["energy"]))
         out["sim_time_s"].append(result["sim_time"])
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """File descriptor 1 to /dev/null for the block (output written by C++ included)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _results() -> dict:

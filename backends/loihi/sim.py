@@ -546,9 +546,9 @@ class _Step(Run):
         if rows is not None:
             counts = counts * rows[:, None, None, None]
         self.totals += counts.reshape(-1, *counts.shape[-2:]).sum(axis=0)
-        for name, table in energy.TABLES.items():
-            if name != energy.DETAILED:  # timed message by message as the timesteps run
-                self.critical_ns[name] += float(energy.timestep_critical_ns(table, counts).sum())
+        staged = [t for name, t in energy.TABLES.items() if name != energy.DETAILED]
+        for table, total in zip(staged, energy.critical_ns_totals(staged, counts)):
+            self.critical_ns[table.name] += total  # DETAILED: timed message by message
 
     @property
     def per_core(self) -> list[dict]:

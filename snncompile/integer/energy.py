@@ -177,6 +177,21 @@ def timestep_critical_ns(table: EnergyTable, counts: np.ndarray) -> np.ndarray:
     return np.max(per_stage, axis=0)
 
 
+def critical_ns_totals(tables: list, counts: np.ndarray) -> list[float]:
+    """For each table, `timestep_critical_ns` summed over every timestep of `counts` (...,
+    cores, CHIP_COUNTERS), all tables' stages from one product of the counts."""
+    stages = [list(stage_times(t).values()) for t in tables]
+    times = np.stack([v for per_table in stages for v in per_table], axis=1)  # (K, stages)
+    counts = np.asarray(counts, dtype=np.float64)
+    flat = counts.reshape(-1, counts.shape[-1]) @ times  # one matrix product for all
+    slowest = flat.reshape(*counts.shape[:-1], -1).max(axis=-2)  # each stage's slowest core
+    totals, first = [], 0
+    for per_table in stages:
+        totals.append(float(slowest[..., first:first + len(per_table)].max(axis=-1).sum()))
+        first += len(per_table)
+    return totals
+
+
 def inference_cost(total: dict, critical_ns: float, timesteps: int, table: EnergyTable,
                    control_period_s: float, tiles: int = 32) -> dict:
     """Energy and latency of one inference from its counters: `total` (all cores, per
