@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from snncompile import backends
 from snncompile.backends import numpy_ref
 from snncompile.backends.c import mcu
 from snncompile.backends.c.emit import emit_c
@@ -19,7 +20,9 @@ from snncompile.backends.c.host import HostPolicy, selftest_cases, write_sources
 from snncompile.cli import main
 from snncompile.errors import SnnCompileError
 from snncompile.ir import fixedpoint as fx
-from snncompile.ir import serialize
+from snncompile.ir import ops, serialize
+from snncompile.ir.graph import Graph
+from snncompile.lower.builders import policy_attrs
 from tests.c_shim import runtime_shim
 from tests.conformance.cases import INT_CASES
 
@@ -441,3 +444,38 @@ def test_the_compile_report_gives_the_synapse_memory_the_c_stores():
             stored += sizes[ctype] * int(rows) * int(cols)
         assert core["synapse_bytes"] == stored, core
     assert [c["synapse_bytes"] for c in graph.attrs["placement"]["cores"]] == [0, 16384, 16384]
+
+
+def _one_neuron_recurrence(sizes: list, cycles: int, reset: str) -> Graph:
+    """A float MLP whose 1-neuron layer feeds itself over a delay of 1 (issue 33's two
+    random-graph finds: 23-12-1, reset zero, C = 3; 17-1-8, C = 20)."""
+    rng = np.random.default_rng(0)
+    graph = Graph(policy_attrs(cycles, sizes[0], 2, {"kind": "snn", "network": "actor",
+                                                     "file": "one-neuron-recurrence"}))
+    prev = graph.add("obs", ops.Input(sizes[0]))
+    for k, (a, b) in enumerate(zip(sizes, sizes[1:]), start=1):
+        prev = graph.add(f"fc{k}", ops.Dense(rng.normal(0, 1, (b, a)),
+                                             rng.normal(0.3, 0.2, b)), prev)
+        layer = graph.add(f"lif{k}", ops.LIF(b, 0.9, 1.0, reset), prev)
+        if b == 1:
+            graph.add(f"rec{k}", ops.Dense(rng.normal(0, 1, (1, 1)), np.zeros(1)),
+                      [(layer, 1)])
+            graph.connect(f"rec{k}", layer)
+        prev = layer
+    graph.add("rate", ops.RateReadout(sizes[-1]), prev)
+    graph.add("head", ops.Dense(rng.normal(0, 1, (2, sizes[-1])), np.zeros(2)), "rate")
+    graph.add("action", ops.Output(2), "head")
+    return graph
+
+
+@pytest.mark.parametrize("sizes,cycles,reset", [([23, 12, 1], 3, "zero"),
+                                                ([17, 1, 8], 20, "subtract")])
+def test_a_one_neuron_layer_over_a_delay_builds_and_is_bit_exact(sizes, cycles, reset):
+    """The delay ring of a 1-neuron layer is padded as its spike list is: gcc's
+    -Warray-bounds (an error here) refused the unpadded hist_lif[1][1]."""
+    from snncompile.api import compile_graph
+
+    obs = np.random.default_rng(1).normal(0, 1, (64, sizes[0]))
+    int_graph, _ = compile_graph(_one_neuron_recurrence(sizes, cycles, reset), "cortex-m7", obs)
+    assert np.array_equal(backends.run("c", int_graph, obs).outputs,
+                          backends.run("numpy-int", int_graph, obs).outputs)

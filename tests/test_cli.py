@@ -191,10 +191,13 @@ def test_sweep_trains_evaluates_and_resumes(tmp_path, capsys, monkeypatch):
 
 
 def test_sweep_on_ray_local(tmp_path):
+    """The Ray path of a sweep, on the cheapest task that trains (Pendulum-v1: one rollout of
+    its own PPO settings, 4 envs x 1024 steps): the run comes back from its Ray worker."""
     pytest.importorskip("ray", reason="sweep --ray needs Ray: pip install snncompile[ray]")
     out = tmp_path / "sweep"
-    assert main(["sweep", "--cycles", "2", "--seeds", "1", "--timesteps", "1e5", "--episodes",
-                 "2", "--no-hardware", "--out", str(out), "--ray", "local"]) == 0
+    assert main(["sweep", "--cycles", "2", "--seeds", "1", "--timesteps", "4096", "--episodes",
+                 "2", "--no-hardware", "--env", "Pendulum-v1", "--out", str(out), "--ray",
+                 "local"]) == 0
     assert (out / "c2_s0" / "result.json").exists()
 
 

@@ -127,8 +127,8 @@ def test_the_detailed_timing_agrees_with_sanafes_on_a_45_core_mlp():
     is 12 % above the slowest core's stage here; the `sanafe-detailed` table lands within 5 %
     of it: measured 109.1 vs 112.6 us (-3.1 %) on 20 observations, the simple models 98.4 vs
     101.6 us (AMD EPYC, 2 cores)."""
-    from snncompile.backends.loihi.bench import synthetic_mlp
     from snncompile.backends.loihi import LoihiController
+    from snncompile.backends.loihi.bench import synthetic_mlp
     from snncompile.backends.loihi.sanafe_bridge import SanafeChip, injected_currents
     from snncompile.integer.quantize import quantize
 

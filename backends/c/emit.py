@@ -519,9 +519,11 @@ class _Emitter:
         return step
 
     def _history(self, node: str) -> None:
+        """A delayed layer's spike lists of its last `keep` cycles, each row padded as the
+        list is (a 1-entry row read by a loop over the spikes trips gcc's -Warray-bounds)."""
         n, keep, size = _c_name(node), self.keep[node], self.g.op(node).size
         index = _index_type(size)
-        self.unit.state += [f"static {index} hist_{n}[{keep}][{size}];\n",
+        self.unit.state += [f"static {index} hist_{n}[{keep}][{mcu_layout.padded(size)}];\n",
                             f"static int hist_count_{n}[{keep}];\n",
                             f"static int head_{n}, filled_{n}; /* cycles kept: at most {keep} */\n"]
         self.unit.reset.append(f"    head_{n} = 0;\n    filled_{n} = 0;\n")

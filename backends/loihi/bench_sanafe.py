@@ -79,7 +79,6 @@ def mlp_45_cores(repeats: int) -> dict:
 def nmnist(repeats: int) -> dict:
     import warnings
 
-    from snncompile.api import compile_graph
     from snncompile.backends.loihi.sanafe_bridge import SanafeChip
     from snncompile.integer.targets import LOIHI1
     from snncompile.ir.nir_io import import_nir
@@ -88,7 +87,8 @@ def nmnist(repeats: int) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the convention's assumptions, said by `nir import`
         graph = import_nir(NIR_CNN, convention="norse")
-        graph, _ = compile_graph(graph, "loihi1", (rng.random((4, 30, 2312)) < 0.05) * 1.0)
+        calibration = (rng.random((4, 30, 2312)) < 0.05) * 1.0
+        graph = place(quantize(graph, LOIHI1, calibration)[0], LOIHI1)
     streams = (rng.random((3, 30, 2312)) < 0.05).astype(np.float64)
     streams[:, 0] = 0  # SanafeChip.run_events: a stream starts empty
     chip = SanafeChip(graph)

@@ -318,7 +318,8 @@ def _unsupported(g, plan, layers, synapses) -> str | None:
                 not g.op(_spike_source(g, name)[0]).traits.neurons:
             return f"{name}: only synapses fed by a neuron layer (through any pools) run in the " \
                 "kernel"
-        if not reach.needs_reach(g, name) and np.abs(op.weight.astype(np.int64)).max(initial=0) > 127:
+        dense_rows = not reach.needs_reach(g, name)  # sparse rows hold int32 weights
+        if dense_rows and np.abs(op.weight.astype(np.int64)).max(initial=0) > 127:
             return f"{name}: weights wider than 8 bits"
         if sum(g.op(c).traits.neurons for c in g.consumers(name)) != 1 or \
                 len(g.consumers(name)) != 1:
@@ -380,9 +381,9 @@ def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int, record: 
     them counted. The counters of
     every drone, timestep and core (rows, steps x timesteps, n_cores, CHIP_COUNTERS) int64 go to
     `fold` chunk by chunk (at most COUNTER_BYTES each), after `book(counters, first row)`
-    has added what the kernel does not count (the input events). The traces, for what `record` names,
-    are {"spikes" | "membranes": {layer: (steps x timesteps, B, n)}} as the Python model
-    records them."""
+    has added what the kernel does not count (the input events). The traces, for what
+    `record` names, are {"spikes" | "membranes": {layer: (steps x timesteps, B, n)}} as the
+    Python model records them."""
     timesteps = sim.cycles if stream else sim.timesteps
     steps = held_values[0].shape[1] if held_values else 1
     held = np.ascontiguousarray(np.concatenate(held_values, axis=2).astype(np.int64)) \
