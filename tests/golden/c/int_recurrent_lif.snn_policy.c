@@ -50,7 +50,7 @@ static int count_lif;
 int64_t snn_policy_trace_mem_lif[6][1];
 uint8_t snn_policy_trace_spk_lif[6][1];
 #endif
-static int16_t hist_lif[1][1];
+static int16_t hist_lif[1][8];
 static int hist_count_lif[1];
 static int head_lif, filled_lif; /* cycles kept: at most 1 */
 static int64_t v_rate[8];
