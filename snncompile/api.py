@@ -250,7 +250,7 @@ def result_cost(graph, result, table: str | None = None) -> dict:
         raise SnnCompileError("result: no chip counters (a Result of the loihi backend has "
                               "them)")
     sim = Simulator(graph, profile_of(graph), hw["timing"], hw["window"], hw["readout"],
-                    hw.get("detailed_timing", False))
+                    hw.get("detailed_timing", False), hw.get("event_inputs", "host"))
     period = float(graph.attrs.get("control_period_s", 0.01))
     steps = hw.get("steps", 1)  # a stream: one inference per timestep, of C chip timesteps
     return inference_report(sim, hw["total"], hw["per_core"], hw["critical_ns"],

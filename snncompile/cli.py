@@ -606,6 +606,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     args.backend = "loihi"
     if args.input is not None:
         return _simulate_inputs(args)
+    if args.event_inputs:
+        raise SnnCompileError("--event-inputs applies to --input runs (streams of events)")
     args.episodes = 100 if args.episodes is None else args.episodes
     args.seed = 0 if args.seed is None else args.seed
     if args.verify and args.timing == "hardware":
@@ -655,6 +657,7 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
     from snncompile.api import load_array, result_cost
     from snncompile.backends import run
     from snncompile.backends.loihi import profile_of
+    from snncompile.backends.loihi.chip import event_sources
     from snncompile.backends.loihi.sim import Simulator
     from snncompile.backends.result import check_inputs, input_warnings
 
@@ -673,6 +676,9 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
         raise SnnCompileError(f"{args.policy}: --input runs a compiled graph; compile the policy "
                               "first (snncompile compile POLICY --target CHIP -o G.snn)")
     graph = _load_graph(args.policy)
+    if args.event_inputs and not event_sources(graph):
+        raise SnnCompileError(f"{args.policy}: --event-inputs applies to a graph whose input "
+                              "events feed a convolution")
     source = f"--input {args.input}"
     inputs = check_inputs(graph, load_array(args.input, "--input"), source)
     for message in input_warnings(graph, inputs):
@@ -683,7 +689,8 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
     from snncompile.integer.energy import DETAILED
 
     sim = Simulator(graph, profile_of(graph), args.timing or "aligned", args.window or "extend",
-                    args.readout or "host", detailed_timing=args.energy_table == DETAILED)
+                    args.readout or "host", detailed_timing=args.energy_table == DETAILED,
+                    event_inputs=args.event_inputs or "host")
     result = sim.run(inputs, ())
     hw = result_cost(graph, result, args.energy_table)
     steps = inputs.shape[1] if inputs.ndim == 3 else 1
@@ -833,6 +840,10 @@ def _add_simulate(sub) -> None:
                         "a mismatch)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     _add_chip_options(p)
+    p.add_argument("--event-inputs", choices=["host", "chip"], default=None,
+                   help="--input with a convolution of input events: the host sends them to "
+                        "the cores they reach (default) or spike generators on cores of their "
+                        "own send them (as SANA-FE's Loihi preset has input neurons)")
     p.set_defaults(func=_cmd_simulate, deterministic=True)
 
 

@@ -314,3 +314,27 @@ def test_random_conv_graphs_on_the_chip_equal_numpy_int_with_both_engines(seed):
         return
     _engines_agree(sim, events)
     _engines_agree(Simulator(int_graph, "loihi2", timing="hardware"), events)
+
+
+def test_simulate_puts_the_input_events_on_generator_cores_when_asked(cnn_one_bit, tmp_path,
+                                                                      capsys):
+    """`simulate --input --event-inputs chip`: 3 more cores send the events (1,024 a core, as
+    loihi1's); refused in one line for a graph without input events, and for flight."""
+    import json
+
+    path = serialize.save(cnn_one_bit, tmp_path / "cnn_l1.snn")
+    np.save(tmp_path / "streams.npy", _streams(2, 4))
+    argv = ["simulate", str(path), "--input", str(tmp_path / "streams.npy"), "--json"]
+    assert main(argv) == 0
+    host = json.loads(capsys.readouterr().out)["hardware"]
+    assert main([*argv, "--event-inputs", "chip", "--timing", "hardware"]) == 0
+    chip = json.loads(capsys.readouterr().out)["hardware"]
+    assert (host["cores_used"], chip["cores_used"]) == (11, 14)
+    assert chip["counters_per_layer"]["0_events"]["messages"] > 0
+    golden = Path(__file__).parent / "golden" / "snn_c10_loihi2.v1.snn"
+    assert main(["simulate", str(golden), "--input", str(tmp_path / "streams.npy"),
+                 "--event-inputs", "chip"]) == 2
+    assert "--event-inputs applies to a graph whose input events feed a convolution" in \
+        capsys.readouterr().err
+    assert main(["simulate", str(path), "--event-inputs", "chip"]) == 2
+    assert "--event-inputs applies to --input runs" in capsys.readouterr().err

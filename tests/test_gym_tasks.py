@@ -162,15 +162,19 @@ def test_check_compares_the_graph_with_the_pendulum_policy(pendulum_run, capsys)
 
 
 def test_mountain_car_trains_evals_and_checks(tmp_path, capsys):
+    """Episodes cut to 200 steps (gymnasium's max_episode_steps; its own limit is 999): every
+    path of train, eval and check runs, in a fifth of the flying."""
     out = tmp_path / "car"
+    short = ["--env-kwargs", '{"max_episode_steps": 200}']
     assert main(["train", "--policy", "snn", "--cycles", "3", "--timesteps", "128", "--env",
                  "MountainCarContinuous-v0", "--ppo", TINY_PPO, "--out", str(out)]) == 0
     policy = str(out / "last.zip")
     capsys.readouterr()
-    assert main(["eval", policy, "--episodes", "2", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["env"] == "MountainCarContinuous-v0"
+    assert main(["eval", policy, "--episodes", "2", "--json", *short]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["env"] == "MountainCarContinuous-v0" and report["mean_length"] <= 200
     assert main(["check", policy, "--against", policy, "--observations", "200",
-                 "--episodes", "2"]) == 0
+                 "--episodes", "2", *short]) == 0
     assert "PASS: closed loop, mean reward rel diff" in capsys.readouterr().out
 
 

@@ -149,6 +149,7 @@ class Simulator(Executor):
             raise SnnCompileError(f"event_inputs must be host or chip, got {event_inputs!r}")
         self.chip = Chip(graph, profile, outputs_on_chip=readout == "chip",
                          inputs_on_chip=event_inputs == "chip")
+        self.events_from = event_inputs
         self.readout = readout
         self.cycles = graph.cycles
         self.graph = _with_hardware_delays(graph) if timing == "hardware" else graph
@@ -604,5 +605,6 @@ class _Step(Run):
                         "timesteps": self.timesteps, "timing": self.sim.timing,
                         "window": self.sim.window, "readout": self.sim.readout,
                         "detailed_timing": self.sim.detailed,
+                        "event_inputs": self.sim.events_from,
                         "critical_ns": dict(self.critical_ns)}
         return out
