@@ -18,7 +18,7 @@ import torch.nn.functional as F
 from snncompile import backends
 from snncompile.api import compile_graph
 from snncompile.backends.loihi import reach
-from snncompile.backends.loihi.chip import Chip
+from snncompile.backends.loihi.chip import Chip, event_sources
 from snncompile.backends.loihi.sim import Simulator
 from snncompile.cli import main
 from snncompile.integer.placement import cores_per_layer, place
@@ -59,7 +59,7 @@ def test_a_spikes_taps_per_core_equal_torch(in_shape, out_c, kernel, stride, pad
     graph = Graph({"cycles": 1})
     graph.add("x", ops.Input(op.input_size))
     graph.add("conv", op, "x")
-    per_core = reach._synapses_per_core(graph, "conv", [_Slice(lo, hi) for lo, hi in cores])
+    _, per_core = reach.synapses_per_core(graph, "conv", [_Slice(lo, hi) for lo, hi in cores])
     assert np.array_equal(per_core, _torch_reach(op, cores=cores))
 
 
@@ -72,8 +72,8 @@ def test_a_pool_folds_into_the_taps_after_it_as_torch_composes_them():
     graph.add("pool", pool, "x")
     graph.add("conv", op, "pool")
     cores = [(0, 20), (20, op.size)]
-    per_core = reach._synapses_per_core(graph, "conv", [_Slice(lo, hi) for lo, hi in cores])
-    source, composed = reach._through_pools(graph, "conv", per_core)
+    source, composed = reach.synapses_per_core(graph, "conv",
+                                               [_Slice(lo, hi) for lo, hi in cores])
     assert source == "x" and np.array_equal(composed, _torch_reach(op, pool, cores))
 
 
@@ -338,3 +338,51 @@ def test_simulate_puts_the_input_events_on_generator_cores_when_asked(cnn_one_bi
         capsys.readouterr().err
     assert main(["simulate", str(path), "--event-inputs", "chip"]) == 2
     assert "--event-inputs applies to --input runs" in capsys.readouterr().err
+
+
+def test_input_events_through_a_pool_reach_the_convolution_after_it():
+    """events (1 x 4 x 4) -> 2x2 sum pool -> 1x1 kernel -> 4 IntLIF (2 a core): the event at
+    pixel (0, 1) is in window 0, one message to core 0 and one synaptic op there; a count of
+    3 there on a chip without graded spikes is 3 messages."""
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(16))
+    graph.add("events", ops.Quantize(np.ones(16), 16), "x")
+    graph.add("pool", ops.IntSumPool2d((1, 4, 4), (2, 2), (2, 2)), "events")
+    graph.add("conv", ops.IntConv2d((1, 2, 2), np.ones((1, 1, 1, 1), np.int8),
+                                    np.zeros(1, np.int64), 0, 24), "pool")
+    graph.add("lif", ops.IntLIF(np.full(4, 1 << 20), 0, "subtract", 24), "conv")
+    graph.add("rate", ops.IntRateReadout(4), "lif")
+    graph.add("head", ops.IntDense(np.eye(4, dtype=np.int8), np.zeros(4, np.int64), 0, 32),
+              "rate")
+    graph.add("y", ops.Output(4), "head")
+    x = np.zeros((1, 16))
+    x[0, 1] = 1
+    for chip, count, messages in ((SMALL, 1, 1), (replace(SMALL, graded_spike_bits=0), 3, 3)):
+        x[0, 1] = count
+        hw = Simulator(place(graph, chip), chip).run(x).hardware
+        assert [c["synaptic_ops"] for c in hw["per_core"][:2]] == [messages, 0]
+        assert [c["messages_received"] for c in hw["per_core"][:2]] == [messages, 0]
+        assert hw["total"]["host_messages"] == messages + 4  # + the 4 readout counters
+        _engines_agree(Simulator(place(graph, chip), chip), x)
+    assert event_sources(graph) == ["events"]
+
+
+def test_two_convolutions_of_the_same_events_share_their_generators():
+    """One event source read by two convolutions: its generator cores once, their host
+    messages once a timestep (one per event)."""
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(4))
+    graph.add("events", ops.Quantize(np.ones(4), 16), "x")
+    for k in (1, 2):
+        graph.add(f"conv{k}", ops.IntConv2d((1, 2, 2), np.ones((1, 1, 1, 1), np.int8),
+                                            np.zeros(1, np.int64), 0, 24), "events")
+    graph.add("lif", ops.IntLIF(np.full(4, 1 << 20), 0, "subtract", 24), ["conv1", "conv2"])
+    graph.add("rate", ops.IntRateReadout(4), "lif")
+    graph.add("head", ops.IntDense(np.eye(4, dtype=np.int8), np.zeros(4, np.int64), 0, 32),
+              "rate")
+    graph.add("y", ops.Output(4), "head")
+    sim = Simulator(place(graph, SMALL), SMALL, event_inputs="chip")
+    assert len(sim.chip.layer_cores["events"]) == 2  # 4 events, 2 a core
+    hw = sim.run(np.array([[1, 0, 1, 1]])).hardware
+    assert hw["total"]["host_messages"] == 3 + 4
+    assert hw["total"]["messages"] == 2 * 3  # each event to conv1's and conv2's core

@@ -212,7 +212,7 @@ def test_the_cnn_on_the_chip_model_agrees_with_sanafe(cnn_in_both):
     assert len(sim.chip.cores) == 14 and sim.chip.tiles == 4
     for layer in graph.neuron_nodes():
         assert ours.spikes[layer].sum() == sum(c[layer] for c in simple["spikes"]), layer
-    for key in ("messages", "hops_ew"):
+    for key in ("messages", "hops_ew", "hops_ns"):
         assert ours.hardware["total"][key] == sum(m[key] for m in simple["messages"]), key
     steps = streams.shape[1]
     for table, theirs in (("sanafe", simple), ("sanafe-detailed", detailed)):
@@ -229,11 +229,14 @@ def test_the_bridge_refuses_event_streams_it_cannot_feed(cnn_in_both):
 
     graph, streams, _, _ = cnn_in_both
     chip = SanafeChip.__new__(SanafeChip)
-    chip.events = ["0_events"]
+    chip.events, chip.mapped = ["0_events"], {"0_events": [None] * 2312}
     with pytest.raises(SnnCompileError, match="starting with an empty frame"):
         chip.run_events(np.ones((1, 3, 2312)))
     with pytest.raises(SnnCompileError, match="one-bit events"):
         chip.run_events(streams * 2)
+    with pytest.raises(SnnCompileError, match="streams of 20 inputs, node '0_events' takes "
+                                              "2312"):
+        chip.run_events(np.zeros((1, 3, 20)))
 
 
 def test_bench_sims_sanafe_rows_in_a_small_form():

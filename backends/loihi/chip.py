@@ -158,12 +158,20 @@ class Chip:
                            "tile": c.tile, "x": c.x, "y": c.y} for c in self.cores]}
 
 
+def event_source(graph: Graph, conv: str) -> str | None:
+    """The host node whose values (input events: the quantized event counts) reach the
+    convolution `conv`, through any pools; None if neurons feed it."""
+    source = graph.inputs(conv)[0]
+    while isinstance(graph.op(source), ops.IntSumPool2d):
+        source = graph.inputs(source)[0]
+    return None if graph.op(source).traits.neurons else source
+
+
 def event_sources(graph: Graph) -> list[str]:
-    """The host nodes whose values are input events into a convolution (the quantized
-    event counts before it): what enters the chip as spikes."""
-    return [graph.inputs(n)[0] for n in graph.nodes_where(lambda op: isinstance(op, ops.IntConv2d))
-            if not graph.op(graph.inputs(n)[0]).traits.neurons
-            and not isinstance(graph.op(graph.inputs(n)[0]), ops.IntSumPool2d)]
+    """The host nodes whose values enter the chip as spikes (input events into a
+    convolution), each once."""
+    convs = graph.nodes_where(lambda op: isinstance(op, ops.IntConv2d))
+    return list(dict.fromkeys(s for s in (event_source(graph, c) for c in convs) if s))
 
 
 def readout_heads(graph: Graph) -> dict[str, str]:

@@ -107,32 +107,18 @@ def weighted_pairs(graph, node: str) -> tuple:
     return source, unique // width, unique % width, summed
 
 
-def _synapses_per_core(graph, node: str, target_cores: list) -> np.ndarray:
-    """(inputs of `node`, target cores): the synapses one unit of each input meets per core."""
-    op = graph.op(node)
-    out = np.zeros((op.input_size, len(target_cores)), np.int64)
-    if isinstance(op, ops.IntDense):
-        out[:] = [c.hi - c.lo for c in target_cores]  # every input meets every neuron
-        return out
-    core_of = np.empty(op.size, np.int64)
+def synapses_per_core(graph, node: str, target_cores: list) -> tuple[str, np.ndarray]:
+    """(the source before any pools, (its neurons, target cores)): the synapses one spike of
+    each source neuron meets per core, one per (source neuron, target) pair of
+    weighted_pairs (a pool's overlapping windows folded into one synapse, as SANA-FE's
+    bridge builds them)."""
+    source, src, dst, _ = weighted_pairs(graph, node)
+    core_of = np.empty(graph.op(node).size, np.int64)
     for k, core in enumerate(target_cores):
         core_of[core.lo:core.hi] = k
-    src, dst = tap_pairs(op)
+    out = np.zeros((graph.op(source).size, len(target_cores)), np.int64)
     np.add.at(out, (src, core_of[dst]), 1)
-    return out
-
-
-def _through_pools(graph, node: str, per_core: np.ndarray) -> tuple[str, np.ndarray]:
-    """The source before any window sums feeding `node`, and the per-core synapses composed
-    through them (a pooled input's synapses met by every neuron of its window)."""
-    source = graph.inputs(node)[0]
-    while isinstance(graph.op(source), ops.IntSumPool2d):
-        pool = graph.op(source)
-        src, dst = tap_pairs(pool)
-        composed = np.zeros((pool.input_size, per_core.shape[1]), np.int64)
-        np.add.at(composed, src, per_core[dst])
-        per_core, source = composed, graph.inputs(source)[0]
-    return source, per_core
+    return source, out
 
 
 def pool_fed(graph, node: str) -> bool:
@@ -154,7 +140,7 @@ def build(graph, chip) -> dict[str, list[Reach]]:
         if not targets or not needs_reach(graph, node):
             continue
         cores = chip.layer_cores[targets[0]]
-        source, per_core = _through_pools(graph, node, _synapses_per_core(graph, node, cores))
+        source, per_core = synapses_per_core(graph, node, cores)
         found.setdefault(source, []).append(_reach(source, node, targets[0], cores, per_core,
                                                    chip.layer_cores.get(source, [])))
     return found

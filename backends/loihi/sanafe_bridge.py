@@ -42,10 +42,6 @@ def _sanafe():
     return sanafe
 
 
-def _events_of(graph) -> list[str]:
-    return event_sources(graph)
-
-
 def _chip_layers(graph) -> list[str]:
     layers = graph.neuron_nodes()
     for name in layers:
@@ -78,7 +74,7 @@ class SanafeChip:
         sanafe = _sanafe()
         self.graph, self.layers = graph, _chip_layers(graph)
         self.first = self.layers[0]
-        self.events = _events_of(graph)
+        self.events = event_sources(graph)
         self.ours = Chip(graph, profile, outputs_on_chip, inputs_on_chip=bool(self.events))
         self.arch = sanafe.load_loihi()
         self.chip = sanafe.SpikingChip(self.arch)
@@ -182,8 +178,13 @@ class SanafeChip:
         later in SANA-FE, so generator k fires event k + 1 at timestep k: layer 1 gets frame t
         at timestep t as in our model, frame 0 being none (a stream must start empty)."""
         streams = np.asarray(streams)
-        if not self.events:
-            raise SnnCompileError("run_events takes graphs whose input events feed a convolution")
+        if len(self.events) != 1:
+            raise SnnCompileError(f"run_events takes graphs with one input-event source, this "
+                                  f"one has {len(self.events)}")
+        width = len(self.mapped[self.events[0]])
+        if streams.ndim == 3 and streams.shape[2] != width:
+            raise SnnCompileError(f"streams of {streams.shape[2]} inputs, node "
+                                  f"{self.events[0]!r} takes {width}")
         if streams.ndim != 3 or np.any(streams[:, 0] != 0) or \
                 not np.isin(streams, (0, 1)).all():
             raise SnnCompileError("streams must be (B, T, inputs) one-bit events, each "

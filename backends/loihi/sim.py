@@ -8,6 +8,12 @@ weight row to the destination core's synaptic input (synaptic ops = delivered sp
 core's neurons), and a barrier ends the timestep. The host then reads the last layer's spike
 counters (host messages) and computes the head.
 
+A convolution (or synapses after a pool, which folds into them) fans out per neuron
+(backends/loihi/reach.py): a spike is one message to each core its taps reach and one synaptic
+op per tap met there, booked when sent in both timings. A convolution of input events takes
+them as spikes: from the host to the cores they reach, or (event_inputs="chip") from spike
+generators on cores of their own; a held input's events are sent again every timestep.
+
 Timing modes:
 - "aligned": within a timestep the layers run in the reference's order, so a spike reaches the
   next layer in the same timestep and actions are bit-identical to numpy-int;
@@ -28,7 +34,7 @@ from collections import defaultdict
 import numpy as np
 
 from snncompile.backends.loihi import reach, sim_native
-from snncompile.backends.loihi.chip import Chip
+from snncompile.backends.loihi.chip import Chip, event_source
 from snncompile.backends.loihi.detailed import DetailedTiming
 from snncompile.backends.result import Activity, Result, check_inputs, check_record
 from snncompile.errors import SnnCompileError
@@ -111,6 +117,8 @@ HOST_OPS = {ops.Input: lambda op, xs, state: xs[0], ops.HostDense: _host_dense,
             ops.Quantize: _quantize, ops.IntDense: _head,
             ops.IntRateReadout: lambda op, xs, state: state["sum"], ops.IntLI: _integrator,
             ops.Dequantize: lambda op, xs, state: fx.dequantize(xs[0], op.scale),
+            # window sums of input events, held: what the convolution after them sees
+            ops.IntSumPool2d: lambda op, xs, state: spatial.pool2d(xs[0], op),
             ops.Output: lambda op, xs, state: xs[0]}
 
 
@@ -163,9 +171,13 @@ class Simulator(Executor):
         self.on_chip = {n for n in self.plan.cycle if type(self.graph.op(n)) in CHIP_OPS and
                         (self.graph.op(n).traits.neurons or _feeds_neurons(self.graph, n))}
         # a convolution of the input: its events enter the chip as spikes, every timestep
-        self.event_inputs = [n for n in self.plan.held if isinstance(self.graph.op(n),
-                                                                     ops.IntConv2d)]
-        self.on_chip.update(self.event_inputs)
+        self.event_convs = [n for n in self.plan.held if isinstance(self.graph.op(n),
+                                                                     ops.IntConv2d)
+                            and event_source(self.graph, n) is not None]
+        self.on_chip.update(self.event_convs)
+        self.first_reader = {}  # each event source's first convolution: books its generators
+        for conv in self.event_convs:
+            self.first_reader.setdefault(event_source(self.graph, conv), conv)
         self.timing, self.window = timing, window
         # Loihi does a spike's synaptic work in the timestep it is sent (SANA-FE models it so):
         # in hardware timing a spike sent in the last timestep still costs its synaptic ops
@@ -228,7 +240,7 @@ class Simulator(Executor):
         step.host_messages(self.plan.held)
 
     def end_cycle(self, t: int, step) -> None:
-        for conv in self.event_inputs:  # held: the host sends its events again every timestep
+        for conv in self.event_convs:  # held: the host sends its events again every timestep
             _book_input_events(self, conv, step)
         step.end_timestep()
 
@@ -248,7 +260,7 @@ class Simulator(Executor):
         steps = inputs.transpose(1, 0, 2) if stream else inputs[None]
         step = _Step(self, steps[0], stream)
         held = {n: [] for n in self.kernel.held_nodes}
-        events = {conv: [] for conv in self.event_inputs}  # each step's input events
+        events = {conv: [] for conv in self.event_convs}  # each step's input events
         for x in steps:
             step.values[self.graph.input_node()] = x
             self.evaluate_all(self.plan.held, step)
@@ -256,7 +268,7 @@ class Simulator(Executor):
             for n in held:
                 held[n].append(step.values[n])
             for conv, per_step in events.items():
-                per_step.append(step.values[self.graph.inputs(conv)[0]])
+                per_step.append(step.values[event_source(self.graph, conv)])
         counts, traces = sim_native.run(
             self.kernel, self, [np.stack(v, axis=1) for v in held.values()], inputs.shape[0],
             record, fold=step.fold_timesteps, stream=stream,
@@ -403,22 +415,27 @@ def _convolution(sim: Simulator, name: str, op: ops.IntConv2d, xs, step) -> np.n
     were booked when sent, those of the host's input events are booked here."""
     out, wrapped = fx.int_conv2d(xs[0], op)
     step.activity[name].wraps += wrapped
-    if name not in sim.event_inputs:
-        _book_input_events(sim, name, step, xs[0])
+    if name not in sim.event_convs:  # (held ones: booked every timestep, end_cycle)
+        _book_input_events(sim, name, step)
     return out
 
 
 def _book_input_events(sim: Simulator, conv: str, step, events=None) -> None:
-    """The input events reaching a convolution (none if it is fed by neurons: their spikes
-    were booked when sent): from the host, or from their generators' cores (one host message
-    per event to its generator)."""
-    source = sim.graph.inputs(conv)[0]
-    if sim.graph.op(source).traits.neurons or isinstance(sim.graph.op(source), ops.IntSumPool2d):
+    """The input events reaching a convolution, through any pools (none if it is fed by
+    neurons: their spikes were booked when sent): from the host, or from their generators'
+    cores (one host message per event to its generator, booked with the first convolution
+    reading them). A count of k is one graded message where the chip has graded spikes, else
+    k messages."""
+    source = event_source(sim.graph, conv)
+    if source is None:
         return
-    sent = sim.sent(step.values[source] if events is None else events)
+    values = step.values[source] if events is None else events
+    sent = (values != 0) * 1 if sim.chip.profile.graded_spike_bits else values
     for fan_out in sim.chip.reaches.get(source, ()):
         if fan_out.node == conv:
             _book_reach(fan_out, sent, step)
+    if sim.first_reader.get(source) != conv:
+        return
     for core in sim.chip.layer_cores.get(source, ()):  # generators: messages, no updates
         sl = slice(core.lo, core.hi)
         step.host += int(sent[:, sl].sum())
@@ -530,6 +547,7 @@ class _Step(Run):
         self.trace = {n: ([], []) for n in sim.plan.cycle if g.op(n).traits.neurons}
         self.batch, self.host = batch, 0
         self.detailed = DetailedTiming(sim) if sim.detailed else None
+        self.detailed_ns: list[np.ndarray] = []  # per timestep, each drone's (not yet folded)
 
     def routes_of(self, layer: str, core: int) -> list:
         return self.sim.routes_by.get((core, layer), [])
@@ -549,7 +567,12 @@ class _Step(Run):
         self.totals += counts.reshape(-1, *counts.shape[-2:]).sum(axis=0)
         staged = [t for name, t in energy.TABLES.items() if name != energy.DETAILED]
         for table, total in zip(staged, energy.critical_ns_totals(staged, counts)):
-            self.critical_ns[table.name] += total  # DETAILED: timed message by message
+            self.critical_ns[table.name] += total
+        if self.detailed_ns:  # timed message by message as the timesteps ran
+            per_drone = np.stack(self.detailed_ns, axis=1)
+            self.critical_ns[energy.DETAILED] += float(
+                (per_drone if rows is None else per_drone * rows[:, None]).sum())
+            self.detailed_ns = []
 
     @property
     def per_core(self) -> list[dict]:
@@ -561,7 +584,7 @@ class _Step(Run):
         (or, with no readout, of the output layer's spikes at every timestep)."""
         sim, g = self.sim, self.sim.graph
         injected = [n for n in held if any(g.op(c).traits.neurons for c in g.consumers(n))
-                    and n not in sim.event_inputs]  # events: booked as they are sent
+                    and n not in sim.event_convs]  # events: booked as they are sent
         read = sim.chip.output_cores or sim.plan.readouts
         reads = sum(g.op(r).size for r in read) if read else \
             sum(g.op(n).size for n in host_read_layers(g)) * self.timesteps
@@ -581,7 +604,7 @@ class _Step(Run):
         """The timestep's barrier, its counters kept, the trace of its spikes and membranes."""
         self.now[:, :, CHIP_COUNTERS.index("barrier_syncs")] += 1
         if self.detailed:
-            self.critical_ns[energy.DETAILED] += float(self.detailed.end_timestep().sum())
+            self.detailed_ns.append(self.detailed.end_timestep())
         self.timestep_counts.append(self.now.copy())
         self.now[:] = 0
         for n, (spikes, membranes) in self.trace.items():

@@ -180,27 +180,15 @@ def pack(sim) -> Packed | str:
                    [1, synapses.index(e.source), e.delay] for e in edges]
     for core in sim.chip.cores:
         cores.append([core.lo, core.hi, *_route_totals(sim, core.node, core.index)])
-    weights, biases, syn_rows, sparse = [], [], [], _SparseTables()
-    for name in synapses:
-        op = g.op(name)
-        source, delay = _spike_source(g, name)
-        target = next(n for n in g.consumers(name) if g.op(n).traits.neurons)
-        folded = reach.needs_reach(g, name)
-        syn_rows.append([layers.index(source), delay, layers.index(target),
-                         sum(w.size for w in weights), sum(b.size for b in biases), op.shift,
-                         op.current_bits, int(folded), len(sparse.ptr)])
-        if folded:
-            sparse.add(g, name)
-        else:
-            weights.append(np.ascontiguousarray(op.weight.T.astype(np.int8)).reshape(-1))
-        biases.append(np.repeat(op.bias.astype(np.int64), op.size // len(op.bias)))
+    weights, biases, syn_rows, sparse = _synapse_tables(g, layers, synapses)
     readouts, offset = [], 0
     for r in _read_layers(g, plan):
         readouts.append([layers.index(g.source(r)), offset])
         offset += g.op(r).size
     program = [[1, layers.index(n)] if n in layers else [0, synapses.index(n)]
                for n in plan.cycle if n in layers or n in synapses]
-    ring = max([2] + [keep + 1 for keep in plan.keep.values()])  # the delay lines' length
+    # the delay lines' length: the longest delay kept, or summed along a pooled path
+    ring = max([2] + [keep + 1 for keep in plan.keep.values()] + [r[1] + 1 for r in syn_rows])
     tables = {"layers": _i64(rows), "cores": _i64(cores), "inputs": _i64(inputs or [[0, 0, 0]]),
               "syns": _i64(syn_rows or [[0] * 9]), "program": _i64(program),
               **sparse.tables(), **_fan_out_tables(sim, layers),
@@ -211,6 +199,25 @@ def pack(sim) -> Packed | str:
               "n_syn": len(synapses), "n_ro": len(readouts), "ro_total": offset}
     return Packed(layers, tables, held_nodes, [g.op(n).size for n in held_nodes],
                   list(plan.readouts), len(sim.chip.cores), len(program))
+
+
+def _synapse_tables(g, layers: list, synapses: list) -> tuple:
+    """(int8 dense rows, biases per target neuron, the syns rows, the sparse tables)."""
+    weights, biases, rows, sparse = [], [], [], _SparseTables()
+    for name in synapses:
+        op = g.op(name)
+        source, delay = _spike_source(g, name)
+        target = next(n for n in g.consumers(name) if g.op(n).traits.neurons)
+        folded = reach.needs_reach(g, name)
+        rows.append([layers.index(source), delay, layers.index(target),
+                     sum(w.size for w in weights), sum(b.size for b in biases), op.shift,
+                     op.current_bits, int(folded), len(sparse.ptr)])
+        if folded:
+            sparse.add(g, name)
+        else:
+            weights.append(np.ascontiguousarray(op.weight.T.astype(np.int8)).reshape(-1))
+        biases.append(np.repeat(op.bias.astype(np.int64), op.size // len(op.bias)))
+    return weights, biases, rows, sparse
 
 
 def _spike_source(g, synapses: str) -> tuple[str, int]:
@@ -321,6 +328,8 @@ def _unsupported(g, plan, layers, synapses) -> str | None:
         dense_rows = not reach.needs_reach(g, name)  # sparse rows hold int32 weights
         if dense_rows and np.abs(op.weight.astype(np.int64)).max(initial=0) > 127:
             return f"{name}: weights wider than 8 bits"
+        if not dense_rows and np.abs(reach.weighted_pairs(g, name)[3]).max(initial=0) >= 1 << 31:
+            return f"{name}: composed weights wider than 32 bits"
         if sum(g.op(c).traits.neurons for c in g.consumers(name)) != 1 or \
                 len(g.consumers(name)) != 1:
             return f"{name}: synapses must feed exactly one neuron layer"

@@ -168,7 +168,8 @@ def int_dense(x: np.ndarray, weight_t: np.ndarray, bias: np.ndarray, amount: int
 
 def int_conv2d(x: np.ndarray, op) -> tuple[np.ndarray, int]:
     """The IntConv2d op: per output position, IntDense's y = wrap(shift(W x, shift) + b,
-    current_bits) over the position's window (spatial.correlate in int64: exact). x: integer
+    current_bits) over the position's window (spatial.correlate: exact, in int64 or, where
+    every partial sum is below 2^53, in float64). x: integer
     spikes, counts or values (B, C_in H W); returns (y flat (B, C_out H_out W_out), wrapped)."""
     total = spatial.correlate(np.asarray(x, dtype=np.int64), op)
     raw = shift(total, op.shift) + op.bias.astype(np.int64)[None, :, None, None]

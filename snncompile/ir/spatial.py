@@ -43,7 +43,7 @@ def correlate(x: np.ndarray, op) -> np.ndarray:
 
 
 def _bounded(x: np.ndarray, weight: np.ndarray) -> bool:
-    largest = float(np.abs(x).max(initial=0))
+    largest = max(-int(x.min(initial=0)), int(x.max(initial=0)))  # |INT64_MIN| in Python ints
     per_output = np.abs(weight.astype(np.float64)).reshape(weight.shape[0], -1).sum(axis=1)
     return largest * float(per_output.max(initial=0)) < EXACT_IN_FLOAT64
 
