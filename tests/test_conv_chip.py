@@ -386,3 +386,20 @@ def test_two_convolutions_of_the_same_events_share_their_generators():
     hw = sim.run(np.array([[1, 0, 1, 1]])).hardware
     assert hw["total"]["host_messages"] == 3 + 4
     assert hw["total"]["messages"] == 2 * 3  # each event to conv1's and conv2's core
+
+
+def test_the_detailed_timing_counts_only_the_drones_still_flying(cnn_one_bit):
+    """A stream graph's closed-loop controller with `sanafe-detailed`: a parked row's
+    timesteps are not timed (the same latency as the flying row alone)."""
+    from snncompile.backends.loihi import make_controller
+
+    frames = _streams(2, 3)
+    both = make_controller(cnn_one_bit, "hardware", detailed_timing=True)
+    both.set_active(np.array([True, False]))
+    alone = make_controller(cnn_one_bit, "hardware", detailed_timing=True)
+    for k in range(3):
+        both(frames[:, k])
+        alone(frames[:1, k])
+    latency = [c.report("sanafe-detailed")["energy"]["latency_per_inference_s"]
+               for c in (both, alone)]
+    assert latency[0] == pytest.approx(latency[1]) and latency[0] > 0

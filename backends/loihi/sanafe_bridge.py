@@ -92,39 +92,42 @@ class SanafeChip:
                 neuron.set_attributes(model_attributes={"threshold": float(op.threshold[i])})
         for name in self.events:
             groups[name] = net.create_neuron_group(name, g.op(name).size, log_spikes=False)
+        biases = {}  # per target layer, the biases of every synapse node feeding it, summed
         for syn in g.nodes_where(lambda op: isinstance(op, (ops.IntDense, ops.IntConv2d))):
             targets = [n for n in g.consumers(syn) if n in groups]
             if targets and reach.needs_reach(g, syn):
                 self._connect_sparse(groups, syn, targets[0])
-                continue
-            source = g.source(syn)
-            if source not in groups or not targets:
+            elif targets and g.source(syn) in groups:
+                self._connect_dense(groups, syn, targets[0])
+            else:
                 continue  # the readout head runs on the host
             op = g.op(syn)
-            weight = op.weight.astype(np.int64) * (1 << op.shift) if op.shift >= 0 else \
-                op.weight.astype(np.float64) / (1 << -op.shift)
-            groups[source].connect_neurons_dense(groups[targets[0]],
-                                                 {"weight": weight.T.astype(float).ravel()
-                                                  .tolist()})
-            for i, neuron in enumerate(groups[targets[0]]):
-                neuron.set_attributes(model_attributes={"bias": float(op.bias[i])})
+            bias = np.repeat(op.bias.astype(np.float64), op.size // len(op.bias))
+            biases[targets[0]] = biases.get(targets[0], 0.0) + bias
+        for target, bias in biases.items():
+            for i, neuron in enumerate(groups[target]):
+                neuron.set_attributes(model_attributes={"bias": float(bias[i])})
         for head, (core, layer) in self.ours.output_cores.items():
             self._add_outputs(net, groups, head, layer)
         self._map(groups)
         return net
 
+    def _connect_dense(self, groups, syn: str, target: str) -> None:
+        """A Dense of spikes: every weight times 2^shift (a negative shift: a float weight,
+        where ours floors after the sum: close, not exact)."""
+        op = self.graph.op(syn)
+        weight = op.weight.astype(np.float64) * 2.0 ** op.shift
+        groups[self.graph.source(syn)].connect_neurons_dense(
+            groups[target], {"weight": weight.T.ravel().tolist()})
+
     def _connect_sparse(self, groups, syn: str, target: str) -> None:
-        """A convolution (or synapses after pools) as its synapses one by one, weights times
-        2^shift, the bias per output channel (or neuron) on the target's neurons."""
+        """A convolution (or synapses after pools) as its synapses one by one (reach.
+        weighted_pairs), weights times 2^shift as a Dense's."""
         op = self.graph.op(syn)
         source, src, dst, weight = reach.weighted_pairs(self.graph, syn)
         scaled = weight.astype(np.float64) * 2.0 ** op.shift
         groups[source].connect_neurons_sparse(groups[target], {"weight": scaled.tolist()},
                                               list(zip(src.tolist(), dst.tolist())))
-        bias = op.bias.astype(np.float64)
-        per_neuron = np.repeat(bias, op.size // len(bias))
-        for i, neuron in enumerate(groups[target]):
-            neuron.set_attributes(model_attributes={"bias": float(per_neuron[i])})
 
     def _add_outputs(self, net, groups, head: str, layer: str) -> None:
         """The head's outputs: compartments that never spike nor leak, fed by `layer`."""
