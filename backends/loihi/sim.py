@@ -622,8 +622,7 @@ class _Step(Run):
         if "membranes" in record:
             out.membranes = {n: np.stack(m) for n, (_, m) in self.trace.items()}
         per_core = self.per_core
-        total = {k: sum(core[k] for core in per_core) for k in COUNTERS}
-        total["host_messages"] = self.host
+        total = dict(zip(COUNTERS, self.totals.sum(axis=0).tolist() + [self.host]))
         out.hardware = {"per_core": per_core, "total": total, "batch": self.batch,
                         "timesteps": self.timesteps, "timing": self.sim.timing,
                         "window": self.sim.window, "readout": self.sim.readout,

@@ -38,6 +38,7 @@ say so. Host transfers are reported apart, as a plainly labelled estimate (HOST_
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -180,16 +181,27 @@ def timestep_critical_ns(table: EnergyTable, counts: np.ndarray) -> np.ndarray:
 def critical_ns_totals(tables: list, counts: np.ndarray) -> list[float]:
     """For each table, `timestep_critical_ns` summed over every timestep of `counts` (...,
     cores, CHIP_COUNTERS), all tables' stages from one product of the counts."""
-    stages = [list(stage_times(t).values()) for t in tables]
-    times = np.stack([v for per_table in stages for v in per_table], axis=1)  # (K, stages)
+    times, widths = _stage_matrix(tuple(t.name for t in tables))
     counts = np.asarray(counts, dtype=np.float64)
-    flat = counts.reshape(-1, counts.shape[-1]) @ times  # one matrix product for all
-    slowest = flat.reshape(*counts.shape[:-1], -1).max(axis=-2)  # each stage's slowest core
+    cores = counts.shape[-2]
+    # (stages, timesteps x cores): one matrix product, then each stage's slowest core along
+    # the contiguous last axis
+    per_stage = (times.T @ counts.reshape(-1, counts.shape[-1]).T).reshape(len(times.T), -1,
+                                                                           cores)
+    slowest = per_stage.max(axis=-1)  # (stages, timesteps)
     totals, first = [], 0
-    for per_table in stages:
-        totals.append(float(slowest[..., first:first + len(per_table)].max(axis=-1).sum()))
-        first += len(per_table)
+    for width in widths:
+        totals.append(float(slowest[first:first + width].max(axis=0).sum()))
+        first += width
     return totals
+
+
+@lru_cache(maxsize=8)
+def _stage_matrix(names: tuple) -> tuple[np.ndarray, tuple]:
+    """(CHIP_COUNTERS x every stage of the named tables, each table's number of stages)."""
+    stages = [list(stage_times(get_table(n)).values()) for n in names]
+    return np.stack([v for per_table in stages for v in per_table], axis=1), \
+        tuple(len(per_table) for per_table in stages)
 
 
 def inference_cost(total: dict, critical_ns: float, timesteps: int, table: EnergyTable,
