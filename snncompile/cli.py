@@ -549,6 +549,8 @@ def _hardware_summary(hw: dict, unit: str = "inference") -> str:
     then its C chip timesteps are said as such)."""
     e = hw["energy"]
     outputs = "outputs on chip" if hw["readout"] == "chip" else "outputs read by the host"
+    if hw.get("event_inputs") == "chip":
+        outputs += ", input events from generator cores"
     steps = f"{hw['timesteps_per_inference']} " + \
         ("timesteps" if unit == "inference" else "chip timestep(s) each")
     return (f"{hw['target']} ({hw['timing']} timing, {outputs}, "

@@ -403,3 +403,16 @@ def test_the_detailed_timing_counts_only_the_drones_still_flying(cnn_one_bit):
     latency = [c.report("sanafe-detailed")["energy"]["latency_per_inference_s"]
                for c in (both, alone)]
     assert latency[0] == pytest.approx(latency[1]) and latency[0] > 0
+
+
+def test_outputs_on_chip_are_refused_for_a_graph_without_a_readout_head(cnn_one_bit, tmp_path,
+                                                                      capsys):
+    """The CNN's output reads its last layer's spikes: `--readout chip` would change nothing,
+    so it is refused in one line; --event-inputs chip is said in the summary line."""
+    path = serialize.save(cnn_one_bit, tmp_path / "cnn_l1.snn")
+    np.save(tmp_path / "streams.npy", _streams(2, 3))
+    argv = ["simulate", str(path), "--input", str(tmp_path / "streams.npy")]
+    assert main([*argv, "--readout", "chip"]) == 2
+    assert "this graph has none" in capsys.readouterr().err
+    assert main([*argv, "--event-inputs", "chip"]) == 0
+    assert "input events from generator cores" in capsys.readouterr().out

@@ -160,8 +160,10 @@ def inference_report(sim: Simulator, total: dict, per_core: list, critical_ns: d
     own = sim.chip.profile.energy_tables
     names = dict.fromkeys([table or own[0], *own])
     if energy.DETAILED in names and not sim.detailed:
-        raise SnnCompileError(f"energy table {energy.DETAILED!r} times each message: simulate "
-                              "with the detailed timing (Simulator(..., detailed_timing=True))")
+        raise SnnCompileError(f"energy table {energy.DETAILED!r} times each message: run with "
+                              "the detailed timing (snncompile simulate --energy-table "
+                              f"{energy.DETAILED}, or snncompile.backends.loihi.sim."
+                              "Simulator(graph, target, detailed_timing=True))")
     costs = {name: energy.inference_cost(per_inference, critical_ns[name] / n,
                                          timesteps, energy.get_table(name),
                                          control_period_s, sim.chip.tiles)
@@ -178,7 +180,7 @@ def inference_report(sim: Simulator, total: dict, per_core: list, critical_ns: d
     updates = per_inference.get("neuron_updates_active", 0.0) + \
         per_inference.get("neuron_updates_idle", 0.0)
     return {"target": sim.chip.profile.name, "timing": sim.timing, "window": sim.window,
-            "readout": sim.readout, "readout_means": {
+            "event_inputs": sim.events_from, "readout": sim.readout, "readout_means": {
                 "host": "the host reads the last layer's spike counters and computes the head",
                 "chip": "the head's outputs are compartments on chip (their messages, synaptic "
                         "ops and updates counted); the host reads them"}[sim.readout],

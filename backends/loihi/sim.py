@@ -34,7 +34,7 @@ from collections import defaultdict
 import numpy as np
 
 from snncompile.backends.loihi import reach, sim_native
-from snncompile.backends.loihi.chip import Chip, event_source
+from snncompile.backends.loihi.chip import Chip, event_source, readout_heads
 from snncompile.backends.loihi.detailed import DetailedTiming
 from snncompile.backends.result import Activity, Result, check_inputs, check_record
 from snncompile.errors import SnnCompileError
@@ -155,6 +155,9 @@ class Simulator(Executor):
                                   f"compile it for {profile.name}")
         if event_inputs not in ("host", "chip"):
             raise SnnCompileError(f"event_inputs must be host or chip, got {event_inputs!r}")
+        if readout == "chip" and not readout_heads(graph):
+            raise SnnCompileError("readout chip keeps a readout head's outputs on chip; this "
+                                  "graph has none (its output reads a layer's spikes)")
         self.chip = Chip(graph, profile, outputs_on_chip=readout == "chip",
                          inputs_on_chip=event_inputs == "chip")
         self.events_from = event_inputs
