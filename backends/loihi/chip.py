@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 from snncompile.backends.loihi import reach
 from snncompile.errors import SnnCompileError
-from snncompile.integer.placement import place
+from snncompile.integer.placement import place, spike_source
 from snncompile.integer.targets import TargetProfile, in_words, mesh_chips
 from snncompile.ir import ops
 from snncompile.ir.graph import Graph
@@ -161,9 +161,7 @@ class Chip:
 def event_source(graph: Graph, conv: str) -> str | None:
     """The host node whose values (input events: the quantized event counts) reach the
     convolution `conv`, through any pools; None if neurons feed it."""
-    source = graph.inputs(conv)[0]
-    while isinstance(graph.op(source), ops.IntSumPool2d):
-        source = graph.inputs(source)[0]
+    source, _ = spike_source(graph, conv)
     return None if graph.op(source).traits.neurons else source
 
 

@@ -33,10 +33,12 @@ class DetailedTiming:
             slots[(core.x, core.y)] += 1
         self.events: list = []
 
-    def record(self, core, busy: np.ndarray, fired: np.ndarray, costless: bool = False) -> None:
-        """One core's neurons this timestep: (B, n) updated and fired flags; `costless`:
-        spike generators (input events), whose neurons take no time, their messages do."""
-        self.events.append((core, busy, fired, costless))
+    def record(self, core, busy: np.ndarray, sent: np.ndarray, costless: bool = False) -> None:
+        """One core's neurons this timestep: (B, n) updated flags and the messages each sends
+        to every destination (Simulator.sent: 1 for a spike or a graded count, k for a count
+        of k as repeated spikes); `costless`: spike generators (input events), whose neurons
+        take no time, their messages do."""
+        self.events.append((core, busy, sent, costless))
 
     def end_timestep(self) -> np.ndarray:
         """Each drone's detailed latency (ns, sync excluded) of the timestep just run."""
@@ -47,14 +49,14 @@ class DetailedTiming:
 
     def _queues(self, events: list, b: int) -> list[list[Message]]:
         queues = [[] for _ in self.chip.cores]
-        for core, busy, fired, costless in events:
+        for core, busy, sent, costless in events:
             costs = np.where(busy[b], COST["neuron_updates_active"], COST["neuron_updates_idle"])
-            costs = np.zeros(len(costs)) if costless else costs + fired[b] * COST["spikes"]
+            costs = np.zeros(len(costs)) if costless else costs + (sent[b] != 0) * COST["spikes"]
             since, start = 0.0, 0
-            for i in np.flatnonzero(fired[b]):
+            for i in np.flatnonzero(sent[b]):
                 since += float(costs[start:i + 1].sum())
                 start = i + 1
-                for dest, synapses in self._destinations(core, core.lo + int(i)):
+                for dest, synapses in self._destinations(core, core.lo + int(i)) * int(sent[b][i]):
                     queues[core.index].append(self._message(core, dest, since + COST["messages"],
                                                             synapses))
                     since = 0.0

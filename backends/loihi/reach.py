@@ -30,24 +30,21 @@ class Reach:
     it takes) onto the cores of `target`: `synapses` (source neurons, destination cores)
     counts the taps one spike meets on each core; `messages`, `in_tile`, `hops_ew` and
     `hops_ns` are per source neuron (zero for a host source: its events are host messages);
-    `source_starts` are the first neuron of each source core (empty for the host)."""
+    `reached` is 1 where a spike sends the core a message; `source_starts` are the first
+    neuron of each source core (empty for the host)."""
 
     source: str
     node: str
     target: str
     cores: tuple
     synapses: np.ndarray
+    reached: np.ndarray
     messages: np.ndarray
     in_tile: np.ndarray
     hops_ew: np.ndarray
     hops_ns: np.ndarray
     source_cores: tuple
     source_starts: np.ndarray
-
-    @property
-    def reached(self) -> np.ndarray:
-        """(source neurons, destination cores): 1 where a spike sends the core a message."""
-        return (self.synapses > 0).astype(np.int64)
 
 
 def tap_pairs(op, with_weights: bool = False) -> tuple:
@@ -94,16 +91,15 @@ def weighted_pairs(graph, node: str) -> tuple:
         before, pooled = tap_pairs(graph.op(source))
         order = np.argsort(pooled, kind="stable")  # each pooled value's window, grouped
         starts = np.searchsorted(pooled[order], src)
-        ends = np.searchsorted(pooled[order], src, side="right")
-        counts = ends - starts
-        picks = np.concatenate([order[a:b] for a, b in zip(starts, ends)]) if len(src) else \
-            np.zeros(0, np.int64)
+        counts = np.searchsorted(pooled[order], src, side="right") - starts
+        # every synapse once per neuron of its input's window: starts[k] .. + counts[k]
+        within = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+        picks = order[np.repeat(starts, counts) + within]
         src, dst, weight = before[picks], np.repeat(dst, counts), np.repeat(weight, counts)
         source = graph.inputs(source)[0]
-    key = src * (int(dst.max(initial=0)) + 1) + dst  # one synapse per pair, weights summed
-    unique, where = np.unique(key, return_inverse=True)
-    summed = np.bincount(where, weights=weight).astype(np.int64)
     width = int(dst.max(initial=0)) + 1
+    unique, where = np.unique(src * width + dst, return_inverse=True)  # one synapse a pair
+    summed = np.bincount(where, weights=weight).astype(np.int64)  # weights summed
     return source, unique // width, unique % width, summed
 
 
@@ -165,5 +161,5 @@ def _reach(source, node, target, cores, per_core, source_cores) -> Reach:
         per_neuron = [reached.sum(axis=1)] + [np.zeros(n, np.int64)] * 3
         starts = np.zeros(0, np.int64)
     return Reach(source, node, target, tuple(c.index for c in cores), per_core,
-                 *[np.asarray(v, np.int64) for v in per_neuron],
+                 reached.astype(np.int64), *[np.asarray(v, np.int64) for v in per_neuron],
                  tuple(c.index for c in source_cores), starts)

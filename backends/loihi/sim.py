@@ -173,23 +173,24 @@ class Simulator(Executor):
         # a leaky integrator (IntLI: no compartment of the chip's kinds), are the host's
         self.on_chip = {n for n in self.plan.cycle if type(self.graph.op(n)) in CHIP_OPS and
                         (self.graph.op(n).traits.neurons or _feeds_neurons(self.graph, n))}
-        # a convolution of the input: its events enter the chip as spikes, every timestep
-        self.event_convs = [n for n in self.plan.held if isinstance(self.graph.op(n),
-                                                                     ops.IntConv2d)
-                            and event_source(self.graph, n) is not None]
+        # a convolution of input events (through any pools): they enter the chip as spikes
+        convs = self.graph.nodes_where(lambda op: isinstance(op, ops.IntConv2d))
+        self.event_source_of = {n: s for n in convs if (s := event_source(self.graph, n))}
+        self.event_convs = [n for n in self.plan.held if n in self.event_source_of]  # held
         self.on_chip.update(self.event_convs)
         self.first_reader = {}  # each event source's first convolution: books its generators
-        for conv in self.event_convs:
-            self.first_reader.setdefault(event_source(self.graph, conv), conv)
+        for conv, source in self.event_source_of.items():
+            self.first_reader.setdefault(source, conv)
         self.timing, self.window = timing, window
         # Loihi does a spike's synaptic work in the timestep it is sent (SANA-FE models it so):
         # in hardware timing a spike sent in the last timestep still costs its synaptic ops
         self.count_at_send = timing == "hardware"
         self.weight_t = {n: self.graph.op(n).weight.T.astype(np.int64) for n in
                          self.graph.nodes_where(lambda op: isinstance(op, ops.IntDense))}
-        # what a neuron's spike sends: one message (a graded one carries its count), or, on a
-        # chip sending counts as repeated spikes, one message per spike
-        self.sent = (lambda s: s) if profile.repeated_spikes else (lambda s: (s != 0) * 1)
+        self.pooled = {n for n in self.weight_t if reach.needs_reach(self.graph, n)}
+        # the messages a count of k sends: one graded message, or k one-bit ones (a chip
+        # without graded spikes: repeated spikes, or an input event's count from the host)
+        self.sent = (lambda s: (s != 0) * 1) if profile.graded_spike_bits else (lambda s: s)
         self.routes_by = {}
         for layer, routes in self.chip.routes.items():
             for r in routes:
@@ -271,7 +272,7 @@ class Simulator(Executor):
             for n in held:
                 held[n].append(step.values[n])
             for conv, per_step in events.items():
-                per_step.append(step.values[event_source(self.graph, conv)])
+                per_step.append(step.values[self.event_source_of[conv]])
         counts, traces = sim_native.run(
             self.kernel, self, [np.stack(v, axis=1) for v in held.values()], inputs.shape[0],
             record, fold=step.fold_timesteps, stream=stream,
@@ -329,9 +330,9 @@ def _synapses(sim: Simulator, name: str, op: ops.IntDense, xs, step) -> np.ndarr
     spikes = xs[0]
     target = next(n for n in sim.graph.consumers(name) if sim.graph.op(n).traits.neurons)
     out = np.zeros((spikes.shape[0], op.size), dtype=np.int64)
-    delivered = sim.sent(spikes).sum(axis=1)  # messages per drone
-    if reach.needs_reach(sim.graph, name):  # pooled spikes: counted when sent (_book_reach)
-        delivered = np.zeros_like(delivered)
+    # messages per drone; pooled spikes were counted when sent (_book_reach)
+    delivered = np.zeros(len(spikes), np.int64) if name in sim.pooled else \
+        sim.sent(spikes).sum(axis=1)
     weight_t = step.state[name]["weight_t"]
     for core in sim.chip.layer_cores[target]:
         sl = slice(core.lo, core.hi)
@@ -377,7 +378,7 @@ def _neurons(sim: Simulator, name: str, op, xs, step) -> np.ndarray:
         step.count(core.index, neuron_updates_active=active,
                    neuron_updates_idle=(core.hi - core.lo) - active, spikes=spikes)
         if step.detailed:
-            step.detailed.record(core, busy, s_new[:, sl] != 0)
+            step.detailed.record(core, busy, sim.sent(s_new[:, sl]))
         for route in step.routes_of(name, core.index):
             step.count(core.index, messages=spikes * len(route.destinations),
                        messages_in_tile=spikes * route.in_tile, hops_ew=spikes * route.hops_ew,
@@ -386,10 +387,11 @@ def _neurons(sim: Simulator, name: str, op, xs, step) -> np.ndarray:
     act = step.activity[name]
     act.neuron_updates += s_new.size
     act.spikes += int(s_new.sum())
+    sent = sim.sent(s_new)
     if sim.count_at_send:
-        _count_sent_synops(sim, name, sim.sent(s_new).sum(axis=1), step)
+        _count_sent_synops(sim, name, sent.sum(axis=1), step)
     for fan_out in sim.chip.reaches.get(name, ()):
-        _book_reach(fan_out, sim.sent(s_new), step)
+        _book_reach(fan_out, sent, step)
     return s_new
 
 
@@ -400,9 +402,10 @@ def _book_reach(fan_out: reach.Reach, sent: np.ndarray, step) -> None:
     without cores of their own are host messages to each core they reach."""
     sent = sent.astype(np.int64)
     cores = list(fan_out.cores)
-    step.now[:, cores, _SYNOPS] += sent @ fan_out.synapses
+    synops = sent @ fan_out.synapses
+    step.now[:, cores, _SYNOPS] += synops
     step.now[:, cores, _RECEIVED] += sent @ fan_out.reached
-    step.activity[fan_out.node].synaptic_events += int((sent @ fan_out.synapses).sum())
+    step.activity[fan_out.node].synaptic_events += int(synops.sum())
     if not fan_out.source_cores:
         step.host += int((sent @ fan_out.messages).sum())
         return
@@ -429,11 +432,10 @@ def _book_input_events(sim: Simulator, conv: str, step, events=None) -> None:
     cores (one host message per event to its generator, booked with the first convolution
     reading them). A count of k is one graded message where the chip has graded spikes, else
     k messages."""
-    source = event_source(sim.graph, conv)
+    source = sim.event_source_of.get(conv)
     if source is None:
         return
-    values = step.values[source] if events is None else events
-    sent = (values != 0) * 1 if sim.chip.profile.graded_spike_bits else values
+    sent = sim.sent(step.values[source] if events is None else events)
     for fan_out in sim.chip.reaches.get(source, ()):
         if fan_out.node == conv:
             _book_reach(fan_out, sent, step)
@@ -443,7 +445,7 @@ def _book_input_events(sim: Simulator, conv: str, step, events=None) -> None:
         sl = slice(core.lo, core.hi)
         step.host += int(sent[:, sl].sum())
         if step.detailed:
-            step.detailed.record(core, np.zeros(sent[:, sl].shape, bool), sent[:, sl] != 0,
+            step.detailed.record(core, np.zeros(sent[:, sl].shape, bool), sent[:, sl],
                                  costless=True)
 
 

@@ -32,6 +32,7 @@ import numpy as np
 from snncompile.backends.loihi import reach
 from snncompile.cbuild import build_library, cache_dir, compiler
 from snncompile.integer.energy import CHIP_COUNTERS
+from snncompile.integer.placement import spike_source
 from snncompile.ir import ops
 from snncompile.ir.neurons import KINDS, kind_of
 
@@ -181,6 +182,8 @@ def pack(sim) -> Packed | str:
     for core in sim.chip.cores:
         cores.append([core.lo, core.hi, *_route_totals(sim, core.node, core.index)])
     weights, biases, syn_rows, sparse = _synapse_tables(g, layers, synapses)
+    if sparse.too_wide:
+        return f"{sparse.too_wide}: composed weights wider than 32 bits"
     readouts, offset = [], 0
     for r in _read_layers(g, plan):
         readouts.append([layers.index(g.source(r)), offset])
@@ -206,7 +209,7 @@ def _synapse_tables(g, layers: list, synapses: list) -> tuple:
     weights, biases, rows, sparse = [], [], [], _SparseTables()
     for name in synapses:
         op = g.op(name)
-        source, delay = _spike_source(g, name)
+        source, delay = spike_source(g, name)
         target = next(n for n in g.consumers(name) if g.op(n).traits.neurons)
         folded = reach.needs_reach(g, name)
         rows.append([layers.index(source), delay, layers.index(target),
@@ -220,26 +223,18 @@ def _synapse_tables(g, layers: list, synapses: list) -> tuple:
     return weights, biases, rows, sparse
 
 
-def _spike_source(g, synapses: str) -> tuple[str, int]:
-    """The neuron layer whose spikes reach `synapses` through any pools, and the delays summed
-    along the way (a hardware delay sits on the layer's edge into the pool)."""
-    edge = g.input_edges(synapses)[0]
-    source, delay = edge.source, edge.delay
-    while isinstance(g.op(source), ops.IntSumPool2d):
-        edge = g.input_edges(source)[0]
-        source, delay = edge.source, delay + edge.delay
-    return source, delay
-
-
 class _SparseTables:
     """The sparse synapses' entries: per source neuron, (target, weight) pairs (reach.
     weighted_pairs: a convolution's taps, pools composed in), rows at sp_ptr."""
 
     def __init__(self):
         self.ptr, self.dst, self.weight, self.entries = [], [], [], 0
+        self.too_wide = None  # the first node whose composed weights int32 cannot hold
 
     def add(self, g, name: str) -> None:
         source, src, dst, weight = reach.weighted_pairs(g, name)
+        if np.abs(weight).max(initial=0) >= 1 << 31:
+            self.too_wide = self.too_wide or name
         order = np.argsort(src, kind="stable")
         starts = np.searchsorted(src[order], np.arange(g.op(source).size + 1))
         self.ptr += (starts + self.entries).tolist()
@@ -257,22 +252,30 @@ def _fan_out_tables(sim, layers: list) -> dict:
     """Per neuron of every layer (at its offset), the extra events of its spike along the
     chip's reaches (convolutions, pooled synapses): [core, messages, in_tile, hops_ew,
     hops_ns], and (destination core, synaptic ops) entries from reach_ptr."""
-    fan, ptr, cores, synops = [], [0], [], []
+    fan, neuron, cores, synops, offset = [], [], [], [], 0
     for layer in layers:
-        fans = sim.chip.reaches.get(layer, ())
+        size, fans = sim.graph.op(layer).size, sim.chip.reaches.get(layer, ())
+        rows = np.zeros((size, 5), np.int64)
         for core in sim.chip.layer_cores[layer]:
-            for i in range(core.lo, core.hi):
-                fan.append([core.index, *(sum(int(getattr(f, k)[i]) for f in fans)
-                                          for k in ("messages", "in_tile", "hops_ew",
-                                                    "hops_ns"))])
-                for f in fans:
-                    hit = np.flatnonzero(f.synapses[i])
-                    cores += [f.cores[j] for j in hit]
-                    synops += f.synapses[i, hit].tolist()
-                ptr.append(len(cores))
-    return {"fan": _i64(fan or [[0] * 5]), "reach_ptr": _i64(ptr),
-            "reach_core": np.asarray(cores or [0], np.int32),
-            "reach_syn": _i64(synops or [0])}
+            rows[core.lo:core.hi, 0] = core.index
+        for f in fans:
+            rows[:, 1:] += np.stack([f.messages, f.in_tile, f.hops_ew, f.hops_ns], axis=1)
+            who, which = np.nonzero(f.synapses)  # row-major: by neuron, then core
+            neuron.append(who + offset)
+            cores.append(np.asarray(f.cores, np.int32)[which])
+            synops.append(f.synapses[who, which])
+        fan.append(rows)
+        offset += size
+    if not neuron:  # no reaches: the kernel reads no entry
+        return {"fan": _i64(np.concatenate(fan) if fan else [[0] * 5]),
+                "reach_ptr": _i64(np.zeros(offset + 1)), "reach_core": np.zeros(1, np.int32),
+                "reach_syn": _i64([0])}
+    neuron = np.concatenate(neuron)
+    order = np.argsort(neuron, kind="stable")  # entries grouped by neuron, reaches in order
+    return {"fan": _i64(np.concatenate(fan)),
+            "reach_ptr": _i64(np.searchsorted(neuron[order], np.arange(offset + 1))),
+            "reach_core": np.ascontiguousarray(np.concatenate(cores)[order]),
+            "reach_syn": _i64(np.concatenate(synops)[order])}
 
 
 def _read_layers(g, plan) -> list:
@@ -322,14 +325,12 @@ def _unsupported(g, plan, layers, synapses) -> str | None:
     for name in synapses:
         op = g.op(name)
         if type(op) not in (ops.IntDense, ops.IntConv2d) or \
-                not g.op(_spike_source(g, name)[0]).traits.neurons:
+                not g.op(spike_source(g, name)[0]).traits.neurons:
             return f"{name}: only synapses fed by a neuron layer (through any pools) run in the " \
                 "kernel"
         dense_rows = not reach.needs_reach(g, name)  # sparse rows hold int32 weights
         if dense_rows and np.abs(op.weight.astype(np.int64)).max(initial=0) > 127:
             return f"{name}: weights wider than 8 bits"
-        if not dense_rows and np.abs(reach.weighted_pairs(g, name)[3]).max(initial=0) >= 1 << 31:
-            return f"{name}: composed weights wider than 32 bits"
         if sum(g.op(c).traits.neurons for c in g.consumers(name)) != 1 or \
                 len(g.consumers(name)) != 1:
             return f"{name}: synapses must feed exactly one neuron layer"

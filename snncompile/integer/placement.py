@@ -55,17 +55,20 @@ def _synaptic_inputs(graph: Graph, neuron: str) -> list[str]:
     return [d for d in graph.inputs(neuron) if spike_fed(d)]
 
 
-def _spike_source(graph: Graph, synapses: str) -> str:
-    """The node whose spikes (or events) reach `synapses`, through any window sums: a pool
-    folds into the synapses after it, so its input neurons are their axons."""
-    source = graph.inputs(synapses)[0]
+def spike_source(graph: Graph, synapses: str) -> tuple[str, int]:
+    """The node whose spikes (or events) reach `synapses` through any window sums, and the
+    edge delays summed along the way: a pool folds into the synapses after it, so its input
+    neurons are their axons."""
+    edge = graph.input_edges(synapses)[0]
+    source, delay = edge.source, edge.delay
     while isinstance(graph.op(source), ops.IntSumPool2d):
-        source = graph.inputs(source)[0]
-    return source
+        edge = graph.input_edges(source)[0]
+        source, delay = edge.source, delay + edge.delay
+    return source, delay
 
 
 def _fan_in(graph: Graph, neuron: str) -> int:
-    return sum(graph.op(_spike_source(graph, d)).size for d in _synaptic_inputs(graph, neuron))
+    return sum(graph.op(spike_source(graph, d)[0]).size for d in _synaptic_inputs(graph, neuron))
 
 
 def _destinations(graph: Graph, neuron: str) -> list[str]:

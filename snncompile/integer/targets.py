@@ -67,8 +67,8 @@ class TargetProfile:
     cores_per_tile: int = 4  # Loihi 1: 32 tiles of 4 cores [SANAFE]
     mesh_tiles_x: int = 8  # tiles per mesh row (an 8 x 4 tile mesh assumed for 32 tiles)
     core_per_layer: bool = True  # neuromorphic: layers on their own cores; MCU: one CPU for all
-    # a graded spike's payload: a neuron's spike count in one message (0: one-bit spikes only;
-    # a kind firing counts, multispike-lif, then has no form on the chip)
+    # a graded spike's payload: a neuron's spike count in one message (0: one-bit messages; a
+    # kind firing counts, multispike-lif, then needs repeated_spikes to run on the chip)
     graded_spike_bits: int = 0
     # a spike count of k sent as k one-bit messages (software neurons that send one packet per
     # spike); with graded_spike_bits, what lets a chip run a kind firing counts
