@@ -416,3 +416,30 @@ def test_outputs_on_chip_are_refused_for_a_graph_without_a_readout_head(cnn_one_
     assert "this graph has none" in capsys.readouterr().err
     assert main([*argv, "--event-inputs", "chip"]) == 0
     assert "input events from generator cores" in capsys.readouterr().out
+
+
+def test_a_convolutions_kernel_rows_are_runs_over_its_output_channels_stored_once():
+    """The chip kernel's sparse rows (sim_native._SparseTables): a spike inside a 3 x 3,
+    stride-1 convolution of 4 output channels meets 3 rows of the outputs (channel-last: 3
+    positions x 4 channels, 12 consecutive accumulators each), its weights W[:, c, ky, kx]
+    in that order; every source's runs share one copy of the kernel's rows."""
+    from snncompile.backends.loihi.sim_native import _SparseTables
+
+    weight = np.arange(4 * 2 * 3 * 3, dtype=np.int8).reshape(4, 2, 3, 3) - 30
+    graph = Graph({"cycles": 1})
+    graph.add("x", ops.Input(2 * 6 * 6))
+    graph.add("lif0", ops.IntLIF(np.full(72, 1 << 20), 0, "subtract", 24), "x")
+    graph.add("conv", ops.IntConv2d((2, 6, 6), weight, np.zeros(4, np.int64), 0, 24,
+                                    padding=(1, 1)), "lif0")
+    tables = _SparseTables()
+    tables.add(graph, "conv")
+    t = tables.tables()
+    runs, ptr = t["sp_run"].reshape(-1, 3), t["sp_ptr"]
+    source = 1 * 36 + 2 * 6 + 3  # channel 1, row 2, column 3: inside
+    mine = runs[ptr[source]:ptr[source + 1]]
+    assert [(acc, length) for acc, length, _ in mine] == \
+        [(((row * 6) + 2) * 4, 12) for row in (1, 2, 3)]
+    for ky, (_, length, at) in zip((2, 1, 0), mine):  # output row 1 meets kernel row 2, ...
+        expected = [weight[o, 1, ky, kx] for kx in (2, 1, 0) for o in range(4)]
+        assert t["sp_w"][at:at + length].tolist() == expected
+    assert t["sp_w"].size < weight.size * 4  # rows stored once, not once per source

@@ -26,6 +26,7 @@ from snncompile.integer.quantize import quantize
 from snncompile.integer.targets import LOIHI2
 
 NIR_CNN = Path(__file__).resolve().parents[2] / "tests" / "nir_paper" / "cnn_sinabs.nir"
+STREAMS = 20  # N-MNIST event streams in flight (the shipped policy: 100 observations)
 
 
 def _best(fn, repeats: int) -> float:
@@ -45,7 +46,7 @@ def _row(name: str, graph, profile, inputs, theirs, repeats: int, events: bool) 
     synops = sim.run(inputs, record=()).hardware["total"]["synaptic_ops"]
     ours, sanafe = float("inf"), float("inf")
     for _ in range(repeats):
-        ours = min(ours, _best(lambda: sim.run(inputs, record=()), 3))
+        ours = min(ours, _best(lambda: sim.run(inputs, record=()), 10))
         sanafe = min(sanafe, _best(lambda: theirs(False), 1))
     traced = _best(lambda: theirs(True), 1)
     return {"network": name, "target": profile.name, "cores_used": len(sim.chip.cores),
@@ -89,7 +90,7 @@ def nmnist(repeats: int) -> dict:
         graph = import_nir(NIR_CNN, convention="norse")
         calibration = (rng.random((4, 30, 2312)) < 0.05) * 1.0
         graph = place(quantize(graph, LOIHI1, calibration)[0], LOIHI1)
-    streams = (rng.random((3, 30, 2312)) < 0.05).astype(np.float64)
+    streams = (rng.random((STREAMS, 30, 2312)) < 0.05).astype(np.float64)
     streams[:, 0] = 0  # SanafeChip.run_events: a stream starts empty
     chip = SanafeChip(graph)
     return _row("N-MNIST CNN (cnn_sinabs.nir, Norse reading)", graph, LOIHI1, streams,

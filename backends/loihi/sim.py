@@ -29,7 +29,6 @@ event is counted from the delivered spikes.
 from __future__ import annotations
 
 import os
-from collections import defaultdict
 
 import numpy as np
 
@@ -254,29 +253,35 @@ class Simulator(Executor):
     def _checked(self, obs) -> np.ndarray:
         """Observations as a (B, n) float64 array, or a named error. NaN and +-inf are
         allowed: the host's injection gives them one defined current (fixedpoint.inject)."""
-        return check_inputs(self.graph, obs, "observations").astype(np.float64)
+        return np.asarray(check_inputs(self.graph, obs, "observations"), dtype=np.float64)
 
     def _run_native(self, inputs: np.ndarray, record: tuple = ()) -> Result:
         """The kernel over (B, in) observations (one step of self.timesteps) or (B, T, in)
         streams (T steps of C timesteps, state carried); the host's ops run here, step by
         step, before (the held group) and after (the step group) the kernel's timesteps."""
-        stream = inputs.ndim == 3
+        stream, kernel, input_node = inputs.ndim == 3, self.kernel, self.graph.input_node()
         steps = inputs.transpose(1, 0, 2) if stream else inputs[None]
         step = _Step(self, steps[0], stream)
-        held = {n: [] for n in self.kernel.held_nodes}
-        events = {conv: [] for conv in self.event_convs}  # each step's input events
-        for x in steps:
-            step.values[self.graph.input_node()] = x
-            self.evaluate_all(self.plan.held, step)
-            step.host_messages(self.plan.held)
-            for n in held:
-                held[n].append(step.values[n])
-            for conv, per_step in events.items():
-                per_step.append(step.values[self.event_source_of[conv]])
+        held = {n: [] for n in kernel.held_nodes}
+        dense = {n: [] for n in kernel.event_sources if n not in kernel.direct_events}
+        on_host = [n for n in self.plan.held  # (the kernel's: event convolutions, sources)
+                   if n not in self.event_convs and n not in kernel.direct_events]
+        step.values[input_node] = steps[-1]
+        if any(n != input_node for n in on_host):  # the held group, step by step
+            for x in steps:
+                step.values[input_node] = x
+                self.evaluate_all(on_host, step)
+                for n, per_step in (*held.items(), *dense.items()):
+                    per_step.append(step.values[n])
+        step.host_messages(self.plan.held, steps=len(steps))
+        events = sim_native.input_events(self, kernel, inputs,
+                                         {n: np.stack(v, axis=1) for n, v in dense.items()})
+        step.host += self._event_host_messages(events) * (self.cycles if stream
+                                                           else self.timesteps)
         counts, traces = sim_native.run(
-            self.kernel, self, [np.stack(v, axis=1) for v in held.values()], inputs.shape[0],
+            kernel, self, [np.stack(v, axis=1) for v in held.values()], inputs.shape[0],
             record, fold=step.fold_timesteps, stream=stream,
-            book=lambda counters, lo: self._book_events(step, events, counters, lo))
+            events=sim_native.events_table(self, kernel, events, len(inputs) * len(steps)))
         outputs = [self._after_kernel(step, counts[:, k]) for k in range(len(steps))]
         step.per_core_activity(self.chip)
         result = step.result(())
@@ -288,17 +293,21 @@ class Simulator(Executor):
             result.hardware["steps"] = len(steps)
         return result
 
-    def _book_events(self, step, events: dict, counters: np.ndarray, lo: int) -> None:
-        """The kernel's counters (rows from `lo`, steps x timesteps, cores, counters) plus
-        the input events' (the Python model books them as they are sent): the same every
-        timestep of a step, a step's events re-sent each."""
-        rows, per_step = counters.shape[0], self.cycles if step.stream else self.timesteps
-        for conv, per_step_events in events.items():
-            for k, values in enumerate(per_step_events):
-                tally = _Tally(rows, len(self.chip.cores))
-                _book_input_events(self, conv, tally, values[lo:lo + rows])
-                counters[:, k * per_step:(k + 1) * per_step] += tally.now[:, None]
-                step.host += tally.host * per_step
+    def _event_host_messages(self, events: dict) -> int:
+        """The host messages of one timestep of every step of the input events (per event
+        source, its non-zero values: (row, neuron, value)) that the kernel books on the
+        chip: one per event to its generator core, or, from the host, one per core each event
+        reaches (_book_input_events)."""
+        total = 0
+        for source, (_, neurons, values) in events.items():
+            sent = self.sent(values)
+            if self.chip.layer_cores.get(source):
+                total += int(sent.sum())
+                continue
+            for fan_out in self.chip.reaches.get(source, ()):
+                if fan_out.node in self.event_convs:
+                    total += int((sent * fan_out.messages[neurons]).sum())
+        return total
 
     def _after_kernel(self, step, counts: np.ndarray) -> np.ndarray:
         """One step's outputs from its readout counts (B, ro_total): the step group on the
@@ -516,16 +525,6 @@ def _book_output_compartments(sim: Simulator, counts: np.ndarray) -> None:
         counts[:, :, core.index, k["neuron_updates_idle"]] += size * ~arrived
 
 
-class _Tally:
-    """The counters _book_input_events writes, for one timestep of some drones, apart from a
-    run (the C kernel's path: added to its counters)."""
-
-    def __init__(self, rows: int, cores: int):
-        self.now = np.zeros((rows, cores, len(CHIP_COUNTERS)), np.int64)
-        self.activity = defaultdict(Activity)
-        self.host, self.detailed = 0, None
-
-
 class _Step(Run):
     """The mutable state of one run: values, op states, delay lines (executor.Run), counters."""
 
@@ -583,8 +582,8 @@ class _Step(Run):
     def per_core(self) -> list[dict]:
         return [dict(zip(COUNTERS, row.tolist() + [0])) for row in self.totals]
 
-    def host_messages(self, held: tuple) -> None:
-        """One control step's host traffic per drone: bias writes of the injected layer-1
+    def host_messages(self, held: tuple, steps: int = 1) -> None:
+        """`steps` control steps' host traffic per drone: bias writes of the injected layer-1
         current (a stream's synaptic input: every timestep), reads of the readouts' counters
         (or, with no readout, of the output layer's spikes at every timestep)."""
         sim, g = self.sim, self.sim.graph
@@ -596,7 +595,7 @@ class _Step(Run):
         # a bias is written once per step; synaptic input (step_bits) is sent every timestep
         writes = sum(g.op(n).size * (self.timesteps if getattr(g.op(n), "step_bits", 0) else 1)
                      for n in injected)
-        self.host += self.batch * (writes + reads)
+        self.host += self.batch * (writes + reads) * steps
 
     def per_core_activity(self, chip: Chip) -> None:
         """Per-layer spikes and neuron updates from the kernel's per-core counters."""

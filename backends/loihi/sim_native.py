@@ -4,13 +4,14 @@
 and program into int64 tables when the graph has the shape the kernel knows (every cycle-group
 node synapses fed by a neuron layer, or a neuron layer fed by held currents and synapses; a
 Dense of int8 rows, or, for a convolution or synapses after pools, sparse rows: per source
-neuron its (target, weight) pairs with the pools composed in, and its spike's per-neuron
-fan-out); otherwise it returns the reason and the Python model runs. Input events into a
-convolution stay held currents (computed on the host side, exactly); their messages are added
-to the kernel's counters (Simulator._book_events). Neuron kinds with a
-chip-kernel row (snncompile.ir.neurons: lif, cuba-lif) run the kernel's vectorized loops; every
-other kind runs its own integer C template, generated into chip_kinds.h (kinds_header) and
-compiled with the kernel, one step function per kind.
+neuron runs of consecutive accumulators (a convolution's run channel-last) over weights stored
+once where they repeat (a shared kernel), the pools composed in, and its spike's per-neuron
+fan-out); otherwise it returns the reason and the Python model runs. A convolution of input
+events runs in the kernel too: each control step's non-zero events (input_events, events_table)
+are its source's spikes, weighted by their values, at every timestep of the step. Neuron kinds
+with a chip-kernel row (snncompile.ir.neurons: lif, cuba-lif) run the kernel's vectorized
+loops; every other kind runs its own integer C template, generated into chip_kinds.h
+(kinds_header) and compiled with the kernel, one step function per kind.
 `run(packed, held, batch)` calls the kernel, drones split over threads (ctypes releases the
 GIL), and returns readout counts and the counters of every drone, timestep and core (the
 energy model folds them into each timestep's critical path). The tests compare both paths.
@@ -33,6 +34,7 @@ from snncompile.backends.loihi import reach
 from snncompile.cbuild import build_library, cache_dir, compiler
 from snncompile.integer.energy import CHIP_COUNTERS
 from snncompile.integer.placement import spike_source
+from snncompile.ir import fixedpoint as fx
 from snncompile.ir import ops
 from snncompile.ir.neurons import KINDS, kind_of
 
@@ -45,7 +47,7 @@ TEMPLATED = [k for k in KINDS.values() if k.chip_kernel is None and not k.spike_
 FLAGS = ["-O3", "-march=native", "-fPIC", "-std=gnu11"]
 RESETS = {"subtract": 0, "zero": 1}
 THREADS = max(1, min(2, os.cpu_count() or 1))
-_MIN_ROWS_PER_THREAD = 16
+_MIN_WORK_PER_THREAD = 1 << 17  # neuron-timesteps: below it one thread is quicker
 
 
 @lru_cache(maxsize=1)
@@ -143,6 +145,8 @@ class Packed:
     readouts: list
     n_cores: int
     n_program: int
+    event_sources: list  # the host nodes whose values enter as events, kernel source n_layers + k
+    direct_events: list  # those injected straight from the input (input_events)
 
 
 def _i64(rows) -> np.ndarray:
@@ -159,13 +163,17 @@ def pack(sim) -> Packed | str:
     """Tables for the kernel, or why this graph needs the Python model."""
     g, plan = sim.graph, sim.plan
     layers = [n for n in plan.cycle if g.op(n).traits.neurons]
-    synapses = [n for n in plan.cycle if n in sim.on_chip and not g.op(n).traits.neurons
-                and not isinstance(g.op(n), ops.IntSumPool2d)]  # pools: folded into synapses
-    reason = _unsupported(g, plan, layers, synapses)
+    # the convolutions of input events first (held: each control step's events, every timestep)
+    synapses = list(sim.event_convs) + [
+        n for n in plan.cycle if n in sim.on_chip and not g.op(n).traits.neurons
+        and not isinstance(g.op(n), ops.IntSumPool2d)]  # pools: folded into synapses
+    reason = _unsupported(sim, layers, synapses)
     if reason:
         return reason
+    sources = layers + event_sources(sim)
     held_nodes = sorted({e.source for n in layers for e in g.input_edges(n)
-                         if e.source in plan.held}, key=g.nodes().index)
+                         if e.source in plan.held and e.source not in synapses},
+                        key=g.nodes().index)
     rows, inputs, thresholds, cores, params = [], [], [], [], []
     for name in layers:
         op = g.op(name)
@@ -177,44 +185,62 @@ def pack(sim) -> Packed | str:
                      len(edges), len(params)])
         params += _template_params(op) if code >= FIRST_TEMPLATED else []
         thresholds += op.threshold.astype(np.int64).tolist()
-        inputs += [[0, held_nodes.index(e.source), 0] if e.source in plan.held else
-                   [1, synapses.index(e.source), e.delay] for e in edges]
+        inputs += [[1, synapses.index(e.source), e.delay] if e.source in synapses else
+                   [0, held_nodes.index(e.source), 0] for e in edges]
     for core in sim.chip.cores:
         cores.append([core.lo, core.hi, *_route_totals(sim, core.node, core.index)])
-    weights, biases, syn_rows, sparse = _synapse_tables(g, layers, synapses)
+    weights, biases, syn_rows, sparse = _synapse_tables(g, sources, synapses)
     if sparse.too_wide:
         return f"{sparse.too_wide}: composed weights wider than 32 bits"
     readouts, offset = [], 0
     for r in _read_layers(g, plan):
         readouts.append([layers.index(g.source(r)), offset])
         offset += g.op(r).size
-    program = [[1, layers.index(n)] if n in layers else [0, synapses.index(n)]
-               for n in plan.cycle if n in layers or n in synapses]
+    program = [[0, synapses.index(n)] for n in sim.event_convs] + \
+        [[1, layers.index(n)] if n in layers else [0, synapses.index(n)]
+         for n in plan.cycle if n in layers or n in synapses]
     # the delay lines' length: the longest delay kept, or summed along a pooled path
     ring = max([2] + [keep + 1 for keep in plan.keep.values()] + [r[1] + 1 for r in syn_rows])
     tables = {"layers": _i64(rows), "cores": _i64(cores), "inputs": _i64(inputs or [[0, 0, 0]]),
-              "syns": _i64(syn_rows or [[0] * 9]), "program": _i64(program),
-              **sparse.tables(), **_fan_out_tables(sim, layers),
+              "syns": _i64(syn_rows or [[0] * 10]), "program": _i64(program),
+              **sparse.tables(), **_fan_out_tables(sim, sources),
               "readouts": _i64(readouts or [[0, 0]]),
               "weights": np.concatenate(weights or [np.zeros(1, np.int8)]),
               "biases": np.concatenate(biases or [np.zeros(1, np.int64)]),
               "thresholds": _i64(thresholds), "params": _i64(params or [0]), "ring": ring,
               "n_syn": len(synapses), "n_ro": len(readouts), "ro_total": offset}
     return Packed(layers, tables, held_nodes, [g.op(n).size for n in held_nodes],
-                  list(plan.readouts), len(sim.chip.cores), len(program))
+                  list(plan.readouts), len(sim.chip.cores), len(program), event_sources(sim),
+                  _direct_events(sim))
 
 
-def _synapse_tables(g, layers: list, synapses: list) -> tuple:
-    """(int8 dense rows, biases per target neuron, the syns rows, the sparse tables)."""
+def event_sources(sim) -> list:
+    """The host nodes whose values reach the kernel's convolutions as input events."""
+    return list(dict.fromkeys(sim.event_source_of[c] for c in sim.event_convs))
+
+
+def _direct_events(sim) -> list:
+    """The event sources that quantize the input itself and feed only the kernel's
+    convolutions: their events are found and injected where the input is non-zero (the
+    Quantize of a zero is zero), without the dense held group."""
+    g = sim.graph
+    return [s for s in event_sources(sim) if isinstance(g.op(s), ops.Quantize)
+            and g.inputs(s) == [g.input_node()]
+            and all(c in sim.event_convs for c in g.consumers(s))]
+
+
+def _synapse_tables(g, sources: list, synapses: list) -> tuple:
+    """(int8 dense rows, biases per target neuron, the syns rows, the sparse tables); sources:
+    the layers, then the event sources."""
     weights, biases, rows, sparse = [], [], [], _SparseTables()
     for name in synapses:
         op = g.op(name)
         source, delay = spike_source(g, name)
         target = next(n for n in g.consumers(name) if g.op(n).traits.neurons)
         folded = reach.needs_reach(g, name)
-        rows.append([layers.index(source), delay, layers.index(target),
+        rows.append([sources.index(source), delay, sources.index(target),
                      sum(w.size for w in weights), sum(b.size for b in biases), op.shift,
-                     op.current_bits, int(folded), len(sparse.ptr)])
+                     op.current_bits, int(folded), len(sparse.ptr), len(sparse.positions)])
         if folded:
             sparse.add(g, name)
         else:
@@ -224,39 +250,82 @@ def _synapse_tables(g, layers: list, synapses: list) -> tuple:
 
 
 class _SparseTables:
-    """The sparse synapses' entries: per source neuron, (target, weight) pairs (reach.
-    weighted_pairs: a convolution's taps, pools composed in), rows at sp_ptr."""
+    """The sparse synapses' entries (reach.weighted_pairs: per (source neuron, target) pair
+    one weight, a convolution's taps with pools composed in), stored as runs: per source
+    neuron, its weights in accumulator order and the stretches of consecutive accumulators
+    they add to. A convolution's accumulators run channel-last ((row, column, channel)), so
+    one tap row of a spike is one run over the output channels of adjacent positions."""
 
     def __init__(self):
-        self.ptr, self.dst, self.weight, self.entries = [], [], [], 0
+        self.ptr, self.runs, self.weight, self.positions = [], [], [], []
+        self.n_runs = self.n_weights = 0
         self.too_wide = None  # the first node whose composed weights int32 cannot hold
 
     def add(self, g, name: str) -> None:
         source, src, dst, weight = reach.weighted_pairs(g, name)
         if np.abs(weight).max(initial=0) >= 1 << 31:
             self.too_wide = self.too_wide or name
-        order = np.argsort(src, kind="stable")
-        starts = np.searchsorted(src[order], np.arange(g.op(source).size + 1))
-        self.ptr += (starts + self.entries).tolist()
-        self.dst.append(dst[order].astype(np.int32))
-        self.weight.append(weight[order].astype(np.int32))
-        self.entries += len(src)
+        position = accumulator_order(g.op(name))
+        acc = position[dst]
+        order = np.lexsort((acc, src))  # by source neuron, then accumulator
+        src, acc = src[order], acc[order]
+        # a run starts at each source's first entry and wherever the accumulators jump
+        jumps = np.r_[True, (src[1:] != src[:-1]) | (acc[1:] != acc[:-1] + 1)][:len(src)]
+        starts = np.flatnonzero(jumps)
+        lengths = np.diff(np.r_[starts, len(src)])
+        per_source = np.searchsorted(src[starts], np.arange(g.op(source).size + 1))
+        shared, offsets = _shared_weights(weight[order].astype(np.int32), starts, lengths)
+        self.ptr += (per_source + self.n_runs).tolist()
+        self.runs.append(np.stack([acc[starts], lengths, offsets + self.n_weights], axis=1))
+        self.weight.append(shared)
+        self.positions += position.tolist()
+        self.n_runs += len(starts)
+        self.n_weights += len(shared)
 
     def tables(self) -> dict:
         return {"sp_ptr": _i64(self.ptr or [0]),
-                "sp_dst": np.concatenate(self.dst or [np.zeros(1, np.int32)]),
-                "sp_w": np.concatenate(self.weight or [np.zeros(1, np.int32)])}
+                "sp_run": _i64(np.concatenate(self.runs) if self.runs else [0, 0, 0]),
+                # (the weights of all runs, shared where they repeat)
+                "sp_w": np.concatenate(self.weight or [np.zeros(1, np.int32)]),
+                "sp_pos": np.asarray(self.positions or [0], np.int32)}
 
 
-def _fan_out_tables(sim, layers: list) -> dict:
-    """Per neuron of every layer (at its offset), the extra events of its spike along the
-    chip's reaches (convolutions, pooled synapses): [core, messages, in_tile, hops_ew,
-    hops_ns], and (destination core, synaptic ops) entries from reach_ptr."""
+def _shared_weights(weights: np.ndarray, starts: np.ndarray, lengths: np.ndarray) -> tuple:
+    """(the distinct runs of weights, concatenated; each run's offset in them): the runs of a
+    convolution repeat its kernel's rows, so they are stored once, as the chip stores a
+    shared kernel (and the kernel's reads stay in cache)."""
+    kept, offsets, size = [], np.zeros(len(starts), np.int64), 0
+    for length in np.unique(lengths):
+        which = np.flatnonzero(lengths == length)
+        rows = weights[starts[which, None] + np.arange(length)[None]]
+        unique, inverse = np.unique(rows, axis=0, return_inverse=True)
+        offsets[which] = size + inverse.ravel() * length
+        kept.append(unique.ravel())
+        size += unique.size
+    return (np.concatenate(kept) if kept else np.zeros(0, np.int32)), offsets
+
+
+def accumulator_order(op) -> np.ndarray:
+    """Per target of a sparse synapse node, its accumulator: channel-last for a convolution's
+    (C, H, W) outputs, the targets' own order otherwise."""
+    if not isinstance(op, ops.IntConv2d):
+        return np.arange(op.size, dtype=np.int64)
+    channels, rows, cols = op.out_shape
+    target = np.arange(op.size, dtype=np.int64)
+    return (target % (rows * cols)) * channels + target // (rows * cols)
+
+
+def _fan_out_tables(sim, sources: list) -> dict:
+    """Per neuron of every source (the layers, then the event sources, at their offsets), the
+    extra events of its spike along the chip's reaches (convolutions, pooled synapses):
+    [core (-1: the host's event), messages, in_tile, hops_ew, hops_ns], and (destination
+    core, synaptic ops) entries from reach_ptr."""
     fan, neuron, cores, synops, offset = [], [], [], [], 0
-    for layer in layers:
+    for layer in sources:
         size, fans = sim.graph.op(layer).size, sim.chip.reaches.get(layer, ())
         rows = np.zeros((size, 5), np.int64)
-        for core in sim.chip.layer_cores[layer]:
+        rows[:, 0] = -1
+        for core in sim.chip.layer_cores.get(layer, ()):  # an event source's: its generators
             rows[core.lo:core.hi, 0] = core.index
         for f in fans:
             rows[:, 1:] += np.stack([f.messages, f.in_tile, f.hops_ew, f.hops_ns], axis=1)
@@ -318,16 +387,24 @@ def _templated_reason(name: str, op) -> str | None:
     return None
 
 
-def _unsupported(g, plan, layers, synapses) -> str | None:
+def _unsupported(sim, layers, synapses) -> str | None:
+    g, plan = sim.graph, sim.plan
     for name in (n for n in plan.cycle if n not in layers and n not in synapses):
         if g.op(name).traits.role != "output" and not isinstance(g.op(name), ops.IntSumPool2d):
             return f"{name}: a host op inside the timestep loop"
     for name in synapses:
         op = g.op(name)
+        source, delay = spike_source(g, name)
+        if name in sim.event_convs and delay:
+            return f"{name}: input events arriving after a delay run in the Python model"
         if type(op) not in (ops.IntDense, ops.IntConv2d) or \
-                not g.op(spike_source(g, name)[0]).traits.neurons:
-            return f"{name}: only synapses fed by a neuron layer (through any pools) run in the " \
-                "kernel"
+                not (g.op(source).traits.neurons or name in sim.event_convs):
+            return f"{name}: only synapses fed by a neuron layer (through any pools) or by " \
+                "input events run in the kernel"
+    for source in event_sources(sim):
+        for fan_out in sim.chip.reaches.get(source, ()):
+            if fan_out.node not in sim.event_convs:
+                return f"{fan_out.node}: input events into it run in the Python model"
         dense_rows = not reach.needs_reach(g, name)  # sparse rows hold int32 weights
         if dense_rows and np.abs(op.weight.astype(np.int64)).max(initial=0) > 127:
             return f"{name}: weights wider than 8 bits"
@@ -347,15 +424,83 @@ def _unsupported(g, plan, layers, synapses) -> str | None:
     return None
 
 
-def _call(lib, packed: Packed, sim, held: np.ndarray, counts: np.ndarray,
+@dataclass
+class Events:
+    """Each drone's input events per control step, as the kernel reads them: per (drone-step
+    row, event source k) the bounds ptr[row, k] .. ptr[row, k + 1] of the entries (source
+    neuron `index`, `value`, messages `sent`); `offsets`: each source's first neuron after the
+    layers' in the fan-out tables."""
+
+    offsets: np.ndarray
+    ptr: np.ndarray  # (rows, sources + 1), absolute entry positions
+    index: np.ndarray
+    value: np.ndarray
+    sent: np.ndarray
+
+    def rows(self, lo: int, hi: int) -> Events:
+        return Events(self.offsets, self.ptr[lo:hi], self.index, self.value, self.sent)
+
+
+def input_events(sim, packed: Packed, inputs: np.ndarray, dense: dict) -> dict:
+    """Per event source, its non-zero integer values as (drone-step row, neuron, value)
+    arrays, rows b * steps + step: a direct source's injected from the inputs (B, n) or
+    (B, T, n) where they are non-zero (NaN included: injected, it is zero and dropped), the
+    others' from their values (B, steps, n) in `dense`."""
+    x = inputs.reshape(-1, inputs.shape[-1])
+    entries = {}
+    for source in packed.event_sources:
+        if source in packed.direct_events:
+            op = sim.graph.op(source)
+            rows, cols = _nonzero(x)
+            value = fx.inject(x[rows, cols], op.scale[cols], op.bits, op.mant_bits,
+                              op.exp_bits, op.step_bits)[0]
+            kept = value != 0
+            entries[source] = rows[kept], cols[kept], value[kept]
+        else:
+            values = np.asarray(dense[source], np.int64).reshape(len(x), -1)
+            rows, cols = _nonzero(values)
+            entries[source] = rows, cols, values[rows, cols]
+    return entries
+
+
+def _nonzero(x: np.ndarray) -> tuple:
+    """(rows, columns) of x's non-zero entries (NaN among them), row-major (one flat pass:
+    twice as quick as np.nonzero on 2-D)."""
+    return np.divmod(np.flatnonzero(x.ravel() != 0), x.shape[1])
+
+
+def events_table(sim, packed: Packed, entries: dict, n_rows: int) -> Events:
+    """The Events of input_events' entries over n_rows drone-step rows (`sim.sent` of each
+    value its messages)."""
+    starts = np.cumsum([0] + [sim.graph.op(s).size for s in packed.event_sources])
+    if len(starts) == 1:
+        return Events(_i64([0]), np.zeros((n_rows, 1), np.int64), np.zeros(1, np.int32),
+                      _i64([0]), _i64([0]))
+    rows, cols, value = (np.concatenate(parts) for parts in zip(*(
+        (r, c + start, v) for (r, c, v), start in zip(entries.values(), starts))))
+    key = rows * starts[-1] + cols
+    if len(entries) > 1:  # by row, then source, then neuron
+        order = np.argsort(key, kind="stable")
+        key, cols, value = key[order], cols[order], value[order]
+    bounds = np.arange(n_rows)[:, None] * starts[-1] + starts[None]
+    ptr = np.searchsorted(key, bounds.ravel()).reshape(bounds.shape)
+    source = np.searchsorted(starts, cols, side="right") - 1
+    value = np.asarray(value, np.int64)
+    return Events(_i64(starts[:-1]), np.ascontiguousarray(ptr, np.int64),
+                  (cols - starts[source]).astype(np.int32), value, _i64(sim.sent(value)))
+
+
+def _call(lib, packed: Packed, sim, held: np.ndarray, events: Events, counts: np.ndarray,
           counters: np.ndarray, traces: tuple, stream: bool) -> None:
     t = packed.tables
     held_off = _i64(np.cumsum([0] + packed.held_sizes)[:-1] if packed.held_sizes else [0])
     p = [np.ascontiguousarray(x) for x in (t["layers"], t["cores"], t["inputs"], t["syns"],
                                              t["program"], t["readouts"], t["weights"],
                                              t["biases"], t["thresholds"], t["params"],
-                                             t["sp_ptr"], t["sp_dst"], t["sp_w"], t["fan"],
-                                             t["reach_ptr"], t["reach_core"], t["reach_syn"],
+                                             t["sp_ptr"], t["sp_run"], t["sp_w"], t["sp_pos"],
+                                             t["fan"], t["reach_ptr"], t["reach_core"],
+                                             t["reach_syn"], events.offsets, events.ptr,
+                                             events.index, events.value, events.sent,
                                              held, held_off)]
     ptr = [ctypes.c_void_p(x.ctypes.data) for x in p]
     batch, steps, timesteps = held.shape[0], held.shape[1], counters.shape[1] // held.shape[1]
@@ -366,7 +511,8 @@ def _call(lib, packed: Packed, sim, held: np.ndarray, counts: np.ndarray,
         ctypes.c_int(batch), ctypes.c_int(steps), ctypes.c_int(timesteps),
         ctypes.c_int(readout_from), ctypes.c_int(len(packed.layers)), ctypes.c_int(t["n_syn"]),
         ctypes.c_int(packed.n_program), ctypes.c_int(t["n_ro"]), ctypes.c_int(t["ring"]),
-        ctypes.c_int(packed.n_cores), ctypes.c_int(int(sim.count_at_send)), *ptr,
+        ctypes.c_int(packed.n_cores), ctypes.c_int(int(sim.count_at_send)),
+        ctypes.c_int(len(packed.event_sources)), *ptr,
         ctypes.c_int64(held.shape[2]),
         ctypes.c_void_p(counts.ctypes.data), ctypes.c_int64(t["ro_total"]),
         ctypes.c_void_p(counters.ctypes.data),
@@ -384,18 +530,19 @@ COUNTER_BYTES = 64 << 20  # per chunk of drones: the per-timestep counters stay 
 
 
 def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int, record: tuple = (),
-        fold=None, stream: bool = False, book=None) -> tuple[np.ndarray, dict]:
+        fold=None, stream: bool = False, events: Events | None = None) -> tuple[np.ndarray, dict]:
     """(readout counts (B, steps, ro_total) int64, traces). held_values: per held node, its
     injected currents (B, steps, n), one control step per entry of axis 1, the state carried
-    from step to step; each step runs sim.timesteps, or, for a `stream`, C timesteps, all of
-    them counted. The counters of
-    every drone, timestep and core (rows, steps x timesteps, n_cores, CHIP_COUNTERS) int64 go to
-    `fold` chunk by chunk (at most COUNTER_BYTES each), after `book(counters, first row)`
-    has added what the kernel does not count (the input events). The traces, for what
-    `record` names, are {"spikes" | "membranes": {layer: (steps x timesteps, B, n)}} as the
-    Python model records them."""
+    from step to step; events: the input events of the same steps (events_table; None: the
+    graph has none). Each step runs sim.timesteps, or, for a `stream`,
+    C timesteps, all of them counted. The counters of every drone, timestep and core (rows,
+    steps x timesteps, n_cores, CHIP_COUNTERS) int64 go to `fold` chunk by chunk (at most
+    COUNTER_BYTES each). The traces, for what `record` names, are {"spikes" | "membranes":
+    {layer: (steps x timesteps, B, n)}} as the Python model records them."""
     timesteps = sim.cycles if stream else sim.timesteps
-    steps = held_values[0].shape[1] if held_values else 1
+    steps = held_values[0].shape[1] if held_values else \
+        (len(events.ptr) // batch if events is not None else 1)
+    events = events or events_table(sim, packed, {}, batch * steps)
     held = np.ascontiguousarray(np.concatenate(held_values, axis=2).astype(np.int64)) \
         if held_values else np.zeros((batch, steps, 1), np.int64)
     counts = np.zeros((batch, steps, max(packed.tables["ro_total"], 1)), np.int64)
@@ -408,31 +555,32 @@ def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int, record: 
     for lo in range(0, batch, rows):
         hi = min(batch, lo + rows)
         counters = np.zeros((hi - lo, *shape), np.int64)
-        _run_rows(packed, sim, held[lo:hi], counts[lo:hi], counters,
+        _run_rows(packed, sim, held[lo:hi], events.rows(lo * steps, hi * steps), counts[lo:hi],
+                  counters,
                   tuple(None if x is None else x[lo:hi] for x in (trace_s, trace_v)), stream)
-        if book is not None:
-            book(counters, lo)
         if fold is not None:
             fold(counters)
     return counts, _per_layer(sim, packed, trace_s, trace_v)
 
 
-def _run_rows(packed: Packed, sim, held, counts, counters, traces, stream: bool) -> None:
+def _run_rows(packed: Packed, sim, held, events: Events, counts, counters, traces,
+              stream: bool) -> None:
     """The kernel on these drones, split over threads (ctypes releases the GIL)."""
-    lib, batch = library(), held.shape[0]
-    parts = max(1, min(THREADS, batch // _MIN_ROWS_PER_THREAD))
+    lib, (batch, steps) = library(), held.shape[:2]
+    work = counters.shape[1] * counters.shape[0] * sum(sim.graph.op(n).size for n in packed.layers)
+    parts = min(THREADS, batch) if work >= _MIN_WORK_PER_THREAD else 1
     bounds = [(batch * k // parts, batch * (k + 1) // parts) for k in range(parts)]
 
     def task(k: int) -> None:
         lo, hi = bounds[k]
-        _call(lib, packed, sim, held[lo:hi], counts[lo:hi], counters[lo:hi],
+        _call(lib, packed, sim, held[lo:hi], events.rows(lo * steps, hi * steps),
+              counts[lo:hi], counters[lo:hi],
               tuple(None if x is None else x[lo:hi] for x in traces), stream)
 
-    if parts == 1:
-        task(0)
-    else:
-        for future in [_pool(parts).submit(task, k) for k in range(parts)]:
-            future.result()
+    others = [_pool(parts - 1).submit(task, k) for k in range(1, parts)] if parts > 1 else []
+    task(0)  # the first part in this thread: one hand-off fewer
+    for future in others:
+        future.result()
 
 
 def _per_layer(sim, packed: Packed, trace_s, trace_v) -> dict:

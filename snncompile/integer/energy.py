@@ -188,12 +188,25 @@ def critical_ns_totals(tables: list, counts: np.ndarray) -> list[float]:
     # the contiguous last axis
     per_stage = (times.T @ counts.reshape(-1, counts.shape[-1]).T).reshape(len(times.T), -1,
                                                                            cores)
-    slowest = per_stage.max(axis=-1)  # (stages, timesteps)
+    slowest = _slowest_core(per_stage)  # (stages, timesteps)
     totals, first = [], 0
     for width in widths:
         totals.append(float(slowest[first:first + width].max(axis=0).sum()))
         first += width
     return totals
+
+
+def _slowest_core(per_stage: np.ndarray) -> np.ndarray:
+    """The maximum over the last axis (cores): for a few cores, core by core over whole
+    (stages, timesteps) slices (numpy reduces a short contiguous axis element by element,
+    about ten times slower)."""
+    cores = per_stage.shape[-1]
+    if cores > 16:
+        return per_stage.max(axis=-1)
+    slowest = per_stage[..., 0].copy()
+    for core in range(1, cores):
+        np.maximum(slowest, per_stage[..., core], out=slowest)
+    return slowest
 
 
 @lru_cache(maxsize=8)

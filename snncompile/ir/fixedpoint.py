@@ -84,7 +84,8 @@ def shift(x: np.ndarray, amount: int) -> np.ndarray:
 def round_to_int(x: np.ndarray) -> np.ndarray:
     """Round half away from zero (the C runtime's lround), as int64."""
     x = np.asarray(x, dtype=np.float64)
-    return (np.sign(x) * np.floor(np.abs(x) + 0.5)).astype(np.int64)
+    # trunc(x +- 0.5) = sign(x) floor(|x| + 0.5): the sum rounds symmetrically in IEEE
+    return np.trunc(x + np.copysign(0.5, x)).astype(np.int64)
 
 
 def weight_scale(weight: np.ndarray, bits: int, per_channel: bool) -> np.ndarray:
@@ -251,12 +252,15 @@ def accumulate_counts(counts: np.ndarray, spikes: np.ndarray) -> np.ndarray:
 def dense_float32(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
     """y = b + sum_j W[:, j] x[j] in float32, summed in index order with separate multiply
     and add (no FMA): what a C loop compiled with -ffp-contract=off computes, bit for bit."""
-    x = np.asarray(x, dtype=np.float32)
-    w = np.asarray(weight, dtype=np.float32)
-    acc = np.broadcast_to(np.asarray(bias, dtype=np.float32), (x.shape[0], w.shape[0])).copy()
+    columns = np.ascontiguousarray(np.asarray(x, dtype=np.float32).T)  # x[:, j] contiguous
+    w_t = np.ascontiguousarray(np.asarray(weight, dtype=np.float32).T)
+    acc = np.broadcast_to(np.asarray(bias, dtype=np.float32),
+                          (columns.shape[1], w_t.shape[1])).copy()
+    term = np.empty_like(acc)
     with np.errstate(over="ignore", invalid="ignore"):  # IEEE inf and NaN, as the C computes
-        for j in range(w.shape[1]):
-            acc += x[:, j:j + 1] * w[:, j]
+        for j in range(w_t.shape[0]):
+            np.multiply(columns[j][:, None], w_t[j], out=term)
+            acc += term
     return acc
 
 

@@ -16,15 +16,26 @@
  *   params  : per templated layer, its op's integer fields and reset code (chip_kinds.h)
  *   cores   : per core   [lo, hi, msgs, in_tile, hops_ew, hops_ns] (route totals per spike)
  *   inputs  : per layer input [kind (0 held, 1 synapse), index, delay (timesteps; synapses)]
- *   syns    : per synapse [src_layer, delay, dst_layer, w_off, b_off, shift, bits, sparse,
- *                          ptr_off]: dense (sparse 0): int8 rows at w_off, one per source
- *                          neuron; sparse (1: a convolution, or synapses after pools, folded
- *                          into one weight per (source neuron, target) pair): source neuron i's
- *                          entries sp_dst / sp_w [sp_ptr[ptr_off + i], sp_ptr[ptr_off + i + 1])
- *   fan-out : per neuron (all layers at their offsets) of a layer feeding sparse synapses, its
- *             spike's extra events: fan[5 i ..] = [core, messages, in_tile, hops_ew, hops_ns],
- *             and its synaptic ops per destination core: reach_core / reach_syn entries
- *             [reach_ptr[i], reach_ptr[i + 1]) (booked when the spike is sent)
+ *   syns    : per synapse [src, delay, dst_layer, w_off, b_off, shift, bits, sparse,
+ *                          ptr_off, pos_off]: src a layer, or n_layers + k: input event source
+ *                          k (its events given per drone and control step, held over the
+ *                          step's timesteps); dense (sparse 0): int8 rows at w_off, one per
+ *                          source neuron; sparse (1: a convolution, or synapses after pools,
+ *                          folded into one weight per (source neuron, target) pair): source
+ *                          neuron i's runs [sp_ptr[ptr_off + i], sp_ptr[ptr_off + i + 1]) of
+ *                          sp_run [acc, length, w]: sums acc .. acc + length - 1 of the
+ *                          accumulator add weights sp_w[w ..]; target j's sum is accumulator
+ *                          sp_pos[pos_off + j] (a convolution's accumulators run channel-last,
+ *                          so that a tap row is one run over every output channel)
+ *   events  : per drone-step row, per event source k: entries [ev_ptr[row (n_ev + 1) + k],
+ *             .. + 1]) of ev_idx (the source neuron), ev_val (its value: what the weights are
+ *             multiplied by) and ev_sent (its messages: 1 on a chip with graded spikes)
+ *   fan-out : per neuron (all layers at their offsets, then the event sources at layer total
+ *             + ev_off[k]) feeding sparse synapses, its spike's extra events: fan[5 i ..] =
+ *             [core (-1: the host sends it), messages, in_tile, hops_ew, hops_ns], and its
+ *             synaptic ops per destination core: reach_core / reach_syn entries
+ *             [reach_ptr[i], reach_ptr[i + 1]) (booked when the spike is sent; an event,
+ *             every timestep of its step, times its messages)
  *   program : per step   [kind (0 synapse, 1 layer), index]
  *   readouts: per readout [layer, out_off]
  * Counters per drone, timestep and core (batch x timesteps x cores x K_FIELDS, written, not
@@ -45,7 +56,7 @@ enum { L_SIZE, L_KIND, L_RESET, L_DV, L_DU, L_VBITS, L_UBITS, L_THR, L_CORE0, L_
        L_NIN, L_PAR, L_FIELDS };
 enum { KIND_LIF, KIND_CUBA, KIND_TEMPLATED };
 enum { C_LO, C_HI, C_MSGS, C_TILE, C_EW, C_NS, C_FIELDS };
-enum { S_SRC, S_DELAY, S_DST, S_W, S_B, S_SHIFT, S_BITS, S_SPARSE, S_PTR, S_FIELDS };
+enum { S_SRC, S_DELAY, S_DST, S_W, S_B, S_SHIFT, S_BITS, S_SPARSE, S_PTR, S_POS, S_FIELDS };
 enum { F_CORE, F_MSG, F_TILE, F_EW, F_NS, F_FIELDS };
 enum { K_SYN, K_ACT, K_IDLE, K_SPK, K_MSG, K_TILE, K_EW, K_NS, K_RCV, K_BAR, K_FIELDS };
 
@@ -77,14 +88,25 @@ static void __attribute__((noinline)) add_row(int32_t *restrict acc, const int8_
     for (int64_t i = 0; i < n; i++) acc[i] += w[i];
 }
 
+/* acc[0 .. n) += value x w[0 .. n): one run of a sparse row, vectorized. */
+static inline void add_run(int64_t *restrict acc, const int32_t *restrict w, int64_t n,
+                           int64_t value) {
+    if (value == 1) {
+        for (int64_t i = 0; i < n; i++) acc[i] += w[i];
+    } else {
+        for (int64_t i = 0; i < n; i++) acc[i] += value * w[i];
+    }
+}
+
 typedef struct {
-    int n_layers, n_syn, n_prog, n_ro, ring;
+    int n_layers, n_syn, n_prog, n_ro, ring, n_ev;
     int count_at_send;      /* synaptic ops booked when a spike is sent (hardware timing) */
     const int64_t *layers, *cores, *inputs, *syns, *program, *readouts;
     const int8_t *weights;
     const int64_t *biases, *thresholds, *params;
-    const int64_t *sp_ptr; const int32_t *sp_dst, *sp_w;   /* sparse synapses */
+    const int64_t *sp_ptr, *sp_run; const int32_t *sp_w, *sp_pos;   /* sparse synapses */
     const int64_t *fan, *reach_ptr; const int32_t *reach_core; const int64_t *reach_syn;
+    const int64_t *ev_off; const int32_t *ev_idx; const int64_t *ev_val, *ev_sent;
 } Net;
 
 typedef struct {            /* one drone's state */
@@ -97,6 +119,7 @@ typedef struct {            /* one drone's state */
     int32_t *acc;
     int64_t *acc64;         /* a sparse synapse's sums (int64: exact however many taps) */
     int64_t *current;       /* the layer being updated: its summed input */
+    const int64_t *events;  /* this control step's event entries: n_ev + 1 bounds */
 } Drone;
 
 /* n_spk delivered (or sent) spikes x the neurons of each destination core of synapse s; one
@@ -110,25 +133,46 @@ static void count_synops(const Net *net, const int64_t *s, int64_t n_spk, int64_
     }
 }
 
-/* A sparse synapse: each delivered spike adds its entries (target, weight) into int64 sums;
- * its events were booked when sent (book_fan_out). */
+/* What a synapse delivers at timestep t: its source's spikes of t - delay (value 1 each), or
+ * its event source's events of this control step (each with its value). */
+typedef struct { const int32_t *index; const int64_t *value; int64_t n; } Delivered;
+
+static Delivered delivered(const Net *net, const int64_t *s, int64_t t,
+                           const int64_t *layer_off, const Drone *d) {
+    Delivered out = {NULL, NULL, 0};
+    if (s[S_SRC] >= net->n_layers) {
+        const int64_t k = s[S_SRC] - net->n_layers, lo = d->events[k];
+        out.index = net->ev_idx + lo;
+        out.value = net->ev_val + lo;
+        out.n = d->events[k + 1] - lo;
+    } else if (t - s[S_DELAY] >= 0) {
+        const int slot = (int)((t - s[S_DELAY]) % net->ring);
+        out.index = d->list + (int64_t)slot * layer_off[net->n_layers] + layer_off[s[S_SRC]];
+        out.n = d->count[slot * net->n_layers + s[S_SRC]];
+    }
+    return out;
+}
+
+/* A sparse synapse: each delivered spike (or event, times its value) adds its runs of
+ * weights into int64 sums; its events were booked when sent (book_fan_out). */
 static void sparse_step(const Net *net, const int64_t *s, int64_t t, const int64_t *layer_off,
                         Drone *d, int64_t *out) {
     const int64_t width = net->layers[s[S_DST] * L_FIELDS + L_SIZE];
-    const int64_t total = layer_off[net->n_layers];
     memset(d->acc64, 0, sizeof(int64_t) * width);
-    if (t - s[S_DELAY] >= 0) {
-        const int slot = (int)((t - s[S_DELAY]) % net->ring);
-        const int32_t *spikes = d->list + (int64_t)slot * total + layer_off[s[S_SRC]];
-        const int32_t n_spk = d->count[slot * net->n_layers + s[S_SRC]];
-        const int64_t *ptr = net->sp_ptr + s[S_PTR];
-        for (int32_t q = 0; q < n_spk; q++)
-            for (int64_t e = ptr[spikes[q]]; e < ptr[spikes[q] + 1]; e++)
-                d->acc64[net->sp_dst[e]] += net->sp_w[e];
+    const Delivered in = delivered(net, s, t, layer_off, d);
+    const int64_t *ptr = net->sp_ptr + s[S_PTR];
+    for (int64_t q = 0; q < in.n; q++) {
+        const int64_t i = in.index[q], value = in.value ? in.value[q] : 1;
+        for (int64_t r = ptr[i]; r < ptr[i + 1]; r++) {
+            const int64_t *run = net->sp_run + 3 * r;
+            add_run(d->acc64 + run[0], net->sp_w + run[2], run[1], value);
+        }
     }
     const int64_t *bias = net->biases + s[S_B];
+    const int32_t *pos = net->sp_pos + s[S_POS];
     for (int64_t i = 0; i < width; i++)
-        out[i] = wrap_bits(shift_by(d->acc64[i], (int)s[S_SHIFT]) + bias[i], (int)s[S_BITS]);
+        out[i] = wrap_bits(shift_by(d->acc64[pos[i]], (int)s[S_SHIFT]) + bias[i],
+                           (int)s[S_BITS]);
 }
 
 static void synapse_step(const Net *net, int k, int64_t t, const int64_t *layer_off,
@@ -247,23 +291,34 @@ static int64_t core_update(const int64_t *L, const int64_t *core, const int64_t 
     return spikes;
 }
 
-/* The per-neuron events of the spikes sent into sparse synapses (a convolution's fan-out):
- * messages and hops on the sending core, a received message and the synaptic ops on each
- * destination core the spike reaches. */
-static void book_fan_out(const Net *net, const int32_t *spikes, int32_t n_spk, int64_t off,
-                         int64_t *counters) {
-    for (int32_t q = 0; q < n_spk; q++) {
-        const int64_t i = off + spikes[q];
+/* The per-neuron events of the spikes sent into sparse synapses (a convolution's fan-out),
+ * each `sent` messages (NULL: one): messages and hops on the sending core (none for the
+ * host's), a received message and the synaptic ops on each destination core it reaches. */
+static void book_fan_out(const Net *net, const int32_t *spikes, const int64_t *sent,
+                         int64_t n_spk, int64_t off, int64_t *counters) {
+    for (int64_t q = 0; q < n_spk; q++) {
+        const int64_t i = off + spikes[q], m = sent ? sent[q] : 1;
         const int64_t *f = net->fan + i * F_FIELDS;
-        int64_t *k = counters + f[F_CORE] * K_FIELDS;
-        k[K_MSG] += f[F_MSG];
-        k[K_TILE] += f[F_TILE];
-        k[K_EW] += f[F_EW];
-        k[K_NS] += f[F_NS];
-        for (int64_t e = net->reach_ptr[i]; e < net->reach_ptr[i + 1]; e++) {
-            counters[(int64_t)net->reach_core[e] * K_FIELDS + K_SYN] += net->reach_syn[e];
-            counters[(int64_t)net->reach_core[e] * K_FIELDS + K_RCV] += 1;
+        if (f[F_CORE] >= 0) {
+            int64_t *k = counters + f[F_CORE] * K_FIELDS;
+            k[K_MSG] += m * f[F_MSG];
+            k[K_TILE] += m * f[F_TILE];
+            k[K_EW] += m * f[F_EW];
+            k[K_NS] += m * f[F_NS];
         }
+        for (int64_t e = net->reach_ptr[i]; e < net->reach_ptr[i + 1]; e++) {
+            counters[(int64_t)net->reach_core[e] * K_FIELDS + K_SYN] += m * net->reach_syn[e];
+            counters[(int64_t)net->reach_core[e] * K_FIELDS + K_RCV] += m;
+        }
+    }
+}
+
+/* This timestep's input events, sent again every timestep of their control step. */
+static void book_events(const Net *net, const Drone *d, int64_t total, int64_t *counters) {
+    for (int k = 0; k < net->n_ev; k++) {
+        const int64_t lo = d->events[k];
+        book_fan_out(net, net->ev_idx + lo, net->ev_sent + lo, d->events[k + 1] - lo,
+                     total + net->ev_off[k], counters);
     }
 }
 
@@ -294,7 +349,7 @@ static void layer_step(const Net *net, int l, int64_t t, const int64_t *layer_of
         for (int k = 0; k < net->n_syn; k++)
             if (net->syns[k * S_FIELDS + S_SRC] == l && !net->syns[k * S_FIELDS + S_SPARSE])
                 count_synops(net, net->syns + k * S_FIELDS, n_spk, counters);
-    book_fan_out(net, d->list + (int64_t)slot * total + off, n_spk, off, counters);
+    book_fan_out(net, d->list + (int64_t)slot * total + off, NULL, n_spk, off, counters);
 }
 
 /* Copies one timestep's spikes and membranes of every neuron into the traces. */
@@ -310,20 +365,22 @@ static void record_timestep(const Drone *d, int slot, int64_t total, uint8_t *tr
  * ro_total) int64, counting timesteps readout_from .. timesteps - 1 of each step, and counters
  * (batch x steps * timesteps x n_cores x K_FIELDS, zeroed by the caller) are written; the
  * traces, when given, are written (batch x steps * timesteps x neurons). */
-int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers, int n_syn, int n_prog,
-             int n_ro, int ring, int n_cores, int count_at_send, const int64_t *layers, const int64_t *cores,
-             const int64_t *inputs, const int64_t *syns, const int64_t *program,
-             const int64_t *readouts, const int8_t *weights, const int64_t *biases,
-             const int64_t *thresholds, const int64_t *params, const int64_t *sp_ptr,
-             const int32_t *sp_dst, const int32_t *sp_w, const int64_t *fan,
+int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers, int n_syn,
+             int n_prog, int n_ro, int ring, int n_cores, int count_at_send, int n_ev,
+             const int64_t *layers, const int64_t *cores, const int64_t *inputs,
+             const int64_t *syns, const int64_t *program, const int64_t *readouts,
+             const int8_t *weights, const int64_t *biases, const int64_t *thresholds,
+             const int64_t *params, const int64_t *sp_ptr, const int64_t *sp_run,
+             const int32_t *sp_w, const int32_t *sp_pos, const int64_t *fan,
              const int64_t *reach_ptr, const int32_t *reach_core, const int64_t *reach_syn,
-             const int64_t *held,
-             const int64_t *held_off,
-             int64_t held_total, int64_t *counts, int64_t ro_total, int64_t *counters,
-             uint8_t *trace_s, int64_t *trace_v) {
-    Net net = {n_layers, n_syn, n_prog, n_ro, ring, count_at_send, layers, cores, inputs, syns,
-               program, readouts, weights, biases, thresholds, params, sp_ptr, sp_dst, sp_w,
-               fan, reach_ptr, reach_core, reach_syn};
+             const int64_t *ev_off, const int64_t *ev_ptr, const int32_t *ev_idx,
+             const int64_t *ev_val, const int64_t *ev_sent, const int64_t *held,
+             const int64_t *held_off, int64_t held_total, int64_t *counts, int64_t ro_total,
+             int64_t *counters, uint8_t *trace_s, int64_t *trace_v) {
+    Net net = {n_layers, n_syn, n_prog, n_ro, ring, n_ev, count_at_send, layers, cores, inputs,
+               syns, program, readouts, weights, biases, thresholds, params, sp_ptr, sp_run,
+               sp_w, sp_pos, fan, reach_ptr, reach_core, reach_syn, ev_off, ev_idx, ev_val,
+               ev_sent};
     int64_t layer_off[n_layers + 1], syn_off[n_syn + 1];
     layer_off[0] = 0;
     for (int l = 0; l < n_layers; l++) layer_off[l + 1] = layer_off[l] + layers[l * L_FIELDS];
@@ -338,7 +395,7 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
     Drone d = {calloc(total, 8), calloc(total, 8), calloc((size_t)ring * total, 1),
                calloc((size_t)ring * total, 4), calloc((size_t)ring * n_layers, 4),
                calloc((size_t)ring * syn_off[n_syn] + 1, 8), calloc(widest, 4), calloc(widest, 8),
-               NULL};
+               NULL, NULL};
     int64_t widest_layer = 1;
     for (int l = 0; l < n_layers; l++)
         widest_layer = layers[l * L_FIELDS] > widest_layer ? layers[l * L_FIELDS] : widest_layer;
@@ -356,11 +413,13 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
             const int64_t row = (int64_t)b * steps + step;
             int64_t *out = counts + row * ro_total;
             memset(out, 0, ro_total * 8);
+            d.events = ev_ptr + row * (n_ev + 1);
             for (int local = 0; local < timesteps; local++) {
                 /* t runs on across steps: delay lines and the previous spikes carry over */
                 const int64_t t = (int64_t)step * timesteps + local;
                 const int64_t at = (int64_t)b * span + t;
                 int64_t *k = counters + at * n_cores * K_FIELDS;
+                book_events(&net, &d, total, k);
                 for (int p = 0; p < n_prog; p++) {
                     const int64_t kind = program[2 * p], index = program[2 * p + 1];
                     if (kind == 0)
