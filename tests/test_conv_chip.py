@@ -443,3 +443,19 @@ def test_a_convolutions_kernel_rows_are_runs_over_its_output_channels_stored_onc
         expected = [weight[o, 1, ky, kx] for kx in (2, 1, 0) for o in range(4)]
         assert t["sp_w"][at:at + length].tolist() == expected
     assert t["sp_w"].size < weight.size * 4  # rows stored once, not once per source
+
+
+def test_the_kernels_critical_path_equals_the_energy_models():
+    """sim_native.critical_ns_totals (the kernel's C) against energy.critical_ns_totals
+    (numpy, the reference) on random counters of 3 and of 40 cores, every staged table."""
+    from snncompile.backends.loihi import sim_native
+    from snncompile.integer import energy
+
+    if isinstance(sim_native.library(), str):
+        pytest.skip(f"the chip kernel is not built: {sim_native.library()}")
+    tables = [t for name, t in energy.TABLES.items() if name != energy.DETAILED]
+    rng = np.random.default_rng(7)
+    for cores in (3, 40):
+        counts = rng.integers(0, 1000, (4, 7, cores, len(energy.CHIP_COUNTERS)))
+        assert sim_native.critical_ns_totals(tables, counts) == \
+            pytest.approx(energy.critical_ns_totals(tables, counts), rel=1e-12)

@@ -570,7 +570,7 @@ class _Step(Run):
             counts = counts * rows[:, None, None, None]
         self.totals += counts.reshape(-1, *counts.shape[-2:]).sum(axis=0)
         staged = [t for name, t in energy.TABLES.items() if name != energy.DETAILED]
-        for table, total in zip(staged, energy.critical_ns_totals(staged, counts)):
+        for table, total in zip(staged, sim_native.critical_ns_totals(staged, counts)):
             self.critical_ns[table.name] += total
         if self.detailed_ns:  # timed message by message as the timesteps ran
             per_drone = np.stack(self.detailed_ns, axis=1)

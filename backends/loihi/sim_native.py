@@ -32,6 +32,7 @@ import numpy as np
 
 from snncompile.backends.loihi import reach
 from snncompile.cbuild import build_library, cache_dir, compiler
+from snncompile.integer import energy
 from snncompile.integer.energy import CHIP_COUNTERS
 from snncompile.integer.placement import spike_source
 from snncompile.ir import fixedpoint as fx
@@ -519,6 +520,25 @@ def _call(lib, packed: Packed, sim, held: np.ndarray, events: Events, counts: np
         *[ctypes.c_void_p(None if x is None else x.ctypes.data) for x in traces])
     if status != 0:
         raise MemoryError("chip kernel: out of memory")
+
+
+def critical_ns_totals(tables: list, counts: np.ndarray) -> list[float]:
+    """energy.critical_ns_totals of int64 counters (..., cores, CHIP_COUNTERS) in the
+    kernel's C (no float copy of the counters), or by energy where the kernel is not built."""
+    lib = library()
+    if isinstance(lib, str) or counts.dtype != np.int64:
+        return energy.critical_ns_totals(tables, counts)
+    times, widths = energy.stage_matrix(tuple(t.name for t in tables))
+    counts = np.ascontiguousarray(counts)
+    times, widths = np.ascontiguousarray(times, dtype=np.float64), _i64(widths)
+    totals = np.zeros(len(widths), np.float64)
+    lib.chip_critical(ctypes.c_void_p(counts.ctypes.data),
+                      ctypes.c_int64(counts.size // (counts.shape[-1] * counts.shape[-2])),
+                      ctypes.c_int(counts.shape[-2]), ctypes.c_int(counts.shape[-1]),
+                      ctypes.c_void_p(times.ctypes.data), ctypes.c_int(times.shape[1]),
+                      ctypes.c_void_p(widths.ctypes.data), ctypes.c_int(len(widths)),
+                      ctypes.c_void_p(totals.ctypes.data))
+    return totals.tolist()
 
 
 @lru_cache(maxsize=2)

@@ -181,7 +181,7 @@ def timestep_critical_ns(table: EnergyTable, counts: np.ndarray) -> np.ndarray:
 def critical_ns_totals(tables: list, counts: np.ndarray) -> list[float]:
     """For each table, `timestep_critical_ns` summed over every timestep of `counts` (...,
     cores, CHIP_COUNTERS), all tables' stages from one product of the counts."""
-    times, widths = _stage_matrix(tuple(t.name for t in tables))
+    times, widths = stage_matrix(tuple(t.name for t in tables))
     counts = np.asarray(counts, dtype=np.float64)
     cores = counts.shape[-2]
     # (stages, timesteps x cores): one matrix product, then each stage's slowest core along
@@ -210,8 +210,9 @@ def _slowest_core(per_stage: np.ndarray) -> np.ndarray:
 
 
 @lru_cache(maxsize=8)
-def _stage_matrix(names: tuple) -> tuple[np.ndarray, tuple]:
-    """(CHIP_COUNTERS x every stage of the named tables, each table's number of stages)."""
+def stage_matrix(names: tuple) -> tuple[np.ndarray, tuple]:
+    """(CHIP_COUNTERS x every stage of the named tables, each table's number of stages): a
+    core's time in each stage is its counters times the stage's column."""
     stages = [list(stage_times(get_table(n)).values()) for n in names]
     return np.stack([v for per_table in stages for v in per_table], axis=1), \
         tuple(len(per_table) for per_table in stages)

@@ -446,3 +446,31 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
     free(d.acc); free(d.acc64); free(d.current);
     return 0;
 }
+
+/* Each energy table's critical path summed over `rows` drone-timesteps of counters (rows x
+ * cores x fields): per row, each stage's slowest core (its counters times the stage's column
+ * of times, fields x stages), per table the slowest of its stages (widths: the tables' numbers
+ * of stages, in order). snncompile/integer/energy.py's critical_ns_totals is the reference;
+ * this is it without the float copy of the counters. */
+void chip_critical(const int64_t *counts, int64_t rows, int cores, int fields,
+                   const double *times, int stages, const int64_t *widths, int tables,
+                   double *totals) {
+    double slowest[stages > 0 ? stages : 1];
+    for (int64_t r = 0; r < rows; r++) {
+        for (int s = 0; s < stages; s++) slowest[s] = -1.0 / 0.0;
+        for (int c = 0; c < cores; c++) {
+            const int64_t *k = counts + (r * cores + c) * fields;
+            for (int s = 0; s < stages; s++) {
+                double busy = 0.0;
+                for (int f = 0; f < fields; f++) busy += (double)k[f] * times[f * stages + s];
+                slowest[s] = busy > slowest[s] ? busy : slowest[s];
+            }
+        }
+        for (int t = 0, first = 0; t < tables; first += (int)widths[t], t++) {
+            double worst = slowest[first];
+            for (int s = first + 1; s < first + widths[t]; s++)
+                worst = slowest[s] > worst ? slowest[s] : worst;
+            totals[t] += worst;
+        }
+    }
+}
