@@ -154,6 +154,14 @@ def _i64(rows) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(rows, dtype=np.int64).reshape(-1))
 
 
+def _i32(rows) -> np.ndarray:
+    """Flat int32, refusing (OverflowError) a value int32 cannot hold."""
+    wide = np.asarray(rows, dtype=np.int64).reshape(-1)
+    if wide.size and (wide.max() >= 1 << 31 or wide.min() < -(1 << 31)):
+        raise OverflowError("a table entry beyond int32")
+    return np.ascontiguousarray(wide.astype(np.int32))
+
+
 def _route_totals(sim, layer: str, core: int) -> list[int]:
     routes = [r for r in sim.chip.routes.get(layer, []) if r.source == core]
     return [sum(len(r.destinations) for r in routes), sum(r.in_tile for r in routes),
@@ -285,7 +293,7 @@ class _SparseTables:
 
     def tables(self) -> dict:
         return {"sp_ptr": _i64(self.ptr or [0]),
-                "sp_run": _i64(np.concatenate(self.runs) if self.runs else [0, 0, 0]),
+                "sp_run": _i32(np.concatenate(self.runs) if self.runs else [0, 0, 0]),
                 # (the weights of all runs, shared where they repeat)
                 "sp_w": np.concatenate(self.weight or [np.zeros(1, np.int32)]),
                 "sp_pos": np.asarray(self.positions or [0], np.int32)}

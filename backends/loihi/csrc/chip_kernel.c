@@ -104,7 +104,7 @@ typedef struct {
     const int64_t *layers, *cores, *inputs, *syns, *program, *readouts;
     const int8_t *weights;
     const int64_t *biases, *thresholds, *params;
-    const int64_t *sp_ptr, *sp_run; const int32_t *sp_w, *sp_pos;   /* sparse synapses */
+    const int64_t *sp_ptr; const int32_t *sp_run, *sp_w, *sp_pos;   /* sparse synapses */
     const int64_t *fan, *reach_ptr; const int32_t *reach_core; const int64_t *reach_syn;
     const int64_t *ev_off; const int32_t *ev_idx; const int64_t *ev_val, *ev_sent;
 } Net;
@@ -164,7 +164,7 @@ static void sparse_step(const Net *net, const int64_t *s, int64_t t, const int64
     for (int64_t q = 0; q < in.n; q++) {
         const int64_t i = in.index[q], value = in.value ? in.value[q] : 1;
         for (int64_t r = ptr[i]; r < ptr[i + 1]; r++) {
-            const int64_t *run = net->sp_run + 3 * r;
+            const int32_t *run = net->sp_run + 3 * r;
             add_run(d->acc64 + run[0], net->sp_w + run[2], run[1], value);
         }
     }
@@ -237,6 +237,29 @@ static int64_t templated_update(const int64_t *L, const int64_t *core, const int
     return spikes;
 }
 
+/* v = saturate(decay(v or 0 after a spike's reset to zero) + input - thr after a spike's
+ * subtractive reset); s = v > thr. `decays` a constant at each call: a layer without leak
+ * (d = 0, decay the identity) runs a loop without the multiply. Masks, not branches or
+ * multiplies, apply the resets (r is 0 or 1). */
+static inline __attribute__((always_inline)) int64_t membrane_loop(
+        int64_t lo, int64_t hi, int64_t dv, const int decays, int64_t keep, int64_t subtract,
+        int64_t limit, const int64_t *thr, const int64_t *input, const uint8_t *r, int64_t *v,
+        uint8_t *mask) {
+    int64_t spikes = 0;
+    for (int64_t i = lo; i < hi; i++) {
+        const int64_t rs = r[i];
+        const int64_t kept = v[i] & ~(-(rs & keep));
+        const int64_t raw = (decays ? decay12(kept, dv) : kept) + input[i] -
+                            (thr[i] & -(rs & subtract));
+        const int64_t vn = raw > limit ? limit : (raw < -limit ? -limit : raw);
+        v[i] = vn;
+        const int64_t s = vn > thr[i];
+        mask[i] = (uint8_t)s;
+        spikes += s;
+    }
+    return spikes;
+}
+
 /* One timestep of one core's compartments (fixedpoint.lif_step / cuba_lif_step), its loops
  * free of branches so that the compiler vectorizes them; r is the previous timestep's spike mask
  * (all zeros before the first timestep). The spike list is built in a second pass. */
@@ -257,17 +280,32 @@ static int64_t vectorized_update(const int64_t *L, const int64_t *core, const in
         for (int64_t i = lo; i < hi; i++) active += (current[i] | v[i]) != 0;
     }
     const int64_t *input = cuba ? u : current;
-    for (int64_t i = lo; i < hi; i++) {
-        const int64_t rs = r[i];
-        const int64_t raw = decay12(v[i] * (1 - rs * keep), dv) + input[i] - rs * subtract * thr[i];
-        const int64_t vn = raw > limit ? limit : (raw < -limit ? -limit : raw);
-        v[i] = vn;
-        const int64_t s = vn > thr[i];
-        mask[i] = (uint8_t)s;
-        spikes += s;
-    }
+    spikes = dv ? membrane_loop(lo, hi, dv, 1, keep, subtract, limit, thr, input, r, v, mask)
+                : membrane_loop(lo, hi, 0, 0, keep, subtract, limit, thr, input, r, v, mask);
     *active_out = active;
     return spikes;
+}
+
+/* Appends the spiking neurons of mask[lo, hi) to list[n ..]; returns the new length. Eight
+ * neurons at a time are skipped while none of them spiked (most, at sparse activity); within
+ * a word, branch-free: every index written, the length advanced on a spike. */
+static int32_t append_spikes(const uint8_t *mask, int64_t lo, int64_t hi, int32_t *list,
+                             int32_t n) {
+    int64_t i = lo;
+    for (; i + 8 <= hi; i += 8) {
+        uint64_t word;
+        memcpy(&word, mask + i, 8);
+        if (!word) continue;
+        for (int64_t j = i; j < i + 8; j++) {
+            list[n] = (int32_t)j;
+            n += mask[j];
+        }
+    }
+    for (; i < hi; i++) {
+        list[n] = (int32_t)i;
+        n += mask[i];
+    }
+    return n;
 }
 
 /* One timestep of one core's compartments: the kind's update, then the spike list. */
@@ -280,12 +318,7 @@ static int64_t core_update(const int64_t *L, const int64_t *core, const int64_t 
     const int64_t spikes = L[L_KIND] >= KIND_TEMPLATED
         ? templated_update(L, core, thr, P, current, r, v, u, mask, &active)
         : vectorized_update(L, core, thr, current, r, v, u, mask, &active);
-    int32_t n = *n_spk;  /* branch-free append: write every index, advance on a spike */
-    for (int64_t i = lo; i < hi; i++) {
-        list[n] = (int32_t)i;
-        n += mask[i];
-    }
-    *n_spk = n;
+    *n_spk = append_spikes(mask, lo, hi, list, *n_spk);
     k[K_ACT] += active;
     k[K_IDLE] += (hi - lo) - active;
     return spikes;
@@ -359,6 +392,15 @@ static void record_timestep(const Drone *d, int slot, int64_t total, uint8_t *tr
     if (trace_v) memcpy(trace_v, d->v, sizeof(int64_t) * (size_t)total);
 }
 
+/* Zeroed memory on a 64-byte boundary (a cache line): the sparse sums, whose runs start at
+ * multiples of 8 (a convolution's 8 or 16 channels), are then added in whole, unsplit vectors. */
+static void *aligned_zeros(int64_t bytes) {
+    const size_t size = ((size_t)bytes + 63) / 64 * 64;
+    void *p = aligned_alloc(64, size);
+    if (p) memset(p, 0, size);
+    return p;
+}
+
 /* Runs drones [0, batch), each over `steps` control steps of `timesteps` timesteps with its
  * state carried from one step to the next (steps = 1: one held-input inference): held
  * (batch x steps x held_total) int64 injected currents; readout counts (batch x steps x
@@ -370,7 +412,7 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
              const int64_t *layers, const int64_t *cores, const int64_t *inputs,
              const int64_t *syns, const int64_t *program, const int64_t *readouts,
              const int8_t *weights, const int64_t *biases, const int64_t *thresholds,
-             const int64_t *params, const int64_t *sp_ptr, const int64_t *sp_run,
+             const int64_t *params, const int64_t *sp_ptr, const int32_t *sp_run,
              const int32_t *sp_w, const int32_t *sp_pos, const int64_t *fan,
              const int64_t *reach_ptr, const int32_t *reach_core, const int64_t *reach_syn,
              const int64_t *ev_off, const int64_t *ev_ptr, const int32_t *ev_idx,
@@ -394,7 +436,7 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
     const int64_t total = layer_off[n_layers];
     Drone d = {calloc(total, 8), calloc(total, 8), calloc((size_t)ring * total, 1),
                calloc((size_t)ring * total, 4), calloc((size_t)ring * n_layers, 4),
-               calloc((size_t)ring * syn_off[n_syn] + 1, 8), calloc(widest, 4), calloc(widest, 8),
+               calloc((size_t)ring * syn_off[n_syn] + 1, 8), calloc(widest, 4), aligned_zeros(widest * 8),
                NULL, NULL};
     int64_t widest_layer = 1;
     for (int l = 0; l < n_layers; l++)
