@@ -3,14 +3,16 @@ model on the same networks and the same inputs, each network's synaptic events p
 in both, in one run (interleaved repeats, best of each kept).
 
 Networks: the shipped SNN C = 10 compiled for loihi2 on 100 in-flight observations; a
-20-300-300-300-4 MLP of seeded weights, 20 neurons a core (45 cores on 12 tiles); the NIR
-paper's N-MNIST network in Norse's one-bit reading compiled for loihi1 (14 cores with its
-input-event generators) on 3 seeded 30-step event streams. Both simulators run hardware
-timing (a message takes a timestep) over C timesteps; the synaptic events are the chip
-model's count, which equals SANA-FE's work on these networks (tests/test_sanafe.py: the
-same spikes, messages and hops). SANA-FE runs its simple timing model without traces (its
-fastest), and once with the spike and message traces the bridge reads to compare; ours runs
-its C kernel (the `engine` field says which ran)."""
+20-300-300-300-4 MLP of seeded weights, 20 neurons a core (45 cores on 12 tiles), on 100
+seeded observations; the NIR paper's N-MNIST network in Norse's one-bit reading compiled for
+loihi1 (14 cores with its input-event generators) on 20 seeded 30-step event streams. Both
+simulators run hardware timing (a message takes a timestep) over C timesteps; the synaptic
+events are the chip model's count, which equals SANA-FE's work on these networks
+(tests/test_sanafe.py: the same spikes, messages and hops). SANA-FE runs its simple timing
+model without traces (its fastest), and once with the spike and message traces the bridge
+reads to compare; ours runs its C kernel (the `engine` field says which ran), energy and
+latency included (best of 20 calls a repeat: its runs take milliseconds, SANA-FE's
+seconds)."""
 
 from __future__ import annotations
 
@@ -46,7 +48,7 @@ def _row(name: str, graph, profile, inputs, theirs, repeats: int, events: bool) 
     synops = sim.run(inputs, record=()).hardware["total"]["synaptic_ops"]
     ours, sanafe = float("inf"), float("inf")
     for _ in range(repeats):
-        ours = min(ours, _best(lambda: sim.run(inputs, record=()), 10))
+        ours = min(ours, _best(lambda: sim.run(inputs, record=()), 20))
         sanafe = min(sanafe, _best(lambda: theirs(False), 1))
     traced = _best(lambda: theirs(True), 1)
     return {"network": name, "target": profile.name, "cores_used": len(sim.chip.cores),
@@ -70,7 +72,7 @@ def mlp_45_cores(repeats: int) -> dict:
     from snncompile.backends.loihi.sanafe_bridge import SanafeChip, injected_currents
 
     profile = replace(LOIHI2, neurons_per_core=20)
-    obs = np.random.default_rng(1).normal(0, 1, (20, 20))
+    obs = np.random.default_rng(1).normal(0, 1, (100, 20))  # 100 in flight, as the shipped
     graph = place(quantize(synthetic_mlp(-0.05, width=300, layers=3), profile, obs)[0], profile)
     chip, injected = SanafeChip(graph, profile), injected_currents(graph, obs)
     return _row("MLP 20-300-300-300-4, 20 neurons a core", graph, profile, obs,
