@@ -459,3 +459,32 @@ def test_the_kernels_critical_path_equals_the_energy_models():
         counts = rng.integers(0, 1000, (4, 7, cores, len(energy.CHIP_COUNTERS)))
         assert sim_native.critical_ns_totals(tables, counts) == \
             pytest.approx(energy.critical_ns_totals(tables, counts), rel=1e-12)
+
+
+@pytest.mark.parametrize("event_inputs", ["host", "chip"])
+@pytest.mark.parametrize("encoding", [{"mant_bits": 12, "exp_bits": 3}, {"step_bits": 2}])
+def test_the_kernel_injects_events_from_the_input_as_fixedpoint_does(event_inputs, encoding):
+    """A Quantize of the input with Loihi's mantissa/exponent encoding (fixedpoint.inject:
+    16381 -> 2048 << 3) or a step shift feeding a convolution: the kernel finds and injects
+    the events in the input rows itself (a direct source); outputs, spikes, every counter
+    and the host messages equal the Python model's, on values that saturate, round to zero,
+    are NaN or infinite, on a chip with and one without graded spikes."""
+    graph = Graph({"cycles": 2})
+    graph.add("x", ops.Input(8))
+    graph.add("events", ops.Quantize(np.linspace(0.5, 4, 8), 16, **encoding), "x")
+    graph.add("conv", ops.IntConv2d((2, 2, 2), np.array([[[[3]], [[-2]]]] * 2, np.int8),
+                                    np.zeros(2, np.int64), -4, 24), "events")
+    graph.add("lif", ops.IntLIF(np.full(8, 1 << 12), 300, "subtract", 24), "conv")
+    graph.add("rate", ops.IntRateReadout(8), "lif")
+    graph.add("head", ops.IntDense(np.eye(8, dtype=np.int8), np.zeros(8, np.int64), 0, 32),
+              "rate")
+    graph.add("y", ops.Output(8), "head")
+    x = np.array([[16381 / 4, 0.1, -3.0, np.nan, 0.0, np.inf, -1e9, 7.2],
+                  [0.0] * 8, [2.0, -2.0, 0.3, 0.0, 1e4, -0.2, 5.0, -np.inf]])
+    for chip in (SMALL, replace(SMALL, graded_spike_bits=0)):
+        sim = Simulator(place(graph, chip), chip, event_inputs=event_inputs)
+        assert sim.kernel is not None and sim.kernel.direct_events == ["events"], \
+            sim.kernel_reason
+        _engines_agree(sim, x)
+        _engines_agree(Simulator(place(graph, chip), chip, timing="hardware",
+                                 event_inputs=event_inputs), x)

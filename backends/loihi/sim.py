@@ -189,7 +189,8 @@ class Simulator(Executor):
         self.pooled = {n for n in self.weight_t if reach.needs_reach(self.graph, n)}
         # the messages a count of k sends: one graded message, or k one-bit ones (a chip
         # without graded spikes: repeated spikes, or an input event's count from the host)
-        self.sent = (lambda s: (s != 0) * 1) if profile.graded_spike_bits else (lambda s: s)
+        self.graded = bool(profile.graded_spike_bits)  # a count is one message, else k
+        self.sent = (lambda s: (s != 0) * 1) if self.graded else (lambda s: s)
         self.routes_by = {}
         for layer, routes in self.chip.routes.items():
             for r in routes:
@@ -274,14 +275,14 @@ class Simulator(Executor):
                 for n, per_step in (*held.items(), *dense.items()):
                     per_step.append(step.values[n])
         step.host_messages(self.plan.held, steps=len(steps))
-        events = sim_native.input_events(self, kernel, inputs,
-                                         {n: np.stack(v, axis=1) for n, v in dense.items()})
-        step.host += self._event_host_messages(events) * (self.cycles if stream
-                                                           else self.timesteps)
-        counts, traces = sim_native.run(
+        events = sim_native.events_table(
+            self, kernel, sim_native.given_events(kernel, {n: np.stack(v, axis=1)
+                                                            for n, v in dense.items()}),
+            len(inputs) * len(steps), inputs)
+        counts, traces, event_host = sim_native.run(
             kernel, self, [np.stack(v, axis=1) for v in held.values()], inputs.shape[0],
-            record, fold=step.fold_timesteps, stream=stream,
-            events=sim_native.events_table(self, kernel, events, len(inputs) * len(steps)))
+            record, fold=step.fold_timesteps, stream=stream, events=events)
+        step.host += event_host
         outputs = [self._after_kernel(step, counts[:, k]) for k in range(len(steps))]
         step.per_core_activity(self.chip)
         result = step.result(())
@@ -292,22 +293,6 @@ class Simulator(Executor):
         if stream:
             result.hardware["steps"] = len(steps)
         return result
-
-    def _event_host_messages(self, events: dict) -> int:
-        """The host messages of one timestep of every step of the input events (per event
-        source, its non-zero values: (row, neuron, value)) that the kernel books on the
-        chip: one per event to its generator core, or, from the host, one per core each event
-        reaches (_book_input_events)."""
-        total = 0
-        for source, (_, neurons, values) in events.items():
-            sent = self.sent(values)
-            if self.chip.layer_cores.get(source):
-                total += int(sent.sum())
-                continue
-            for fan_out in self.chip.reaches.get(source, ()):
-                if fan_out.node in self.event_convs:
-                    total += int((sent * fan_out.messages[neurons]).sum())
-        return total
 
     def _after_kernel(self, step, counts: np.ndarray) -> np.ndarray:
         """One step's outputs from its readout counts (B, ro_total): the step group on the

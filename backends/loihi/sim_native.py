@@ -7,8 +7,9 @@ Dense of int8 rows, or, for a convolution or synapses after pools, sparse rows: 
 neuron runs of consecutive accumulators (a convolution's run channel-last) over weights stored
 once where they repeat (a shared kernel), the pools composed in, and its spike's per-neuron
 fan-out); otherwise it returns the reason and the Python model runs. A convolution of input
-events runs in the kernel too: each control step's non-zero events (input_events, events_table)
-are its source's spikes, weighted by their values, at every timestep of the step. Neuron kinds
+events runs in the kernel too: each control step's non-zero events are its source's spikes,
+weighted by their values, at every timestep of the step (a Quantize of the input: found and
+injected by the kernel in the input rows; other sources: given_events, events_table). Kinds
 with a chip-kernel row (snncompile.ir.neurons: lif, cuba-lif) run the kernel's vectorized
 loops; every other kind runs its own integer C template, generated into chip_kinds.h
 (kinds_header) and compiled with the kernel, one step function per kind.
@@ -35,7 +36,6 @@ from snncompile.cbuild import build_library, cache_dir, compiler
 from snncompile.integer import energy
 from snncompile.integer.energy import CHIP_COUNTERS
 from snncompile.integer.placement import spike_source
-from snncompile.ir import fixedpoint as fx
 from snncompile.ir import ops
 from snncompile.ir.neurons import KINDS, kind_of
 
@@ -147,7 +147,7 @@ class Packed:
     n_cores: int
     n_program: int
     event_sources: list  # the host nodes whose values enter as events, kernel source n_layers + k
-    direct_events: list  # those injected straight from the input (input_events)
+    direct_events: list  # those the kernel finds and injects in the input itself
 
 
 def _i64(rows) -> np.ndarray:
@@ -213,7 +213,7 @@ def pack(sim) -> Packed | str:
     tables = {"layers": _i64(rows), "cores": _i64(cores), "inputs": _i64(inputs or [[0, 0, 0]]),
               "syns": _i64(syn_rows or [[0] * 10]), "program": _i64(program),
               **sparse.tables(), **_fan_out_tables(sim, sources),
-              "readouts": _i64(readouts or [[0, 0]]),
+              **_direct_tables(sim), "readouts": _i64(readouts or [[0, 0]]),
               "weights": np.concatenate(weights or [np.zeros(1, np.int8)]),
               "biases": np.concatenate(biases or [np.zeros(1, np.int64)]),
               "thresholds": _i64(thresholds), "params": _i64(params or [0]), "ring": ring,
@@ -226,6 +226,23 @@ def pack(sim) -> Packed | str:
 def event_sources(sim) -> list:
     """The host nodes whose values reach the kernel's convolutions as input events."""
     return list(dict.fromkeys(sim.event_source_of[c] for c in sim.event_convs))
+
+
+def _direct_tables(sim) -> dict:
+    """Per event source [n, scale offset, bits, mant_bits, exp_bits, step_bits] of its
+    Quantize when the kernel finds its events in the input (n > 0: _direct_events), the
+    scales, and whether a count is one graded message (sim.sent)."""
+    rows, scales, direct = [], [], _direct_events(sim)
+    for source in event_sources(sim):
+        op = sim.graph.op(source)
+        if source not in direct:
+            rows.append([0] * 6)
+            continue
+        rows.append([op.size, len(scales), op.bits, op.mant_bits, op.exp_bits, op.step_bits])
+        scales += np.broadcast_to(np.asarray(op.scale, np.float64), (op.size,)).tolist()
+    return {"direct": _i64(rows or [[0] * 6]),
+            "scales": np.asarray(scales or [0.0], np.float64),
+            "graded": int(sim.graded)}
 
 
 def _direct_events(sim) -> list:
@@ -436,8 +453,9 @@ def _unsupported(sim, layers, synapses) -> str | None:
 @dataclass
 class Events:
     """Each drone's input events per control step, as the kernel reads them: per (drone-step
-    row, event source k) the bounds ptr[row, k] .. ptr[row, k + 1] of the entries (source
-    neuron `index`, `value`, messages `sent`); `offsets`: each source's first neuron after the
+    row, event source k) the bounds ptr[row, k] .. ptr[row, k + 1] of the given entries
+    (source neuron `index`, `value`, messages `sent`; none for a direct source, which the
+    kernel finds in the row's input `x`); `offsets`: each source's first neuron after the
     layers' in the fan-out tables."""
 
     offsets: np.ndarray
@@ -445,30 +463,21 @@ class Events:
     index: np.ndarray
     value: np.ndarray
     sent: np.ndarray
+    x: np.ndarray  # (rows, inputs) float64: the direct sources' input
 
     def rows(self, lo: int, hi: int) -> Events:
-        return Events(self.offsets, self.ptr[lo:hi], self.index, self.value, self.sent)
+        return Events(self.offsets, self.ptr[lo:hi], self.index, self.value, self.sent,
+                      self.x[lo:hi] if len(self.x) else self.x)
 
 
-def input_events(sim, packed: Packed, inputs: np.ndarray, dense: dict) -> dict:
-    """Per event source, its non-zero integer values as (drone-step row, neuron, value)
-    arrays, rows b * steps + step: a direct source's injected from the inputs (B, n) or
-    (B, T, n) where they are non-zero (NaN included: injected, it is zero and dropped), the
-    others' from their values (B, steps, n) in `dense`."""
-    x = inputs.reshape(-1, inputs.shape[-1])
+def given_events(packed: Packed, values: dict) -> dict:
+    """Per event source the kernel does not find itself (not direct), its non-zero integer
+    values (B, steps, n) as (drone-step row b * steps + step, neuron, value) arrays."""
     entries = {}
-    for source in packed.event_sources:
-        if source in packed.direct_events:
-            op = sim.graph.op(source)
-            rows, cols = _nonzero(x)
-            value = fx.inject(x[rows, cols], op.scale[cols], op.bits, op.mant_bits,
-                              op.exp_bits, op.step_bits)[0]
-            kept = value != 0
-            entries[source] = rows[kept], cols[kept], value[kept]
-        else:
-            values = np.asarray(dense[source], np.int64).reshape(len(x), -1)
-            rows, cols = _nonzero(values)
-            entries[source] = rows, cols, values[rows, cols]
+    for source, per_step in values.items():
+        flat = np.asarray(per_step, np.int64).reshape(-1, per_step.shape[-1])
+        rows, cols = _nonzero(flat)
+        entries[source] = rows, cols, flat[rows, cols]
     return entries
 
 
@@ -478,15 +487,20 @@ def _nonzero(x: np.ndarray) -> tuple:
     return np.divmod(np.flatnonzero(x.ravel() != 0), x.shape[1])
 
 
-def events_table(sim, packed: Packed, entries: dict, n_rows: int) -> Events:
-    """The Events of input_events' entries over n_rows drone-step rows (`sim.sent` of each
-    value its messages)."""
-    starts = np.cumsum([0] + [sim.graph.op(s).size for s in packed.event_sources])
-    if len(starts) == 1:
+def events_table(sim, packed: Packed, entries: dict, n_rows: int,
+                 inputs: np.ndarray | None = None) -> Events:
+    """The Events of given_events' entries over n_rows drone-step rows (`sim.sent` of each
+    value its messages) and, for the direct sources, the inputs (B, n) or (B, T, n)."""
+    sizes = [sim.graph.op(s).size for s in packed.event_sources]
+    starts = np.cumsum([0, *sizes])
+    x = np.zeros((0, 1)) if inputs is None or not packed.direct_events else \
+        np.ascontiguousarray(inputs, np.float64).reshape(n_rows, -1)
+    if not sizes:
         return Events(_i64([0]), np.zeros((n_rows, 1), np.int64), np.zeros(1, np.int32),
-                      _i64([0]), _i64([0]))
-    rows, cols, value = (np.concatenate(parts) for parts in zip(*(
-        (r, c + start, v) for (r, c, v), start in zip(entries.values(), starts))))
+                      _i64([0]), _i64([0]), x)
+    given = [(r, c + starts[packed.event_sources.index(n)], v) for n, (r, c, v) in
+             entries.items()] or [(np.zeros(0, np.int64),) * 3]
+    rows, cols, value = (np.concatenate(parts) for parts in zip(*given))
     key = rows * starts[-1] + cols
     if len(entries) > 1:  # by row, then source, then neuron
         order = np.argsort(key, kind="stable")
@@ -495,12 +509,15 @@ def events_table(sim, packed: Packed, entries: dict, n_rows: int) -> Events:
     ptr = np.searchsorted(key, bounds.ravel()).reshape(bounds.shape)
     source = np.searchsorted(starts, cols, side="right") - 1
     value = np.asarray(value, np.int64)
+    index = (cols - starts[source]).astype(np.int32)
     return Events(_i64(starts[:-1]), np.ascontiguousarray(ptr, np.int64),
-                  (cols - starts[source]).astype(np.int32), value, _i64(sim.sent(value)))
+                  np.ascontiguousarray(index) if len(index) else np.zeros(1, np.int32),
+                  _i64(value if len(value) else [0]),
+                  _i64(sim.sent(value) if len(value) else [0]), x)
 
 
 def _call(lib, packed: Packed, sim, held: np.ndarray, events: Events, counts: np.ndarray,
-          counters: np.ndarray, traces: tuple, stream: bool) -> None:
+          counters: np.ndarray, traces: tuple, stream: bool) -> int:
     t = packed.tables
     held_off = _i64(np.cumsum([0] + packed.held_sizes)[:-1] if packed.held_sizes else [0])
     p = [np.ascontiguousarray(x) for x in (t["layers"], t["cores"], t["inputs"], t["syns"],
@@ -510,7 +527,9 @@ def _call(lib, packed: Packed, sim, held: np.ndarray, events: Events, counts: np
                                              t["fan"], t["reach_ptr"], t["reach_core"],
                                              t["reach_syn"], events.offsets, events.ptr,
                                              events.index, events.value, events.sent,
-                                             held, held_off)]
+                                             t["direct"], t["scales"], events.x)]
+    tail = [np.ascontiguousarray(x) for x in (held, held_off)]
+    host = np.zeros(1, np.int64)
     ptr = [ctypes.c_void_p(x.ctypes.data) for x in p]
     batch, steps, timesteps = held.shape[0], held.shape[1], counters.shape[1] // held.shape[1]
     # a stream counts every timestep; no rate readout: the output layer's spikes of each
@@ -522,12 +541,15 @@ def _call(lib, packed: Packed, sim, held: np.ndarray, events: Events, counts: np
         ctypes.c_int(packed.n_program), ctypes.c_int(t["n_ro"]), ctypes.c_int(t["ring"]),
         ctypes.c_int(packed.n_cores), ctypes.c_int(int(sim.count_at_send)),
         ctypes.c_int(len(packed.event_sources)), *ptr,
-        ctypes.c_int64(held.shape[2]),
+        ctypes.c_int64(events.x.shape[1]), ctypes.c_int(t["graded"]),
+        *[ctypes.c_void_p(x.ctypes.data) for x in tail], ctypes.c_int64(held.shape[2]),
         ctypes.c_void_p(counts.ctypes.data), ctypes.c_int64(t["ro_total"]),
         ctypes.c_void_p(counters.ctypes.data),
-        *[ctypes.c_void_p(None if x is None else x.ctypes.data) for x in traces])
+        *[ctypes.c_void_p(None if x is None else x.ctypes.data) for x in traces],
+        ctypes.c_void_p(host.ctypes.data))
     if status != 0:
         raise MemoryError("chip kernel: out of memory")
+    return int(host[0])
 
 
 def critical_ns_totals(tables: list, counts: np.ndarray) -> list[float]:
@@ -558,8 +580,9 @@ COUNTER_BYTES = 64 << 20  # per chunk of drones: the per-timestep counters stay 
 
 
 def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int, record: tuple = (),
-        fold=None, stream: bool = False, events: Events | None = None) -> tuple[np.ndarray, dict]:
-    """(readout counts (B, steps, ro_total) int64, traces). held_values: per held node, its
+        fold=None, stream: bool = False, events: Events | None = None) -> tuple:
+    """(readout counts (B, steps, ro_total) int64, traces, the input events' host messages).
+    held_values: per held node, its
     injected currents (B, steps, n), one control step per entry of axis 1, the state carried
     from step to step; events: the input events of the same steps (events_table; None: the
     graph has none). Each step runs sim.timesteps, or, for a `stream`,
@@ -580,35 +603,37 @@ def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int, record: 
     trace_v = np.zeros((batch, span, total), np.int64) if "membranes" in record else None
     shape = (span, packed.n_cores, len(CHIP_COUNTERS))
     rows = max(1, COUNTER_BYTES // (8 * int(np.prod(shape))))
+    host = 0
     for lo in range(0, batch, rows):
         hi = min(batch, lo + rows)
         counters = np.zeros((hi - lo, *shape), np.int64)
-        _run_rows(packed, sim, held[lo:hi], events.rows(lo * steps, hi * steps), counts[lo:hi],
-                  counters,
-                  tuple(None if x is None else x[lo:hi] for x in (trace_s, trace_v)), stream)
+        host += _run_rows(packed, sim, held[lo:hi], events.rows(lo * steps, hi * steps),
+                          counts[lo:hi], counters,
+                          tuple(None if x is None else x[lo:hi] for x in (trace_s, trace_v)),
+                          stream)
         if fold is not None:
             fold(counters)
-    return counts, _per_layer(sim, packed, trace_s, trace_v)
+    return counts, _per_layer(sim, packed, trace_s, trace_v), host
 
 
 def _run_rows(packed: Packed, sim, held, events: Events, counts, counters, traces,
-              stream: bool) -> None:
-    """The kernel on these drones, split over threads (ctypes releases the GIL)."""
+              stream: bool) -> int:
+    """The kernel on these drones, split over threads (ctypes releases the GIL); returns the
+    input events' host messages."""
     lib, (batch, steps) = library(), held.shape[:2]
     work = counters.shape[1] * counters.shape[0] * sum(sim.graph.op(n).size for n in packed.layers)
     parts = min(THREADS, batch) if work >= _MIN_WORK_PER_THREAD else 1
     bounds = [(batch * k // parts, batch * (k + 1) // parts) for k in range(parts)]
 
-    def task(k: int) -> None:
+    def task(k: int) -> int:
         lo, hi = bounds[k]
-        _call(lib, packed, sim, held[lo:hi], events.rows(lo * steps, hi * steps),
-              counts[lo:hi], counters[lo:hi],
-              tuple(None if x is None else x[lo:hi] for x in traces), stream)
+        return _call(lib, packed, sim, held[lo:hi], events.rows(lo * steps, hi * steps),
+                     counts[lo:hi], counters[lo:hi],
+                     tuple(None if x is None else x[lo:hi] for x in traces), stream)
 
     others = [_pool(parts - 1).submit(task, k) for k in range(1, parts)] if parts > 1 else []
-    task(0)  # the first part in this thread: one hand-off fewer
-    for future in others:
-        future.result()
+    host = task(0)  # the first part in this thread: one hand-off fewer
+    return host + sum(future.result() for future in others)
 
 
 def _per_layer(sim, packed: Packed, trace_s, trace_v) -> dict:

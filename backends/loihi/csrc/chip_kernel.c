@@ -29,7 +29,11 @@
  *                          so that a tap row is one run over every output channel)
  *   events  : per drone-step row, per event source k: entries [ev_ptr[row (n_ev + 1) + k],
  *             .. + 1]) of ev_idx (the source neuron), ev_val (its value: what the weights are
- *             multiplied by) and ev_sent (its messages: 1 on a chip with graded spikes)
+ *             multiplied by) and ev_sent (its messages: 1 on a chip with graded spikes); a
+ *             direct source (direct[k] = [n, scale_off, bits, mant_bits, exp_bits,
+ *             step_bits], n > 0: a Quantize of the input) is found by the kernel instead, in
+ *             the row's input x (n_in doubles): every non-zero x injected (fixedpoint.inject,
+ *             snn_fixedpoint.h) with its scale, the non-zero results kept
  *   fan-out : per neuron (all layers at their offsets, then the event sources at layer total
  *             + ev_off[k]) feeding sparse synapses, its spike's extra events: fan[5 i ..] =
  *             [core (-1: the host sends it), messages, in_tile, hops_ew, hops_ns], and its
@@ -107,6 +111,7 @@ typedef struct {
     const int64_t *sp_ptr; const int32_t *sp_run, *sp_w, *sp_pos;   /* sparse synapses */
     const int64_t *fan, *reach_ptr; const int32_t *reach_core; const int64_t *reach_syn;
     const int64_t *ev_off; const int32_t *ev_idx; const int64_t *ev_val, *ev_sent;
+    const int64_t *direct; const double *scales, *x; int64_t n_in; int graded;
 } Net;
 
 typedef struct {            /* one drone's state */
@@ -119,7 +124,10 @@ typedef struct {            /* one drone's state */
     int32_t *acc;
     int64_t *acc64;         /* a sparse synapse's sums (int64: exact however many taps) */
     int64_t *current;       /* the layer being updated: its summed input */
-    const int64_t *events;  /* this control step's event entries: n_ev + 1 bounds */
+    /* this control step's events per event source: n of them at index / value / sent */
+    const int32_t **ev_index; const int64_t **ev_value, **ev_sent; int64_t *ev_n;
+    int32_t *scan_index; int64_t *scan_value, *scan_sent;  /* the direct sources' */
+    int64_t host;           /* host messages of the input events */
 } Drone;
 
 /* n_spk delivered (or sent) spikes x the neurons of each destination core of synapse s; one
@@ -141,10 +149,10 @@ static Delivered delivered(const Net *net, const int64_t *s, int64_t t,
                            const int64_t *layer_off, const Drone *d) {
     Delivered out = {NULL, NULL, 0};
     if (s[S_SRC] >= net->n_layers) {
-        const int64_t k = s[S_SRC] - net->n_layers, lo = d->events[k];
-        out.index = net->ev_idx + lo;
-        out.value = net->ev_val + lo;
-        out.n = d->events[k + 1] - lo;
+        const int64_t k = s[S_SRC] - net->n_layers;
+        out.index = d->ev_index[k];
+        out.value = d->ev_value[k];
+        out.n = d->ev_n[k];
     } else if (t - s[S_DELAY] >= 0) {
         const int slot = (int)((t - s[S_DELAY]) % net->ring);
         out.index = d->list + (int64_t)slot * layer_off[net->n_layers] + layer_off[s[S_SRC]];
@@ -325,14 +333,17 @@ static int64_t core_update(const int64_t *L, const int64_t *core, const int64_t 
 }
 
 /* The per-neuron events of the spikes sent into sparse synapses (a convolution's fan-out),
- * each `sent` messages (NULL: one): messages and hops on the sending core (none for the
- * host's), a received message and the synaptic ops on each destination core it reaches. */
+ * each `sent` messages (NULL: one): messages and hops on the sending core (the host's
+ * messages, counted in *host, for an input event without a generator core), a received
+ * message and the synaptic ops on each destination core it reaches. */
 static void book_fan_out(const Net *net, const int32_t *spikes, const int64_t *sent,
-                         int64_t n_spk, int64_t off, int64_t *counters) {
+                         int64_t n_spk, int64_t off, int64_t *counters, int64_t *host) {
     for (int64_t q = 0; q < n_spk; q++) {
         const int64_t i = off + spikes[q], m = sent ? sent[q] : 1;
         const int64_t *f = net->fan + i * F_FIELDS;
-        if (f[F_CORE] >= 0) {
+        if (f[F_CORE] < 0) {
+            *host += m * f[F_MSG];
+        } else {
             int64_t *k = counters + f[F_CORE] * K_FIELDS;
             k[K_MSG] += m * f[F_MSG];
             k[K_TILE] += m * f[F_TILE];
@@ -346,12 +357,56 @@ static void book_fan_out(const Net *net, const int32_t *spikes, const int64_t *s
     }
 }
 
-/* This timestep's input events, sent again every timestep of their control step. */
-static void book_events(const Net *net, const Drone *d, int64_t total, int64_t *counters) {
+/* This timestep's input events, sent again every timestep of their control step; to a
+ * generator core, each is a host message. */
+static void book_events(const Net *net, Drone *d, int64_t total, int64_t *counters) {
     for (int k = 0; k < net->n_ev; k++) {
-        const int64_t lo = d->events[k];
-        book_fan_out(net, net->ev_idx + lo, net->ev_sent + lo, d->events[k + 1] - lo,
-                     total + net->ev_off[k], counters);
+        const int64_t off = total + net->ev_off[k];
+        book_fan_out(net, d->ev_index[k], d->ev_sent[k], d->ev_n[k], off, counters, &d->host);
+        if (d->ev_n[k] && net->fan[(off + d->ev_index[k][0]) * F_FIELDS + F_CORE] >= 0)
+            for (int64_t q = 0; q < d->ev_n[k]; q++) d->host += d->ev_sent[k][q];
+    }
+}
+
+/* A direct source's events of one input row: its non-zero inputs injected, the non-zero
+ * results kept (index, value, messages); returns their number. */
+static int64_t scan_events(const Net *net, const int64_t *src, const double *x, int32_t *index,
+                           int64_t *value, int64_t *sent) {
+    const double *scale = net->scales + src[1];
+    int64_t n = 0;
+    for (int64_t i = 0; i < src[0]; i++) {
+        if (x[i] == 0.0) continue;
+        const int64_t q = snn_saturating_round(x[i] * scale[i], (int)src[2]);
+        const int64_t v = (src[4] ? snn_mant_exp(q, (int)src[3], (int)src[4]) : q) *
+                          ((int64_t)1 << src[5]);
+        if (!v) continue;
+        index[n] = (int32_t)i;
+        value[n] = v;
+        sent[n] = net->graded ? 1 : v;
+        n++;
+    }
+    return n;
+}
+
+/* Each event source's events of drone-step `row`: scanned from its input, or given. */
+static void step_events(const Net *net, const int64_t *ev_ptr, int64_t row, Drone *d) {
+    int64_t scanned = 0;
+    for (int k = 0; k < net->n_ev; k++) {
+        const int64_t *src = net->direct + k * 6;
+        if (src[0] > 0) {
+            d->ev_index[k] = d->scan_index + scanned;
+            d->ev_value[k] = d->scan_value + scanned;
+            d->ev_sent[k] = d->scan_sent + scanned;
+            d->ev_n[k] = scan_events(net, src, net->x + row * net->n_in, d->scan_index + scanned,
+                                     d->scan_value + scanned, d->scan_sent + scanned);
+            scanned += src[0];
+            continue;
+        }
+        const int64_t lo = ev_ptr[row * (net->n_ev + 1) + k];
+        d->ev_index[k] = net->ev_idx + lo;
+        d->ev_value[k] = net->ev_val + lo;
+        d->ev_sent[k] = net->ev_sent + lo;
+        d->ev_n[k] = ev_ptr[row * (net->n_ev + 1) + k + 1] - lo;
     }
 }
 
@@ -382,7 +437,8 @@ static void layer_step(const Net *net, int l, int64_t t, const int64_t *layer_of
         for (int k = 0; k < net->n_syn; k++)
             if (net->syns[k * S_FIELDS + S_SRC] == l && !net->syns[k * S_FIELDS + S_SPARSE])
                 count_synops(net, net->syns + k * S_FIELDS, n_spk, counters);
-    book_fan_out(net, d->list + (int64_t)slot * total + off, NULL, n_spk, off, counters);
+    book_fan_out(net, d->list + (int64_t)slot * total + off, NULL, n_spk, off, counters,
+                 &d->host);
 }
 
 /* Copies one timestep's spikes and membranes of every neuron into the traces. */
@@ -416,13 +472,15 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
              const int32_t *sp_w, const int32_t *sp_pos, const int64_t *fan,
              const int64_t *reach_ptr, const int32_t *reach_core, const int64_t *reach_syn,
              const int64_t *ev_off, const int64_t *ev_ptr, const int32_t *ev_idx,
-             const int64_t *ev_val, const int64_t *ev_sent, const int64_t *held,
-             const int64_t *held_off, int64_t held_total, int64_t *counts, int64_t ro_total,
-             int64_t *counters, uint8_t *trace_s, int64_t *trace_v) {
+             const int64_t *ev_val, const int64_t *ev_sent, const int64_t *direct,
+             const double *scales, const double *x, int64_t n_in, int graded,
+             const int64_t *held, const int64_t *held_off, int64_t held_total, int64_t *counts,
+             int64_t ro_total, int64_t *counters, uint8_t *trace_s, int64_t *trace_v,
+             int64_t *host) {
     Net net = {n_layers, n_syn, n_prog, n_ro, ring, n_ev, count_at_send, layers, cores, inputs,
                syns, program, readouts, weights, biases, thresholds, params, sp_ptr, sp_run,
                sp_w, sp_pos, fan, reach_ptr, reach_core, reach_syn, ev_off, ev_idx, ev_val,
-               ev_sent};
+               ev_sent, direct, scales, x, n_in, graded};
     int64_t layer_off[n_layers + 1], syn_off[n_syn + 1];
     layer_off[0] = 0;
     for (int l = 0; l < n_layers; l++) layer_off[l + 1] = layer_off[l] + layers[l * L_FIELDS];
@@ -434,17 +492,25 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
         widest = w > widest ? w : widest;
     }
     const int64_t total = layer_off[n_layers];
-    Drone d = {calloc(total, 8), calloc(total, 8), calloc((size_t)ring * total, 1),
-               calloc((size_t)ring * total, 4), calloc((size_t)ring * n_layers, 4),
-               calloc((size_t)ring * syn_off[n_syn] + 1, 8), calloc(widest, 4), aligned_zeros(widest * 8),
-               NULL, NULL};
-    int64_t widest_layer = 1;
+    int64_t widest_layer = 1, scan = 1;
     for (int l = 0; l < n_layers; l++)
         widest_layer = layers[l * L_FIELDS] > widest_layer ? layers[l * L_FIELDS] : widest_layer;
-    d.current = calloc(widest_layer, 8);
+    for (int k = 0; k < n_ev; k++) scan += direct[k * 6] > 0 ? direct[k * 6] : 0;
+    const size_t sources = (size_t)(n_ev > 0 ? n_ev : 1);
+    Drone d = {calloc(total, 8), calloc(total, 8), calloc((size_t)ring * total, 1),
+               calloc((size_t)ring * total, 4), calloc((size_t)ring * n_layers, 4),
+               calloc((size_t)ring * syn_off[n_syn] + 1, 8), calloc(widest, 4),
+               aligned_zeros(widest * 8), calloc(widest_layer, 8),
+               calloc(sources, sizeof(int32_t *)), calloc(sources, sizeof(int64_t *)),
+               calloc(sources, sizeof(int64_t *)), calloc(sources, 8), calloc(scan, 4),
+               calloc(scan, 8), calloc(scan, 8), 0};
+    int status = 0;
     if (!d.v || !d.u || !d.mask || !d.list || !d.count || !d.syn_out || !d.acc || !d.acc64 ||
-        !d.current)
-        return -1;
+        !d.current || !d.ev_index || !d.ev_value || !d.ev_sent || !d.ev_n || !d.scan_index ||
+        !d.scan_value || !d.scan_sent) {
+        status = -1;
+        batch = 0;  /* nothing runs; everything allocated is freed below */
+    }
     const int64_t span = (int64_t)steps * timesteps;  /* timesteps per drone */
     for (int b = 0; b < batch; b++) {
         memset(d.v, 0, total * 8);
@@ -455,7 +521,7 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
             const int64_t row = (int64_t)b * steps + step;
             int64_t *out = counts + row * ro_total;
             memset(out, 0, ro_total * 8);
-            d.events = ev_ptr + row * (n_ev + 1);
+            step_events(&net, ev_ptr, row, &d);
             for (int local = 0; local < timesteps; local++) {
                 /* t runs on across steps: delay lines and the previous spikes carry over */
                 const int64_t t = (int64_t)step * timesteps + local;
@@ -485,8 +551,10 @@ int chip_run(int batch, int steps, int timesteps, int readout_from, int n_layers
         }
     }
     free(d.v); free(d.u); free(d.mask); free(d.list); free(d.count); free(d.syn_out);
-    free(d.acc); free(d.acc64); free(d.current);
-    return 0;
+    free(d.acc); free(d.acc64); free(d.current); free(d.ev_index); free(d.ev_value);
+    free(d.ev_sent); free(d.ev_n); free(d.scan_index); free(d.scan_value); free(d.scan_sent);
+    *host += d.host;
+    return status;
 }
 
 /* Each energy table's critical path summed over `rows` drone-timesteps of counters (rows x
