@@ -170,6 +170,11 @@ static void sparse_step(const Net *net, const int64_t *s, int64_t t, const int64
     const Delivered in = delivered(net, s, t, layer_off, d);
     const int64_t *ptr = net->sp_ptr + s[S_PTR];
     for (int64_t q = 0; q < in.n; q++) {
+        if (q + 4 < in.n) {  /* the runs and weights of a spike to come, fetched ahead */
+            const int32_t *ahead = net->sp_run + 3 * ptr[in.index[q + 4]];
+            __builtin_prefetch(ahead);
+            __builtin_prefetch(net->sp_w + ahead[2]);
+        }
         const int64_t i = in.index[q], value = in.value ? in.value[q] : 1;
         for (int64_t r = ptr[i]; r < ptr[i + 1]; r++) {
             const int32_t *run = net->sp_run + 3 * r;
@@ -209,25 +214,38 @@ static void synapse_step(const Net *net, int k, int64_t t, const int64_t *layer_
     if (!net->count_at_send) count_synops(net, s, n_spk, counters);
 }
 
+/* Input q of layer L at timestep t: a held current, a synapse output (of `delay` timesteps
+ * before), or NULL before a delayed synapse's first output. */
+static const int64_t *input_source(const Net *net, const int64_t *L, int64_t q, int64_t t,
+                                   const int64_t *held, const int64_t *held_off,
+                                   const int64_t *syn_off, const Drone *d) {
+    const int64_t *in = net->inputs + (L[L_IN0] + q) * 3;
+    if (in[0] == 0) return held + held_off[in[1]];
+    if (t - in[2] < 0) return NULL;
+    return d->syn_out + ((t - in[2]) % net->ring) * syn_off[net->n_syn] + syn_off[in[1]];
+}
+
 /* The layer's input current at timestep t: held currents and synapse outputs summed (int64);
  * a delayed synapse output is the one of `delay` timesteps before (none before the first). */
-static void layer_input(const Net *net, const int64_t *L, int64_t t, const int64_t *held,
-                        const int64_t *held_off, const int64_t *syn_off, const Drone *d,
-                        int64_t *current) {
+static const int64_t *layer_input(const Net *net, const int64_t *L, int64_t t,
+                                  const int64_t *held, const int64_t *held_off,
+                                  const int64_t *syn_off, const Drone *d, int64_t *current) {
     const int64_t n = L[L_SIZE];
-    memset(current, 0, sizeof(int64_t) * n);
+    const int64_t *only = NULL;  /* the one input there is, read where it lies */
+    int64_t present = 0;
     for (int64_t q = 0; q < L[L_NIN]; q++) {
-        const int64_t *in = net->inputs + (L[L_IN0] + q) * 3;
-        const int64_t *src;
-        if (in[0] == 0) {
-            src = held + held_off[in[1]];
-        } else {
-            if (t - in[2] < 0) continue;
-            const int64_t slot = (t - in[2]) % net->ring;
-            src = d->syn_out + slot * syn_off[net->n_syn] + syn_off[in[1]];
+        const int64_t *src = input_source(net, L, q, t, held, held_off, syn_off, d);
+        if (!src) continue;
+        if (present++ == 0) {
+            only = src;
+            continue;
         }
+        if (present == 2) memcpy(current, only, sizeof(int64_t) * n);
         for (int64_t i = 0; i < n; i++) current[i] += src[i];
     }
+    if (present == 1) return only;
+    if (present == 0) memset(current, 0, sizeof(int64_t) * n);
+    return current;
 }
 
 /* One timestep of one core's compartments of a templated kind: its generated step per
@@ -417,12 +435,12 @@ static void layer_step(const Net *net, int l, int64_t t, const int64_t *layer_of
     const int64_t off = layer_off[l], total = layer_off[net->n_layers];
     const int slot = (int)(t % net->ring), prev = (int)((t + net->ring - 1) % net->ring);
     int32_t n_spk = 0;
-    layer_input(net, L, t, held, held_off, syn_off, d, d->current);
+    const int64_t *current = layer_input(net, L, t, held, held_off, syn_off, d, d->current);
     for (int64_t c = 0; c < L[L_NCORE]; c++) {
         const int64_t *core = net->cores + (L[L_CORE0] + c) * C_FIELDS;
         int64_t *k = counters + (L[L_CORE0] + c) * K_FIELDS;
         const int64_t spikes = core_update(L, core, net->thresholds + L[L_THR],
-                                           net->params + L[L_PAR], d->current,
+                                           net->params + L[L_PAR], current,
                                            d->mask + (int64_t)prev * total + off, d->v + off,
                                            d->u + off, d->mask + (int64_t)slot * total + off,
                                            d->list + (int64_t)slot * total + off, &n_spk, k);
