@@ -25,17 +25,28 @@ BACKENDS = {
                       "any graph, float32 in a fixed operation order (the emitted C's)"),
     "numpy-int": (f"{_REF}:make_int_controller", f"{_REF}:run_integer",
                   "integer graphs only, bit-exact fixedpoint semantics"),
-    "loihi": ("snncompile.backends.loihi:make_controller", "snncompile.backends.loihi:run",
-              "integer graphs on a simulated Loihi chip: cores, mesh, events, energy"),
+    "chip": ("snncompile.backends.loihi:make_controller", "snncompile.backends.loihi:run",
+             "integer graphs on the simulated mesh chip of their profile (loihi1, loihi2, "
+             "spinnaker2): cores, mesh, events, energy"),
     "c": ("snncompile.backends.c.host:make_controller", "snncompile.backends.c.host:run",
           "integer graphs as emitted C99, built with the system compiler, through ctypes"),
 }
 
 
+# older names, kept for scripts written before the chip model ran other families than Loihi
+ALIASES = {"loihi": "chip"}
+NAMES = (*BACKENDS, *ALIASES)  # what --backend accepts
+
+
+def canonical(name: str) -> str:
+    """The registered name of a backend given by it or by an alias."""
+    return ALIASES.get(name, name)
+
+
 def _resolve(name: str, index: int):
-    if name not in BACKENDS:
+    if canonical(name) not in BACKENDS:
         raise SnnCompileError(f"unknown backend {name!r}; known backends: {', '.join(BACKENDS)}")
-    module, function = BACKENDS[name][index].split(":")
+    module, function = BACKENDS[canonical(name)][index].split(":")
     return getattr(importlib.import_module(module), function)
 
 

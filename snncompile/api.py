@@ -3,7 +3,7 @@
     from snncompile import api
     graph = api.load_graph("examples/policies/snn_c10.zip")      # or a .snn graph
     int_graph, report = api.compile_graph(graph, "loihi2", calibration, out="c10.snn")
-    verdict = api.verify_backends(int_graph, obs, ("numpy-int", "loihi", "c"))
+    verdict = api.verify_backends(int_graph, obs, ("numpy-int", "chip", "c"))
     cost = api.chip_cost(int_graph, obs, table="sanafe", timing="hardware")
 
 Errors are SnnCompileError with one line naming the file, node, value or parameter.
@@ -24,7 +24,7 @@ from snncompile.errors import SnnCompileError
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 EXTENSIONS = {".snn": "graph", ".zip": "policy", ".nir": "nir"}
-VERIFY_BACKENDS = ("numpy-int", "loihi", "c")
+VERIFY_BACKENDS = ("numpy-int", "chip", "c")
 
 
 def file_kind(path: str | Path) -> str:
@@ -241,7 +241,7 @@ def chip_cost(graph, obs: np.ndarray, table: str | None = None, timing: str = "a
 
 def result_cost(graph, result, table: str | None = None) -> dict:
     """Energy and latency per inference of a Result of the loihi backend
-    (backends.run("loihi", graph, obs)), priced by `table` (default by target)."""
+    (backends.run("chip", graph, obs)), priced by `table` (default by target)."""
     from snncompile.backends.loihi import inference_report, profile_of
     from snncompile.backends.loihi.sim import Simulator
 

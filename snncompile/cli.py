@@ -280,7 +280,7 @@ def _add_train(sub) -> None:
                         "approximation; a resumed run keeps its own")
     p.add_argument("--timing", choices=["aligned", "hardware"], default=None,
                    help="with --target a mesh chip: train in its hardware timing too (a spike "
-                        "reaches the next layer one timestep later, as `eval --backend loihi "
+                        "reaches the next layer one timestep later, as `eval --backend chip "
                         "--timing hardware` flies it); default aligned; a resumed run keeps "
                         "its own")
     p.add_argument("--window", choices=["extend", "truncate"], default=None,
@@ -401,7 +401,7 @@ def _controller(args: argparse.Namespace, graph=None, task=None):
         raise SnnCompileError("--window applies to --timing hardware")
     if args.backend in (None, "torch") and _file_kind(args.policy) == "policy":
         if given:
-            raise SnnCompileError(f"{', '.join(given)} applies to --backend loihi only")
+            raise SnnCompileError(f"{', '.join(given)} applies to --backend chip only")
         if not _deterministic(args):
             import torch
 
@@ -417,9 +417,9 @@ def _controller(args: argparse.Namespace, graph=None, task=None):
     graph = graph if graph is not None else _load_graph(args.policy)
     name = args.backend or "numpy"
     _check_sizes(args.policy, graph, task, "flying")
-    if name != "loihi":
+    if backends.canonical(name) != "chip":
         if given:
-            raise SnnCompileError(f"{', '.join(given)} applies to --backend loihi only")
+            raise SnnCompileError(f"{', '.join(given)} applies to --backend chip only")
         return backends.controller_factory(name)(graph), name
     options = {k: v for k, v in chip_options.items() if v is not None}
     from snncompile.integer.energy import DETAILED
@@ -569,7 +569,7 @@ def _count(x: float) -> str:
 
 
 class _Lockstep:
-    """Flies the loihi actions and checks each step against numpy-int, bit for bit."""
+    """Flies the chip's actions and checks each step against numpy-int, bit for bit."""
 
     def __init__(self, chip, reference):
         self.chip, self.reference = chip, reference
@@ -605,7 +605,7 @@ class _Lockstep:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from snncompile import backends
 
-    args.backend = "loihi"
+    args.backend = "chip"
     if args.input is not None:
         return _simulate_inputs(args)
     if args.event_inputs:
@@ -627,7 +627,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     controller, _ = _controller(args, graph, task)
     if args.verify:
         controller = _Lockstep(controller, backends.controller_factory("numpy-int")(graph))
-    table = _fly(args, controller, "loihi", task)
+    table = _fly(args, controller, "chip", task)
     hw = table.pop("hardware")
     summary = {k: hw[k] for k in ("energy_per_inference_j", "latency_per_inference_s",
                                   "synops_per_inference", "spikes_per_inference",
@@ -752,7 +752,7 @@ def _add_eval(sub) -> None:
 
     p.add_argument("--backend", default=None, metavar="{torch," + ",".join(BACKENDS) + "}",
                    help="torch (zips only; their default) or a backend for graphs "
-                        "(default for graphs: numpy)")
+                        "(default for graphs: numpy; loihi: the old name of chip)")
     p.add_argument("--episodes", type=_episodes, default=1000, help="episodes to fly")
     p.add_argument("--seed", type=_non_negative, default=0, help=SEED_HELP)
     group = p.add_mutually_exclusive_group()
@@ -775,14 +775,14 @@ def _add_chip_options(p) -> None:
     from snncompile.integer import energy
 
     p.add_argument("--timing", choices=["aligned", "hardware"], default=None,
-                   help="loihi: aligned (default, bit-exact to numpy-int) or hardware (a spike "
+                   help="chip: aligned (default, bit-exact to numpy-int) or hardware (a spike "
                         "takes one timestep per layer)")
     p.add_argument("--window", choices=["extend", "truncate"], default=None,
-                   help="loihi hardware timing: C + depth - 1 timesteps (extend, default) or C")
+                   help="chip hardware timing: C + depth - 1 timesteps (extend, default) or C")
     p.add_argument("--energy-table", choices=list(energy.TABLES),
-                   default=None, help="loihi: per-event energy table (default: by target)")
+                   default=None, help="chip: per-event energy table (default: by target)")
     p.add_argument("--readout", choices=["host", "chip"], default=None,
-                   help="loihi: the host reads the last layer's spike counters (default) or "
+                   help="chip: the host reads the last layer's spike counters (default) or "
                         "the outputs stay on chip as compartments (as SANA-FE counts them)")
 
 
@@ -948,7 +948,7 @@ def _trained_for_note(graph, profile) -> None:
               "with no approximation of its neurons", file=sys.stderr)
     if trained == profile.name and timing:
         print(f"note: trained in {profile.name}'s hardware timing (window {timing['window']}); "
-              f"the graph is the aligned network: fly it as trained with --backend loihi "
+              f"the graph is the aligned network: fly it as trained with --backend chip "
               f"--timing hardware --window {timing['window']}", file=sys.stderr)
 
 
@@ -1372,12 +1372,12 @@ def _add_emit_c(sub) -> None:
 def _cmd_verify(args: argparse.Namespace) -> int:
 
     from snncompile.api import load_array, verify_backends
-    from snncompile.backends import BACKENDS
+    from snncompile.backends import BACKENDS, NAMES
 
     graph = _load_graph(args.file)
     names = [b.strip() for b in (args.backends or _verify_default(graph)).split(",")
              if b.strip()]
-    unknown = [b for b in names if b not in BACKENDS]
+    unknown = [b for b in names if b not in NAMES]
     if unknown or len(set(names)) != len(names) or len(names) < 2:
         what = f"unknown {', '.join(map(repr, unknown))}; " if unknown else ""
         raise SnnCompileError(f"--backends {args.backends!r}: {what}give two or more distinct "
@@ -1400,7 +1400,7 @@ def _verify_default(graph) -> str:
         return "numpy-f32-seq,c"  # the C's float32 follows numpy-f32-seq's order
     from snncompile.integer.targets import mesh_chips
 
-    return "numpy-int,loihi,c" if graph.attrs.get("target") in mesh_chips() \
+    return "numpy-int,chip,c" if graph.attrs.get("target") in mesh_chips() \
         else "numpy-int,c"
 
 
@@ -1424,8 +1424,9 @@ def _add_verify(sub) -> None:
                    help="observations (observations, inputs) or streams (streams, timesteps, "
                         "inputs; the state carried), an array saved with numpy.save")
     p.add_argument("--backends", default=None,
-                   help="comma-separated, the first the reference (default: numpy-int,loihi,c "
-                        "for loihi graphs, numpy-int,c for cortex-m7, numpy-f32-seq,c for float)")
+                   help="comma-separated, the first the reference (default: numpy-int,chip,c "
+                        "for mesh-chip graphs, numpy-int,c for cortex-m7, numpy-f32-seq,c for "
+                        "float)")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON")
     p.set_defaults(func=_cmd_verify)
 
@@ -1452,7 +1453,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
 
 def _add_run(sub) -> None:
-    from snncompile.backends import BACKENDS
+    from snncompile.backends import NAMES
 
     p = sub.add_parser("run", help="any graph on one backend: observations (B, in) or "
                                    "streams (B, T, in), outputs saved as .npy")
@@ -1462,8 +1463,9 @@ def _add_run(sub) -> None:
                         "streams, every state carried from one timestep to the next")
     p.add_argument("-o", "--output", required=True, metavar="Y.npy",
                    help="the outputs, (B, out) or (B, T, out)")
-    p.add_argument("--backend", choices=list(BACKENDS), default=None,
-                   help="default: numpy-int for an integer graph, numpy otherwise")
+    p.add_argument("--backend", choices=list(NAMES), default=None,
+                   help="default: numpy-int for an integer graph, numpy otherwise (loihi: "
+                        "the old name of chip)")
     p.add_argument("--json", action="store_true", help="print what was written as JSON")
     p.set_defaults(func=_cmd_run)
 

@@ -56,7 +56,7 @@ def test_an_own_network_compiles_from_a_calibration_file_and_agrees_on_every_bac
 
     _import_and_compile(own)
     capsys.readouterr()
-    for target, compared in (("loihi2", ["loihi", "c"]), ("cortex-m7", ["c"])):
+    for target, compared in (("loihi2", ["chip", "c"]), ("cortex-m7", ["c"])):
         out = own / f"mine_{target}.snn"
         assert main(["verify", str(out), "--obs", str(own / "obs.npy"), "--json"]) == 0
         report = json.loads(capsys.readouterr().out)

@@ -40,7 +40,7 @@ def test_unknown_backend_is_a_one_line_error(policy_zips, tmp_path, capsys):
     assert main(["eval", str(graph), "--backend", "loihi9", "--episodes", "2"]) == 2
     assert capsys.readouterr().err.strip() == ("snncompile: error: unknown backend 'loihi9'; "
                                                "known backends: numpy, numpy-f32, "
-                                               "numpy-f32-seq, numpy-int, loihi, c")
+                                               "numpy-f32-seq, numpy-int, chip, c")
 
 
 def test_check_reports_agreement_and_explains_flips(policy_zips, tmp_path, capsys):
@@ -151,13 +151,13 @@ def test_demo_writes_the_report_and_its_pictures(tmp_path, capsys, monkeypatch):
             "firing_rates.png", "energy.png", "actions.png", "training.png"} <= names
     rows = json.loads((out / "report.json").read_text())["rows"]
     backends = {(r["policy"], r["backend"], r["target"]) for r in rows}
-    assert ("snn_c10", "loihi (hardware)", "loihi2") in backends
+    assert ("snn_c10", "chip (hardware)", "loihi2") in backends
     assert ("ann", "c", "cortex-m7-float") in backends
     assert all(r["agreement"] == 0 for r in rows if r["backend"] == "numpy")
     assert "| snn_c10 | c | cortex-m7 |" in (out / "report.md").read_text()
     # the shipped fine-tunes beside the post-training graphs of their targets
     assert ("snn_c10_loihi1", "numpy-int", "loihi1") in backends
-    assert ("snn_c10_loihi2_hw", "loihi (hardware)", "loihi2") in backends
+    assert ("snn_c10_loihi2_hw", "chip (hardware)", "loihi2") in backends
     text = (out / "report.md").read_text()
     assert "### Post-training quantization against training for the target" in text
     assert "| loihi1 | numpy-int |" in text and "snn_c10_loihi1: " in text

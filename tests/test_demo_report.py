@@ -16,7 +16,7 @@ def _flight(reward, sem, crash, crash_se, gates=40.0):
 ROWS = [
     Row("snn", "numpy", "float", _flight(64.0, 1.0, 5.0, 2.0)),
     Row("snn", "numpy-int", "loihi1", _flight(56.0, 2.0, 10.0, 3.0, 32.0)),
-    Row("snn", "loihi (aligned)", "loihi1", _flight(56.0, 2.0, 10.0, 3.0, 32.0),
+    Row("snn", "chip (aligned)", "loihi1", _flight(56.0, 2.0, 10.0, 3.0, 32.0),
         hardware={"latency_s": 32e-6, "max_control_hz": 31_250.0, "energy_j": 464e-9}),
     Row("snn", "c", "cortex-m7", _flight(63.5, 1.0, 5.0, 2.0),
         hardware={"latency_s": 142e-6, "max_control_hz": 7_042.0, "energy_j": 57.8e-6,
@@ -31,14 +31,14 @@ def test_each_target_gets_its_deltas_with_standard_errors_and_a_flag_beyond_them
     snn, ann, against = verdict_paragraphs(ROWS)
     se = math.hypot(2.0, 1.0)  # the two rewards' standard errors in quadrature: 2.24
     assert f"reward 56.00 (-8.00 +- {se:.2f})" in snn
-    assert "numpy-int (loihi1) = loihi (aligned) (loihi1): **reward" in snn  # one flight
+    assert "numpy-int (loihi1) = chip (aligned) (loihi1): **reward" in snn  # one flight
     assert "worse than float beyond its standard error**" in snn
     assert f"reward 63.50 (-0.50 +- {math.hypot(1, 1):.2f}), crashes 5 % (+0 +- 3 pp): " \
         "within its standard error of float" in snn
     assert "1,995 Hz guaranteed (its worst case)" in snn and "142 us per step" in snn
     assert "within its standard error" in ann
-    # 57.8 / 52.1 = 1.11: the SNN costs more on the MCU; 52.1 uJ / 464 nJ = 112x less on Loihi
-    assert "snn 1.11x its energy on the Cortex-M7 and 112x less on Loihi" in against
+    # 57.8 / 52.1 = 1.11: the SNN costs more on the MCU; 52.1 uJ / 464 nJ = 112x less on a chip
+    assert "snn 1.11x its energy on the Cortex-M7 and 112x less on the mesh chips" in against
 
 
 def test_the_report_opens_with_the_verdict():
@@ -65,7 +65,7 @@ def test_the_cost_table_puts_each_snn_beside_the_int8_ann_on_the_mcu():
     lines = cost_table([ROWS[2], snn_mcu, int8])
     assert "| snn | c on cortex-m7 | 71,060, 240,561 | 142 us | 1,995 Hz | 57.8 uJ | 2.41x |" \
         in lines
-    assert "| snn | loihi (aligned) on loihi1 | - | 32 us | - | 464 nJ | 0.0193x |" in lines
+    assert "| snn | chip (aligned) on loihi1 | - | 32 us | - | 464 nJ | 0.0193x |" in lines
     assert cost_table(ROWS) == []  # no int8 ANN on the MCU: no table
 
 

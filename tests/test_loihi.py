@@ -334,7 +334,7 @@ def test_chip_options_and_float_graphs_are_one_line_errors(tmp_path, capsys):
     assert main(["eval", str(float_graph), "--timing", "hardware", "--episodes", "1"]) == 2
     assert main(["simulate", str(float_graph), "--episodes", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[0] == "snncompile: error: --timing applies to --backend loihi only"
+    assert err[0] == "snncompile: error: --timing applies to --backend chip only"
     assert err[1] == "snncompile: error: the loihi backend runs integer graphs (compile a " \
         "spiking graph with --target loihi1, loihi2 or spinnaker2); node 'fc1' is a float op"
     assert len(err) == 2
@@ -424,3 +424,24 @@ def test_outputs_on_chip_are_one_more_core_counted_from_the_spikes_it_receives(t
     lif3_core = chip.hardware["per_core"][2]
     assert lif3_core["messages"] == theirs[2]["messages"] + sent.sum()
     assert chip.hardware["total"]["host_messages"] == 40 * (64 + 4)
+
+
+@pytest.mark.parametrize("target", ["loihi1", "loihi2", "spinnaker2"])
+def test_the_chip_backend_runs_every_mesh_profile_as_numpy_int(target):
+    """`chip` (the mesh-chip model, whatever the chip family; `loihi` its old name) runs a
+    seeded spiking MLP compiled for each mesh profile, equal to numpy-int in aligned timing,
+    and is what the backend lists and verify's default name."""
+    from snncompile import backends
+    from snncompile.api import VERIFY_BACKENDS, compile_graph
+    from snncompile.integer.targets import mesh_chips
+    from tests.graphs import small_snn
+
+    assert target in mesh_chips() and "chip" in backends.BACKENDS and "chip" in VERIFY_BACKENDS
+    obs = np.random.default_rng(3).normal(0, 1, (40, 6))
+    graph = small_snn(seed=2, reset="zero")  # the reset every mesh profile runs
+    int_graph, _ = compile_graph(graph, target, obs)
+    expected = backends.run("numpy-int", int_graph, obs).outputs
+    for name in ("chip", "loihi"):
+        assert np.array_equal(backends.run(name, int_graph, obs).outputs, expected), name
+    assert backends.run("chip", int_graph, obs).hardware["per_core"]  # the chip's own counts
+

@@ -166,7 +166,7 @@ def test_verify_holds_streams_to_bit_equality_stream_by_stream(tmp_path, capsys)
                  "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["unit"] == "streams" and report["observations"] == 3
-    assert report["verdict"] == "PASS" and list(report["backends"]) == ["loihi", "c"]
+    assert report["verdict"] == "PASS" and list(report["backends"]) == ["chip", "c"]
 
 
 def test_rows_into_a_stream_graph_and_non_finite_inputs_are_warned_about(tmp_path, capsys):

@@ -427,16 +427,16 @@ def _unsupported(sim, layers, synapses) -> str | None:
                 not (g.op(source).traits.neurons or name in sim.event_convs):
             return f"{name}: only synapses fed by a neuron layer (through any pools) or by " \
                 "input events run in the kernel"
-    for source in event_sources(sim):
-        for fan_out in sim.chip.reaches.get(source, ()):
-            if fan_out.node not in sim.event_convs:
-                return f"{fan_out.node}: input events into it run in the Python model"
         dense_rows = not reach.needs_reach(g, name)  # sparse rows hold int32 weights
         if dense_rows and np.abs(op.weight.astype(np.int64)).max(initial=0) > 127:
             return f"{name}: weights wider than 8 bits"
         if sum(g.op(c).traits.neurons for c in g.consumers(name)) != 1 or \
                 len(g.consumers(name)) != 1:
             return f"{name}: synapses must feed exactly one neuron layer"
+    for source in event_sources(sim):
+        for fan_out in sim.chip.reaches.get(source, ()):
+            if fan_out.node not in sim.event_convs:
+                return f"{fan_out.node}: input events into it run in the Python model"
     for name in layers:
         if kind_of(g.op(name)).spike_counts:
             return f"{name}: graded spikes (spike counts) run in the Python model"

@@ -19,7 +19,7 @@ def demo(out: Path, episodes: int = 20, policies_dir: Path = SHIPPED) -> list[Pa
     controllers = {
         "torch": torch_controller(load_sb3_policy(policies_dir / "snn_c10.zip")),
         "numpy-int (loihi2)": backends.controller_factory("numpy-int")(snn.int_graphs["loihi2"]),
-        "loihi hardware timing (loihi2)": backends.controller_factory("loihi")(
+        "chip, hardware timing (loihi2)": backends.controller_factory("chip")(
             snn.int_graphs["loihi2"], timing="hardware"),
         "c (cortex-m7)": backends.controller_factory("c")(snn.int_graphs["cortex-m7"]),
         "ANN, torch (for comparison)": torch_controller(load_sb3_policy(policies_dir /

@@ -103,11 +103,11 @@ def _against_the_ann(rows) -> str:
     for policy in dict.fromkeys(r.policy for r in rows if r.policy != "ann"):
         mine = [r for r in rows if r.policy == policy and "energy_j" in r.hardware]
         mcu = [r.hardware["energy_j"] / base for r in mine if r.backend == "c"]
-        chip = [base / r.hardware["energy_j"] for r in mine if r.backend.startswith("loihi")]
+        chip = [base / r.hardware["energy_j"] for r in mine if r.backend.startswith("chip")]
         parts = [f"{m:.2f}x its energy on the Cortex-M7" for m in mcu]
         if chip:
             low, high = f"{min(chip):,.0f}", f"{max(chip):,.0f}"
-            parts.append(f"{low if low == high else f'{low}-{high}'}x less on Loihi")
+            parts.append(f"{low if low == high else f'{low}-{high}'}x less on the mesh chips")
         if parts:
             lines.append(f"{policy} {' and '.join(parts)}")
     return (f"Against the ANN on the Cortex-M7 ({best.target}, "
@@ -127,7 +127,7 @@ def cost_table(rows) -> list[str]:
     lines = ["| policy | where | instructions / step: mean, worst case | latency / step | "
              "guaranteed rate | energy / step | energy vs the int8 ANN on the MCU |",
              "|---|---|---|---|---|---|---|"]
-    for row in mcu + [r for r in rows if r.backend == "loihi (aligned)"]:
+    for row in mcu + [r for r in rows if r.backend == "chip (aligned)"]:
         h = row.hardware
         ins = (f"{h['instructions']:,.0f}, {h.get('instructions_worst_case', 0):,.0f}"
                if "instructions" in h else "-")

@@ -148,14 +148,14 @@ class Demo:
                   result.outputs, float_actions)
         if get_profile(target).mesh:  # a chip of cores on a mesh: the chip model flies it
             for timing in ("aligned", "hardware"):
-                self._loihi(run, int_graph, target, timing, result.outputs, float_actions)
+                self._chip(run, int_graph, target, timing, result.outputs, float_actions)
         else:
             self._c_and_mcu(run, int_graph, target, float_actions)
 
-    def _loihi(self, run, int_graph, target, timing, int_actions, float_actions) -> None:
-        controller = backends.controller_factory("loihi")(int_graph, timing=timing)
+    def _chip(self, run, int_graph, target, timing, int_actions, float_actions) -> None:
+        controller = backends.controller_factory("chip")(int_graph, timing=timing)
         actions = controller.sim.run(run.probe, record=()).outputs
-        self._add(run.name, f"loihi ({timing})", target, controller, actions, float_actions)
+        self._add(run.name, f"chip ({timing})", target, controller, actions, float_actions)
         report = controller.report()
         run.loihi_reports[(target, timing)] = report
         self.rows[-1].hardware = _loihi_figures(report)
