@@ -223,7 +223,7 @@ def check_provenance(graph, policy: str | Path) -> None:
 def chip_cost(graph, obs: np.ndarray, table: str | None = None, timing: str = "aligned",
               window: str = "extend", readout: str = "host") -> dict:
     """Counters, energy and latency per inference of a Loihi-family integer graph on these
-    observations (the loihi backend's report; `table` one of snncompile.integer.energy.TABLES,
+    observations (the chip backend's report; `table` one of snncompile.integer.energy.TABLES,
     default by target)."""
     from snncompile.backends.loihi import LoihiController
 
@@ -240,14 +240,14 @@ def chip_cost(graph, obs: np.ndarray, table: str | None = None, timing: str = "a
 
 
 def result_cost(graph, result, table: str | None = None) -> dict:
-    """Energy and latency per inference of a Result of the loihi backend
+    """Energy and latency per inference of a Result of the chip backend
     (backends.run("chip", graph, obs)), priced by `table` (default by target)."""
     from snncompile.backends.loihi import inference_report, profile_of
     from snncompile.backends.loihi.sim import Simulator
 
     hw = result.hardware or {}
     if "critical_ns" not in hw:
-        raise SnnCompileError("result: no chip counters (a Result of the loihi backend has "
+        raise SnnCompileError("result: no chip counters (a Result of the chip backend has "
                               "them)")
     sim = Simulator(graph, profile_of(graph), hw["timing"], hw["window"], hw["readout"],
                     hw.get("detailed_timing", False), hw.get("event_inputs", "host"))
@@ -260,7 +260,7 @@ def result_cost(graph, result, table: str | None = None) -> dict:
 
 def exported_flight(graph_path: str | Path, episodes: int, seed: int = 0,
                     float_policy: str | Path | None = None, progress: bool = False) -> dict:
-    """How a Lava export of the graph at `graph_path` flies: the graph on the loihi backend in
+    """How a Lava export of the graph at `graph_path` flies: the graph on the chip backend in
     hardware timing (what Lava computes, bit for bit: tests/test_lava.py), and the float policy
     it was compiled from (`float_policy`, a zip or float graph; default: the source file named
     in the graph, found beside it with the recorded sha256), on the same seeds. Returns

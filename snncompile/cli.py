@@ -1499,7 +1499,7 @@ def _cmd_lava(args: argparse.Namespace) -> None:
 
 
 def _print_exported_flight(args: argparse.Namespace, graph) -> None:
-    """The export's flight (the loihi backend in hardware timing: what Lava computes) against
+    """The export's flight (the chip backend in hardware timing: what Lava computes) against
     the float policy's, on the same seeds; a graph that is no policy of its task is said so."""
     from snncompile.api import exported_flight, task_of
 
@@ -1531,7 +1531,7 @@ def _print_exported_flight(args: argparse.Namespace, graph) -> None:
 def _add_lava(sub) -> None:
     p = sub.add_parser("lava", help="an integer graph compiled for loihi1 (or loihi2 with zero "
                                     "resets) as a runnable Lava network: lava-nc 0.10 LIF and "
-                                    "Dense, bit-exact with the loihi backend's hardware timing")
+                                    "Dense, bit-exact with the chip backend's hardware timing")
     p.add_argument("file", help=".snn graph compiled with --target loihi1 or loihi2")
     p.add_argument("-o", "--output", required=True,
                    help="folder to write (new, empty, or an earlier export, which is replaced)")

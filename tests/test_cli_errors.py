@@ -465,7 +465,7 @@ def test_simulate_names_a_graph_of_another_chip_before_the_env(tmp_path, capsys)
     path = serialize.save(graph, tmp_path / "m7.snn")
     assert main(["simulate", str(path), "--episodes", "1"]) == 2
     assert _error(capsys) == ["snncompile: error: graph compiled for cortex-m7, not a "
-                              "neuromorphic chip; the loihi backend simulates graphs compiled "
+                              "neuromorphic chip; the chip backend simulates graphs compiled "
                               "for loihi1, loihi2 or spinnaker2"]
 
 

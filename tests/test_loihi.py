@@ -335,7 +335,7 @@ def test_chip_options_and_float_graphs_are_one_line_errors(tmp_path, capsys):
     assert main(["simulate", str(float_graph), "--episodes", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[0] == "snncompile: error: --timing applies to --backend chip only"
-    assert err[1] == "snncompile: error: the loihi backend runs integer graphs (compile a " \
+    assert err[1] == "snncompile: error: the chip backend runs integer graphs (compile a " \
         "spiking graph with --target loihi1, loihi2 or spinnaker2); node 'fc1' is a float op"
     assert len(err) == 2
 

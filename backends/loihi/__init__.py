@@ -19,12 +19,12 @@ def profile_of(graph, target: str | None = None):
     for a graph compiled for no target (hand-built integer graphs, the conformance cases)."""
     own = graph.attrs.get("target")
     if own is not None and own not in CHIP_TARGETS:
-        raise SnnCompileError(f"graph compiled for {own}, not a neuromorphic chip; the loihi "
+        raise SnnCompileError(f"graph compiled for {own}, not a neuromorphic chip; the chip "
                               f"backend simulates graphs compiled for {in_words(CHIP_TARGETS)}")
     if target is not None and own is not None and target != own:
         raise SnnCompileError(f"graph compiled for {own}, not {target}: compile it for {target}")
     if target is not None and target not in CHIP_TARGETS:
-        raise SnnCompileError(f"the loihi backend simulates {in_words(CHIP_TARGETS)}, not "
+        raise SnnCompileError(f"the chip backend simulates {in_words(CHIP_TARGETS)}, not "
                               f"{target!r}")
     return get_profile(target or own or "loihi2")
 

@@ -67,7 +67,7 @@ class Chip:
             graph = place(graph, profile)
         if not profile.mesh:
             raise SnnCompileError(f"target {profile.name} is not a neuromorphic chip; the "
-                                  f"loihi backend takes {in_words(mesh_chips())} graphs")
+                                  f"chip backend takes {in_words(mesh_chips())} graphs")
         self.profile = profile
         self.cores = [self._core(seg, profile) for seg in graph.attrs["placement"]["cores"]]
         self.layer_cores = {}

@@ -477,12 +477,12 @@ def _require_chip_graph(graph: Graph, profile=None) -> None:
     or a named error."""
     floats = graph.nodes_where(lambda op: not op.traits.integer and op.traits.role == "")
     if floats:
-        raise SnnCompileError(f"the loihi backend runs integer graphs (compile a spiking graph "
+        raise SnnCompileError(f"the chip backend runs integer graphs (compile a spiking graph "
                               f"with --target {CHIPS}); node {floats[0]!r} is a float op")
     foreign = graph.nodes_where(lambda op: type(op) not in HOST_OPS and type(op) not in CHIP_OPS)
     if foreign:
         raise SnnCompileError(f"{graph.line(foreign[0])}: no form on the chip or its host (the "
-                              f"loihi backend runs spiking integer graphs for {CHIPS})")
+                              f"chip backend runs spiking integer graphs for {CHIPS})")
     counted = graph.nodes_where(lambda op: op.traits.neurons and kind_of(op).spike_counts)
     if counted and not getattr(profile, "carries_spike_counts", False):
         chip = profile.name if profile is not None else "this chip"

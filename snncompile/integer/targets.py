@@ -24,7 +24,7 @@ Every number cites its source:
 What a profile says its chip can do, and who reads it: family (reports, the Lava export, the
 demo), neuron_kinds (quantize, design rules), reset_modes (quantize, design rules), the widths
 and encodings below (quantize, design rules), the core and mesh limits (placement; `mesh`: the
-loihi backend's many-core chip model runs the profile), int8_ann (quantize), energy_tables and
+chip backend's many-core model runs the profile), int8_ann (quantize), energy_tables and
 energy (pricing). The encodings are general: bias_exp_bits = 0 is a plain saturating integer
 bias, threshold_shift = 0 any integer threshold.
 """
@@ -98,7 +98,7 @@ class TargetProfile:
     @property
     def mesh(self) -> bool:
         """Neuron layers on cores of their own, the cores on a 2-D mesh of tiles (a
-        neuromorphic chip: the loihi backend's chip model runs it); False: one CPU."""
+        neuromorphic chip: the chip backend's model runs it); False: one CPU."""
         return self.integer and self.core_per_layer
 
 
@@ -177,13 +177,13 @@ PROFILES = {p.name: p for p in (LOIHI1, LOIHI2, CORTEX_M7, CORTEX_M7_FLOAT, SPIN
 
 def family(name: str) -> tuple:
     """The names of the profiles of one family, in PROFILES order ("loihi": the chips the
-    loihi backend simulates)."""
+    chip backend simulates)."""
     return tuple(p.name for p in PROFILES.values() if p.family == name)
 
 
 def mesh_chips() -> tuple:
     """The names of the integer profiles whose chip is a mesh of cores (`mesh`): what the
-    loihi backend's chip model simulates."""
+    chip backend's model simulates."""
     return tuple(p.name for p in PROFILES.values() if p.mesh)
 
 

@@ -8,8 +8,8 @@ only where it cannot run a kind of graph by design, adding a line here with the 
 EXCLUDED = {
     ("numpy-int", "float"): "numpy-int executes integer graphs only; it refuses float graphs by "
                             "design (use numpy or numpy-f32)",
-    ("loihi", "float"): "the chip runs integer graphs; float graphs are refused (compile with "
+    ("chip", "float"): "the chip runs integer graphs; float graphs are refused (compile with "
                         "--target loihi1 or loihi2)",
-    ("loihi", "int8-ann"): "the chip runs spiking integer graphs; int8 ANNs are for the MCU "
+    ("chip", "int8-ann"): "the chip runs spiking integer graphs; int8 ANNs are for the MCU "
                            "targets (cortex-m7)",
 }
