@@ -14,7 +14,9 @@ An entry (NeuronKind) states in one place what every consumer needs of a kind:
   runs its integer C template, generated into the kernel's chip_kinds.h;
 - its NIR primitive (export and import) and the snnTorch modules that lower to it.
 Consumers (numpy_ref, the Loihi model and kernel, quantize, the C emitter, nir_io) find a kind
-with kind_of(op) and read these fields; none tests neuron op types or state names.
+with kind_of(op) and read these fields; none tests neuron op types or state names. A kind
+enters the table through register(kind), which checks the contract below and each C step
+compiled alone (snncompile.ir.kind_contract) and refuses a breach with KindError.
 
 What every kind's ops have, which consumers read directly: the membrane in state "v" and the
 spikes in "s" (the traces); a float op's `threshold`, `reset` (RESET_MODES), `reset_timing`
@@ -683,10 +685,38 @@ static inline float snn_multispike_float(float *v, float x, float beta, float th
     int_compare=">=")
 
 
-KINDS = {kind.name: kind for kind in (LIF_KIND, CUBA_KIND, FLOOR_KIND, MULTISPIKE_KIND)}
+class KindError(ValueError):
+    """A neuron kind refused at registration: its name and the contract point it breaks."""
+
+
+KINDS: dict[str, NeuronKind] = {}
+_BY_OP: dict[type, NeuronKind] = {}
+
+
+def register(kind: NeuronKind) -> NeuronKind:
+    """Adds `kind` to KINDS once its contract holds (snncompile.ir.kind_contract: its ops'
+    fields and states, its integer semantics, its C steps formatted and compiled alone);
+    KindError with the reason otherwise, and for a name or an op already registered."""
+    from snncompile.ir import kind_contract
+
+    reason = kind_contract.violation(kind)
+    if reason is None and kind.name in KINDS:
+        reason = "a kind of that name is registered"
+    taken = [op.__name__ for op in (kind.float_op, kind.int_op) if op in _BY_OP]
+    if reason is None and taken:
+        reason = f"{', '.join(taken)} already belong to kind {_BY_OP[kind.int_op].name!r}" \
+            if kind.int_op in _BY_OP else f"{', '.join(taken)} already belong to a kind"
+    if reason:
+        raise KindError(f"neuron kind {kind.name!r}: {reason}")
+    KINDS[kind.name] = kind
+    _BY_OP[kind.float_op] = _BY_OP[kind.int_op] = kind
+    return kind
+
+
+for _kind in (LIF_KIND, CUBA_KIND, FLOOR_KIND, MULTISPIKE_KIND):
+    register(_kind)
 FLOAT_NEURON_OPS = tuple(kind.float_op for kind in KINDS.values())
 INT_NEURON_OPS = tuple(kind.int_op for kind in KINDS.values())
-_BY_OP = {**{k.float_op: k for k in KINDS.values()}, **{k.int_op: k for k in KINDS.values()}}
 
 
 def kind_of(op) -> NeuronKind:
