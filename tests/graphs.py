@@ -60,6 +60,45 @@ def hover_command() -> float:
 TARGET_CHOICES = (("loihi1", {"reset": "zero"}), ("loihi2", {}), ("cortex-m7", {}))
 
 
+def _random_neurons(kind: str, rng, size: int, beta: float, threshold: float, reset: str):
+    """A float op of the registered neuron kind `kind` (snncompile.ir.neurons.KINDS) with the
+    drawn membrane, threshold and reset (and, for its own fields, further draws)."""
+    from snncompile.ir import ops
+    from snncompile.ir.neurons import FloorLIF, MultiSpikeLIF
+
+    builders = {
+        "lif": lambda: ops.LIF(size, beta, threshold, reset),
+        "cuba-lif": lambda: ops.CubaLIF(size, float(rng.uniform(0.3, 0.95)), beta, threshold,
+                                        reset),
+        "floor-lif": lambda: FloorLIF(size, beta, threshold, reset),
+        "multispike-lif": lambda: MultiSpikeLIF(size, beta, threshold,
+                                                -threshold if rng.random() < 0.5 else None),
+    }
+    return builders[kind]()
+
+
+def _draw_kind(rng, kinds: list[str]) -> str:
+    """One of `kinds` from one uniform draw: cuba-lif below 0.4 where it is among them, the
+    others evenly over the rest (for lif and cuba-lif alone, the draw the seeds had before
+    more kinds were registered: the same seeds stay the same graphs)."""
+    r, rest = rng.random(), [k for k in kinds if k != "cuba-lif"]
+    if "cuba-lif" in kinds:
+        if r < 0.4 or not rest:
+            return "cuba-lif"
+        r = (r - 0.4) / 0.6
+    return rest[min(len(rest) - 1, int(r * len(rest)))]
+
+
+def one_bit_kinds(target: str) -> list[str]:
+    """The registered kinds of one-bit spikes that `target` runs: random_float_case's draw
+    (a kind firing counts is drawn by random_conv_case: the chip kernel runs one-bit kinds)."""
+    from snncompile.integer.targets import get_profile
+    from snncompile.ir.neurons import KINDS
+
+    return [name for name, kind in KINDS.items()
+            if not kind.spike_counts and get_profile(target).runs(name)]
+
+
 def _random_weights(rng, rows: int, cols: int) -> np.ndarray:
     """Weights of one layer: a magnitude drawn log-uniformly from 1e-3 to 1e3, random signs,
     and a few outliers 100 times larger (weights that set a per-layer scale on their own)."""
@@ -71,11 +110,13 @@ def _random_weights(rng, rows: int, cols: int) -> np.ndarray:
     return weight
 
 
-def random_float_case(seed: int):
+def random_float_case(seed: int, kinds: tuple | None = None):
     """(float graph, target, allow_approx, calibration observations) of a seeded random spiking
-    network, drawn from the ranges of issue 18: 1-3 layers of 1-257 neurons, LIF or CubaLIF,
+    network, drawn from the ranges of issue 18: 1-3 layers of 1-257 neurons, each of a
+    registered one-bit neuron kind the target runs (lif, cuba-lif, floor-lif: one_bit_kinds),
     subtract or zero reset, a recurrent input over a delay of 1-3 on some layers, weights from
-    1e-3 to 1e3 with outliers, 1-64 cycles; and a target among loihi1, loihi2 and cortex-m7."""
+    1e-3 to 1e3 with outliers, 1-64 cycles; and a target among loihi1, loihi2 and cortex-m7.
+    `kinds`: only these kinds (a consumer that runs some, as Lava runs lif and cuba-lif)."""
     from snncompile.ir import ops
     from snncompile.ir.graph import Graph
 
@@ -98,8 +139,8 @@ def random_float_case(seed: int):
         # thresholds from a tenth to ten times the typical current: 8-bit weights cannot
         # express a threshold below their own step, and the quantizer refuses those
         beta, threshold = float(rng.uniform(0.5, 1.0)), float(scale * 10.0 ** rng.uniform(-1, 1))
-        neuron = ops.CubaLIF(b, float(rng.uniform(0.3, 0.95)), beta, threshold, reset) \
-            if rng.random() < 0.4 else ops.LIF(b, beta, threshold, reset)
+        drawn = [k for k in one_bit_kinds(target) if kinds is None or k in kinds]
+        neuron = _random_neurons(_draw_kind(rng, drawn), rng, b, beta, threshold, reset)
         layer = graph.add(f"lif{k}", neuron, prev)
         if rng.random() < 0.4:
             delay = int(rng.integers(1, 4))

@@ -41,6 +41,7 @@ import pytest
 
 from snncompile import api
 from snncompile.backends.lava_export import LavaExportError, export, folder, lava_network
+from snncompile.backends.lava_export.network import LAVA_KINDS
 from snncompile.backends.loihi.sim import Simulator
 from snncompile.cli import main
 from snncompile.errors import SnnCompileError
@@ -312,7 +313,7 @@ def test_a_stream_export_takes_streams_and_refuses_rows(tmp_path):
 
 
 def _compiled(seed: int):
-    graph, target, allow, calibration = random_float_case(seed)
+    graph, target, allow, calibration = random_float_case(seed, kinds=LAVA_KINDS)
     if target not in ("loihi1", "loihi2"):
         return None
     profile = get_profile(target)

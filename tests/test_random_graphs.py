@@ -2,8 +2,8 @@
 the reference backend): through quantize, place and emit-c into a C program built with every
 sanitizer, and through the chip simulator's C kernel (spikes and membranes recorded from it).
 
-Graphs: tests/graphs.random_float_case (1-3 layers of 1-257 neurons, LIF and CubaLIF, both
-resets, recurrence over delays 1-3, weights from 1e-3 to 1e3 with outliers, 1-64 cycles, for
+Graphs: tests/graphs.random_float_case (1-3 layers of 1-257 neurons of every registered
+one-bit neuron kind the target runs: lif, cuba-lif, floor-lif; both resets, recurrence over delays 1-3, weights from 1e-3 to 1e3 with outliers, 1-64 cycles, for
 loihi1, loihi2 or cortex-m7). Observations: tests/graphs.extreme_observations (up to 1e8 times
 the calibration range, +-inf, NaN). A graph whose numbers a target cannot express is refused
 with a one-line error naming the node (so is one whose weights exceed the target's memory); at
@@ -143,3 +143,16 @@ def test_random_graphs_on_the_chip_kernel_are_bit_exact_with_numpy_int(cases):
             assert np.array_equal(ours.spikes[layer], reference.spikes[layer]), (seed, layer)
             assert np.array_equal(ours.membranes[layer], reference.membranes[layer]), \
                 (seed, layer)
+
+
+def test_every_registered_neuron_kind_is_drawn_and_compiled(cases, conv_cases):
+    """The random graphs meet every kind of snncompile.ir.neurons.KINDS: the one-bit kinds in
+    random_float_case's graphs that compile (tests/graphs.one_bit_kinds), the kinds firing
+    counts in random_conv_case's: a kind added to the table is fuzzed without a test edit."""
+    from snncompile.ir.neurons import KINDS
+
+    compiled, _ = cases
+    met = {type(g.op(n)) for g, _ in [*compiled.values(), *conv_cases.values()]
+           for n in g.nodes()}
+    missing = [name for name, kind in KINDS.items() if kind.int_op not in met]
+    assert not missing, f"no compiled random graph has neurons of kind {missing}"
