@@ -3,8 +3,9 @@ the reference backend): through quantize, place and emit-c into a C program buil
 sanitizer, and through the chip simulator's C kernel (spikes and membranes recorded from it).
 
 Graphs: tests/graphs.random_float_case (1-3 layers of 1-257 neurons of every registered
-one-bit neuron kind the target runs: lif, cuba-lif, floor-lif; both resets, recurrence over delays 1-3, weights from 1e-3 to 1e3 with outliers, 1-64 cycles, for
-loihi1, loihi2 or cortex-m7). Observations: tests/graphs.extreme_observations (up to 1e8 times
+one-bit neuron kind the target runs: lif, cuba-lif, floor-lif; both resets, recurrence over
+delays 1-3, weights from 1e-3 to 1e3 with outliers, 1-64 cycles, for loihi1, loihi2 or
+cortex-m7). Observations: tests/graphs.extreme_observations (up to 1e8 times
 the calibration range, +-inf, NaN). A graph whose numbers a target cannot express is refused
 with a one-line error naming the node (so is one whose weights exceed the target's memory); at
 least MIN_GRAPHS must compile. Convolutional graphs: tests/graphs.random_conv_case (event

@@ -111,3 +111,17 @@ def test_an_unknown_target_gets_the_nearest_name():
         targets.get_profile("SPINNAKER2")
     with pytest.raises(targets.SnnCompileError, match=r"^unknown target 'xylo'; known"):
         targets.get_profile("xylo")
+
+
+def test_a_profile_takes_no_chips_values_by_default():
+    """The hardware fields of TargetProfile have no defaults (none of them silently Loihi 1's):
+    a profile states every one, and one that forgets a field fails to construct."""
+    from dataclasses import MISSING, fields
+
+    required = {f.name for f in fields(targets.TargetProfile)
+                if f.default is MISSING and f.default_factory is MISSING}
+    assert {"family", "weight_bits", "current_bits", "v_bits", "input_shift", "threshold_shift",
+            "neurons_per_core", "synapse_memory_bits", "cores_per_chip", "cores_per_tile",
+            "mesh_tiles_x", "core_per_layer", "first_layer_on", "reset_modes"} <= required
+    with pytest.raises(TypeError, match="missing .* required"):
+        targets.TargetProfile(name="new-chip", integer=True, family="loihi")

@@ -44,36 +44,38 @@ class TargetProfile:
 
     name: str
     integer: bool
-    family: str = "loihi"  # what kind of chip: "loihi", "spinnaker" or "cortex-m"
+    # the hardware, every value given by each profile (none is a default: a profile that
+    # forgets one fails to construct instead of taking another chip's)
+    family: str  # what kind of chip: "loihi", "spinnaker" or "cortex-m"
+    weight_bits: int
+    current_bits: int  # synaptic current u (wraps)
+    v_bits: int  # membrane (saturates)
+    input_shift: int  # Loihi: u += input << 6 [Lava]
+    stream_input_bits: int  # a stream's input per timestep (Loihi: 16-bit synaptic a_in [Lava])
+    threshold_shift: int  # Loihi: thr = mant << 6, so thresholds are multiples of 64 [Lava]
+    threshold_mant_bits: int  # unsigned threshold mantissa (Loihi: 17 [Davies18])
+    bias_mant_bits: int  # signed bias mantissa, bias = mant << exp (Loihi: 13, 3 [Davies18])
+    bias_exp_bits: int
+    reset_modes: tuple
+    neurons_per_core: int
+    input_axons_per_core: int
+    output_axons_per_core: int
+    synapse_memory_bits: int
+    cores_per_chip: int
+    cores_per_tile: int  # Loihi 1: 32 tiles of 4 cores [SANAFE]
+    mesh_tiles_x: int  # tiles per mesh row (Loihi 1: an 8 x 4 tile mesh assumed for 32 tiles)
+    core_per_layer: bool  # neuromorphic: layers on their own cores; MCU: one CPU for all
+    first_layer_on: str  # where W1 x + b1 of the float observation is computed
     # the snncompile.ir.neurons kinds the chip runs; None: programmable neurons (microcode or
     # software) that run every kind of the table
     neuron_kinds: tuple | None = None
-    weight_bits: int = 8
     per_channel_weights: bool = False
-    current_bits: int = 24  # synaptic current u (wraps)
-    v_bits: int = 24  # membrane (saturates)
-    input_shift: int = 6  # Loihi: u += input << 6 [Lava]
-    stream_input_bits: int = 16  # a stream's input per timestep: 16-bit synaptic a_in [Lava]
-    threshold_shift: int = 6  # Loihi: thr = mant << 6, so thresholds are multiples of 64 [Lava]
-    threshold_mant_bits: int = 17  # unsigned threshold mantissa [Davies18]
-    bias_mant_bits: int = 13  # signed bias mantissa, bias = mant << exp [Davies18]
-    bias_exp_bits: int = 3
-    reset_modes: tuple = ("subtract", "zero")
-    neurons_per_core: int = 1024
-    input_axons_per_core: int = 4096
-    output_axons_per_core: int = 4096
-    synapse_memory_bits: int = 128 * 1024 * 8
-    cores_per_chip: int = 128
-    cores_per_tile: int = 4  # Loihi 1: 32 tiles of 4 cores [SANAFE]
-    mesh_tiles_x: int = 8  # tiles per mesh row (an 8 x 4 tile mesh assumed for 32 tiles)
-    core_per_layer: bool = True  # neuromorphic: layers on their own cores; MCU: one CPU for all
     # a graded spike's payload: a neuron's spike count in one message (0: one-bit messages; a
     # kind firing counts, multispike-lif, then needs repeated_spikes to run on the chip)
     graded_spike_bits: int = 0
     # a spike count of k sent as k one-bit messages (software neurons that send one packet per
     # spike); with graded_spike_bits, what lets a chip run a kind firing counts
     repeated_spikes: bool = False
-    first_layer_on: str = "host"  # where W1 x + b1 of the float observation is computed
     int8_ann: bool = False  # ANNs (Dense, ReLU) compile to int8 ops (TFLite/CMSIS-NN scheme)
     sources: tuple = ()
     energy: dict = field(default_factory=dict)
@@ -102,8 +104,17 @@ class TargetProfile:
         return self.integer and self.core_per_layer
 
 
+# Loihi 1's hardware [Davies18, Lava, SANAFE]; Loihi 2 takes the ones it has not published
+_LOIHI1_HARDWARE = dict(
+    family="loihi", weight_bits=8, current_bits=24, v_bits=24, input_shift=6,
+    stream_input_bits=16, threshold_shift=6, threshold_mant_bits=17, bias_mant_bits=13,
+    bias_exp_bits=3, neurons_per_core=1024, input_axons_per_core=4096,
+    output_axons_per_core=4096, synapse_memory_bits=128 * 1024 * 8, cores_per_chip=128,
+    cores_per_tile=4, mesh_tiles_x=8, core_per_layer=True, first_layer_on="host")
+
 LOIHI1 = TargetProfile(
-    name="loihi1", integer=True, reset_modes=("zero",), neuron_kinds=("lif", "cuba-lif"),
+    name="loihi1", integer=True, **_LOIHI1_HARDWARE, reset_modes=("zero",),
+    neuron_kinds=("lif", "cuba-lif"),
     energy_tables=("davies2018", "sanafe", "loihi2-estimate"),
     sources=("Davies18", "Lava", "SANAFE"),  # per-event energy tables: integer/energy.py
     notes="Loihi 1 resets v to 0 on a spike: no subtract reset [Davies18, Lava]; its "
@@ -111,8 +122,10 @@ LOIHI1 = TargetProfile(
           "1024 compartments, 4096 in/out axons, 128 KB synapse memory per core [Davies18].")
 
 LOIHI2 = TargetProfile(
-    name="loihi2", integer=True, reset_modes=("subtract", "zero"), graded_spike_bits=24,
-    neurons_per_core=8192, synapse_memory_bits=128 * 1024 * 8, first_layer_on="embedded-x86",
+    name="loihi2", integer=True,
+    # widths, encodings, axons and the mesh as Loihi 1's (assumed: not published for Loihi 2)
+    **{**_LOIHI1_HARDWARE, "neurons_per_core": 8192, "first_layer_on": "embedded-x86"},
+    reset_modes=("subtract", "zero"), graded_spike_bits=24,
     energy_tables=("loihi2-estimate", "davies2018", "sanafe"),
     sources=("Intel21",),
     notes="Programmable (microcode) neurons allow subtract reset; graded spikes up to 24 bits; "
@@ -122,8 +135,9 @@ LOIHI2 = TargetProfile(
           "published figure for how Loihi 2 stores them).")
 
 CORTEX_M7 = TargetProfile(
-    name="cortex-m7", integer=True, family="cortex-m", per_channel_weights=True,
-    current_bits=32, v_bits=32,
+    name="cortex-m7", integer=True, family="cortex-m", weight_bits=8,
+    per_channel_weights=True, current_bits=32, v_bits=32, stream_input_bits=16,
+    reset_modes=("subtract", "zero"), cores_per_tile=1, mesh_tiles_x=1,  # (one CPU)
     input_shift=8, threshold_shift=0, threshold_mant_bits=30, bias_mant_bits=32, bias_exp_bits=0,
     neurons_per_core=1 << 20, input_axons_per_core=1 << 20, output_axons_per_core=1 << 20,
     synapse_memory_bits=128 * 1024 * 8, cores_per_chip=1, core_per_layer=False,
@@ -142,9 +156,10 @@ CORTEX_M7 = TargetProfile(
 
 CORTEX_M7_FLOAT = TargetProfile(
     name="cortex-m7-float", integer=False, family="cortex-m", weight_bits=32,
-    per_channel_weights=False,
-    current_bits=32, v_bits=32, input_shift=0, threshold_shift=0, cores_per_chip=1,
-    core_per_layer=False,
+    per_channel_weights=False, current_bits=32, v_bits=32, input_shift=0, stream_input_bits=16,
+    threshold_shift=0, threshold_mant_bits=17, bias_mant_bits=13, bias_exp_bits=3,
+    reset_modes=("subtract", "zero"), cores_per_chip=1, cores_per_tile=1, mesh_tiles_x=1,
+    core_per_layer=False,  # (float32 throughout: the threshold and bias encodings unused)
     neurons_per_core=1 << 20, input_axons_per_core=1 << 20, output_axons_per_core=1 << 20,
     synapse_memory_bits=1024 * 1024 * 8, first_layer_on="mcu-fpu", sources=("ST",),
     energy=CORTEX_M7.energy,
@@ -152,7 +167,8 @@ CORTEX_M7_FLOAT = TargetProfile(
 
 SPINNAKER2 = TargetProfile(
     name="spinnaker2", integer=True, family="spinnaker", weight_bits=16,
-    current_bits=32, v_bits=32, input_shift=0, threshold_shift=0, threshold_mant_bits=31,
+    current_bits=32, v_bits=32, input_shift=0, stream_input_bits=16, core_per_layer=True,
+    threshold_shift=0, threshold_mant_bits=31,
     bias_mant_bits=32, bias_exp_bits=0, reset_modes=("subtract", "zero"),
     neurons_per_core=256, input_axons_per_core=1 << 20, output_axons_per_core=1 << 20,
     synapse_memory_bits=128 * 1024 * 8, cores_per_chip=152, cores_per_tile=4, mesh_tiles_x=7,
