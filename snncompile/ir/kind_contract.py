@@ -175,11 +175,17 @@ def _verdict(cc: str, unit: str) -> str:
     marker = cache_dir() / "kind-checks" / key[:24]
     if marker.exists():
         return marker.read_text()
-    done = subprocess.run([cc, *CHECK_FLAGS, f"-I{RUNTIME}", "-x", "c", "-"], input=unit,
-                          capture_output=True, text=True, check=False)
+    try:
+        done = subprocess.run([cc, *CHECK_FLAGS, f"-I{RUNTIME}", "-x", "c", "-"], input=unit,
+                              capture_output=True, text=True, check=False)
+    except OSError:  # a compiler that cannot run checks nothing; the C consumers say why
+        return ""
     reason = "" if done.returncode == 0 else first_error(done.stderr)
-    marker.parent.mkdir(parents=True, exist_ok=True)
-    partial = marker.with_name(f"{marker.name}.{os.getpid()}")
-    partial.write_text(reason)
-    os.replace(partial, marker)  # a verdict is never half-written
+    try:
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        partial = marker.with_name(f"{marker.name}.{os.getpid()}")
+        partial.write_text(reason)
+        os.replace(partial, marker)  # a verdict is never half-written
+    except OSError:  # no writable cache: checked again next time
+        pass
     return reason
