@@ -488,3 +488,16 @@ def test_the_kernel_injects_events_from_the_input_as_fixedpoint_does(event_input
         _engines_agree(sim, x)
         _engines_agree(Simulator(place(graph, chip), chip, timing="hardware",
                                  event_inputs=event_inputs), x)
+
+
+def test_the_kernels_event_table_refuses_a_direct_source_without_its_inputs(cnn_one_bit):
+    """The kernel reads a direct source's events from the input rows: a table built without
+    them, or with rows of another width, is refused instead of read out of bounds."""
+    from snncompile.backends.loihi import sim_native
+
+    sim = Simulator(cnn_one_bit, "loihi1")
+    assert sim.kernel.direct_events
+    with pytest.raises(ValueError, match="takes its events from the inputs"):
+        sim_native.run(sim.kernel, sim, [], 2)
+    with pytest.raises(ValueError, match="inputs of 5 values a row"):
+        sim_native.events_table(sim, sim.kernel, {}, 2, np.zeros((2, 5)))

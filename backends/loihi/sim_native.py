@@ -493,8 +493,14 @@ def events_table(sim, packed: Packed, entries: dict, n_rows: int,
     value its messages) and, for the direct sources, the inputs (B, n) or (B, T, n)."""
     sizes = [sim.graph.op(s).size for s in packed.event_sources]
     starts = np.cumsum([0, *sizes])
-    x = np.zeros((0, 1)) if inputs is None or not packed.direct_events else \
+    if packed.direct_events and inputs is None:
+        raise ValueError(f"events_table: {', '.join(packed.direct_events)} takes its events "
+                         "from the inputs: give them")
+    x = np.zeros((0, 1)) if not packed.direct_events else \
         np.ascontiguousarray(inputs, np.float64).reshape(n_rows, -1)
+    if packed.direct_events and x.shape[1] != sim.graph.op(sim.graph.input_node()).size:
+        raise ValueError(f"events_table: inputs of {x.shape[1]} values a row, the graph takes "
+                         f"{sim.graph.op(sim.graph.input_node()).size}")
     if not sizes:
         return Events(_i64([0]), np.zeros((n_rows, 1), np.int64), np.zeros(1, np.int32),
                       _i64([0]), _i64([0]), x)
@@ -593,7 +599,7 @@ def run(packed: Packed, sim, held_values: list[np.ndarray], batch: int, record: 
     timesteps = sim.cycles if stream else sim.timesteps
     steps = held_values[0].shape[1] if held_values else \
         (len(events.ptr) // batch if events is not None else 1)
-    events = events or events_table(sim, packed, {}, batch * steps)
+    events = events or events_table(sim, packed, {}, batch * steps)  # (refused: direct ones)
     held = np.ascontiguousarray(np.concatenate(held_values, axis=2).astype(np.int64)) \
         if held_values else np.zeros((batch, steps, 1), np.int64)
     counts = np.zeros((batch, steps, max(packed.tables["ro_total"], 1)), np.int64)

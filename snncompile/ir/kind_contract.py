@@ -157,10 +157,17 @@ def _units(kind) -> list[tuple[str, str]]:
                                          call=_float_call(kind)))]
 
 
+# a unit that compiles wherever the checks can be trusted: if it does not (no C library
+# headers, a compiler that warns on the runtime header), the machine is at fault, not a kind
+_REFERENCE_UNIT = '#include <stdint.h>\n#include "snn_fixedpoint.h"\nint snn_check(void) ' \
+    '{ return 0; }\n'
+COMPILE_SECONDS = 60
+
+
 def _compiles(kind) -> str | None:
     cc = compiler()
-    if cc is None:
-        return None
+    if cc is None or _verdict(cc, _REFERENCE_UNIT, keep_failure=False):
+        return None  # nothing to check with: the C consumers say why themselves
     for which, unit in _units(kind):
         reason = _verdict(cc, unit)
         if reason:
@@ -168,19 +175,27 @@ def _compiles(kind) -> str | None:
     return None
 
 
-def _verdict(cc: str, unit: str) -> str:
-    """The compiler's first error on `unit` ("" when it compiles), cached by content."""
+def _verdict(cc: str, unit: str, keep_failure: bool = True) -> str:
+    """The compiler's first error on `unit` ("" when it compiles, or when the compiler cannot
+    run or takes over COMPILE_SECONDS: nothing checked), cached by content where it can be
+    (a failure only with keep_failure: the reference unit's is the machine's, not lasting)."""
     header = (RUNTIME / "snn_fixedpoint.h").read_text()
     key = hashlib.sha256("\0".join([cc, *CHECK_FLAGS, header, unit]).encode()).hexdigest()
     marker = cache_dir() / "kind-checks" / key[:24]
-    if marker.exists():
-        return marker.read_text()
+    try:
+        if marker.exists():
+            return marker.read_text()
+    except OSError:  # an unreadable cache: checked afresh
+        pass
     try:
         done = subprocess.run([cc, *CHECK_FLAGS, f"-I{RUNTIME}", "-x", "c", "-"], input=unit,
-                              capture_output=True, text=True, check=False)
-    except OSError:  # a compiler that cannot run checks nothing; the C consumers say why
+                              capture_output=True, text=True, check=False,
+                              timeout=COMPILE_SECONDS)
+    except (OSError, subprocess.TimeoutExpired):
         return ""
-    reason = "" if done.returncode == 0 else first_error(done.stderr)
+    reason = "" if done.returncode == 0 else (first_error(done.stderr) or "failed")
+    if reason and not keep_failure:
+        return reason
     try:
         marker.parent.mkdir(parents=True, exist_ok=True)
         partial = marker.with_name(f"{marker.name}.{os.getpid()}")

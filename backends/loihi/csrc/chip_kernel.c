@@ -171,9 +171,12 @@ static void sparse_step(const Net *net, const int64_t *s, int64_t t, const int64
     const int64_t *ptr = net->sp_ptr + s[S_PTR];
     for (int64_t q = 0; q < in.n; q++) {
         if (q + 4 < in.n) {  /* the runs and weights of a spike to come, fetched ahead */
-            const int32_t *ahead = net->sp_run + 3 * ptr[in.index[q + 4]];
-            __builtin_prefetch(ahead);
-            __builtin_prefetch(net->sp_w + ahead[2]);
+            const int64_t j = in.index[q + 4];
+            if (ptr[j] < ptr[j + 1]) {  /* (a neuron meeting no tap has no run to read) */
+                const int32_t *ahead = net->sp_run + 3 * ptr[j];
+                __builtin_prefetch(ahead);
+                __builtin_prefetch(net->sp_w + ahead[2]);
+            }
         }
         const int64_t i = in.index[q], value = in.value ? in.value[q] : 1;
         for (int64_t r = ptr[i]; r < ptr[i + 1]; r++) {
