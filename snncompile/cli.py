@@ -6,7 +6,6 @@ import argparse
 import json
 import math
 import sys
-import time
 import warnings
 
 from snncompile.errors import SnnCompileError
@@ -81,161 +80,36 @@ def _add_bench(sub) -> None:
                    help="sim: skip SANA-FE against the chip model on three networks")
     p.set_defaults(func=_cmd_bench)
 
-def _cmd_train(args: argparse.Namespace) -> None:
-    from pathlib import Path
-
+def _cmd_train(args: argparse.Namespace) -> int:
+    from snncompile import api
     from snncompile.task import json_object
-    from snncompile.training.train import ppo_settings, train
 
-    if Path(args.out).exists() and not Path(args.out).is_dir():
-        raise SnnCompileError(f"--out {args.out}: a file; give a folder for the run")
-    if args.policy == "ann" and args.cycles is not None:
-        raise SnnCompileError("--cycles applies to spiking policies (the ANN runs once per step)")
-    args.cycles = args.cycles or (1 if args.policy == "stateful-snn" else 10)
-    task = _train_task(args)
-    _quad_only(args, task, "--start")
-    energy = _energy_options(args, task)  # every refusal before any note or file
-    readout, target = _resumed_choice(args, "readout", "rate"), _resumed_choice(args, "target")
-    timing = _resumed_choice(args, "timing", "aligned")
-    window = _resumed_choice(args, "window", "extend")
-    if args.window is not None and timing != "hardware":
-        raise SnnCompileError(f"--window {args.window}: applies to --timing hardware")
-    if readout != "rate" and args.policy != "stateful-snn":
-        raise SnnCompileError(f"--readout {readout}: applies to --policy stateful-snn")
-    if target is not None and args.policy != "snn":
-        raise SnnCompileError(f"--target {target}: applies to --policy snn")
-    settings = ppo_settings(task, json_object(args.ppo, "--ppo") if args.ppo is not None
-                            else _resumed_ppo(args))
-
-    rollout, done = settings.n_envs * settings.n_steps, _steps_done(args)
-    if done < args.timesteps and (args.timesteps - done) % rollout:
-        whole = done + -(-(args.timesteps - done) // rollout) * rollout
-        print(f"note: PPO collects whole rollouts of {rollout:,} steps ({settings.n_envs} envs "
-              f"x {settings.n_steps}), so --timesteps {args.timesteps:,} trains to {whole:,}",
-              file=sys.stderr)
-    started = time.monotonic()
-    model = train(args.policy, args.cycles, args.timesteps, args.out, seed=args.seed,
-                  resume=args.resume, implementation=args.impl, start=args.start or "paper",
-                  energy=energy, settings=settings, task=task, readout=readout,
-                  target=target, timing=timing, window=window)
-    return _train_summary(args, model, time.monotonic() - started)
+    ppo = json_object(args.ppo, "--ppo") if args.ppo is not None else None
+    summary = api.train(args.policy, args.timesteps, args.out, cycles=args.cycles,
+                        seed=args.seed, resume=args.resume, impl=args.impl, start=args.start,
+                        env=args.env, env_kwargs=args.env_kwargs, ppo=ppo,
+                        energy_weight=args.energy_weight, energy_target=args.energy_target,
+                        init=args.init, target=args.target, timing=args.timing,
+                        window=args.window, readout=args.readout)
+    return _print_train_summary(summary, args.json)
 
 
-def _train_summary(args: argparse.Namespace, model, seconds: float) -> int:
-    """What a run ended with: where best.zip is and its reward; 130 when it was stopped."""
-    from pathlib import Path
-
-    from snncompile.training.train import best_reward_of
-
-    state = json.loads((Path(args.out) / "train_state.json").read_text())
-    done, best = model.num_timesteps, best_reward_of(state)
-    best_text = f"best rollout reward {best:.2f} in {Path(args.out) / 'best.zip'}" \
-        if best != float("-inf") else "no episode finished yet (no best.zip)"
-    if args.json:
-        print(json.dumps({"steps": done, "steps_asked": args.timesteps,
-                          "stopped": done < args.timesteps, "minutes_this_run": seconds / 60,
-                          "best_rollout_reward": None if best == float("-inf") else best,
-                          "best": str(Path(args.out) / "best.zip"),
-                          "last": str(Path(args.out) / "last.zip")}, indent=2))
-    if done < args.timesteps:
-        print(f"stopped at {done:,} of {args.timesteps:,} steps; {best_text}; checkpoint "
-              f"{Path(args.out) / 'last.zip'}: run the same command with --resume to continue",
-              file=sys.stderr)
+def _print_train_summary(summary: dict, as_json: bool) -> int:
+    """Where best.zip is and its reward; 130 when the run was stopped."""
+    if as_json:
+        _print_json(summary)
+    best = summary["best_rollout_reward"]
+    best_text = f"best rollout reward {best:.2f} in {summary['best']}" if best is not None \
+        else "no episode finished yet (no best.zip)"
+    if summary["stopped"]:
+        print(f"stopped at {summary['steps']:,} of {summary['steps_asked']:,} steps; "
+              f"{best_text}; checkpoint {summary['last']}: run the same command with --resume "
+              "to continue", file=sys.stderr)
         return 130
-    if not args.json:
-        print(f"trained to {done:,} steps ({seconds / 60:.1f} min this run); {best_text}")
+    if not as_json:
+        print(f"trained to {summary['steps']:,} steps ({summary['minutes_this_run']:.1f} min "
+              f"this run); {best_text}")
     return 0
-
-
-def _steps_done(args: argparse.Namespace) -> int:
-    """Steps a run resumed has done already (0 for a new run; a damaged state is train's to
-    name)."""
-    from snncompile.training.train import steps_done
-
-    try:
-        return steps_done(args.out) if args.resume else 0
-    except (OSError, ValueError, KeyError, TypeError):
-        return 0
-
-
-def _resumed_ppo(args: argparse.Namespace) -> dict | None:
-    """A resumed run without --ppo keeps the PPO settings it was trained with (its
-    train_state.json), as it keeps its task."""
-    return (_resumed_run(args) or {}).get("ppo")
-
-
-def _resumed_choice(args: argparse.Namespace, option: str, default=None):
-    """--readout / --target as given, or as the resumed run of this policy recorded it; one
-    that differs from the run's own is refused here, naming both."""
-    resumed = _resumed_run(args) or {}
-    if resumed.get("policy") not in (None, args.policy):
-        return getattr(args, option) or default  # _check_same_run names the policy
-    recorded, given = resumed.get(option, default), getattr(args, option)
-    if resumed and given is not None and given != recorded:
-        raise SnnCompileError(f"--resume: {args.out} trained with --{option} {recorded}, not "
-                              f"{given} (leave --{option} out to continue it)")
-    return given if given is not None else recorded
-
-
-def _resumed_run(args: argparse.Namespace) -> dict | None:
-    """The run record (train_state.json's "run") of the run --resume continues, else None."""
-    from pathlib import Path
-
-    state = Path(args.out) / "train_state.json"
-    if not (args.resume and state.is_file()):
-        return None
-    try:
-        record = json.loads(state.read_text())
-    except ValueError:
-        raise SnnCompileError(f"{state}: not JSON (a damaged run)") from None
-    run = record.get("run") if isinstance(record, dict) else None
-    return run if isinstance(run, dict) else None
-
-
-def _train_task(args: argparse.Namespace):
-    """--env, else the task of the run resumed (its train_state.json) or of the --init zip,
-    else the quadcopter."""
-    from pathlib import Path
-
-    from snncompile.task import check_task, task_from_json
-
-    state = Path(args.out) / "train_state.json"
-    if args.env is None and args.resume and state.is_file():
-        try:
-            record = json.loads(state.read_text()).get("run", {}).get("task")
-        except ValueError:
-            raise SnnCompileError(f"{state}: not JSON (a damaged run)") from None
-        if args.env_kwargs is not None:
-            if record is None:
-                raise SnnCompileError("--env-kwargs: this run trains the quadcopter, which "
-                                      "takes none")
-            args.env = record["env"]
-            return _task(args)
-        task = task_from_json(record, str(state))
-        check_task(task)
-        return task
-    if args.env is None and args.init is not None and Path(args.init).is_file() \
-            and _file_kind(args.init) == "policy":  # else check_init names the problem
-        return _task(args, args.init)
-    return _task(args)
-
-
-def _energy_options(args: argparse.Namespace, task):
-    from pathlib import Path
-
-    from snncompile.flight.evaluate import task_sizes
-    from snncompile.training.energy_cost import DEFAULT_ENERGY_TARGET
-    from snncompile.training.train import EnergyOptions, check_init
-
-    if args.energy_weight and args.policy != "snn":
-        raise SnnCompileError("--energy-weight applies to spiking policies (--policy snn)")
-    if args.energy_target != DEFAULT_ENERGY_TARGET and not args.energy_weight:
-        raise SnnCompileError("--energy-target needs --energy-weight")
-    if args.init is not None:
-        if not Path(args.init).is_file():
-            raise SnnCompileError(f"--init {args.init}: no such policy zip")
-        check_init(args.init, args.policy, args.cycles, task_sizes(task))
-    return EnergyOptions(args.energy_weight, args.energy_target, args.init)
 
 
 def _add_train(sub) -> None:
@@ -328,11 +202,6 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _a(word: str) -> str:
-    """The word with its indefinite article."""
-    return ("an " if word[:1] in "aeiou" else "a ") + word
-
-
 def _non_negative_float(text: str) -> float:
     """argparse type: a finite number >= 0 (a weight)."""
     try:
@@ -354,121 +223,6 @@ def _add_env_options(p, default: str = "the file's own task, else the quadcopter
                         f"(default: {default})")
     p.add_argument("--env-kwargs", default=None, metavar="JSON",
                    help="keyword arguments for the env, a JSON object")
-
-
-def _task(args: argparse.Namespace, path: str | None = None, graph=None):
-    """The task of --env / --env-kwargs, else the one `path` records, else the quadcopter;
-    its env made, reset and stepped once (a refusal names the file the task came from)."""
-    from snncompile.api import task_of
-    from snncompile.task import check_task, parse_task
-
-    if path is None:
-        task = parse_task(args.env, args.env_kwargs)
-    else:
-        task = task_of(path, args.env, args.env_kwargs, graph)
-    try:
-        check_task(task)
-    except SnnCompileError as err:
-        if path is None or args.env is not None:
-            raise
-        raise SnnCompileError(f"{path}: its recorded task: {err}") from None
-    return task
-
-
-def _quad_only(args: argparse.Namespace, task, *flags: str) -> None:
-    """--dr and --start shape the quadcopter's episodes; other tasks refuse them."""
-    given = [f for f in flags if getattr(args, f.lstrip("-").replace("-", "_"), None)]
-    if given and not task.is_quad:
-        raise SnnCompileError(f"{', '.join(given)} applies to the quadcopter, not {task.env}")
-
-
-def _deterministic(args: argparse.Namespace) -> bool:
-    """--deterministic (the default) or --stochastic; neither given leaves the attribute unset."""
-    return getattr(args, "deterministic", True)
-
-
-def _controller(args: argparse.Namespace, graph=None, task=None):
-    """Torch policy (SB3 zip) or a compiled graph (`graph`, else loaded) on a backend, for
-    `task` (else the file's)."""
-    task = task if task is not None else _task(args, args.policy, graph)
-    from snncompile.flight.evaluate import load_sb3_policy, torch_controller
-
-    chip_options = {"timing": args.timing, "window": args.window,
-                    "readout": getattr(args, "readout", None)}
-    given = [f"--{k}" for k, v in chip_options.items() if v is not None]
-    given += ["--energy-table"] if args.energy_table else []
-    if args.window is not None and args.timing != "hardware":
-        raise SnnCompileError("--window applies to --timing hardware")
-    if args.backend in (None, "torch") and _file_kind(args.policy) == "policy":
-        if given:
-            raise SnnCompileError(f"{', '.join(given)} applies to --backend chip only")
-        if not _deterministic(args):
-            import torch
-
-            torch.manual_seed(args.seed)
-        return (torch_controller(load_sb3_policy(args.policy, task), _deterministic(args)),
-                "torch")
-    if args.backend == "torch":
-        raise SnnCompileError(f"{args.policy}: --backend torch needs a policy zip")
-    if not _deterministic(args):
-        raise SnnCompileError("--stochastic needs the torch policy (graphs output mean actions)")
-    from snncompile import backends
-
-    graph = graph if graph is not None else _load_graph(args.policy)
-    name = args.backend or "numpy"
-    _check_sizes(args.policy, graph, task, "flying")
-    if backends.canonical(name) != "chip":
-        if given:
-            raise SnnCompileError(f"{', '.join(given)} applies to --backend chip only")
-        return backends.controller_factory(name)(graph), name
-    options = {k: v for k, v in chip_options.items() if v is not None}
-    from snncompile.integer.energy import DETAILED
-
-    if args.energy_table == DETAILED:  # each message timed: the Python model runs
-        options["detailed_timing"] = True
-    controller = backends.controller_factory(name)(graph, **options)
-    if args.energy_table:  # refused before flying, not after
-        controller.report(args.energy_table)
-    return controller, name
-
-
-def _check_sizes(path: str, graph, task, doing: str, instead: str = "") -> None:
-    """The graph maps the task's observations to its actions."""
-    from snncompile.flight.evaluate import task_sizes
-
-    sizes = (graph.op(graph.input_node()).size, graph.op(graph.output_node()).size)
-    wanted = task_sizes(task)
-    if sizes != wanted:
-        raise SnnCompileError(f"{path}: graph maps {sizes[0]} inputs to {sizes[1]} outputs "
-                              f"({graph.output_node()!r}); {doing} {task.env} needs "
-                              f"{wanted[0]} -> {wanted[1]}{instead}")
-
-
-def _file_kind(path: str) -> str:
-    from snncompile.api import file_kind
-
-    return file_kind(path)
-
-
-def _load_graph(path: str):
-    from snncompile.api import load_graph
-
-    return load_graph(path)
-
-
-def _output(path: str, *inputs: str):
-    """The output path, refused before any work when it cannot be written as asked."""
-    from pathlib import Path
-
-    out = Path(path)
-    if out.is_dir():
-        raise SnnCompileError(f"-o {out}: is a directory; give a file name")
-    if not out.parent.is_dir():
-        raise SnnCompileError(f"-o {out}: folder {out.parent} does not exist")
-    for given in inputs:
-        if Path(given).resolve() == out.resolve():
-            raise SnnCompileError(f"-o {out}: would overwrite the input {given}")
-    return out
 
 
 def _whole_number(text: str) -> int | None:
@@ -506,28 +260,18 @@ _cycles = _integer_at_least(1, "positive", 4096, "cycles per control step")
 _episodes = _integer_at_least(1, "positive", 1_000_000, "episodes")
 
 
-def _fly(args: argparse.Namespace, controller, backend: str, task) -> dict:
-    from snncompile.flight.evaluate import fly_episodes, summarize
-
-    stats, _ = fly_episodes(controller, args.episodes, seed=args.seed, randomize=args.dr,
-                            start=args.start or "paper", progress=not args.json, task=task)
-    table = summarize(stats)
-    table.update(policy=str(args.policy), backend=backend, seed=args.seed,
-                 deterministic=_deterministic(args))
-    if task.is_quad:
-        table.update(domain_randomization=args.dr, start=args.start or "paper")
-    else:
-        table.update(env=task.env, env_kwargs=task.kwargs)
-    if hasattr(controller, "report"):
-        table["hardware"] = controller.report(args.energy_table)
-    return table
+def _chip_kwargs(args: argparse.Namespace) -> dict:
+    return {"timing": args.timing, "window": args.window, "readout": args.readout,
+            "energy_table": args.energy_table}
 
 
 def _cmd_eval(args: argparse.Namespace) -> None:
-    task = _task(args, args.policy)
-    _quad_only(args, task, "--dr", "--start")  # before any compile or flight
-    controller, backend = _controller(args, task=task)
-    table = _fly(args, controller, backend, task)
+    from snncompile import api
+
+    table = api.evaluate(args.policy, args.episodes, backend=args.backend, seed=args.seed,
+                         deterministic=getattr(args, "deterministic", True), dr=args.dr,
+                         start=args.start, env=args.env, env_kwargs=args.env_kwargs,
+                         progress=not args.json, **_chip_kwargs(args))
     if args.json:
         print(json.dumps(table, indent=2))
     else:
@@ -568,100 +312,33 @@ def _count(x: float) -> str:
     return f"{x:.0f}" if x >= 10 or x == 0 else f"{x:.3g}"
 
 
-class _Lockstep:
-    """Flies the chip's actions and checks each step against numpy-int, bit for bit."""
-
-    def __init__(self, chip, reference):
-        self.chip, self.reference = chip, reference
-        self.steps, self.mismatched = 0, 0
-        self.report = chip.report
-
-    def reset(self) -> None:
-        """New episodes: controllers that carry state start afresh, both."""
-        for controller in (self.chip, self.reference):
-            if hasattr(controller, "reset"):
-                controller.reset()
-
-    def set_active(self, mask) -> None:
-        self.chip.set_active(mask)
-        self.mask = mask
-
-    def __call__(self, obs):
-        import numpy as np
-
-        actions = self.chip(obs)
-        rows = self.mask if hasattr(self, "mask") else slice(None)
-        if hasattr(self.reference, "reset"):  # carried state: every row steps, as the chip's
-            expected = self.reference(obs)[rows]
-        else:
-            expected = self.reference(obs[rows])
-        self.steps += expected.shape[0]
-        # bit patterns, widened to float64 first (exact): a float32 head's actions compare too
-        bits = lambda a: np.ascontiguousarray(a, dtype=np.float64).view(np.uint64)  # noqa: E731
-        self.mismatched += int((bits(actions[rows]) != bits(expected)).any(axis=1).sum())
-        return actions
-
-
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from snncompile import backends
+    from snncompile import api
 
-    args.backend = "chip"
     if args.input is not None:
         return _simulate_inputs(args)
     if args.event_inputs:
         raise SnnCompileError("--event-inputs applies to --input runs (streams of events)")
-    args.episodes = 100 if args.episodes is None else args.episodes
-    args.seed = 0 if args.seed is None else args.seed
-    if args.verify and args.timing == "hardware":
-        raise SnnCompileError("--verify compares aligned timing with numpy-int; hardware timing "
-                              "delays every layer hop, so its actions differ by design")
-    if args.window is not None and args.timing != "hardware":  # before any compile
-        raise SnnCompileError("--window applies to --timing hardware")
-    if _file_kind(args.policy) != "policy":  # a graph of another chip: said before the env
-        from snncompile.backends.loihi import profile_of
-
-        profile_of(_load_graph(args.policy))
-    task = _task(args, args.policy)
-    _quad_only(args, task, "--dr", "--start")
-    graph = _simulated_graph(args, task)
-    controller, _ = _controller(args, graph, task)
-    if args.verify:
-        controller = _Lockstep(controller, backends.controller_factory("numpy-int")(graph))
-    table = _fly(args, controller, "chip", task)
-    hw = table.pop("hardware")
-    summary = {k: hw[k] for k in ("energy_per_inference_j", "latency_per_inference_s",
-                                  "synops_per_inference", "spikes_per_inference",
-                                  "neuron_updates_per_inference", "cores_used",
-                                  "hops_per_inference")}
-    summary.update(flight=table, hardware=hw)
-    failed = False
-    if args.verify:
-        failed = controller.mismatched > 0
-        summary["verify"] = {"against": "numpy-int", "steps": controller.steps,
-                             "mismatched_steps": controller.mismatched,
-                             "verdict": "FAIL" if failed else "PASS"}
+    summary = api.simulate(args.policy, 100 if args.episodes is None else args.episodes,
+                           target=args.target, seed=args.seed or 0, dr=args.dr,
+                           start=args.start, env=args.env, env_kwargs=args.env_kwargs,
+                           verify=args.verify, progress=not args.json, **_chip_kwargs(args))
+    failed = summary.get("verify", {}).get("verdict") == "FAIL"
     if args.json:
         print(json.dumps(summary, indent=2))
-    else:
-        _print_table(table)
-        print(_hardware_summary(hw))
-        if args.verify:
-            v = summary["verify"]
-            print(f"{v['verdict']}: {v['steps'] - v['mismatched_steps']} of {v['steps']} "
-                  f"{'drone' if task.is_quad else 'env'}-steps bit-identical to numpy-int")
+        return 1 if failed else 0
+    _print_table(summary["flight"])
+    print(_hardware_summary(summary["hardware"]))
+    if "verify" in summary:
+        v, task_env = summary["verify"], summary["flight"].get("env")
+        print(f"{v['verdict']}: {v['steps'] - v['mismatched_steps']} of {v['steps']} "
+              f"{'env' if task_env else 'drone'}-steps bit-identical to numpy-int")
     return 1 if failed else 0
 
 
 def _simulate_inputs(args: argparse.Namespace) -> int:
-    """simulate --input: the graph on the chip model over given inputs, no env: (B, in)
-    observations (one inference each) or (B, T, in) streams (one inference per timestep,
-    the state carried); counters, energy and latency per inference and per stream."""
-    from snncompile.api import load_array, result_cost
-    from snncompile.backends import run
-    from snncompile.backends.loihi import profile_of
-    from snncompile.backends.loihi.chip import event_sources
-    from snncompile.backends.loihi.sim import Simulator
-    from snncompile.backends.result import check_inputs, input_warnings
+    """simulate --input: no env; the options of flight are refused."""
+    from snncompile import api
 
     flight_only = {"--episodes": args.episodes is not None, "--seed": args.seed is not None,
                    "--dr": args.dr, "--start": args.start, "--env": args.env,
@@ -671,58 +348,38 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
         verb = "apply" if len(given) > 1 else "applies"
         raise SnnCompileError(f"{', '.join(given)} {verb} to flight; --input runs the graph on "
                               "the given inputs")
-    if args.verify and args.timing == "hardware":
+    if args.verify and args.timing == "hardware":  # before the inputs are read
         raise SnnCompileError("--verify compares aligned timing with numpy-int; hardware timing "
                               "delays every layer hop, so its outputs differ by design")
-    if _file_kind(args.policy) == "policy":
+    if api.file_kind(args.policy) == "policy":
         raise SnnCompileError(f"{args.policy}: --input runs a compiled graph; compile the policy "
                               "first (snncompile compile POLICY --target CHIP -o G.snn)")
-    graph = _load_graph(args.policy)
-    if args.event_inputs and not event_sources(graph):
-        raise SnnCompileError(f"{args.policy}: --event-inputs applies to a graph whose input "
-                              "events feed a convolution")
-    source = f"--input {args.input}"
-    inputs = check_inputs(graph, load_array(args.input, "--input"), source)
-    for message in input_warnings(graph, inputs):
-        warnings.warn(f"{source}: {message}", stacklevel=2)
-    if args.window is not None and (args.timing != "hardware" or inputs.ndim == 3):
-        raise SnnCompileError("--window applies to --timing hardware on observations (B, in); "
-                              "a stream runs C timesteps per input")
-    from snncompile.integer.energy import DETAILED
-
-    sim = Simulator(graph, profile_of(graph), args.timing or "aligned", args.window or "extend",
-                    args.readout or "host", detailed_timing=args.energy_table == DETAILED,
-                    event_inputs=args.event_inputs or "host")
-    result = sim.run(inputs, ())
-    hw = result_cost(graph, result, args.energy_table)
-    steps = inputs.shape[1] if inputs.ndim == 3 else 1
-    summary = {"inputs_shape": list(inputs.shape), "inferences": hw["inferences"],
-               "energy_per_inference_j": hw["energy_per_inference_j"],
-               "latency_per_inference_s": hw["latency_per_inference_s"],
-               "energy_per_stream_j": hw["energy_per_inference_j"] * steps,
-               "latency_per_stream_s": hw["latency_per_inference_s"] * steps, "hardware": hw}
-    failed = False
-    if args.verify:
-        same = result.outputs == run("numpy-int", graph, inputs).outputs
-        rows = same.reshape(len(inputs), -1).all(axis=1)
-        failed = not rows.all()
-        summary["verify"] = {"against": "numpy-int", "mismatched_inputs": int((~rows).sum()),
-                             "verdict": "FAIL" if failed else "PASS"}
+    inputs = api.load_array(args.input, "--input")
+    summary = api.simulate_inputs(args.policy, inputs, source=f"--input {args.input}",
+                                  verify=args.verify, event_inputs=args.event_inputs,
+                                  **_chip_kwargs(args))
+    failed = summary.get("verify", {}).get("verdict") == "FAIL"
     if args.json:
         print(json.dumps(summary, indent=2))
         return 1 if failed else 0
-    unit = "timestep" if inputs.ndim == 3 else "input"
-    print(f"{inputs.shape[0]} {'streams' if inputs.ndim == 3 else 'inputs'}"
-          + (f" of {steps} timesteps (state carried)" if inputs.ndim == 3 else ""))
-    print(_hardware_summary(hw, unit))
-    if inputs.ndim == 3:
+    _print_input_run(summary)
+    return 1 if failed else 0
+
+
+def _print_input_run(summary: dict) -> None:
+    shape = summary["inputs_shape"]
+    stream = len(shape) == 3
+    unit = "timestep" if stream else "input"
+    print(f"{shape[0]} {'streams' if stream else 'inputs'}"
+          + (f" of {shape[1]} timesteps (state carried)" if stream else ""))
+    print(_hardware_summary(summary["hardware"], unit))
+    if stream:
         print(f"per stream: {summary['energy_per_stream_j'] * 1e9:.2f} nJ, "
               f"{summary['latency_per_stream_s'] * 1e6:.2f} us")
-    if args.verify:
+    if "verify" in summary:
         v = summary["verify"]
-        print(f"{v['verdict']}: {len(inputs) - v['mismatched_inputs']} of {len(inputs)} "
+        print(f"{v['verdict']}: {shape[0] - v['mismatched_inputs']} of {shape[0]} "
               f"{unit.replace('timestep', 'stream')}s bit-identical to numpy-int")
-    return 1 if failed else 0
 
 
 def _print_table(table: dict) -> None:
@@ -786,34 +443,6 @@ def _add_chip_options(p) -> None:
                         "the outputs stay on chip as compartments (as SANA-FE counts them)")
 
 
-def _simulated_graph(args: argparse.Namespace, task):
-    """The graph to fly: a compiled .snn (its own target), or a policy zip compiled for
-    --target in memory (calibrated on 50 episodes, as compile does)."""
-    if _file_kind(args.policy) != "policy":
-        if args.target is not None:
-            raise SnnCompileError(f"--target applies to a policy zip; {args.policy} is compiled "
-                                  "already (for its own target)")
-        return _load_graph(args.policy)
-    from snncompile.api import compile_graph
-    from snncompile.backends import numpy_ref
-    from snncompile.flight.evaluate import calibration_observations
-
-    target = args.target or "loihi2"
-    graph = _load_graph(args.policy)
-    if graph.cycles == 1:
-        raise SnnCompileError(f"{args.policy}: a non-spiking policy; the Loihi chip runs "
-                              "spiking ones (the ANN's targets: cortex-m7, cortex-m7-float)")
-    from snncompile.integer.targets import reset_approximation
-
-    approx = reset_approximation(target)
-    approximated = f", reset approximated by {approx['reset']}" if approx else ""
-    print(f"note: compiling {args.policy} for {target} (50 calibration episodes{approximated})",
-          file=sys.stderr)
-    _check_sizes(args.policy, graph, task, "calibrating in")
-    obs = calibration_observations(numpy_ref.make_controller(graph), 50, task=task)
-    return compile_graph(graph, target, obs, approx)[0]
-
-
 def _add_simulate(sub) -> None:
     from snncompile.integer.targets import in_words, mesh_chips
 
@@ -870,148 +499,27 @@ def _written(args, paths: list) -> None:
     print(line, file=sys.stderr if args.json else sys.stdout)
 
 
-def _refuse_unused_approx(graph, profile, approx: dict) -> None:
-    """An --allow-approx that approximates nothing is a mistake to say, not to ignore (e.g.
-    reset=zero on loihi2, which runs the subtract reset)."""
-    from snncompile.ir.neurons import kind_of
-
-    wanted = approx.get("reset")
-    needs = [n for n in graph.neuron_nodes()
-             if getattr(graph.op(n), "reset", None) not in profile.reset_modes]
-    immediate = [n for n in graph.neuron_nodes()  # unless its kind's integer op resets so
-                 if getattr(graph.op(n), "reset_timing", "delayed") == "immediate"
-                 and kind_of(graph.op(n)).int_reset_timing != "immediate"]
-    if immediate and graph.op(immediate[0]).reset == "subtract":
-        raise SnnCompileError(f"node {immediate[0]!r}: subtracts its threshold in the spiking "
-                              "step (an immediate reset); integer neurons subtract it one step "
-                              "later, and no --allow-approx stands in for that (a NIR file "
-                              "read with --reset zero, if its network ran so, compiles)")
-    if wanted and not needs:
-        resets = sorted({str(getattr(graph.op(n), "reset", None)) for n in graph.neuron_nodes()})
-        raise SnnCompileError(f"--allow-approx reset={wanted}: {profile.name} runs this graph's "
-                              f"own reset ({', '.join(resets)}) in every layer; nothing is "
-                              "approximated, so leave it out")
-
-
-def _calibration_file(path: str, graph):
-    """Calibration observations from a .npy file (no pickles), shape (N, inputs), finite."""
-    import numpy as np
-
-    from snncompile.api import load_array
-    from snncompile.integer.report import checked_calibration
-
-    obs = load_array(path, "--calibration")
-    with np.errstate(over="ignore"):  # 1e99 in a float32 file: refused as not finite below
-        return checked_calibration(obs, graph.op(graph.input_node()).size,
-                                   f"--calibration {path}")
-
-
-def _compile_integer(graph, profile, args, out) -> None:
-    from snncompile.api import report_path, write_pair
-    from snncompile.backends import numpy_ref
-    from snncompile.flight.evaluate import calibration_observations
-    from snncompile.integer import report as quant_report
-    from snncompile.integer.quantize import check_resets
-
-    _output(str(report_path(out)), args.policy)
-    approx = _parse_approx(args.allow_approx)
-    check_resets(graph, profile, approx)  # before calibrating: a refusal takes no flight
-    _refuse_unused_approx(graph, profile, approx)
-    if args.calibration is not None:
-        if args.calibrate_episodes:
-            raise SnnCompileError("--calibration and --calibrate-episodes exclude each other: "
-                                  "observations come from the file or from flight")
-        obs = _calibration_file(args.calibration, graph)
-    else:
-        task = _task(args, args.policy, graph)
-        _check_sizes(args.policy, graph, task, "calibrating in flight in",
-                     ", or observations you give with --calibration FILE.npy")
-        obs = calibration_observations(numpy_ref.make_controller(graph),
-                                       args.calibrate_episodes or 50, task=task)
-    int_graph, report = quant_report.compile_integer(graph, profile, obs, approx, numpy_ref.run)
-    written = write_pair(int_graph, report, out)  # both or neither
-    print(json.dumps(report, indent=2) if args.json else quant_report.format_report(report))
-    _trained_for_note(graph, profile)
-    _written(args, written)
-
-
-def _trained_for_note(graph, profile) -> None:
-    """Whether the policy was trained under this target's semantics (train --target)."""
-    source = graph.attrs.get("source") or {}
-    trained, timing = source.get("trained_for"), source.get("trained_timing")
-    if trained is not None and trained != profile.name:
-        print(f"note: trained for {trained}, compiled for {profile.name}: the training's "
-              f"semantics are {trained}'s, not this target's", file=sys.stderr)
-        return
-    if trained == profile.name:
-        print(f"note: trained for {profile.name} (its reset, decay and weight grid): compiled "
-              "with no approximation of its neurons", file=sys.stderr)
-    if trained == profile.name and timing:
-        print(f"note: trained in {profile.name}'s hardware timing (window {timing['window']}); "
-              f"the graph is the aligned network: fly it as trained with --backend chip "
-              f"--timing hardware --window {timing['window']}", file=sys.stderr)
-
-
-def _with_task(graph, args: argparse.Namespace):
-    """The graph recording the task --env names (the flights of eval and simulate default to
-    it); without --env, the graph as it is."""
-    if args.env is None and args.env_kwargs is None:
-        return graph
-    task = _task(args, args.policy, graph)
-    _check_sizes(args.policy, graph, task, "flying")  # before anything is written
-    attrs = {k: v for k, v in graph.attrs.items() if k != "task"}
-    if not task.is_quad:
-        attrs["task"] = task.as_json()
-    return graph.map_ops(lambda name, op: op, attrs)
-
-
-def _float_only_options(args) -> None:
-    given = [flag for flag, value in (("--calibrate-episodes", args.calibrate_episodes),
-                                      ("--calibration", args.calibration),
-                                      ("--allow-approx", args.allow_approx)) if value]
-    if given:
-        raise SnnCompileError(f"{', '.join(given)} applies to integer targets (loihi1, loihi2, "
-                              f"cortex-m7), not {args.target}")
-
-
 def _cmd_compile(args: argparse.Namespace) -> None:
-    from snncompile.integer import targets
-    from snncompile.integer.placement import place
-    from snncompile.ir import serialize
+    from snncompile import api
+    from snncompile.integer.report import format_report
 
-    out = _output(args.output, args.policy, *([args.calibration] if args.calibration else []))
-    if out.suffix != ".snn":
-        print(f"note: -o {out}: graph files are zip archives, usually named .snn",
-              file=sys.stderr)
-    profile = None if args.target == "float" else targets.get_profile(args.target)
-    integer = profile is not None and profile.integer
-    if args.critic and (integer or _file_kind(args.policy) != "policy"):
-        raise SnnCompileError("--critic needs a policy zip and a float target (the critic is "
-                              "not flown, so it is not quantized)")
-    critic_out = _output(str(out.with_name(out.stem + "_critic" + out.suffix)), args.policy) \
-        if args.critic else None
-    graph = _load_graph(args.policy)
-    if graph.nodes_where(lambda op: op.traits.integer):
-        raise SnnCompileError(f"{args.policy}: already an integer graph (target "
-                              f"{graph.attrs.get('target')}); compile the float graph")
-    graph = _with_task(graph, args)
-    if integer:
-        return _compile_integer(graph, profile, args, out)
-    _float_only_options(args)
-    attrs = {k: v for k, v in graph.attrs.items() if k not in ("placement", "target")}
-    if profile is not None:  # a float target (cortex-m7-float) is recorded like an integer one
-        attrs["target"] = profile.name
-    graph = graph.map_ops(lambda name, op: op, attrs)
-    serialize.save(graph if profile is None else place(graph, profile), out)
-    written = [out]
-    if critic_out is not None:
-        from snncompile.lower import lower_sb3_zip
+    done = api.compile_file(args.policy, args.output, args.target,
+                            calibration=args.calibration,
+                            calibrate_episodes=args.calibrate_episodes,
+                            allow_approx=_parse_approx(args.allow_approx), env=args.env,
+                            env_kwargs=args.env_kwargs, critic=args.critic)
+    if done["report"] is not None:
+        print(json.dumps(done["report"], indent=2) if args.json else
+              format_report(done["report"]))
+    elif args.json:
+        print(json.dumps({"wrote": [str(p) for p in done["wrote"]]}, indent=2))
+    _notes(done["notes"])
+    _written(args, done["wrote"])
 
-        serialize.save(lower_sb3_zip(args.policy, "critic"), critic_out)
-        written.append(critic_out)
-    if args.json:
-        print(json.dumps({"wrote": [str(p) for p in written]}, indent=2))
-    _written(args, written)
+
+def _notes(notes: list, prefix: str = "note") -> None:
+    for line in notes:
+        print(f"{prefix}: {line}", file=sys.stderr)
 
 
 def _add_compile(sub) -> None:
@@ -1039,9 +547,10 @@ def _add_compile(sub) -> None:
 
 
 def _cmd_show(args: argparse.Namespace) -> None:
+    from snncompile.api import load_graph
     from snncompile.ir.schedule import schedule
 
-    graph = _load_graph(args.file)
+    graph = load_graph(args.file)
     plan = schedule(graph)
     if args.json:
         return print(json.dumps(_graph_summary(graph, plan), indent=2, default=str))
@@ -1069,86 +578,22 @@ def _add_show(sub) -> None:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from snncompile import backends
-    from snncompile.backends import numpy_ref
-    from snncompile.flight import compare as check
-    from snncompile.flight.evaluate import load_sb3_policy
+    from snncompile import api
 
-    if _file_kind(args.against) != "policy":
-        raise SnnCompileError(f"--against {args.against}: {_a(_file_kind(args.against))} file; "
-                              "check compares a graph with the policy zip it came from")
-    task = _task(args, args.against)
-    graph, model = _load_graph(args.file), load_sb3_policy(args.against, task)
-    _check_same_policy(args, graph)
-    targets = _check_targets(args, graph)  # every refusal before anything flies
-    if targets:
-        from snncompile.demo import quantization_loss as ql
-
-        trained = ql.trained_targets(args.trained or [])
-        for target, (path, _) in trained.items():
-            if target not in targets:
-                raise SnnCompileError(f"--trained {path}: trained for {target}, which "
-                                      f"--targets {args.targets} leaves out")
-    dtype = {"numpy": "float64", "numpy-f32": "float32"}[args.backend]
-    run = lambda g, o: numpy_ref.run(g, o, dtype, membranes=True)  # noqa: E731
-    if check.is_stateful(model):  # whole episodes as streams, the state carried
-        streams = check.recorded_streams(model, args.observations, args.seed, not args.json,
-                                         task)
-        open_loop = check.stream_open_loop(graph, model, run, streams)
+    targets = [t.strip() for t in args.targets.split(",") if t.strip()] \
+        if args.targets is not None else None
+    report = api.check(args.file, args.against, backend=args.backend,
+                       observations=args.observations, episodes=args.episodes, seed=args.seed,
+                       targets=targets, trained=args.trained, env=args.env,
+                       env_kwargs=args.env_kwargs, progress=not args.json)
+    if args.json:
+        print(json.dumps(report, indent=2))
     else:
-        obs = check.recorded_observations(model, args.observations, args.seed, not args.json,
-                                          task)
-        open_loop = check.open_loop(graph, model, run, obs)
-    report = {"file": args.file, "against": args.against, "backend": args.backend,
-              "open_loop": open_loop}
-    if args.episodes:
-        controller = backends.controller_factory(args.backend)(graph)
-        report["closed_loop"] = check.closed_loop(model, controller, args.episodes, args.seed,
-                                                  not args.json, task)
-    if targets:
-        report["quantization"] = ql.target_losses(graph, targets, trained,
-                                                  args.episodes or 100, args.seed, task,
-                                                  progress=not args.json)
-    lines = check.verdict(report)
-    report["verdict"] = "PASS" if all(line.startswith("PASS") for line in lines) else "FAIL"
-    report["verdict_lines"] = lines
-    extra = ql.format_losses(report["quantization"], targets) if targets else []
-    print(json.dumps(report, indent=2) if args.json else
-          "\n".join([_check_summary(report), *extra, *lines]))
+        from snncompile.demo.quantization_loss import format_losses
+
+        extra = format_losses(report["quantization"], targets) if targets else []
+        print("\n".join([_check_summary(report), *extra, *report["verdict_lines"]]))
     return 0 if report["verdict"] == "PASS" else 1
-
-
-def _check_targets(args, graph) -> list:
-    """The integer targets --targets names (checked before anything flies); --trained needs
-    them."""
-    from snncompile.integer.targets import integer_targets
-
-    if args.targets is None:
-        if args.trained:
-            raise SnnCompileError("--trained: give --targets too (the targets to compare on)")
-        return []
-    if graph.nodes_where(lambda op: op.traits.integer):
-        raise SnnCompileError(f"--targets: {args.file} is an integer graph; give the float "
-                              "policy (check compiles it for each target)")
-    targets = [t.strip() for t in args.targets.split(",") if t.strip()]
-    known = integer_targets()
-    for target in targets:
-        if target not in known:
-            raise SnnCompileError(f"--targets: unknown integer target {target!r}; one of "
-                                  f"{', '.join(known)}")
-    if len(set(targets)) != len(targets) or not targets:
-        raise SnnCompileError(f"--targets {args.targets!r}: name each target once")
-    return targets
-
-
-def _check_same_policy(args, graph) -> None:
-    """check compares a float graph with the very policy it was lowered from."""
-    from snncompile.api import check_provenance
-
-    try:
-        check_provenance(graph, args.against)
-    except SnnCompileError as err:
-        raise SnnCompileError(f"{args.file}: {err}") from None
 
 
 def _check_summary(report: dict) -> str:
@@ -1197,48 +642,24 @@ def _add_check(sub) -> None:
 
 
 def _cmd_nir(args: argparse.Namespace) -> None:
-    from snncompile.ir import nir_io, serialize
+    from snncompile import api
 
-    out = _output(args.output, args.file)
-    _no_other_kind(out, "nir" if args.action == "export" else "graph")
     if args.action == "export":
         if args.cycles or args.reset or args.reset_timing or args.convention or args.dt or \
                 args.discretization:
             raise SnnCompileError("--cycles, --reset, --reset-timing, --convention, --dt and "
                                   "--discretization apply to nir import")
-        graph = _load_graph(args.file)
-        nir_io.export_nir(graph, out, snntorch=args.snntorch)
-        if args.snntorch:
-            print(f"snncompile: warning: --snntorch writes what snnTorch reads and drops the "
-                  f"rest: the reset (snnTorch imports reset to zero), cycles={graph.cycles}, "
-                  "the rate readout (average the outputs over the C steps) and the action "
-                  "mapping; a plain export round-trips exactly", file=sys.stderr)
+        done = api.nir_export(args.file, args.output, snntorch=args.snntorch)
     else:
         if args.snntorch:
             raise SnnCompileError("--snntorch applies to nir export")
-        graph = nir_io.import_nir(args.file, cycles=args.cycles, reset=args.reset,
-                                  reset_timing=args.reset_timing, convention=args.convention,
-                                  dt=args.dt, discretization=args.discretization)
-        serialize.save(graph, out)
+        done = api.nir_import(args.file, args.output, cycles=args.cycles, reset=args.reset,
+                              reset_timing=args.reset_timing, convention=args.convention,
+                              dt=args.dt, discretization=args.discretization)
+    _notes(done.pop("notes"), "snncompile: warning")
     if args.json:
-        return print(json.dumps({"wrote": str(out), "action": args.action,
-                                 "nodes": len(graph.nodes()), "cycles": graph.cycles,
-                                 "neuron_layers": graph.neuron_nodes()}, indent=2))
-    print(f"wrote {out}")
-
-
-def _no_other_kind(out, writes: str) -> None:
-    """-o must not name (or replace) a file of another kind: nir export writes NIR, import a
-    graph (issue 19: `nir export g.snn -o other.snn` overwrote a graph with NIR content)."""
-    from snncompile.api import EXTENSIONS
-
-    names = {"nir": "a NIR file (.nir)", "graph": "a graph (.snn)"}
-    if EXTENSIONS.get(out.suffix.lower(), writes) != writes:
-        raise SnnCompileError(f"-o {out}: this writes {names[writes]}; the name says "
-                              f"{out.suffix}")
-    if out.exists() and _file_kind(str(out)) not in (writes, "unknown"):
-        raise SnnCompileError(f"-o {out}: an existing {_file_kind(str(out))} file; this writes "
-                              f"{names[writes]}, so choose another name")
+        return print(json.dumps(done, indent=2))
+    print(f"wrote {done['wrote']}")
 
 
 def _add_nir(sub) -> None:
@@ -1276,78 +697,20 @@ def _add_nir(sub) -> None:
     p.set_defaults(func=_cmd_nir)
 
 
-def _given_selftest(graph, path: str):
-    """The self-test's inputs from a .npy file: (N, in) observations, or for a graph that
-    reads streams one stream (T, in) or (1, T, in); with the reference's outputs."""
-    import numpy as np
-
-    from snncompile import backends
-    from snncompile.api import load_array
-    from snncompile.backends.c.host import reference_name
-    from snncompile.ir.inputs import check_inputs
-
-    source = f"--selftest-obs {path}"
-    given = load_array(path, "--selftest-obs")
-    stream = bool(graph.attrs.get("stream"))
-    if stream and given.ndim == 2:
-        given = given[None]
-    x = check_inputs(graph, given, source)
-    if stream != (x.ndim == 3) or (stream and x.shape[0] != 1):
-        raise SnnCompileError(f"{source} of shape {given.shape}: the self-test is one stream "
-                              f"(T, {x.shape[-1]}) for a graph reading streams, else (N, "
-                              f"{x.shape[-1]}) observations")
-    count = x.shape[1] if stream else x.shape[0]
-    if count > MAX_SELFTEST:
-        raise SnnCompileError(f"{source}: {count:,} cases, at most {MAX_SELFTEST:,}")
-    obs = x.astype(np.float32)
-    expected = backends.run(reference_name(graph), graph, obs.astype(np.float64)).outputs
-    return (obs[0], expected[0]) if stream else (obs, expected)
-
-
 def _cmd_emit_c(args: argparse.Namespace) -> None:
-    from pathlib import Path
+    from snncompile import api
 
-    from snncompile.backends.c.emit import emit_c
-    from snncompile.backends.c.host import selftest_cases, write_sources
-    from snncompile.integer.targets import family, in_words
-
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise SnnCompileError(f"-o {out}: is a file; give a folder")
-    if not out.parent.is_dir():
-        raise SnnCompileError(f"-o {out}: folder {out.parent} does not exist")
-    if not args.prefix.isidentifier() or not args.prefix.isascii():
-        raise SnnCompileError(f"--prefix {args.prefix!r}: not a C identifier")
-    graph = _load_graph(args.file)
-    if args.dense and graph.nodes_where(lambda op: op.traits.integer):
-        raise SnnCompileError(f"--dense applies to float graphs; {args.file} is an integer "
-                              "graph (its spike-fed layers are event-driven by design)")
-    target = graph.attrs.get("target", "float")
-    mcu = family("cortex-m")
-    if target != "float" and target not in mcu:
-        print(f"note: {args.file} was compiled for {target}; the C computes that graph exactly, "
-              f"but the MCU targets are {in_words(mcu)}", file=sys.stderr)
-    if args.selftest > MAX_SELFTEST:
-        raise SnnCompileError(f"--selftest {args.selftest:,}: at most {MAX_SELFTEST:,} (the "
-                              "cases lie in the MCU's flash with the network: 4,096 of a "
-                              "20 -> 4 policy take 459 KB of the STM32H743's 2 MB)")
-    if args.selftest_obs is None:
-        obs, expected = selftest_cases(graph, args.selftest)
-    else:
-        obs, expected = _given_selftest(graph, args.selftest_obs)
-    files = emit_c(graph, obs, expected, args.prefix, args.dense)
-    written = write_sources(files, out)
+    done = api.emit_c(args.file, args.output, selftest=args.selftest,
+                      selftest_obs=args.selftest_obs, prefix=args.prefix, dense=args.dense)
+    _notes(done.pop("notes"))
     if args.json:
-        return print(json.dumps({"wrote": [str(p) for p in written], "prefix": args.prefix,
-                                 "selftest_cases": int(len(obs)), "target": target},
-                                indent=2))
-    print("wrote " + ", ".join(str(p) for p in written))
-
-
-MAX_SELFTEST = 4096
+        return print(json.dumps(done, indent=2))
+    print("wrote " + ", ".join(done["wrote"]))
 
 
 def _add_emit_c(sub) -> None:
+    from snncompile.api.exporting import MAX_SELFTEST
+
     p = sub.add_parser("emit-c", help="C99 for a graph: header, source, runtime header and an "
                                       "embedded self-test (integer graphs bit-exact to "
                                       "numpy-int, float graphs to numpy-f32-seq)")
@@ -1370,38 +733,13 @@ def _add_emit_c(sub) -> None:
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
+    from snncompile import api
 
-    from snncompile.api import load_array, verify_backends
-    from snncompile.backends import BACKENDS, NAMES
-
-    graph = _load_graph(args.file)
-    names = [b.strip() for b in (args.backends or _verify_default(graph)).split(",")
-             if b.strip()]
-    unknown = [b for b in names if b not in NAMES]
-    if unknown or len(set(names)) != len(names) or len(names) < 2:
-        what = f"unknown {', '.join(map(repr, unknown))}; " if unknown else ""
-        raise SnnCompileError(f"--backends {args.backends!r}: {what}give two or more distinct "
-                              f"backends of {', '.join(BACKENDS)}")
-    obs = load_array(args.obs, "--obs")
-    n = graph.op(graph.input_node()).size
-    if obs.ndim not in (2, 3) or obs.shape[-1] != n or 0 in obs.shape or \
-            obs.dtype.kind not in "fiub":
-        raise SnnCompileError(f"--obs {args.obs}: observations must be a numeric array "
-                              f"(observations, {n}) or streams (streams, timesteps, {n}), got "
-                              f"{obs.dtype} {obs.shape}")
-    report = verify_backends(graph, obs, names)
+    names = [b.strip() for b in args.backends.split(",") if b.strip()] \
+        if args.backends is not None else None
+    report = api.verify(args.file, args.obs, names)
     print(json.dumps(report, indent=2) if args.json else _verify_lines(report))
     return 0 if report["verdict"] == "PASS" else 1
-
-
-def _verify_default(graph) -> str:
-    """The backends that must agree bit for bit on this graph."""
-    if not graph.nodes_where(lambda op: op.traits.integer):
-        return "numpy-f32-seq,c"  # the C's float32 follows numpy-f32-seq's order
-    from snncompile.integer.targets import mesh_chips
-
-    return "numpy-int,chip,c" if graph.attrs.get("target") in mesh_chips() \
-        else "numpy-int,c"
 
 
 def _verify_lines(report: dict) -> str:
@@ -1432,24 +770,12 @@ def _add_verify(sub) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
-    from pathlib import Path
+    from snncompile import api
 
-    from snncompile.api import load_array, run_graph
-
-    graph = _load_graph(args.file)
-    out = Path(args.output)
-    if out.suffix.lower() != ".npy":
-        raise SnnCompileError(f"-o {out}: the outputs are written as a .npy array; name it .npy")
-    if out.resolve() == Path(args.input).resolve():
-        raise SnnCompileError(f"-o {out}: would overwrite the input {args.input}")
-    inputs = load_array(args.input, "--input")
-    result = run_graph(graph, inputs, args.backend, out, f"--input {args.input}")
-    spikes = {n: int(a.spikes) for n, a in result.activity.items() if a.neuron_updates}
-    summary = {"wrote": str(out), "outputs_shape": list(result.outputs.shape),
-               "stream": inputs.ndim == 3, "spikes": spikes}
+    summary = api.run_file(args.file, args.input, args.output, args.backend)
+    stream = " (one row per timestep: state carried)" if summary["stream"] else ""
     print(json.dumps(summary, indent=2) if args.json else
-          f"wrote {out}: outputs {tuple(result.outputs.shape)}"
-          + (" (one row per timestep: state carried)" if inputs.ndim == 3 else ""))
+          f"wrote {summary['wrote']}: outputs {tuple(summary['outputs_shape'])}{stream}")
 
 
 def _add_run(sub) -> None:
@@ -1471,45 +797,23 @@ def _add_run(sub) -> None:
 
 
 def _cmd_lava(args: argparse.Namespace) -> None:
-    from snncompile.backends.lava_export import export, load_observations
+    from snncompile import api
 
-    graph = _load_graph(args.file)
-    obs = load_observations(args.obs) if args.obs else None
-    if args.float is not None and args.episodes:
-        from snncompile.api import float_reference
-
-        float_reference(args.float)  # refused before anything is written
-    network = export(graph, args.output, obs)
-    if obs is not None:
-        from snncompile.ir.inputs import input_warnings
-
-        for warning in input_warnings(graph, obs):
-            print(f"warning: --obs: {warning}", file=sys.stderr)
-    steps = f"{obs.shape[1] if obs is not None else 1} steps of {network.timesteps} timestep(s), " \
-        "the state carried" if network.stream else \
-        f"{network.timesteps} timesteps per control step"
-    run = f"{args.output}/policy.py --obs OBS.npy (observations -> actions)" \
-        if not network.stream else f"{args.output}/run_lava.py"
-    print(f"wrote {args.output}: {len(network.layers)} LIF, {len(network.connections)} Dense "
-          f"processes, {network.neurons} neurons, {steps}; run it in Lava: "
-          f".venv-lava/bin/python {run} (any Python with lava-nc 0.10; "
-          "`make .venv-lava/.installed` in the snncompile checkout makes one)")
-    if not network.stream and args.episodes:
-        _print_exported_flight(args, graph)
+    done = api.lava(args.file, args.output, obs=args.obs, episodes=args.episodes,
+                    seed=args.seed, float_policy=args.float, progress=not args.json)
+    for warning in (n for n in done["notes"] if n.startswith("--obs")):
+        print(f"warning: {warning}", file=sys.stderr)
+    print(f"wrote {done['wrote']}: {done['lif_processes']} LIF, {done['dense_processes']} "
+          f"Dense processes, {done['neurons']} neurons, {done['steps']}; run it in Lava: "
+          f"{done['run']} (any Python with lava-nc 0.10; `make .venv-lava/.installed` in the "
+          "snncompile checkout makes one)")
+    _notes([n for n in done["notes"] if not n.startswith("--obs")])
+    if done["flights"] is not None:
+        _print_flights(done["flights"], args)
 
 
-def _print_exported_flight(args: argparse.Namespace, graph) -> None:
-    """The export's flight (the chip backend in hardware timing: what Lava computes) against
-    the float policy's, on the same seeds; a graph that is no policy of its task is said so."""
-    from snncompile.api import exported_flight, task_of
-
-    try:
-        _check_sizes(args.file, graph, task_of(args.file, graph=graph), "flying", " (no flight)")
-    except SnnCompileError as err:
-        print(f"note: {err}", file=sys.stderr)
-        return
-    flights = exported_flight(args.file, args.episodes, args.seed, args.float,
-                              progress=not args.json)
+def _print_flights(flights: dict, args: argparse.Namespace) -> None:
+    """The export's flight against the float policy's, on the same seeds."""
     if args.json:
         print(json.dumps(flights, indent=2))
         return
@@ -1551,9 +855,9 @@ def _add_lava(sub) -> None:
 
 
 def _cmd_mcu(args: argparse.Namespace) -> int:
-    from snncompile.backends.c import mcu
+    from snncompile import api
 
-    result = mcu.report(args.folder, args.control_hz, args.fpu)
+    result = api.mcu(args.folder, args.control_hz, args.fpu)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
@@ -1598,13 +902,10 @@ def mcu_fpus() -> tuple:
 def _cmd_demo(args: argparse.Namespace) -> None:
     from pathlib import Path
 
-    from snncompile.demo.main import demo
+    from snncompile import api
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise SnnCompileError(f"--out {out}: is a file; give a folder")
-    written = demo(out, args.episodes)
-    print((out / "report.md").read_text())
+    written = api.demo(args.out, args.episodes)
+    print((Path(args.out) / "report.md").read_text())
     print("wrote " + ", ".join(str(p) for p in written))
 
 
@@ -1617,36 +918,16 @@ def _add_demo(sub) -> None:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> None:
-    from pathlib import Path
-
-    from snncompile.demo.sweep import estimate, sweep
-    from snncompile.training.train import ppo_settings
+    from snncompile import api
 
     try:
-        given = [int(c) for c in args.cycles.split(",")]
+        cycles = [int(c) for c in args.cycles.split(",")]
     except ValueError:
         raise SnnCompileError(f"--cycles {args.cycles!r}: expected integers like 2,5,10") \
             from None
-    cycles = sorted(set(given))
-    if len(cycles) != len(given):
-        raise SnnCompileError(f"--cycles {args.cycles!r}: a cycle count is given twice")
-    if min(cycles) < 1 or max(cycles) > 256:
-        raise SnnCompileError(f"--cycles {args.cycles!r}: cycle counts must be 1 to 256 (what "
-                              "the fused training kernels run)")
-    task = _task(args)  # the env made and stepped once: a bad --env fails before training
-    settings = ppo_settings(task)  # the sweep trains with the task's default PPO settings
-    cost = estimate(cycles, args.seeds, int(args.timesteps), Path(args.out),
-                    settings.n_envs * settings.n_steps)
-    hours = cost["hours_on_2_cores"]
-    took = f"{hours:.1f} h" if hours >= 1 else f"{hours * 60:.0f} min" if hours >= 1 / 60 \
-        else "under a minute"
-    runs = f"{cost['runs']} run{'s' if cost['runs'] != 1 else ''}"
-    took = f": about {took} on a 2-core machine (plus the flights)" if task.is_quad else \
-        " (no time estimate: the fitted rates are the quadcopter's)"
-    print(f"sweep: {runs}, {cost['steps_to_train']:,} training steps to do{took}; Ctrl-C "
-          "stops at a checkpoint and the same command resumes", file=sys.stderr)
-    written = sweep(cycles, args.seeds, int(args.timesteps), Path(args.out), args.episodes,
-                    args.ray, args.tau, args.common_hz, not args.no_hardware, task)
+    written = api.sweep(cycles, args.seeds, int(args.timesteps), args.out, args.episodes,
+                        ray=args.ray, tau=args.tau, common_hz=args.common_hz,
+                        hardware=not args.no_hardware, env=args.env, env_kwargs=args.env_kwargs)
     print(written[1].read_text())
     print("wrote " + ", ".join(str(p) for p in written))
 
@@ -1680,40 +961,17 @@ def _add_sweep(sub) -> None:
 
 
 def _cmd_frontier(args: argparse.Namespace) -> None:
-    from pathlib import Path
-
-    from snncompile.demo.frontier import Point, frontier
-    from snncompile.training.train import check_init
+    from snncompile import api
 
     try:
         weights = [float(w) for w in args.energy_weights.split(",")]
     except ValueError:
         raise SnnCompileError(f"--energy-weights {args.energy_weights!r}: expected numbers "
                               "like 0,3e-5,1e-4") from None
-    if len(set(weights)) != len(weights) or min(weights) < 0 or not all(
-            w == w and w != float("inf") for w in weights):
-        raise SnnCompileError(f"--energy-weights {args.energy_weights!r}: distinct finite "
-                              "weights >= 0")
-    for path, flag in ((args.init, "--init"), (args.ann, "--ann")):
-        if _file_kind(path) != "policy":
-            raise SnnCompileError(f"{flag} {path}: not a policy zip")
-    check_init(args.init, "snn", args.cycles)
-    try:
-        check_init(args.ann, "ann", 1)
-    except SnnCompileError as err:
-        raise SnnCompileError(str(err).replace("--init", "--ann", 1)) from None
-    out = Path(args.out)
-    if out.exists() and not out.is_dir() or not out.resolve().parent.is_dir():
-        raise SnnCompileError(f"--out {out}: give a folder (it or its parent must exist)")
-    points = [Point(w, args.cycles, args.init, int(args.timesteps), args.out, args.episodes,
-                    args.energy_target, not args.no_train) for w in sorted(weights)]
-    if args.no_train:
-        missing = [p for p in points if p.weight and not (p.folder / "last.zip").is_file()]
-        for point in missing:
-            print(f"note: {point.folder}: no last.zip; W = {point.weight:g} left out "
-                  "(--no-train)", file=sys.stderr)
-        points = [p for p in points if p not in missing]
-    written = frontier(points, Path(args.ann), Path(args.out) / "frontier", args.ray)
+    written = api.frontier(weights, init=args.init, ann=args.ann, cycles=args.cycles,
+                           timesteps=int(args.timesteps), out=args.out, episodes=args.episodes,
+                           energy_target=args.energy_target, train=not args.no_train,
+                           ray=args.ray)
     print(written[1].read_text())
     print("wrote " + ", ".join(str(p) for p in written))
 

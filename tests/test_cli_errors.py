@@ -381,23 +381,21 @@ def test_train_refuses_cycles_for_the_ann_and_says_how_a_run_ended(tmp_path, cap
                  str(tmp_path / "a")]) == 2
     assert "--cycles applies to spiking policies" in capsys.readouterr().err
     assert not (tmp_path / "a").exists()
-    import argparse
-
-    from snncompile.cli import _train_summary
+    from snncompile.api.training import summary
+    from snncompile.cli import _print_train_summary
     from snncompile.training.train import PPOSettings, train
 
     tiny, run = PPOSettings(n_envs=4, n_steps=64, batch_size=128, n_epochs=1), tmp_path / "run"
     model = train("ann", 1, 256, run, settings=tiny)
-    args = argparse.Namespace(out=str(run), timesteps=256, json=False)
-    assert _train_summary(args, model, 60.0) == 0
+    assert _print_train_summary(summary(model, run, 256, 60.0), False) == 0
     assert "trained to 256 steps (1.0 min this run); best rollout reward" in \
         capsys.readouterr().out
     before = {p.name: p.stat().st_mtime_ns for p in run.iterdir()}
     train("ann", 1, 256, run, resume=True, settings=tiny)  # already done: nothing touched
     assert "already trained 256 steps (>= 256); nothing to do" in capsys.readouterr().err
     assert {p.name: p.stat().st_mtime_ns for p in run.iterdir()} == before
-    args.timesteps = 512  # a run stopped early (Ctrl-C or SIGTERM) ends with 130
-    assert _train_summary(args, model, 1.0) == 130
+    # a run stopped early (Ctrl-C or SIGTERM) ends with 130
+    assert _print_train_summary(summary(model, run, 512, 1.0), False) == 130
     assert "stopped at 256 of 512 steps" in capsys.readouterr().err
 
 

@@ -145,7 +145,7 @@ def whole_flights(graph, episodes: int = 50, count: int = CHIP_SAMPLE) -> np.nda
 
 
 def _loihi2(graph, calibration: np.ndarray, sample: np.ndarray) -> dict:
-    from snncompile.api import chip_cost, compile_graph
+    from snncompile.pipeline import chip_cost, compile_graph
 
     int_graph, _ = compile_graph(graph, "loihi2", calibration)
     report = chip_cost(int_graph, sample, timing="hardware")
@@ -157,10 +157,10 @@ def _loihi2(graph, calibration: np.ndarray, sample: np.ndarray) -> dict:
 def mcu_figures(graph, calibration: np.ndarray) -> dict:
     """Instructions per step of the graph compiled for cortex-m7 (mean, worst case), or the
     missing tools."""
-    from snncompile.api import compile_graph
     from snncompile.backends.c import mcu
     from snncompile.backends.c.emit import emit_c
     from snncompile.backends.c.host import selftest_cases, write_sources
+    from snncompile.pipeline import compile_graph
 
     if mcu.missing_tools():
         return {"missing": mcu.missing_tools()}
@@ -176,10 +176,10 @@ def mcu_figures(graph, calibration: np.ndarray) -> dict:
 
 def ann_baseline(ann: Path, episodes: int) -> dict:
     """The int8 ANN (compiled for cortex-m7): its flight on numpy-int and its MCU figures."""
-    from snncompile.api import compile_graph
     from snncompile.backends import numpy_ref
     from snncompile.flight.evaluate import calibration_observations, fly_episodes, summarize
     from snncompile.lower import lower_sb3_zip
+    from snncompile.pipeline import compile_graph
 
     graph = lower_sb3_zip(ann)
     calibration = calibration_observations(numpy_ref.make_controller(graph), 50)

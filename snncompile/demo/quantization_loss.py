@@ -36,9 +36,9 @@ def _with_loss(flight: dict, reference: dict) -> dict:
 
 
 def _compiled(graph, target: str, task, approx: dict | None):
-    from snncompile.api import compile_graph
     from snncompile.backends import numpy_ref
     from snncompile.flight.evaluate import calibration_observations
+    from snncompile.pipeline import compile_graph
 
     obs = calibration_observations(numpy_ref.make_controller(graph), CALIBRATION_EPISODES,
                                    task=task)
@@ -60,7 +60,7 @@ def _controller(int_graph, timing: dict | None):
 def trained_targets(paths: list) -> dict:
     """{target: (policy path, its float graph)} of target-trained policy zips, each read from
     the target its graph records (train --target); one that records none is refused."""
-    from snncompile.api import load_graph
+    from snncompile.pipeline import load_graph
 
     found = {}
     for path in paths:

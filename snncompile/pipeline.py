@@ -1,10 +1,6 @@
-"""The public API: what the CLI does, as functions; cli.py parses arguments and prints.
-
-    from snncompile import api
-    graph = api.load_graph("examples/policies/snn_c10.zip")      # or a .snn graph
-    int_graph, report = api.compile_graph(graph, "loihi2", calibration, out="c10.snn")
-    verdict = api.verify_backends(int_graph, obs, ("numpy-int", "chip", "c"))
-    cost = api.chip_cost(int_graph, obs, table="sanafe", timing="hardware")
+"""The steps every command is made of: read a file, name its task, compile for a target,
+compare backends, price a run on the chip. `snncompile.api` (the program) re-exports them;
+`snncompile.demo` uses them directly (it sits below the API).
 
 Errors are SnnCompileError with one line naming the file, node, value or parameter.
 """
@@ -305,3 +301,44 @@ def _source_beside(graph_path: str | Path, graph) -> Path | None:
         if candidate.is_file() and hashlib.sha256(candidate.read_bytes()).hexdigest() == digest:
             return candidate
     return None
+
+
+def checked_task(path: str | Path | None = None, env: str | None = None,
+                 env_kwargs: str | None = None, graph=None):
+    """The task of `env` / `env_kwargs`, else the one `path` records, else the quadcopter;
+    its env made, reset and stepped once (a refusal names the file the task came from)."""
+    from snncompile.task import check_task, parse_task
+
+    task = parse_task(env, env_kwargs) if path is None else task_of(path, env, env_kwargs, graph)
+    try:
+        check_task(task)
+    except SnnCompileError as err:
+        if path is None or env is not None:
+            raise
+        raise SnnCompileError(f"{path}: its recorded task: {err}") from None
+    return task
+
+
+def check_sizes(path, graph, task, doing: str, instead: str = "") -> None:
+    """The graph maps the task's observations to its actions."""
+    from snncompile.flight.evaluate import task_sizes
+
+    sizes = (graph.op(graph.input_node()).size, graph.op(graph.output_node()).size)
+    wanted = task_sizes(task)
+    if sizes != wanted:
+        raise SnnCompileError(f"{path}: graph maps {sizes[0]} inputs to {sizes[1]} outputs "
+                              f"({graph.output_node()!r}); {doing} {task.env} needs "
+                              f"{wanted[0]} -> {wanted[1]}{instead}")
+
+
+def checked_output(path: str | Path, *inputs) -> Path:
+    """The output path, refused before any work when it cannot be written as asked."""
+    out = Path(path)
+    if out.is_dir():
+        raise SnnCompileError(f"-o {out}: is a directory; give a file name")
+    if not out.parent.is_dir():
+        raise SnnCompileError(f"-o {out}: folder {out.parent} does not exist")
+    for given in inputs:
+        if given is not None and Path(given).resolve() == out.resolve():
+            raise SnnCompileError(f"-o {out}: would overwrite the input {given}")
+    return out
