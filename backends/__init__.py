@@ -29,7 +29,8 @@ BACKENDS = {
              "integer graphs on the simulated mesh chip of their profile (loihi1, loihi2, "
              "spinnaker2): cores, mesh, events, energy"),
     "c": ("snncompile.backends.c.host:make_controller", "snncompile.backends.c.host:run",
-          "integer graphs as emitted C99, built with the system compiler, through ctypes"),
+          "any graph as emitted C99 (integer: numpy-int's bits; float: numpy-f32-seq's), built "
+          "with the system compiler, run through ctypes"),
 }
 
 

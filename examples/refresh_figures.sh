@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Recompute every figure the README quotes from the shipped policies (about an hour on 2 cores):
+# Recompute the figures docs/ quotes from the shipped policies (about an hour on 2 cores):
 # eval tables (both start modes), check verdicts, the quantization table, the Loihi runs, the
 # C backend in closed loop, the MCU table and the sample report. Run from the repository root:
 #     bash examples/refresh_figures.sh

@@ -1,6 +1,7 @@
-"""Every command the README shows runs in a test in a small form (issue 18, item 2).
+"""Every command the README and docs/ show runs in a test in a small form (issue 18, item 2).
 
-The meta-tests read README.md (and the Makefile targets and examples/*.sh scripts it leads to)
+The meta-tests read README.md and docs/*.md (and the Makefile targets and examples/*.sh
+scripts they lead to)
 and fail when it shows a `snncompile` command that no test runs to exit status 0, or names an
 examples/*.py script no test runs, so the README and the tests cannot drift apart. The other
 tests are the small forms of the commands and scripts that had none: `train`, `nir import`,
@@ -30,6 +31,12 @@ GOLDEN = ROOT / "tests" / "golden"
 COMMAND = re.compile(r"(?<![\w.-])snncompile[ \t]+([a-z][\w-]*)(?:[ \t]+([a-z][\w-]*))?")
 RUN_OK = re.compile(r'main\(\[\s*"([\w-]+)"(?:\s*,\s*"([\w-]+)")?[^\]]*\]\)\s*==\s*0')
 ARM_TOOLS = ("arm-none-eabi-gcc", "qemu-system-arm")
+
+
+def _docs_text() -> str:
+    """README.md and every page of docs/, as one text."""
+    return "\n".join(p.read_text() for p in [ROOT / "README.md",
+                                               *sorted((ROOT / "docs").glob("*.md"))])
 
 
 # ---------------------------------------------------------------------------- the meta-tests
@@ -80,7 +87,7 @@ def _table(markdown: str) -> list[tuple[str, ...]]:
     lines = markdown.splitlines()
     start = next((i for i, line in enumerate(lines) if re.match(r"\|\s*command\s*\|", line)),
                  None)
-    assert start is not None, "README.md has no table with a `command` column"
+    assert start is not None, "README.md and docs/ have no table with a `command` column"
     commands, rows = _cli_commands(), []
     for line in lines[start + 2:]:
         if not line.startswith("|"):
@@ -97,8 +104,8 @@ def _table(markdown: str) -> list[tuple[str, ...]]:
 
 
 def readme_commands() -> dict[tuple[str, ...], str]:
-    """Every command the README shows, with where it shows it first."""
-    markdown = (ROOT / "README.md").read_text()
+    """Every command the README and docs/ show, with where it shows it first."""
+    markdown = _docs_text()
     commands, found = _cli_commands(), {}
     for text in _code(markdown):
         for match in COMMAND.finditer(text):
@@ -138,7 +145,7 @@ def test_every_readme_command_runs_in_a_test():
 
 
 def test_every_example_script_the_readme_names_runs_in_a_test():
-    names = set(re.findall(r"examples/([\w-]+\.py)", (ROOT / "README.md").read_text()))
+    names = set(re.findall(r"examples/([\w-]+\.py)", _docs_text()))
     assert names, "the README names no example script"
     text = _tests_text()
     for name in sorted(names):
@@ -173,8 +180,8 @@ def test_the_readme_make_targets_and_example_shell_scripts_run_tested_commands()
     be tested."""
     commands, tested, text = _cli_commands(), commands_run_by_tests(), _tests_text()
     makefile = (ROOT / "Makefile").read_text()
-    for target in re.findall(r"^make\s+([\w-]+)", "\n".join(_code(
-            (ROOT / "README.md").read_text())), flags=re.M):
+    for target in re.findall(r"^make\s+([\w-]+)", "\n".join(_code(_docs_text())),
+                             flags=re.M):
         recipe = re.search(rf"^{re.escape(target)}:.*\n((?:\t.*\n?)*)", makefile, flags=re.M)
         assert recipe, f"README shows `make {target}`; the Makefile has no such target"
         for match in COMMAND.finditer(recipe.group(1)):

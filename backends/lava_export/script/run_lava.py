@@ -33,7 +33,7 @@ from lava.proc.lif.process import LIF
 from lava.proc.monitor.process import Monitor
 from lava.utils.weightutils import SignMode
 
-RUN_CONFIG = Loihi2SimCfg(select_tag="fixed_pt")  # on a board: Loihi2HwCfg() (see README)
+RUN_CONFIG = Loihi2SimCfg(select_tag="fixed_pt")  # on a board: Loihi2HwCfg() (docs/lava.md)
 RECORDED = ("spikes", "u", "v")
 
 
