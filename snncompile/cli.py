@@ -11,6 +11,12 @@ import warnings
 from snncompile.errors import SnnCompileError
 
 
+def _progress() -> bool:
+    """Progress bars go to stderr, shown where a person watches it (with --json too: stdout
+    keeps the JSON alone)."""
+    return sys.stderr.isatty()
+
+
 def _print_json(data) -> None:
     print(json.dumps(data, indent=2, sort_keys=True))
 
@@ -191,26 +197,22 @@ def _positive_steps(text: str) -> float:
     return value
 
 
-def _positive_float(text: str) -> float:
-    """argparse type: a finite number > 0 (a rate, a budget)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
+def _finite_float(zero_allowed: bool):
+    """argparse type: a finite number > 0 (a rate, a budget), or >= 0 (a weight)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+        if not (0 <= value if zero_allowed else 0 < value) or value == float("inf"):
+            raise argparse.ArgumentTypeError(
+                f"must be {'a number >= 0' if zero_allowed else 'a positive number'}, got {text}")
+        return value
+
+    return parse
 
 
-def _non_negative_float(text: str) -> float:
-    """argparse type: a finite number >= 0 (a weight)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not 0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
-    return value
+_positive_float, _non_negative_float = _finite_float(False), _finite_float(True)
 
 
 SEED_HELP = "seed of the episodes (drawn from numpy's SeedSequence(seed))"
@@ -271,7 +273,7 @@ def _cmd_eval(args: argparse.Namespace) -> None:
     table = api.evaluate(args.policy, args.episodes, backend=args.backend, seed=args.seed,
                          deterministic=getattr(args, "deterministic", True), dr=args.dr,
                          start=args.start, env=args.env, env_kwargs=args.env_kwargs,
-                         progress=not args.json, **_chip_kwargs(args))
+                         progress=_progress(), **_chip_kwargs(args))
     if args.json:
         print(json.dumps(table, indent=2))
     else:
@@ -322,7 +324,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     summary = api.simulate(args.policy, 100 if args.episodes is None else args.episodes,
                            target=args.target, seed=args.seed or 0, dr=args.dr,
                            start=args.start, env=args.env, env_kwargs=args.env_kwargs,
-                           verify=args.verify, progress=not args.json, **_chip_kwargs(args))
+                           verify=args.verify, progress=_progress(), **_chip_kwargs(args))
     failed = summary.get("verify", {}).get("verdict") == "FAIL"
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -507,7 +509,8 @@ def _cmd_compile(args: argparse.Namespace) -> None:
                             calibration=args.calibration,
                             calibrate_episodes=args.calibrate_episodes,
                             allow_approx=_parse_approx(args.allow_approx), env=args.env,
-                            env_kwargs=args.env_kwargs, critic=args.critic)
+                            env_kwargs=args.env_kwargs, critic=args.critic,
+                            progress=_progress())
     if done["report"] is not None:
         print(json.dumps(done["report"], indent=2) if args.json else
               format_report(done["report"]))
@@ -585,7 +588,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
     report = api.check(args.file, args.against, backend=args.backend,
                        observations=args.observations, episodes=args.episodes, seed=args.seed,
                        targets=targets, trained=args.trained, env=args.env,
-                       env_kwargs=args.env_kwargs, progress=not args.json)
+                       env_kwargs=args.env_kwargs, progress=_progress())
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -800,7 +803,7 @@ def _cmd_lava(args: argparse.Namespace) -> None:
     from snncompile import api
 
     done = api.lava(args.file, args.output, obs=args.obs, episodes=args.episodes,
-                    seed=args.seed, float_policy=args.float, progress=not args.json)
+                    seed=args.seed, float_policy=args.float, progress=_progress())
     for warning in (n for n in done["notes"] if n.startswith("--obs")):
         print(f"warning: {warning}", file=sys.stderr)
     print(f"wrote {done['wrote']}: {done['lif_processes']} LIF, {done['dense_processes']} "

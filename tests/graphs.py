@@ -110,13 +110,17 @@ def _random_weights(rng, rows: int, cols: int) -> np.ndarray:
     return weight
 
 
-def random_float_case(seed: int, kinds: tuple | None = None):
+def random_float_case(seed: int, kinds: tuple | None = None, shapes: bool = True):
     """(float graph, target, allow_approx, calibration observations) of a seeded random spiking
     network, drawn from the ranges of issue 18: 1-3 layers of 1-257 neurons, each of a
     registered one-bit neuron kind the target runs (lif, cuba-lif, floor-lif: one_bit_kinds),
     subtract or zero reset, a recurrent input over a delay of 1-3 on some layers, weights from
-    1e-3 to 1e3 with outliers, 1-64 cycles; and a target among loihi1, loihi2 and cortex-m7.
-    `kinds`: only these kinds (a consumer that runs some, as Lava runs lif and cuba-lif)."""
+    1e-3 to 1e3 with outliers, 1-64 cycles; and a target among loihi1, loihi2, spinnaker2 and
+    cortex-m7. `kinds`: only these kinds (a consumer that runs some, as Lava runs lif and
+    cuba-lif). `shapes`: also the other shapes a layer takes, from a draw of their own (so that
+    the first draw's graphs stay those the seeds always were): a feed-forward input over a
+    delay of 1-2 cycles, a second feed-forward input skipping a layer, and spinnaker2 (16-bit
+    weights) in place of some loihi2 graphs."""
     from snncompile.ir import ops
     from snncompile.ir.graph import Graph
 
@@ -126,6 +130,9 @@ def random_float_case(seed: int, kinds: tuple | None = None):
     sizes = [n_in] + [int(rng.choice([1, 2, 3, 7, 8, 9, 31, 64, 65, 100, 257]))
                       for _ in range(n_layers)]
     target, allow = TARGET_CHOICES[int(rng.integers(len(TARGET_CHOICES)))]
+    shape_rng = np.random.default_rng([seed, 1])
+    if shapes and target == "loihi2" and shape_rng.random() < 0.4:
+        target = "spinnaker2"
     n_out = int(rng.integers(1, 5))
     graph = Graph(policy_attrs(cycles, n_in, n_out, {"kind": "snn", "network": "actor",
                                                      "file": f"random-{seed}"}))
@@ -134,7 +141,9 @@ def random_float_case(seed: int, kinds: tuple | None = None):
         weight = _random_weights(rng, b, a)
         scale = float(np.median(np.abs(weight)) * np.sqrt(a))  # a typical input current
         bias = rng.normal(0.2, 0.3, b) * scale
-        prev = graph.add(f"fc{k}", ops.Dense(weight, bias), prev)
+        late = int(shape_rng.integers(1, 3)) if shapes and k > 1 and \
+            shape_rng.random() < 0.25 else 0
+        prev = graph.add(f"fc{k}", ops.Dense(weight, bias), [(prev, late)])
         reset = str(rng.choice(["subtract", "zero"]))
         # thresholds from a tenth to ten times the typical current: 8-bit weights cannot
         # express a threshold below their own step, and the quantizer refuses those
@@ -147,6 +156,10 @@ def random_float_case(seed: int, kinds: tuple | None = None):
             graph.add(f"rec{k}", ops.Dense(_random_weights(rng, b, b), np.zeros(b)),
                       [(layer, delay)])
             graph.connect(f"rec{k}", layer)
+        if shapes and k > 2 and shape_rng.random() < 0.4:  # layer k - 2 feeds layer k too
+            graph.add(f"skip{k}", ops.Dense(_random_weights(shape_rng, b, sizes[k - 2]),
+                                            np.zeros(b)), f"lif{k - 2}")
+            graph.connect(f"skip{k}", layer)
         prev = layer
     graph.add("rate", ops.RateReadout(sizes[-1]), prev)
     graph.add("head", ops.Dense(_random_weights(rng, n_out, sizes[-1]), rng.normal(0, 1, n_out)),

@@ -125,3 +125,19 @@ def test_returns_carry_neurobenchs_closed_loop_risk():
     assert table["risk_reward"] == 2.0 and table["mean_reward"] == 49.5
     assert table["std_reward"] == pytest.approx(np.std(np.arange(100.0)))
     assert risk(np.arange(10.0)[::-1]) == 0.0 and risk(np.array([3.0])) == 3.0
+
+
+def test_a_recording_flight_counts_observations_not_the_episodes_it_never_finishes(capsys):
+    """Recording stops once enough observations are in, long before its 200 episodes end: its
+    bar counts those observations (a bar of 200 episodes estimated an hour for a minute's
+    work)."""
+    from snncompile.backends import numpy_ref
+    from snncompile.flight.evaluate import fly_episodes
+    from snncompile.lower import lower_sb3_zip
+
+    controller = numpy_ref.make_controller(lower_sb3_zip("examples/policies/snn_c10.zip"))
+    _, obs = fly_episodes(controller, 200, record_obs=1000, progress=True, until_recorded=True)
+    bar = capsys.readouterr().err.replace("\r", "\n")
+    assert obs.shape == (1000, 20)
+    assert "recording" in bar and "/1000" in bar and "observation" in bar
+    assert "/200" not in bar and "episode" not in bar

@@ -313,7 +313,7 @@ def test_a_stream_export_takes_streams_and_refuses_rows(tmp_path):
 
 
 def _compiled(seed: int):
-    graph, target, allow, calibration = random_float_case(seed, kinds=LAVA_KINDS)
+    graph, target, allow, calibration = random_float_case(seed, kinds=LAVA_KINDS, shapes=False)
     if target not in ("loihi1", "loihi2"):
         return None
     profile = get_profile(target)

@@ -4,9 +4,10 @@ sanitizer, and through the chip simulator's C kernel (spikes and membranes recor
 
 Graphs: tests/graphs.random_float_case (1-3 layers of 1-257 neurons of every registered
 one-bit neuron kind the target runs: lif, cuba-lif, floor-lif; both resets, recurrence over
-delays 1-3, weights from 1e-3 to 1e3 with outliers, 1-64 cycles, for loihi1, loihi2 or
-cortex-m7). Observations: tests/graphs.extreme_observations (up to 1e8 times
-the calibration range, +-inf, NaN). A graph whose numbers a target cannot express is refused
+delays 1-3, feed-forward inputs over delays 1-2, a second input skipping a layer, weights from
+1e-3 to 1e3 with outliers, 1-64 cycles, for loihi1, loihi2, spinnaker2 or cortex-m7).
+Observations: tests/graphs.extreme_observations (up to 1e8 times the calibration range, +-inf,
+NaN). A graph whose numbers a target cannot express is refused
 with a one-line error naming the node (so is one whose weights exceed the target's memory); at
 least MIN_GRAPHS must compile. Convolutional graphs: tests/graphs.random_conv_case (event
 counts through 1-2 Conv2d of random geometry into LIF or multi-spike neurons, SumPool2d,
@@ -122,22 +123,33 @@ def test_random_conv_graphs_in_sanitized_c_are_bit_exact_with_numpy_int(conv_cas
 
 
 def _on_the_chip(graph):
-    """The graph on a simulated chip: as placed for its Loihi target; an MCU graph (32-bit
+    """The graph on a simulated chip: as placed for its mesh target; an MCU graph (32-bit
     states, int8 weights) placed for loihi2, where the kernel runs the same integer ops."""
-    if graph.attrs["target"] in ("loihi1", "loihi2"):
+    from snncompile.integer.targets import mesh_chips
+
+    if graph.attrs["target"] in mesh_chips():
         return graph, graph.attrs["target"]
     attrs = {k: v for k, v in graph.attrs.items() if k not in ("target", "placement")}
     return place(graph.map_ops(lambda name, op: op, attrs), get_profile("loihi2")), "loihi2"
 
 
+# what the kernel does not run, by design: the Python model runs those graphs
+KERNEL_REFUSES = ("weights wider than 8 bits",)  # spinnaker2's 16-bit weights
+
+
 def test_random_graphs_on_the_chip_kernel_are_bit_exact_with_numpy_int(cases):
-    """Outputs, spikes and membranes of every cycle recorded from the C kernel itself."""
+    """Outputs, spikes and membranes of every cycle recorded from the C kernel itself (from
+    the Python model where the kernel refuses a graph for a reason of KERNEL_REFUSES)."""
     compiled, _ = cases
     record = ("spikes", "membranes")
     for seed, (graph, obs) in compiled.items():
         chip_graph, target = _on_the_chip(graph)
+        simulator = Simulator(chip_graph, target)
+        engine = "kernel" if simulator.kernel is not None else "model"
+        assert engine == "kernel" or simulator.kernel_reason.endswith(KERNEL_REFUSES), \
+            f"seed {seed}: {simulator.kernel_reason}"
         with np.errstate(all="ignore"):
-            ours = Simulator(chip_graph, target).run(obs, record, engine="kernel")
+            ours = simulator.run(obs, record, engine=engine)
             reference = numpy_ref.run(graph, obs, record=record)
         assert ours.outputs.tobytes() == reference.outputs.tobytes(), f"seed {seed}"
         for layer in graph.neuron_nodes():

@@ -49,7 +49,7 @@ def test_the_bridge_refuses_what_it_cannot_build():
     from tests.conformance.cases import INT_CASES
 
     cuba = next(c for c in INT_CASES if c.name == "int_cuba_lif").build()
-    with pytest.raises(SnnCompileError, match="builds IntLIF layers only"):
+    with pytest.raises(SnnCompileError, match=r"kinds with a SANA-FE soma \(lif\) only"):
         SanafeChip(cuba)
 
 

@@ -28,9 +28,10 @@ from snncompile.integer.targets import family
 from snncompile.ir import fixedpoint as fx
 from snncompile.ir import ops
 from snncompile.ir.graph import Graph
-from snncompile.ir.neurons import kind_of
+from snncompile.ir.neurons import KINDS, kind_of
 
-LAVA_KINDS = ("lif", "cuba-lif")  # the neuron kinds (snncompile.ir.neurons) Lava's LIF models
+# the neuron kinds (snncompile.ir.neurons) Lava's LIF process runs: those with a `lava` mapping
+LAVA_KINDS = tuple(name for name, kind in KINDS.items() if kind.lava is not None)
 CHIP_TARGETS = (None, *family("loihi"))  # None: a hand-built integer graph of no target
 
 
@@ -164,8 +165,8 @@ def _layer(graph: Graph, name: str, synapses: list[str]) -> Layer:
         else ()
     biased = [] if terms else synapses
     mant, exp = _constant_bias(graph, name, biased, host if mode == "bias" else None)
-    du = op.decay_current - lv.DU_OFFSET if cuba else lv.DECAY_MAX  # 4095 + 1: u = a_in only
-    return Layer(name, type(op).__name__, op.size, du, op.decay,
+    du, dv = kind_of(op).lava(op)
+    return Layer(name, type(op).__name__, op.size, du, dv,
                  int(op.threshold[0]) >> lv.VTH_SHIFT, mant, exp, host, mode, terms)
 
 

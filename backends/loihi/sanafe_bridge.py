@@ -29,8 +29,7 @@ from snncompile.errors import SnnCompileError
 from snncompile.integer.targets import get_profile
 from snncompile.ir import fixedpoint as fx
 from snncompile.ir import ops
-
-RESET_MODES = {"subtract": "soft", "zero": "hard"}
+from snncompile.ir.neurons import KINDS, kind_of
 
 
 def _sanafe():
@@ -45,9 +44,11 @@ def _sanafe():
 def _chip_layers(graph) -> list[str]:
     layers = graph.neuron_nodes()
     for name in layers:
-        if type(graph.op(name)) is not ops.IntLIF:
-            raise SnnCompileError(f"{graph.line(name)}: the SANA-FE bridge builds IntLIF layers "
-                                  "only")
+        kind = kind_of(graph.op(name))
+        if kind.sanafe is None or type(graph.op(name)) is not kind.int_op:
+            mapped = ", ".join(k for k, entry in KINDS.items() if entry.sanafe is not None)
+            raise SnnCompileError(f"{graph.line(name)}: the SANA-FE bridge builds integer "
+                                  f"layers of the kinds with a SANA-FE soma ({mapped}) only")
     for edge in graph.edges():
         if edge.delay:
             raise SnnCompileError(f"edge {edge.source} -> {edge.target}: the SANA-FE bridge "
@@ -85,9 +86,9 @@ class SanafeChip:
         g, net, groups = self.graph, sanafe.Network(), {}
         for name in self.layers:
             op = g.op(name)
-            groups[name] = net.create_neuron_group(name, op.size, model_attributes={
-                "leak_decay": fx.effective_beta(op.decay), "reset_mode": RESET_MODES[op.reset]},
-                log_spikes=True)
+            groups[name] = net.create_neuron_group(name, op.size,
+                                                   model_attributes=kind_of(op).sanafe(op),
+                                                   log_spikes=True)
             for i, neuron in enumerate(groups[name]):
                 neuron.set_attributes(model_attributes={"threshold": float(op.threshold[i])})
         for name in self.events:

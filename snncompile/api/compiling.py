@@ -23,13 +23,13 @@ from snncompile.pipeline import (
 def compile_file(policy, output, target: str = "float", *, calibration=None,
                  calibrate_episodes: int | None = None, allow_approx: dict | None = None,
                  env: str | None = None, env_kwargs: str | None = None,
-                 critic: bool = False) -> dict:
+                 critic: bool = False, progress: bool = False) -> dict:
     """`snncompile compile`: the graph of `policy` for `target` written to `output`.
     Integer targets calibrate on `calibration` (a .npy path or an array (N, inputs)) or on
     `calibrate_episodes` flown (50); `allow_approx` ({"reset": mode}) approximates semantics
     the target lacks. `env` records the task the graph flies; `critic` also writes the value
-    network. Returns {"report": the quantization report or None, "wrote": [paths],
-    "notes": [lines for the user]}."""
+    network; `progress` shows a bar of the calibration flight. Returns {"report": the
+    quantization report or None, "wrote": [paths], "notes": [lines for the user]}."""
     from snncompile.integer import targets
 
     out = checked_output(output, policy, calibration if isinstance(calibration, (str, Path))
@@ -51,7 +51,7 @@ def compile_file(policy, output, target: str = "float", *, calibration=None,
     if integer:
         report, written = _compile_integer(graph, policy, profile, out, calibration,
                                            calibrate_episodes, allow_approx or {}, env,
-                                           env_kwargs)
+                                           env_kwargs, progress)
         return {"report": report, "wrote": written,
                 "notes": notes + trained_for_notes(graph, profile)}
     _float_only_options(target, calibration, calibrate_episodes, allow_approx)
@@ -77,7 +77,7 @@ def _compile_float(graph, policy, profile, out: Path, critic_out: Path | None) -
 
 
 def _compile_integer(graph, policy, profile, out: Path, calibration, calibrate_episodes,
-                     approx: dict, env, env_kwargs):
+                     approx: dict, env, env_kwargs, progress: bool = False):
     """(report, paths written): checks before calibrating (a refusal takes no flight), then
     the observations, the integer graph and its report, both or neither."""
     from snncompile.backends import numpy_ref
@@ -98,7 +98,7 @@ def _compile_integer(graph, policy, profile, out: Path, calibration, calibrate_e
         check_sizes(policy, graph, task, "calibrating in flight in",
                     ", or observations you give with --calibration FILE.npy")
         obs = calibration_observations(numpy_ref.make_controller(graph),
-                                       calibrate_episodes or 50, task=task)
+                                       calibrate_episodes or 50, task=task, progress=progress)
     int_graph, report = quant_report.compile_integer(graph, profile, obs, approx, numpy_ref.run)
     return report, write_pair(int_graph, report, out)
 

@@ -180,7 +180,7 @@ def simulate(policy, episodes: int = 100, *, target: str | None = None, seed: in
         profile_of(load_graph(policy))
     task = checked_task(policy, env, env_kwargs)
     refuse_quad_only(task, dr=dr, start=start)
-    graph = simulated_graph(policy, task, target)
+    graph = simulated_graph(policy, task, target, progress)
     controller, _ = make_controller(policy, "chip", task=task, graph=graph, timing=timing,
                                     window=window, readout=readout, energy_table=energy_table)
     if verify:
@@ -198,7 +198,7 @@ def simulate(policy, episodes: int = 100, *, target: str | None = None, seed: in
     return summary
 
 
-def simulated_graph(policy, task, target: str | None = None):
+def simulated_graph(policy, task, target: str | None = None, progress: bool = False):
     """The graph to fly on the chip: a compiled .snn (its own target), or a policy zip compiled
     for `target` (loihi2) in memory, calibrated on 50 episodes as compile does."""
     if file_kind(policy) != "policy":
@@ -220,7 +220,8 @@ def simulated_graph(policy, task, target: str | None = None):
     print(f"note: compiling {policy} for {target} (50 calibration episodes{approximated})",
           file=sys.stderr)
     check_sizes(policy, graph, task, "calibrating in")
-    obs = calibration_observations(numpy_ref.make_controller(graph), 50, task=task)
+    obs = calibration_observations(numpy_ref.make_controller(graph), 50, task=task,
+                                   progress=progress)
     return compile_graph(graph, target, obs, approx)[0]
 
 

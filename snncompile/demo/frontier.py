@@ -272,6 +272,19 @@ def markdown(results: list[dict], ann: dict) -> str:
     return "\n".join(lines + ["", verdict(results, ann), ""])
 
 
+def _label_points(ax, xs: list, results: list[dict]) -> None:
+    """W beside each point, to its right, stepped up or down away from the nearest neighbour
+    (points close in cost would otherwise print their labels over each other)."""
+    order = np.argsort(xs)
+    for rank, k in enumerate(order):
+        r = results[k]
+        weight = r["point"]["weight"]
+        ax.annotate(f"W = {weight_tag(weight) if weight else 0}",
+                    (xs[k], r["flight"]["mean_reward"]),
+                    textcoords="offset points", xytext=(8, 10 if rank % 2 else -16),
+                    fontsize=8, arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.6})
+
+
 def plot(results: list[dict], ann: dict, path: Path) -> Path:
     """Reward (+- SE) against loihi2 energy and against M7 instructions, points labelled W."""
     import matplotlib
@@ -291,10 +304,7 @@ def plot(results: list[dict], ann: dict, path: Path) -> Path:
                 label="SNN (mean instructions)")
     for ax, xs, rs in ((chip, energy, results),
                        (m7, [r["cortex_m7"].get("instructions") for r in measured], measured)):
-        for k, (x, r) in enumerate(zip(xs, rs)):  # labels above and below in turn: no overlap
-            ax.annotate(f"W={r['point']['weight']:g}", (x, r["flight"]["mean_reward"]),
-                        textcoords="offset points", xytext=(6, 6 if k % 2 else -12),
-                        fontsize=8)
+        _label_points(ax, xs, rs)
     if "instructions" in ann["cortex_m7"]:
         m7.errorbar([ann["cortex_m7"]["instructions"]], [ann["flight"]["mean_reward"]],
                     yerr=[ann["flight"]["sem_reward"] or 0.0], fmt="D", color="k", capsize=3,

@@ -54,7 +54,7 @@ class PolicyRun:
     graph: object
     probe: np.ndarray
     int_graphs: dict = field(default_factory=dict)
-    loihi_reports: dict = field(default_factory=dict)
+    chip_reports: dict = field(default_factory=dict)
     mcu: dict = field(default_factory=dict)
     calibration: np.ndarray | None = None  # the float graph's flights, flown once
 
@@ -157,7 +157,7 @@ class Demo:
         actions = controller.sim.run(run.probe, record=()).outputs
         self._add(run.name, f"chip ({timing})", target, controller, actions, float_actions)
         report = controller.report()
-        run.loihi_reports[(target, timing)] = report
+        run.chip_reports[(target, timing)] = report
         self.rows[-1].hardware = _loihi_figures(report)
 
     def _c_and_mcu(self, run: PolicyRun, graph, target: str, float_actions) -> None:

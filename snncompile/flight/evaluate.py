@@ -50,7 +50,9 @@ def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize
         from snncompile.flight.gym_flight import fly_gym
 
         return fly_gym(controller, task, episodes, seed, record_obs, progress)
-    bar = progress_bar(episodes) if progress else None
+    recording = until_recorded and record_obs > 0  # the bar counts what ends the flight
+    bar = (progress_bar(record_obs, "observation", "recording") if recording else
+           progress_bar(episodes)) if progress else None
     start_episodes(controller)
     core = QuadBatch(episodes, randomize_params=randomize, start=start, dt=dt)
     core.seed(episode_seeds(seed, episodes))
@@ -59,7 +61,10 @@ def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize
     results: list[EpisodeStats | None] = [None] * episodes
     recorder = ObservationRecorder(record_obs)
     while active.any():
+        before = recorder.count
         recorder.add(obs, active)
+        if bar is not None and recording:
+            bar.update(min(recorder.count, record_obs) - min(before, record_obs))
         if until_recorded and recorder.count >= record_obs:
             break
         actions = np.asarray(act(controller, obs, active), dtype=np.float64)
@@ -67,7 +72,7 @@ def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize
         for k in np.flatnonzero(active & (reasons != dyn.RUNNING)):
             results[k] = core.episode_stats(k)
             active[k] = False
-            if bar is not None:
+            if bar is not None and not recording:
                 bar.update(1)
         core.states[~active, 3:12] = 0.0  # parked drones: keep them numerically quiet
         core.states[~active, 0:3] = (0.0, 0.0, -1.0)
@@ -108,11 +113,12 @@ def act(controller: Controller, obs: np.ndarray, active: np.ndarray) -> np.ndarr
     return controller(obs.copy())
 
 
-def progress_bar(episodes: int):
-    """The "flying" bar of episodes (the quadcopter's and any gymnasium task's)."""
+def progress_bar(total: int, unit: str = "episode", desc: str = "flying"):
+    """The "flying" bar of finished episodes (the quadcopter's and any gymnasium task's), or
+    the "recording" bar of observations where a flight ends once it has recorded enough."""
     from tqdm import tqdm
 
-    return tqdm(total=episodes, unit="episode", desc="flying", leave=False)
+    return tqdm(total=total, unit=unit, desc=desc, leave=False)
 
 
 def group_returns(stats: list) -> dict:
@@ -246,19 +252,20 @@ def torch_controller(model, deterministic: bool = True) -> Controller:
 
 
 def calibration_observations(float_controller, episodes: int, count: int = 5000,
-                             seed: int = 10_000, task: Task = QUAD) -> np.ndarray:
+                             seed: int = 10_000, task: Task = QUAD,
+                             progress: bool = False) -> np.ndarray:
     """Observations from flying the float graph (nominal parameters, seeds apart from eval's):
     up to `count` rows (B, in); for a controller that carries its state (a stream graph),
     whole episodes as streams (E, T, in): those lasting at least the median length T, cut to
     it (a stream's horizon bounds how far its states integrate)."""
     if hasattr(float_controller, "reset"):
         recorder = StreamRecorder(float_controller)
-        fly_episodes(recorder, episodes, seed=seed, task=task)
+        fly_episodes(recorder, episodes, seed=seed, task=task, progress=progress)
         streams = recorder.streams()
         length = int(np.median([len(s) for s in streams]))
         return np.stack([s[:length] for s in streams if len(s) >= length])
     _, obs = fly_episodes(float_controller, episodes, seed=seed, record_obs=count, task=task,
-                          until_recorded=True)
+                          until_recorded=True, progress=progress)
     return obs
 
 

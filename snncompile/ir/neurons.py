@@ -327,6 +327,12 @@ class NeuronKind:
     # the snnTorch modules lower/torch_seq.py lowers to it: a declaration for the reader, which
     # tests/test_neuron_kinds.py checks against torch_seq's own dispatch table
     lowerings: tuple = ()
+    # int op -> (du, dv) of Lava's LIF process (lava.proc.lif: u decays by du + 1 of 4096, v by
+    # dv) that runs the kind in backends/lava_export; None: the Lava export refuses the kind
+    lava: Callable | None = None
+    # int op -> the model attributes of SANA-FE's leaky_integrate_fire soma that runs the kind
+    # in backends/loihi/sanafe_bridge.py; None: the bridge refuses the kind
+    sanafe: Callable | None = None
     # its spikes are counts (0, 1, 2, ...), not one bit: the spike lists of the emitted C and
     # the chip's spike messages carry one bit, so those consumers refuse the kind
     spike_counts: bool = False
@@ -453,7 +459,10 @@ LIF_KIND = NeuronKind(
                   "{reset}, {reset_timing}, {inclusive})"),
     chip_kernel=lambda op: (0, op.decay, 0, op.v_bits, 1),
     nir_export=_lif_to_nir, nir_import=(("LIF", _lif_from_nir), ("IF", _lif_from_nir)),
-    lowerings=("snntorch.Leaky", "snntorch.RLeaky"))
+    lowerings=("snntorch.Leaky", "snntorch.RLeaky"),
+    lava=lambda op: (4095, op.decay),  # 4095 + 1: u keeps no charge, it is the timestep's input
+    sanafe=lambda op: {"leak_decay": fx.effective_beta(op.decay),
+                       "reset_mode": {"subtract": "soft", "zero": "hard"}[op.reset]})
 
 
 # ---- current-based LIF ----
@@ -531,7 +540,8 @@ CUBA_KIND = NeuronKind(
                   "{beta}, {threshold}, {reset}, {inclusive})", state=("cur",)),
     chip_kernel=lambda op: (1, op.decay, op.decay_current, op.v_bits, op.current_bits),
     nir_export=_cuba_to_nir, nir_import=(("CubaLIF", _cuba_from_nir),),
-    lowerings=("snntorch.Synaptic",))
+    lowerings=("snntorch.Synaptic",),
+    lava=lambda op: (op.decay_current - 1, op.decay))  # Lava decays u by du + 1
 
 
 # ---- LIF with a floor at zero (the worked example of a new kind) ----
