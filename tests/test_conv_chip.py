@@ -134,6 +134,23 @@ def test_an_input_events_messages_and_synaptic_ops_equal_hand_counts(event, coun
     assert hw["total"]["host_messages"] == host + 4  # + the 4 readout counters read
 
 
+@pytest.mark.parametrize("count", [-3, 3])
+def test_a_negative_event_count_sends_as_many_messages_as_its_magnitude(count):
+    """A count of -3 on a chip of one-bit messages: 3 messages to each core (never -3), in
+    both engines alike (hand counts: the centre event meets two outputs on each core)."""
+    chip = replace(SPINNAKER2, neurons_per_core=2)
+    graph = place(_events_conv(1 << 20), chip)
+    x = np.zeros((2, 9))
+    x[:, 4] = count
+    sim = Simulator(graph, chip)
+    hw = sim.run(x, engine="model").hardware
+    assert [c["messages_received"] for c in hw["per_core"][:2]] == [6, 6]  # 2 rows x 3
+    assert [c["synaptic_ops"] for c in hw["per_core"][:2]] == [12, 12]
+    assert hw["total"]["host_messages"] == 2 * (2 * 3 + 4)  # 2 cores x 3, + 4 counters read
+    if sim.kernel is not None:
+        _engines_agree(sim, x)
+
+
 def test_repeated_spikes_send_a_count_as_that_many_messages():
     """SpiNNaker2 (software neurons): an event count of 3 is 3 packets to each core."""
     chip = replace(SPINNAKER2, neurons_per_core=2)

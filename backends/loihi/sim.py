@@ -187,10 +187,12 @@ class Simulator(Executor):
         self.weight_t = {n: self.graph.op(n).weight.T.astype(np.int64) for n in
                          self.graph.nodes_where(lambda op: isinstance(op, ops.IntDense))}
         self.pooled = {n for n in self.weight_t if reach.needs_reach(self.graph, n)}
-        # the messages a count of k sends: one graded message, or k one-bit ones (a chip
-        # without graded spikes: repeated spikes, or an input event's count from the host)
-        self.graded = bool(profile.graded_spike_bits)  # a count is one message, else k
-        self.sent = (lambda s: (s != 0) * 1) if self.graded else (lambda s: s)
+        # the messages a count of k sends: one graded message, or |k| one-bit ones (a chip
+        # without graded spikes: repeated spikes, or an input event's count from the host). A
+        # negative count (an input of negative events) is |k| spikes through its synapses'
+        # weights negated: an assumption, no chip's spike generator publishes one
+        self.graded = bool(profile.graded_spike_bits)  # a count is one message, else |k|
+        self.sent = (lambda s: (s != 0) * 1) if self.graded else np.abs
         self.routes_by = {}
         for layer, routes in self.chip.routes.items():
             for r in routes:

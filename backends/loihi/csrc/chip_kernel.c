@@ -403,7 +403,7 @@ static int64_t scan_events(const Net *net, const int64_t *src, const double *x, 
         if (!v) continue;
         index[n] = (int32_t)i;
         value[n] = v;
-        sent[n] = net->graded ? 1 : v;
+        sent[n] = net->graded ? 1 : (v < 0 ? -v : v); /* |k| one-bit messages (sim.py) */
         n++;
     }
     return n;
