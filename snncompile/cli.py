@@ -69,7 +69,7 @@ def _bench_options(args: argparse.Namespace) -> None:
 def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks with JSON output")
     p.add_argument("what", choices=["env", "train", "sim"],
-                   help="env: VecEnv steps/s; train: PPO steps/s; sim: Loihi simulator synops/s")
+                   help="env: VecEnv steps/s; train: PPO steps/s; sim: the chip model's synops/s")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--num-envs", type=_positive, default=None,
                    help="env: drones (100); train: parallel envs of a rollout (100)")

@@ -253,8 +253,8 @@ def test_the_project_carries_an_osi_license():
 
     root = Path(__file__).parent.parent
     assert (root / "LICENSE").read_text().startswith("MIT License")
-    assert tomllib.loads((root / "pyproject.toml").read_text())["project"]["license"] == {
-        "text": "MIT"}
+    project = tomllib.loads((root / "pyproject.toml").read_text())["project"]
+    assert project["license"] == "MIT" and project["license-files"] == ["LICENSE"]  # SPDX
 
 
 def test_the_api_example_writes_only_into_its_output_folder(tmp_path):

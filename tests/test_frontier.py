@@ -1,5 +1,5 @@
 """The frontier's table and verdict from hand-made points (its measuring runs the same
-commands the rest of the suite checks: flights, the loihi backend, the MCU build), the line
+commands the rest of the suite checks: flights, the chip backend, the MCU build), the line
 through the points computed by hand, and the command's refusals."""
 
 import pytest

@@ -4,7 +4,7 @@ number of ulps.
 The goldens were written by tests/golden/make_golden.py on the code before the IR refactor
 (one IR for many backends), on one machine (AVX-512 OpenBLAS kernels). They are change
 detectors, not oracles: they say the numbers did not move. What is bit-exact on every machine:
-the integer graphs (numpy-int, the loihi backend, the emitted C) and the fixed-order float32
+the integer graphs (numpy-int, the chip backend, the emitted C) and the fixed-order float32
 path (numpy-f32-seq, the emitted float C). What is not: the float64 and float32 BLAS paths,
 whose summation order the BLAS library picks per CPU (on an AMD EPYC with OpenBLAS's Zen
 kernels, 66-69 % of the float64 actions differ from these goldens, by at most 8 ulps of

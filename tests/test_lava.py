@@ -2,7 +2,7 @@
 network that run_lava.py builds from Lava's standard processes (lava-nc 0.10: LIF, Dense,
 DelayDense; fixed-point models, Loihi2SimCfg(select_tag="fixed_pt")) in the Python 3.10 venv
 .venv-lava, and its spikes, currents u and voltages v at every timestep equal those of this
-project's loihi backend in hardware timing (Simulator(graph, target, timing="hardware"), both
+project's chip backend in hardware timing (Simulator(graph, target, timing="hardware"), both
 engines), bit for bit.
 
 How the timesteps align: Lava's timestep k + 1 (it counts from 1) is the simulator's timestep
@@ -113,7 +113,7 @@ def _u_of(sim: Simulator, name: str, step) -> np.ndarray:
 
 
 def _loihi_hardware(graph: Graph, obs: np.ndarray) -> dict:
-    """{(layer, "spikes" | "v" | "u"): (T, B, N)} of the loihi backend in hardware timing, from
+    """{(layer, "spikes" | "v" | "u"): (T, B, N)} of the chip backend in hardware timing, from
     the Python model (u hooked in as each layer steps) and checked equal to the C kernel's."""
     sim = Simulator(graph, graph.attrs["target"], timing="hardware")
     currents = {name: [] for name in graph.neuron_nodes()}
@@ -209,7 +209,7 @@ def exported_policy(export_dir: Path):
 
 
 def simulator_trace(graph: Graph, obs: np.ndarray) -> dict:
-    """{"<layer>.spikes": (T, B, N)} of the loihi backend in hardware timing."""
+    """{"<layer>.spikes": (T, B, N)} of the chip backend in hardware timing."""
     spikes = Simulator(graph, graph.attrs["target"], timing="hardware").run(obs, ("spikes",))
     return {f"{name}.spikes": spikes.spikes[name].astype(np.int64)
             for name in graph.neuron_nodes()}
@@ -508,7 +508,7 @@ def test_a_failure_while_writing_leaves_no_folder_behind(tmp_path, monkeypatch):
 
 
 def test_lava_prints_the_exports_flight_against_the_float_policy(shipped, tmp_path, capsys):
-    """The export's flight is the loihi backend's in hardware timing (what Lava computes) on
+    """The export's flight is the chip backend's in hardware timing (what Lava computes) on
     the same seeds as the float policy's; a graph that flies no task says so."""
     from snncompile.api import exported_flight
 

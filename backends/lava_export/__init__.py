@@ -1,6 +1,6 @@
 """Lava export (`snncompile lava G.snn -o DIR`): an integer graph compiled for loihi1 or loihi2
 as a runnable Lava network (lava-nc 0.10's LIF and Dense, fixed-point models), bit-exact with
-this project's loihi backend in hardware timing; whatever Lava's standard processes cannot
+this project's chip backend in hardware timing; whatever Lava's standard processes cannot
 compute exactly is refused with one line naming the node and the reason (network.py).
 
 This package never imports lava (it needs Python < 3.11; the project runs on 3.11): it writes

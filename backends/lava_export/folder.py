@@ -22,7 +22,7 @@ FORMAT = "snncompile-lava"
 VERSION = 1
 SCRIPTS = Path(__file__).with_name("script")
 RUN_CONFIG = "Loihi2SimCfg(select_tag='fixed_pt')"
-TIMING = ("Lava timestep k + 1 is timestep k of snncompile's loihi backend in hardware timing "
+TIMING = ("Lava timestep k + 1 is timestep k of snncompile's chip backend in hardware timing "
           "(every spike edge one timestep late, as Lava's Dense); states start at 0 in every "
           "control step (a stream: once, then carried over its steps); v is recorded after "
           "Lava's reset (0 where a neuron spiked)")

@@ -1,5 +1,5 @@
 """The host's part of a control step on Lava: the layer-1 current of each observation, computed
-as the loihi backend's host computes it (float32 HostDense, then Quantize), and written into
+as the chip backend's host computes it (float32 HostDense, then Quantize), and written into
 the first layer's LIF as bias_mant << bias_exp, the encoding the Quantize op already uses; for
 a stream, the current of every timestep as the a_in a RingBuffer sends (the Quantize's
 multiples of 2^6, >> 6), with the layer's synapse biases into u from their first timestep."""

@@ -1,10 +1,10 @@
 """The host's part of a policy exported to Lava, so that the export folder alone turns
 observations into actions: before the timesteps the layer-1 current (HostDense in float32, then
 Quantize into the first layer's bias), after them the readout head (the spike counts of the
-rate's window, IntDense, Dequantize), exactly as the loihi backend's host computes them.
+rate's window, IntDense, Dequantize), exactly as the chip backend's host computes them.
 
 The folder carries it as code and data:
-- host_ops.py: the functions of snncompile.ir.fixedpoint that the loihi backend's host runs,
+- host_ops.py: the functions of snncompile.ir.fixedpoint that the chip backend's host runs,
   copied from their source when the export is written (so their semantics live in one place,
   fixedpoint.py, and the export computes what the simulator computes);
 - host.json: the host's ops in the schedule's order, each with its parameters and arrays

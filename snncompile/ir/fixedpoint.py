@@ -1,4 +1,4 @@
-"""THE integer semantics: every integer backend (numpy-int, the Loihi simulator, the C runtime)
+"""THE integer semantics: every integer backend (numpy-int, the chip model, the C runtime)
 computes exactly these functions, one for one. numpy int64 arrays in, int64 arrays out.
 
 Widths of every intermediate are stated per function. All intermediates fit in int64 for the
