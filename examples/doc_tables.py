@@ -36,6 +36,15 @@ def _reward(flight: dict, spread: str = "sem_reward") -> str:
     return f"{flight['mean_reward']:.2f} +- {flight[spread]:.2f}"
 
 
+def _episodes(flights) -> str:
+    """"N" where every flight flew N episodes (the column's header says it), else a named
+    error: a table cannot state one count for flights of several."""
+    counts = {int(f["episodes"]) for f in flights}
+    if len(counts) != 1:
+        raise SystemExit(f"flights of {sorted(counts)} episodes in one column")
+    return f"{counts.pop():,}"
+
+
 def _source(*files: str) -> str:
     return "\nSource: " + ", ".join(f"`{f}`" for f in files) + ".\n"
 
@@ -90,16 +99,17 @@ CHIP_RUNS = {"snn_c10_loihi1_aligned": "loihi1, aligned",
 
 def chip() -> str:
     """The shipped SNN C = 10 flown on the chip model: per-inference figures."""
-    rows = []
-    for key, label in CHIP_RUNS.items():
-        run = _load(f"examples/loihi/{key}.json")
+    rows, runs = [], [_load(f"examples/loihi/{key}.json") for key in CHIP_RUNS]
+    for (key, label), run in zip(CHIP_RUNS.items(), runs):
         hw = run["hardware"]
         rows.append([label, hw["energy"]["table"], _reward(run["flight"]),
                      f"{run['energy_per_inference_j'] * 1e9:.1f} nJ",
                      f"{run['latency_per_inference_s'] * 1e6:.1f} us",
                      f"{run['synops_per_inference']:,.0f}", f"{run['spikes_per_inference']:.0f}",
                      run["verify"]["verdict"] if "verify" in run else "-"])
-    return _rows(["target, timing", "energy table", "reward +- SE (100)", "energy", "latency",
+    episodes = _episodes(run["flight"] for run in runs)
+    return _rows(["target, timing", "energy table", f"reward +- SE ({episodes})", "energy",
+                  "latency",
                   "synops", "spikes", "--verify"], rows) + _source("examples/loihi/*.json")
 
 
@@ -153,8 +163,10 @@ def target_training() -> str:
 
 
 def _weight(w: float) -> str:
-    """3e-5, not 3e-05 or 0.0001 (as `frontier --energy-weights` takes them)."""
-    return "0" if w == 0 else f"{w:.0e}".replace("e-0", "e-")
+    """3e-5, not 3e-05 or 0.0001, every digit kept (the run folders' tags)."""
+    from snncompile.demo.frontier import weight_tag
+
+    return "0" if w == 0 else weight_tag(w)
 
 
 def _frontier(relative: str) -> str:
@@ -167,7 +179,8 @@ def _frontier(relative: str) -> str:
     rows.append(["int8 ANN", "-", _reward(ann["flight"]), "-", "-",
                  f"{ann['cortex_m7']['instructions']:,.0f}",
                  f"{ann['cortex_m7']['instructions_worst_case']:,.0f}"])
-    return _rows(["W", "steps", "reward +- SE (100)", "loihi2 synops", "loihi2 energy",
+    episodes = _episodes(p["point"] for p in data["points"])
+    return _rows(["W", "steps", f"reward +- SE ({episodes})", "loihi2 synops", "loihi2 energy",
                   "M7 instructions (mean)", "worst case"], rows) + _source(relative)
 
 
@@ -195,8 +208,11 @@ def sweep() -> str:
                      mean_std(c["frequency-constrained"]["mean_reward"]),
                      f"{cell['hardware']['cortex_m7']['latency_s'][0] * 1e6:.0f} us",
                      f"{cell['hardware']['loihi2']['latency_s'][0] * 1e6:.1f} us"])
+    any_cell = next(iter(data.items()))
+    tau = any_cell[1]["conditions"]["inference-constrained"]["control_hz"] * int(any_cell[0])
+    common = any_cell[1]["conditions"]["frequency-constrained"]["control_hz"]
     return _rows(["C", "converged training reward", "reward at 100 Hz",
-                  "at 850 / C Hz (the paper's tau)", "at 333 Hz", "M7 latency",
+                  f"at {tau:g} / C Hz (the paper's tau)", f"at {common:g} Hz", "M7 latency",
                   "Loihi 2 latency"], rows) + _source("examples/training/sweep/sweep.json")
 
 
@@ -212,7 +228,7 @@ def stateful() -> str:
 def pendulum() -> str:
     """The Pendulum-v1 SNN C = 10 on every backend, 100 episodes (examples/pendulum/run.sh)."""
     folder = "examples/pendulum"
-    rows = []
+    rows, flights = [], []
     for graph, backend, name in (("float policy", "torch", "eval_torch"),
                                  ("loihi2 graph", "numpy-int", "eval_loihi2_numpy-int"),
                                  ("loihi2 graph", "chip, aligned", "simulate_loihi2_aligned"),
@@ -222,6 +238,7 @@ def pendulum() -> str:
                                  ("cortex-m7 graph", "c", "eval_cortex-m7_c")):
         run = _load(f"{folder}/{name}.json")
         flight = run.get("flight", run)
+        flights.append(flight)
         cost = (f"{run['synops_per_inference']:,.0f} synops, "
                 f"{run['energy_per_inference_j'] * 1e9:.0f} nJ, "
                 f"{run['latency_per_inference_s'] * 1e6:.1f} us") if "flight" in run else ""
@@ -230,8 +247,8 @@ def pendulum() -> str:
     m7 = _load(f"{folder}/mcu_cortex-m7.json")
     rows[-1][-1] = (f"QEMU: {m7['instructions_per_step']:,.0f} instructions (mean), "
                     f"{m7['instructions_worst_case']:,.0f} worst case")
-    return _rows(["Pendulum-v1, SNN C = 10", "backend", "return +- SE (100)", "per inference"],
-                 rows) + _source(f"{folder}/*.json")
+    return _rows(["Pendulum-v1, SNN C = 10", "backend", f"return +- SE ({_episodes(flights)})",
+                  "per inference"], rows) + _source(f"{folder}/*.json")
 
 
 def nir_lif() -> str:
@@ -283,12 +300,11 @@ def backends() -> str:
 
 def targets() -> str:
     """The target profiles, from their registry (snncompile.integer.targets.PROFILES)."""
-    from snncompile.integer.energy import TABLES as ENERGY
     from snncompile.integer.targets import PROFILES
 
     rows = []
     for name, p in PROFILES.items():
-        tables = [t for t, table in ENERGY.items() if name in table.describes]
+        tables = list(p.energy_tables)  # the first prices a report by default
         kinds = ", ".join(p.neuron_kinds) if p.neuron_kinds else "any (programmable)"
         place = f"{p.cores_per_chip} cores of {p.neurons_per_core:,} neurons" if p.core_per_layer \
             else "one CPU"
@@ -297,8 +313,8 @@ def targets() -> str:
                      kinds if p.core_per_layer else "any", place,
                      ", ".join(tables) or ("cycle cost" if "cpu_cycle" in p.energy else "-")])
     return _rows(["target", "family", "arithmetic", "weights", "resets", "neuron kinds",
-                  "hardware", "energy tables"], rows) + _source("snncompile/integer/targets.py",
-                                                                "snncompile/integer/energy.py")
+                  "hardware", "energy tables (first: the default)"], rows) + \
+        _source("snncompile/integer/targets.py", "snncompile/integer/energy.py")
 
 
 TABLES = {"backends": backends, "targets": targets, "shipped": shipped, "starts": starts,

@@ -22,48 +22,22 @@ def _print_json(data) -> None:
 
 
 def _cmd_bench(args: argparse.Namespace) -> None:
-    from snncompile.flight import bench_env as bench
+    from snncompile import api
 
-    _bench_options(args)
-    if args.what == "env":
-        result = bench.bench_env(num_envs=args.num_envs or 100, seconds=args.seconds or 3.0)
-    elif args.what == "sim":
-        from snncompile.backends.loihi.bench import bench_sim
-
-        result = bench_sim(repeats=args.repeats or 2, large=not args.no_large,
-                           sanafe=not args.no_sanafe)
-    else:
-        from snncompile.training import bench as bench_train
-
-        settings = bench_train.small_settings(args.num_envs or 100, args.rollout_steps or 1000)
-        result = bench_train.bench_train(iterations=args.iterations or 2,
-                                         repeats=args.repeats or 2, settings=settings)
+    result = api.bench(args.what, num_envs=args.num_envs, seconds=args.seconds,
+                       iterations=args.iterations, repeats=args.repeats,
+                       rollout_steps=args.rollout_steps, no_large=args.no_large,
+                       no_sanafe=args.no_sanafe)
     if args.json:
-        _print_json(result)
-    else:
-        for row in result.get("sanafe", {}).get("networks", ()):
-            print(f"{row['network']:>44}: ours {row['ours_synops_per_s'] / 1e6:,.1f} M synaptic "
-                  f"events/s, SANA-FE {row['sanafe_synops_per_s'] / 1e6:,.2f} M "
-                  f"({row['speedup_vs_sanafe']:,.0f}x)")
-        for key, value in result.items():
-            if key not in ("samples", "shipped", "large_network", "sanafe"):
-                print(f"{key:>28}: {value:,.1f}" if isinstance(value, float) else
-                      f"{key:>28}: {value}")
-
-
-BENCH_OPTIONS = {"env": ("num_envs", "seconds"),
-                 "train": ("iterations", "repeats", "num_envs", "rollout_steps"),
-                 "sim": ("repeats", "no_large", "no_sanafe")}
-
-
-def _bench_options(args: argparse.Namespace) -> None:
-    wrong = [f"--{k.replace('_', '-')}" for k in ("num_envs", "seconds", "iterations", "repeats",
-                                                  "no_large", "no_sanafe", "rollout_steps")
-             if getattr(args, k) not in (None, False) and k not in BENCH_OPTIONS[args.what]]
-    if wrong:
-        raise SnnCompileError(f"{', '.join(wrong)} does not apply to bench {args.what}")
-    if args.seconds is not None and args.seconds <= 0:
-        raise SnnCompileError(f"--seconds must be positive, got {args.seconds}")
+        return _print_json(result)
+    for row in result.get("sanafe", {}).get("networks", ()):
+        print(f"{row['network']:>44}: ours {row['ours_synops_per_s'] / 1e6:,.1f} M synaptic "
+              f"events/s, SANA-FE {row['sanafe_synops_per_s'] / 1e6:,.2f} M "
+              f"({row['speedup_vs_sanafe']:,.0f}x)")
+    for key, value in result.items():
+        if key not in ("samples", "shipped", "large_network", "sanafe"):
+            print(f"{key:>28}: {value:,.1f}" if isinstance(value, float) else
+                  f"{key:>28}: {value}")
 
 
 def _add_bench(sub) -> None:
@@ -809,23 +783,22 @@ def _cmd_lava(args: argparse.Namespace) -> None:
     print(f"wrote {done['wrote']}: {done['lif_processes']} LIF, {done['dense_processes']} "
           f"Dense processes, {done['neurons']} neurons, {done['steps']}; run it in Lava: "
           f"{done['run']} (any Python with lava-nc 0.10; `make .venv-lava/.installed` in the "
-          "snncompile checkout makes one)")
+          "snncompile checkout makes one)", file=sys.stderr if args.json else sys.stdout)
     _notes([n for n in done["notes"] if not n.startswith("--obs")])
+    if args.json:  # stdout: the JSON alone
+        return _print_json(done)
     if done["flights"] is not None:
-        _print_flights(done["flights"], args)
+        _print_flights(done["flights"])
 
 
-def _print_flights(flights: dict, args: argparse.Namespace) -> None:
+def _print_flights(flights: dict) -> None:
     """The export's flight against the float policy's, on the same seeds."""
-    if args.json:
-        print(json.dumps(flights, indent=2))
-        return
     line = lambda s: f"{s['mean_reward']:.2f}" + (  # noqa: E731 (no SE of one episode)
         f" +- {s['sem_reward']:.2f}, " if s["sem_reward"] is not None else ", ")
     crashes = lambda s: f"{s['crash_rate']:.1f} % crashes"  # noqa: E731
     exported = flights["exported"]
-    text = f"flight ({args.episodes} episodes, seed {args.seed}): the export (hardware " \
-        f"timing) {line(exported)}{crashes(exported)}"
+    text = f"flight ({exported['episodes']} episodes, seed {flights['seed']}): the export " \
+        f"(hardware timing) {line(exported)}{crashes(exported)}"
     if flights["float"] is None:
         print(text + "; no float policy to compare (give --float POLICY.zip)")
     else:
@@ -913,8 +886,9 @@ def _cmd_demo(args: argparse.Namespace) -> None:
 
 
 def _add_demo(sub) -> None:
-    p = sub.add_parser("demo", help="every shipped policy on every backend and target: one "
-                                    "table (report/report.md, .json) and pictures")
+    p = sub.add_parser("demo", help="every shipped policy on every backend, compiled for "
+                                    "loihi1, loihi2 and cortex-m7: one table "
+                                    "(report/report.md, .json) and pictures")
     p.add_argument("--episodes", type=_episodes, default=20, help="episodes per row")
     p.add_argument("--out", default="report", help="folder for the report and pictures")
     p.set_defaults(func=_cmd_demo)

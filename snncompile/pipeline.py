@@ -260,7 +260,8 @@ def exported_flight(graph_path: str | Path, episodes: int, seed: int = 0,
     hardware timing (what Lava computes, bit for bit: tests/test_lava.py), and the float policy
     it was compiled from (`float_policy`, a zip or float graph; default: the source file named
     in the graph, found beside it with the recorded sha256), on the same seeds. Returns
-    {"exported": summary, "float": summary or None, "float_policy": path or None}."""
+    {"exported": summary, "seed": seed, "float": summary or None, "float_policy": path or
+    None, "float_is_source": whether it is the file the graph was compiled from}."""
     from snncompile.backends import controller_factory
     from snncompile.backends.loihi import make_controller
     from snncompile.flight.evaluate import fly_episodes, summarize
@@ -272,7 +273,7 @@ def exported_flight(graph_path: str | Path, episodes: int, seed: int = 0,
     found = float_policy if float_policy is not None else _source_beside(graph_path, graph)
     reference = float_reference(found) if found is not None else None
     digest = (graph.attrs.get("source") or {}).get("sha256")
-    return {"exported": fly(make_controller(graph, "hardware")),
+    return {"exported": fly(make_controller(graph, "hardware")), "seed": seed,
             "float": fly(controller_factory("numpy-f32")(reference)) if found else None,
             "float_policy": str(found) if found else None,
             "float_is_source": bool(found) and digest is not None and hashlib.sha256(

@@ -20,7 +20,8 @@ CLI = Path(__file__).resolve().parent.parent / "snncompile" / "cli.py"
 CLI_LINE_BUDGET = 1100  # parsing and printing only (1,838 lines before the work moved out)
 PROGRAM_NAMES = ("fly_episodes", "calibration_observations", "compile_integer", "Simulator",
                  "train_state", "controller_factory", "numpy_ref", "Lockstep", "steps_done",
-                 "check_resets", "verify_backends", "load_sb3_policy", "result_cost")
+                 "check_resets", "verify_backends", "load_sb3_policy", "result_cost",
+                 "bench_sim", "bench_env", "small_settings")
 
 
 def test_cli_stays_within_its_budget_and_holds_no_program_logic():
@@ -34,7 +35,7 @@ def test_cli_stays_within_its_budget_and_holds_no_program_logic():
 def test_every_command_has_its_api_function():
     for name in ("train", "evaluate", "compile_file", "simulate", "simulate_inputs", "verify",
                  "check", "run_file", "emit_c", "mcu", "lava", "nir_export", "nir_import",
-                 "demo", "sweep", "frontier"):
+                 "demo", "sweep", "frontier", "bench"):
         function = getattr(api, name)
         assert callable(function) and function.__doc__, name
 
@@ -145,3 +146,11 @@ def test_nir_export_and_import_round_trip(tmp_path):
                                        obs).outputs, original)
     with pytest.raises(SnnCompileError, match="this writes a graph"):
         api.nir_import(tmp_path / "p.nir", tmp_path / "q.nir")
+
+
+def test_a_refused_critic_leaves_no_graph_behind(tmp_path):
+    """A stateful policy's critic is refused: before, the actor's graph was already written."""
+    with pytest.raises(SnnCompileError, match="critic is a tanh MLP"):
+        api.compile_file("examples/stateful/pendulum_stateful_c1_ft.zip", tmp_path / "s.snn",
+                         critic=True)
+    assert not list(tmp_path.iterdir())

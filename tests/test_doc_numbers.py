@@ -27,14 +27,15 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "examples"))
 import doc_tables  # noqa: E402  (examples/ is not a package)
 
-NUMBER = re.compile(r"(?<![\w.])\d[\d,]*(?:\.\d+)?(?:e-?\d+)?")
+NUMBER = re.compile(r"(?<![\w.])-?\d[\d,]*(?:\.\d+)?(?:e-?\d+)?")
 # numbers that are part of a name, not figures: Loihi 2, Table 1, Python 3.11, issue 30
 NAMED = re.compile(r"(?:Loihi|SpiNNaker|Table|Tables|Fig\.|Figure|issue|Python|eq\.|section|"
                    r"Cortex-M|N-MNIST|NIR|layers?)[ -]$")
-FILE_NUMBER = re.compile(r"(?<![\d.])\d+(?:\.\d+)?(?:e-?\d+)?")
+FILE_NUMBER = re.compile(r"(?<![\w.])-?\d+(?:\.\d+)?(?:e-?\d+)?|(?<=[A-Za-z_])\d+")
+THOUSANDS = re.compile(r"(?<=\d),(?=\d{3}(?!\d))")  # 1,074 is 1074; (1,2) stays two numbers
 PATH = re.compile(r"[\w./*-]*[\w*]\.(?:json|csv|toml|py|md|zip|snn|nir|h|c|txt|sh|cpp|png)\b")
-FOLDER = re.compile(r"(?<![\w/.])(?:[\w-]+/)+(?=[\s`),;:.]|$)")  # backends/lava_export/
-TEXT_SUFFIXES = {".json", ".csv", ".toml", ".py", ".md", ".h", ".c", ".txt", ".sh", ".cpp"}
+# files whose numbers a figure may come from (a page of docs is not a source of its figures)
+TEXT_SUFFIXES = {".json", ".csv", ".toml", ".py", ".h", ".c", ".txt", ".sh", ".cpp"}
 FENCE = re.compile(r"^```.*?^```", re.S | re.M)
 COMMENT = re.compile(r"<!--.*?-->", re.S)
 
@@ -74,7 +75,7 @@ def _numbers_of(path: Path) -> tuple[frozenset, tuple]:
                 for value in node:
                     walk(value)
         walk(json.loads(text))
-    numbers = FILE_NUMBER.findall(text.replace(",", "")) + FILE_NUMBER.findall(path.name)
+    numbers = FILE_NUMBER.findall(THOUSANDS.sub("", text)) + FILE_NUMBER.findall(path.name)
     if path.suffix != ".json":  # a source file's 113.0 is the prose's 113
         values = [float(n) for n in numbers]
     return frozenset(numbers), tuple(values)
@@ -82,13 +83,9 @@ def _numbers_of(path: Path) -> tuple[frozenset, tuple]:
 
 def _cited(unit: str, doc: Path) -> list[Path]:
     """Files a paragraph names: paths from the repository root or the doc's folder, globs,
-    folders (every text file in them), and bare names beside a cited file or unique in the
-    repository."""
+    and bare names beside a cited file or unique in the repository (pages of docs/ are
+    links, not sources: they offer no numbers)."""
     found: list[Path] = []
-    for folder in FOLDER.findall(unit):
-        if (ROOT / folder).is_dir():
-            found += sorted(p for p in (ROOT / folder).rglob("*")
-                            if p.suffix in TEXT_SUFFIXES and p.is_file())
     for token in PATH.findall(unit):
         token = token.strip("./") if token.startswith("./") else token
         for base in (ROOT, doc.parent):
@@ -106,14 +103,19 @@ def _cited(unit: str, doc: Path) -> list[Path]:
 
 
 def _ties(number: str, files: list[Path]) -> bool:
+    """The number occurs in a file: as written (thousands separators aside), or as a JSON (or
+    source) number that rounds to it at the precision written: 64.14 for 64.1414, 3e-5 for
+    3.04e-5 (the mantissa's digits, at its exponent)."""
     plain = number.replace(",", "")
-    decimals = len(plain.split(".")[1]) if "." in plain and "e" not in plain else 0
+    mantissa, _, exponent = plain.partition("e")
+    decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+    tolerance = 0.5 * 10.0 ** (int(exponent or 0) - decimals)
     value = float(plain)
     for path in files:
+        if path.suffix == ".md":
+            continue
         texts, values = _numbers_of(path)
-        if plain in texts:
-            return True
-        if any(abs(v - value) <= 0.5 * 10 ** -decimals + 1e-12 * abs(v) for v in values):
+        if plain in texts or any(abs(v - value) <= tolerance * (1 + 1e-9) for v in values):
             return True
     return False
 
@@ -179,6 +181,10 @@ def test_a_number_edited_by_hand_is_caught():
     cell = re.search(r"\| (\d+\.\d+) ", table.group(3))
     edited = text.replace(table.group(3), table.group(3).replace(
         cell.group(0), f"| {float(cell.group(1)) + 1:.2f} ", 1), 1)
+    signed = "\n\nThe paper's crashed episodes: -2.75 (`examples/paper.json`).\n"
+    assert not untied(doc, text + signed) and untied(doc, text + signed.replace("-2.75", "2.75"))
+    weight = "\n\nW = 3e-6 (`examples/training/m7/frontier/frontier.json`).\n"
+    assert not untied(doc, text + weight) and untied(doc, text + weight.replace("3e-6", "7e-6"))
     edited_path = ROOT / "docs" / ".edited.md"
     try:
         edited_path.write_text(edited)

@@ -15,7 +15,7 @@ arguments and prints what these return).
 | compile | `compile_file` (`compile_graph` on arrays) | api/compiling.py |
 | verify, check, run | `verify`, `check`, `run_file` | api/checking.py |
 | emit-c, mcu, lava, nir | `emit_c`, `mcu`, `lava`, `nir_export`, `nir_import` | api/exporting.py |
-| demo, sweep, frontier | `demo`, `sweep`, `frontier` | api/studies.py |
+| demo, sweep, frontier, bench | `demo`, `sweep`, `frontier`, `bench` | api/studies.py |
 | show | `load_graph`, then `graph.text()` | pipeline.py |
 
 The building blocks (load_graph, file_kind, task_of, compile_graph, verify_backends,
@@ -35,7 +35,7 @@ from snncompile.api.flying import (
     simulate,
     simulate_inputs,
 )
-from snncompile.api.studies import demo, frontier, sweep
+from snncompile.api.studies import bench, demo, frontier, sweep
 from snncompile.api.training import train
 from snncompile.arrays import load_array
 from snncompile.pipeline import (
@@ -57,7 +57,7 @@ from snncompile.pipeline import (
     write_pair,
 )
 
-__all__ = ["EXTENSIONS", "VERIFY_BACKENDS", "Lockstep", "check", "check_provenance",
+__all__ = ["EXTENSIONS", "VERIFY_BACKENDS", "Lockstep", "bench", "check", "check_provenance",
            "checked_task", "chip_cost", "compile_file", "compile_graph", "default_backends",
            "demo", "emit_c", "evaluate", "exported_flight", "file_kind", "float_reference",
            "fly", "frontier", "lava", "load_array", "load_graph", "make_controller", "mcu",

@@ -23,6 +23,16 @@ def _a(word: str) -> str:
     return ("an " if word[:1] in "aeiou" else "a ") + word
 
 
+def _names(given) -> list[str]:
+    """Names given as a list, or as one comma-separated string ("numpy-int,c")."""
+    if isinstance(given, str):
+        return [name.strip() for name in given.split(",") if name.strip()]
+    return list(given)
+
+
+CHECK_BACKENDS = {"numpy": "float64", "numpy-f32": "float32"}
+
+
 def default_backends(graph) -> tuple[str, ...]:
     """The backends that must agree bit for bit on this graph: the C's float32 follows
     numpy-f32-seq's order; integer graphs run numpy-int, the C, and on a mesh chip the chip
@@ -44,7 +54,7 @@ def verify(file, obs, backends=None) -> dict:
     from snncompile.backends import BACKENDS, NAMES
 
     graph = load_graph(file)
-    names = list(backends) if backends is not None else list(default_backends(graph))
+    names = _names(backends) if backends is not None else list(default_backends(graph))
     unknown = [b for b in names if b not in NAMES]
     if unknown or len(set(names)) != len(names) or len(names) < 2:
         what = f"unknown {', '.join(map(repr, unknown))}; " if unknown else ""
@@ -73,6 +83,9 @@ def check(file, against, *, backend: str = "numpy", observations: int = 10000,
     from snncompile.flight import compare
     from snncompile.flight.evaluate import load_sb3_policy
 
+    if backend not in CHECK_BACKENDS:
+        raise SnnCompileError(f"--backend {backend!r}: check runs the float graph on "
+                              f"{' or '.join(CHECK_BACKENDS)}")
     if file_kind(against) != "policy":
         raise SnnCompileError(f"--against {against}: {_a(file_kind(against))} file; check "
                               "compares a graph with the policy zip it came from")
@@ -107,7 +120,7 @@ def _open_loop(graph, model, backend: str, observations: int, seed: int, progres
     from snncompile.backends import numpy_ref
     from snncompile.flight import compare
 
-    dtype = {"numpy": "float64", "numpy-f32": "float32"}[backend]
+    dtype = CHECK_BACKENDS[backend]
     run = lambda g, o: numpy_ref.run(g, o, dtype, membranes=True)  # noqa: E731
     if compare.is_stateful(model):  # whole episodes as streams, the state carried
         streams = compare.recorded_streams(model, observations, seed, progress, task)
@@ -127,7 +140,7 @@ def _checked_targets(file, graph, targets, trained) -> list:
     if graph.nodes_where(lambda op: op.traits.integer):
         raise SnnCompileError(f"--targets: {file} is an integer graph; give the float "
                               "policy (check compiles it for each target)")
-    targets = list(targets)
+    targets = _names(targets)
     known = integer_targets()
     for target in targets:
         if target not in known:
@@ -144,7 +157,8 @@ def _trained_policies(targets: list, trained) -> dict:
         return {}
     from snncompile.demo import quantization_loss
 
-    by_target = quantization_loss.trained_targets(trained or [])
+    by_target = quantization_loss.trained_targets([trained] if isinstance(trained, str)
+                                                  else trained or [])
     for target, (path, _) in by_target.items():
         if target not in targets:
             raise SnnCompileError(f"--trained {path}: trained for {target}, which "

@@ -67,12 +67,15 @@ def _compile_float(graph, policy, profile, out: Path, critic_out: Path | None) -
     if profile is not None:  # a float target (cortex-m7-float) is recorded like an integer one
         attrs["target"] = profile.name
     graph = graph.map_ops(lambda name, op: op, attrs)
-    serialize.save(graph if profile is None else place(graph, profile), out)
+    graph = graph if profile is None else place(graph, profile)
     if critic_out is None:
+        serialize.save(graph, out)
         return [out]
     from snncompile.lower import lower_sb3_zip
 
-    serialize.save(lower_sb3_zip(policy, "critic"), critic_out)
+    critic = lower_sb3_zip(policy, "critic")  # refused (a stateful critic) before any write
+    serialize.save(graph, out)
+    serialize.save(critic, critic_out)
     return [out, critic_out]
 
 

@@ -25,6 +25,11 @@ SIMULATE_SUMMARY = ("energy_per_inference_j", "latency_per_inference_s", "synops
                     "hops_per_inference")
 
 
+def _check_episodes(episodes) -> None:
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise SnnCompileError(f"--episodes: a positive whole number, got {episodes!r}")
+
+
 def refuse_quad_only(task, **given) -> None:
     """`dr` and `start` shape the quadcopter's episodes; other tasks refuse them."""
     flags = [f"--{name}" for name, value in given.items() if value]
@@ -38,7 +43,8 @@ def make_controller(policy, backend: str | None = None, *, task=None, graph=None
                     energy_table: str | None = None):
     """(controller, backend name): the torch policy of an SB3 zip (backend None or "torch"), or
     the graph of `policy` (`graph` when loaded already) on a backend (default numpy). The chip
-    options (`timing`, `window`, `readout`, `energy_table`) apply to the chip backend only."""
+    options (`timing`, `window`, `readout`, `energy_table`) apply to the chip backend only;
+    `seed` seeds torch's sampling where `deterministic` is False."""
     task = task if task is not None else checked_task(policy, graph=graph)
     chip_options = {"timing": timing, "window": window, "readout": readout}
     given = [f"--{k}" for k, v in chip_options.items() if v is not None]
@@ -115,6 +121,7 @@ def evaluate(policy, episodes: int = 1000, *, backend: str | None = None, seed: 
              energy_table: str | None = None, progress: bool = False) -> dict:
     """`snncompile eval`: a policy zip (torch) or graph (on `backend`) flown `episodes` seeded
     episodes of its task (`env` / `env_kwargs`, else the file's); the metrics table."""
+    _check_episodes(episodes)
     task = checked_task(policy, env, env_kwargs)
     refuse_quad_only(task, dr=dr, start=start)  # before any compile or flight
     controller, name = make_controller(policy, backend, task=task, deterministic=deterministic,
@@ -169,6 +176,7 @@ def simulate(policy, episodes: int = 100, *, target: str | None = None, seed: in
     entry with its verdict)."""
     from snncompile import backends
 
+    _check_episodes(episodes)
     if verify and timing == "hardware":
         raise SnnCompileError("--verify compares aligned timing with numpy-int; hardware timing "
                               "delays every layer hop, so its actions differ by design")
@@ -229,10 +237,13 @@ def simulate_inputs(graph_file, inputs, *, source: str = "--input", verify: bool
                     timing: str | None = None, window: str | None = None,
                     readout: str | None = None, energy_table: str | None = None,
                     event_inputs: str | None = None) -> dict:
-    """`snncompile simulate --input`: a compiled graph on the chip model over given inputs, no
-    env: (B, in) observations (one inference each) or (B, T, in) streams (one inference per
-    timestep, the state carried); counters, energy and latency per inference and per stream,
-    and with `verify` the outputs against numpy-int."""
+    """`snncompile simulate --input`: a compiled graph on the chip model over given inputs (an
+    array or a .npy path), no env: (B, in) observations (one inference each) or (B, T, in)
+    streams (one inference per timestep, the state carried); counters, energy and latency per
+    inference and per stream, and with `verify` the outputs against numpy-int."""
+    from pathlib import Path
+
+    from snncompile.arrays import load_array
     from snncompile.backends import run
     from snncompile.backends.loihi.chip import event_sources
     from snncompile.backends.result import check_inputs, input_warnings
@@ -247,6 +258,8 @@ def simulate_inputs(graph_file, inputs, *, source: str = "--input", verify: bool
     if event_inputs and not event_sources(graph):
         raise SnnCompileError(f"{graph_file}: --event-inputs applies to a graph whose input "
                               "events feed a convolution")
+    if isinstance(inputs, (str, Path)):
+        source, inputs = f"--input {inputs}", load_array(inputs, "--input")
     inputs = check_inputs(graph, inputs, source)
     for message in input_warnings(graph, inputs):
         warnings.warn(f"{source}: {message}", stacklevel=2)

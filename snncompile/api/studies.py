@@ -116,3 +116,43 @@ def _check_policies(init, ann, cycles: int) -> None:
         check_init(ann, "ann", 1)
     except SnnCompileError as err:
         raise SnnCompileError(str(err).replace("--init", "--ann", 1)) from None
+
+
+BENCH_OPTIONS = {"env": ("num_envs", "seconds"),
+                 "train": ("iterations", "repeats", "num_envs", "rollout_steps"),
+                 "sim": ("repeats", "no_large", "no_sanafe")}
+
+
+def bench(what: str, *, num_envs: int | None = None, seconds: float | None = None,
+          iterations: int | None = None, repeats: int | None = None,
+          rollout_steps: int | None = None, no_large: bool = False,
+          no_sanafe: bool = False) -> dict:
+    """`snncompile bench`: "env" (VecEnv drone-steps/s: `num_envs` 100, `seconds` 3 a case),
+    "train" (PPO env-steps/s of the ANN, snnTorch and fused SNNs: `iterations` 2, `repeats` 2,
+    `num_envs` 100, `rollout_steps` 1000) or "sim" (the chip model's synaptic events/s and
+    SANA-FE's: `repeats` 2; `no_large`, `no_sanafe` skip those parts). Options left None take
+    those defaults; one that does not apply to `what` is refused."""
+    if what not in BENCH_OPTIONS:
+        raise SnnCompileError(f"bench {what!r}: one of {', '.join(BENCH_OPTIONS)}")
+    given = {"num_envs": num_envs, "seconds": seconds, "iterations": iterations,
+             "repeats": repeats, "rollout_steps": rollout_steps, "no_large": no_large,
+             "no_sanafe": no_sanafe}
+    wrong = [f"--{k.replace('_', '-')}" for k, v in given.items()
+             if v not in (None, False) and k not in BENCH_OPTIONS[what]]
+    if wrong:
+        raise SnnCompileError(f"{', '.join(wrong)} does not apply to bench {what}")
+    if seconds is not None and seconds <= 0:
+        raise SnnCompileError(f"--seconds must be positive, got {seconds}")
+    if what == "env":
+        from snncompile.flight.bench_env import bench_env
+
+        return bench_env(num_envs=num_envs or 100, seconds=seconds or 3.0)
+    if what == "sim":
+        from snncompile.backends.loihi.bench import bench_sim
+
+        return bench_sim(repeats=repeats or 2, large=not no_large, sanafe=not no_sanafe)
+    from snncompile.training import bench as bench_train
+
+    settings = bench_train.small_settings(num_envs or 100, rollout_steps or 1000)
+    return bench_train.bench_train(iterations=iterations or 2, repeats=repeats or 2,
+                                   settings=settings)

@@ -20,9 +20,11 @@ def train(policy: str, timesteps: int, out, *, cycles: int | None = None, seed: 
           readout: str | None = None) -> dict:
     """`snncompile train`: `policy` ("snn", "stateful-snn" or "ann") trained `timesteps` env
     steps into the folder `out` (checkpoints, best.zip, last.zip, train_state.json). Every
-    refusal comes before any file is written. With `resume`, the run in `out` continues and
-    options left None keep the values it was trained with. Returns the summary (steps,
-    whether it stopped early, best rollout reward, the files)."""
+    refusal comes before any file is written. With `resume`, the run in `out` continues: left
+    None, its task, PPO settings, readout, target, timing and window are the ones it was
+    trained with; `cycles` and `start` must be given as it was trained (default 10, or 1 for
+    the stateful SNN, and "paper"), else the run is refused naming the difference. Returns the
+    summary (steps, whether it stopped early, best rollout reward, the files)."""
     from snncompile.training.train import ppo_settings
     from snncompile.training.train import train as run_ppo
 

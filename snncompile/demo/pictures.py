@@ -57,8 +57,8 @@ def _gates(ax_top, ax_side) -> None:
 
 
 def showcase_seed(run, tries: int = 32) -> int:
-    """The seed (of 0 .. tries - 1) whose episode the float graph flies furthest: a start from
-    which the policy races, so that the pictures show flight rather than a crash."""
+    """The episode (of the first `tries` of seed 0) the float graph flies furthest: a start
+    from which the policy races, so that the pictures show flight rather than a crash."""
     from snncompile.flight.evaluate import fly_episodes
 
     stats, _ = fly_episodes(numpy_ref.make_controller(run.graph), tries, seed=0)
@@ -89,7 +89,7 @@ def trajectories(run, out: Path, controllers: dict, seed: int) -> Path:
     fig, (top, side) = plt.subplots(1, 2, figsize=(13, 6.2),
                                     gridspec_kw={"width_ratios": [1, 1.1]})
     _gates(top, side)
-    flights = {label: fly_trajectory(c, seed=seed) for label, c in controllers.items()}
+    flights = {label: fly_trajectory(c, episode=seed) for label, c in controllers.items()}
     reference = next(iter(flights.values()))[0]
     for k, (label, (positions, _, _, stats)) in enumerate(flights.items()):
         strays = "the reference" if k == 0 else \
@@ -102,7 +102,7 @@ def trajectories(run, out: Path, controllers: dict, seed: int) -> Path:
         if k == 0:
             _direction(top, positions, line.get_color())
     top.set(xlabel="x north (m)", ylabel="y east (m)", aspect="equal",
-            title=f"{run.name}, episode seed {seed}: from above (arrows: the first lap)")
+            title=f"{run.name}, episode {seed} of seed 0: from above (arrows: the first lap)")
     top.margins(0.08)
     side.set(xlabel="x north (m)", ylabel="height (m)", title="from the side")
     fig.legend(*top.get_legend_handles_labels(), fontsize=8, loc="lower center", ncol=1,
@@ -190,6 +190,10 @@ def _totals(ax, runs: dict) -> None:
     bars += [(f"{POLICY_NAMES.get(name, name)} on the Cortex-M7 ({_arithmetic(name, target)}, "
               "QEMU)", result["energy_per_inference_j"], "tab:gray")
              for name, run in runs.items() for target, result in run.mcu.items()]
+    if not bars:
+        ax.text(0.5, 0.5, "no chip or Cortex-M7 figures measured", transform=ax.transAxes,
+                ha="center")
+        return
     y = np.arange(len(bars))[::-1]
     ax.barh(y, [v for _, v, _ in bars], color=[c for _, _, c in bars])
     for k, (_, value, _) in zip(y, bars):
@@ -224,6 +228,9 @@ def _joules(value: float) -> str:
 
 def _loihi_categories(ax, runs: dict) -> None:
     costs = list(_loihi_costs(runs))
+    if not costs:
+        ax.text(0.5, 0.5, "no chip runs", transform=ax.transAxes, ha="center")
+        return
     stacks = [dict({k.replace("_", " "): j * 1e9 for k, j in cost["energy_by_category_j"]
                     .items()}, **{"host transfers": cost["host"]["energy_j"] * 1e9})
               for *_, cost in costs]
@@ -254,7 +261,8 @@ def actions(run, out: Path, seed: int) -> Path:
     observations (open loop), one colour per graph in every panel; below, each target's
     largest difference from float per tenth of a second over the whole episode."""
     plt = _pyplot()
-    _, seen, float_actions, _ = fly_trajectory(numpy_ref.make_controller(run.graph), seed=seed)
+    _, seen, float_actions, _ = fly_trajectory(numpy_ref.make_controller(run.graph),
+                                               episode=seed)
     applied = {"float": np.clip(float_actions, -1, 1)}
     for target, graph in run.int_graphs.items():
         outputs = numpy_ref.run(graph, seen.astype(np.float64), record=()).outputs

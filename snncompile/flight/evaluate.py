@@ -42,7 +42,8 @@ def fly_episodes(controller: Controller, episodes: int, seed: int = 0, randomize
     Returns the per-episode statistics and, if record_obs > 0, up to that many observations seen
     in flight (for calibration and conformance checks). A controller with a `set_active(mask)`
     method is told, before each step, which drones are still flying (chip counters count only
-    those). progress=True shows a bar of finished episodes. dt: the control period (s); the
+    those). progress=True shows a bar of finished episodes (of recorded observations where
+    until_recorded ends the flight). dt: the control period (s); the
     episodes last 12 s whatever it is. Another task flies its gymnasium env (randomize, start
     and dt are the quadcopter's). until_recorded=True stops once record_obs observations are
     in (the same observations; episodes still flying then have None as their statistics)."""
@@ -297,11 +298,13 @@ class StreamRecorder:
         return [obs[r, :n] for r, n in enumerate(lengths) if n]
 
 
-def fly_trajectory(controller: Controller, seed: int = 0, start: str = "paper"):
-    """One episode of one drone (nominal parameters): positions (T, 3) NED in m, the
-    observations it saw (T, 20), its actions (T, 4) and its EpisodeStats."""
+def fly_trajectory(controller: Controller, seed: int = 0, start: str = "paper",
+                   episode: int = 0):
+    """Episode `episode` of fly_episodes(..., seed) flown by one drone (nominal parameters):
+    positions (T, 3) NED in m, the observations it saw (T, 20), its actions (T, 4) and its
+    EpisodeStats."""
     core = QuadBatch(1, randomize_params=False, start=start)
-    core.seed(episode_seeds(seed, 1))  # episode 0 of fly_episodes(..., seed)
+    core.seed(episode_seeds(seed, episode + 1)[episode:])  # a run's first k: a shorter run's
     obs = core.reset_all()
     positions, seen, actions = [], [], []
     while True:
