@@ -124,9 +124,10 @@ def test_a_network_over_three_tiles_agrees_with_sanafe(spread):
 def test_the_detailed_timing_agrees_with_sanafes_on_a_45_core_mlp():
     """A 20-300-300-300-4 MLP (seeded weights), 20 neurons a core: 45 cores on 12 tiles of
     SANA-FE's 8 x 4 Loihi mesh. SANA-FE's detailed timing (its messages queued on the network)
-    is 12 % above the slowest core's stage here; the `sanafe-detailed` table lands within 5 %
-    of it: measured 109.1 vs 112.6 us (-3.1 %) on 20 observations, the simple models 98.4 vs
-    101.6 us (AMD EPYC, 2 cores)."""
+    is 12 % above the slowest core's stage here; the `sanafe-detailed` table lands 3.1 % to
+    5.3 % below it: measured 109.4 us against 112.95 to 115.51 us over six SANA-FE builds
+    (SANA-FE's detailed model varies by 2.3 % between builds of the same network), on 10
+    observations (AMD EPYC, 2 cores). Held to 5 % plus the spread two builds show."""
     from snncompile.backends.loihi import LoihiController
     from snncompile.backends.loihi.bench import synthetic_mlp
     from snncompile.backends.loihi.sanafe_bridge import SanafeChip, injected_currents
@@ -135,18 +136,22 @@ def test_the_detailed_timing_agrees_with_sanafes_on_a_45_core_mlp():
     profile = replace(get_profile("loihi2"), neurons_per_core=20)
     obs = np.random.default_rng(1).normal(0, 1, (10, 20))
     graph = place(quantize(synthetic_mlp(-0.05, width=300, layers=3), profile, obs)[0], profile)
-    theirs = SanafeChip(graph, profile).run(injected_currents(graph, obs),
-                                            timing_model="detailed")
+    # SANA-FE's detailed timing differs between builds of the same network (112.95 to
+    # 115.51 us over six builds here, its own run-to-run spread): two builds, their mean,
+    # and the tolerance widened by the spread they show
+    runs = [np.mean(SanafeChip(graph, profile).run(injected_currents(graph, obs),
+                                                   timing_model="detailed")["sim_time_s"])
+            for _ in range(2)]
     controller = LoihiController(graph, timing="hardware", window="truncate", target=profile,
                                  detailed_timing=True)
     controller(obs)
     report = controller.report("sanafe-detailed")
     assert report["cores_used"] == 45 and report["tiles_used"] == 12
-    sanafe = np.mean(theirs["sim_time_s"])
+    sanafe, spread = np.mean(runs), (max(runs) - min(runs)) / min(runs)
     queued = report["energy"]["latency_per_inference_s"]
     stages = controller.report("sanafe")["energy"]["latency_per_inference_s"]
-    assert queued == pytest.approx(sanafe, rel=0.05), (queued, sanafe)
-    assert stages < 0.92 * sanafe  # what the queueing adds: the simple model misses it
+    assert queued == pytest.approx(sanafe, rel=0.05 + spread), (queued, runs)
+    assert stages < 0.92 * min(runs)  # what the queueing adds: the simple model misses it
 
 
 def test_outputs_kept_on_chip_agree_with_sanafe():

@@ -210,17 +210,18 @@ def pack(sim) -> Packed | str:
          for n in plan.cycle if n in layers or n in synapses]
     # the delay lines' length: the longest delay kept, or summed along a pooled path
     ring = max([2] + [keep + 1 for keep in plan.keep.values()] + [r[1] + 1 for r in syn_rows])
+    direct = _direct_events(sim)
     tables = {"layers": _i64(rows), "cores": _i64(cores), "inputs": _i64(inputs or [[0, 0, 0]]),
               "syns": _i64(syn_rows or [[0] * 10]), "program": _i64(program),
               **sparse.tables(), **_fan_out_tables(sim, sources),
-              **_direct_tables(sim), "readouts": _i64(readouts or [[0, 0]]),
+              **_direct_tables(sim, direct), "readouts": _i64(readouts or [[0, 0]]),
               "weights": np.concatenate(weights or [np.zeros(1, np.int8)]),
               "biases": np.concatenate(biases or [np.zeros(1, np.int64)]),
               "thresholds": _i64(thresholds), "params": _i64(params or [0]), "ring": ring,
               "n_syn": len(synapses), "n_ro": len(readouts), "ro_total": offset}
     return Packed(layers, tables, held_nodes, [g.op(n).size for n in held_nodes],
                   list(plan.readouts), len(sim.chip.cores), len(program), event_sources(sim),
-                  _direct_events(sim))
+                  direct)
 
 
 def event_sources(sim) -> list:
@@ -228,11 +229,11 @@ def event_sources(sim) -> list:
     return list(dict.fromkeys(sim.event_source_of[c] for c in sim.event_convs))
 
 
-def _direct_tables(sim) -> dict:
+def _direct_tables(sim, direct: list) -> dict:
     """Per event source [n, scale offset, bits, mant_bits, exp_bits, step_bits] of its
     Quantize when the kernel finds its events in the input (n > 0: _direct_events), the
     scales, and whether a count is one graded message (sim.sent)."""
-    rows, scales, direct = [], [], _direct_events(sim)
+    rows, scales = [], []
     for source in event_sources(sim):
         op = sim.graph.op(source)
         if source not in direct:

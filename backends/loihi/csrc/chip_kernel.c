@@ -384,8 +384,9 @@ static void book_events(const Net *net, Drone *d, int64_t total, int64_t *counte
     for (int k = 0; k < net->n_ev; k++) {
         const int64_t off = total + net->ev_off[k];
         book_fan_out(net, d->ev_index[k], d->ev_sent[k], d->ev_n[k], off, counters, &d->host);
-        if (d->ev_n[k] && net->fan[(off + d->ev_index[k][0]) * F_FIELDS + F_CORE] >= 0)
-            for (int64_t q = 0; q < d->ev_n[k]; q++) d->host += d->ev_sent[k][q];
+        for (int64_t q = 0; q < d->ev_n[k]; q++)  /* each event on a generator core: its send */
+            if (net->fan[(off + d->ev_index[k][q]) * F_FIELDS + F_CORE] >= 0)
+                d->host += d->ev_sent[k][q];
     }
 }
 
