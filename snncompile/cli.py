@@ -324,16 +324,8 @@ def _simulate_inputs(args: argparse.Namespace) -> int:
         verb = "apply" if len(given) > 1 else "applies"
         raise SnnCompileError(f"{', '.join(given)} {verb} to flight; --input runs the graph on "
                               "the given inputs")
-    if args.verify and args.timing == "hardware":  # before the inputs are read
-        raise SnnCompileError("--verify compares aligned timing with numpy-int; hardware timing "
-                              "delays every layer hop, so its outputs differ by design")
-    if api.file_kind(args.policy) == "policy":
-        raise SnnCompileError(f"{args.policy}: --input runs a compiled graph; compile the policy "
-                              "first (snncompile compile POLICY --target CHIP -o G.snn)")
-    inputs = api.load_array(args.input, "--input")
-    summary = api.simulate_inputs(args.policy, inputs, source=f"--input {args.input}",
-                                  verify=args.verify, event_inputs=args.event_inputs,
-                                  **_chip_kwargs(args))
+    summary = api.simulate_inputs(args.policy, args.input, verify=args.verify,
+                                  event_inputs=args.event_inputs, **_chip_kwargs(args))
     failed = summary.get("verify", {}).get("verdict") == "FAIL"
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -712,9 +704,7 @@ def _add_emit_c(sub) -> None:
 def _cmd_verify(args: argparse.Namespace) -> int:
     from snncompile import api
 
-    names = [b.strip() for b in args.backends.split(",") if b.strip()] \
-        if args.backends is not None else None
-    report = api.verify(args.file, args.obs, names)
+    report = api.verify(args.file, args.obs, args.backends)  # None: the graph's defaults
     print(json.dumps(report, indent=2) if args.json else _verify_lines(report))
     return 0 if report["verdict"] == "PASS" else 1
 

@@ -122,9 +122,11 @@ def evaluate(policy, episodes: int = 1000, *, backend: str | None = None, seed: 
     """`snncompile eval`: a policy zip (torch) or graph (on `backend`) flown `episodes` seeded
     episodes of its task (`env` / `env_kwargs`, else the file's); the metrics table."""
     _check_episodes(episodes)
-    task = checked_task(policy, env, env_kwargs)
+    graph = None if file_kind(policy) == "policy" else load_graph(policy)
+    task = checked_task(policy, env, env_kwargs, graph)
     refuse_quad_only(task, dr=dr, start=start)  # before any compile or flight
-    controller, name = make_controller(policy, backend, task=task, deterministic=deterministic,
+    controller, name = make_controller(policy, backend, task=task, graph=graph,
+                                       deterministic=deterministic,
                                        seed=seed, timing=timing, window=window, readout=readout,
                                        energy_table=energy_table)
     return fly(controller, task, episodes, seed=seed, dr=dr, start=start,
@@ -182,13 +184,14 @@ def simulate(policy, episodes: int = 100, *, target: str | None = None, seed: in
                               "delays every layer hop, so its actions differ by design")
     if window is not None and timing != "hardware":  # before any compile
         raise SnnCompileError("--window applies to --timing hardware")
-    if file_kind(policy) != "policy":  # a graph of another chip: said before the env
+    graph = None if file_kind(policy) == "policy" else load_graph(policy)
+    if graph is not None:  # a graph of another chip: said before the env
         from snncompile.backends.loihi import profile_of
 
-        profile_of(load_graph(policy))
-    task = checked_task(policy, env, env_kwargs)
+        profile_of(graph)
+    task = checked_task(policy, env, env_kwargs, graph)
     refuse_quad_only(task, dr=dr, start=start)
-    graph = simulated_graph(policy, task, target, progress)
+    graph = simulated_graph(policy, task, target, progress, graph)
     controller, _ = make_controller(policy, "chip", task=task, graph=graph, timing=timing,
                                     window=window, readout=readout, energy_table=energy_table)
     if verify:
@@ -206,14 +209,16 @@ def simulate(policy, episodes: int = 100, *, target: str | None = None, seed: in
     return summary
 
 
-def simulated_graph(policy, task, target: str | None = None, progress: bool = False):
-    """The graph to fly on the chip: a compiled .snn (its own target), or a policy zip compiled
-    for `target` (loihi2) in memory, calibrated on 50 episodes as compile does."""
-    if file_kind(policy) != "policy":
+def simulated_graph(policy, task, target: str | None = None, progress: bool = False,
+                    graph=None):
+    """The graph to fly on the chip: a compiled .snn (its own target; `graph` when loaded
+    already), or a policy zip compiled for `target` (loihi2) in memory, calibrated on 50
+    episodes as compile does."""
+    if graph is not None or file_kind(policy) != "policy":
         if target is not None:
             raise SnnCompileError(f"--target applies to a policy zip; {policy} is compiled "
                                   "already (for its own target)")
-        return load_graph(policy)
+        return graph if graph is not None else load_graph(policy)
     from snncompile.backends import numpy_ref
     from snncompile.flight.evaluate import calibration_observations
     from snncompile.integer.targets import reset_approximation

@@ -53,7 +53,7 @@ def resolve_options(policy: str, timesteps: int, out, *, cycles, resume: bool, s
         raise SnnCompileError("--cycles applies to spiking policies (the ANN runs once per step)")
     cycles = cycles or (1 if policy == "stateful-snn" else 10)
     run = resumed_run(out) if resume else None
-    task = training_task(out, resume, env, env_kwargs, init)
+    task = training_task(out, run, resume, env, env_kwargs, init)
     if start and not task.is_quad:
         raise SnnCompileError(f"--start applies to the quadcopter, not {task.env}")
     energy = energy_options(policy, cycles, task, energy_weight,
@@ -136,17 +136,14 @@ def resumed_choice(run: dict | None, policy: str, out, option: str, given, defau
     return given if given is not None else recorded
 
 
-def training_task(out, resume: bool, env, env_kwargs, init):
-    """`env`, else the task of the run resumed (its train_state.json) or of the `init` zip,
-    else the quadcopter."""
+def training_task(out, run: dict | None, resume: bool, env, env_kwargs, init):
+    """`env`, else the task of the run resumed (`run`, its train_state.json's record) or of
+    the `init` zip, else the quadcopter."""
     from snncompile.task import check_task, task_from_json
 
     state = Path(out) / "train_state.json"
     if env is None and resume and state.is_file():
-        try:
-            record = json.loads(state.read_text()).get("run", {}).get("task")
-        except ValueError:
-            raise SnnCompileError(f"{state}: not JSON (a damaged run)") from None
+        record = (run or {}).get("task")
         if env_kwargs is not None:
             if record is None:
                 raise SnnCompileError("--env-kwargs: this run trains the quadcopter, which "

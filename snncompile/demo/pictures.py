@@ -9,6 +9,7 @@ import numpy as np
 
 from snncompile import backends
 from snncompile.backends import numpy_ref
+from snncompile.demo.report import si
 from snncompile.flight.evaluate import fly_trajectory
 from snncompile.quad.layout import MOTORS
 from snncompile.quad.track import FIGURE_EIGHT, GATE_HALF_SIZE
@@ -221,9 +222,7 @@ def _arithmetic(policy: str, target: str) -> str:
 
 
 def _joules(value: float) -> str:
-    if value >= 1e-6:
-        return f"{value * 1e6:.3g} uJ"
-    return f"{value * 1e9:.3g} nJ"
+    return si(value, "J")
 
 
 def _loihi_categories(ax, runs: dict) -> None:

@@ -15,11 +15,12 @@ COLUMNS = ("policy", "backend", "target", "reward", "crash %", "gates", "speed (
            "latency / step", "max rate")
 
 
-def _si(value: float | None, unit: str) -> str:
+def si(value: float | None, unit: str) -> str:
+    """A value with its SI prefix, three significant digits: 564 nJ, 60.3 uJ ("-" for None)."""
     if value is None:
         return "-"
     for factor, prefix in ((1e-9, "n"), (1e-6, "u"), (1e-3, "m"), (1.0, "")):
-        if abs(value) < factor * 1000:
+        if abs(value) < factor * 999.5:  # what rounds to 1000 takes the next prefix
             return f"{value / factor:.3g} {prefix}{unit}"
     return f"{value:.3g} {unit}"
 
@@ -32,7 +33,7 @@ def _cells(row) -> list[str]:
             "-" if row.agreement is None else f"{row.agreement:.2g}",
             f"{h['synops']:,.0f}" if "synops" in h else "-",
             f"{h['spikes']:,.0f}" if "spikes" in h else "-",
-            _si(h.get("energy_j"), "J"), _si(h.get("latency_s"), "s"),
+            si(h.get("energy_j"), "J"), si(h.get("latency_s"), "s"),
             f"{rate:,.0f} Hz" if rate else "-"]
 
 
@@ -87,8 +88,8 @@ def _speed_and_energy(rows) -> list[str]:
         guaranteed = h.get("guaranteed_control_hz")
         rate = f"{h['max_control_hz']:,.0f} Hz at the mean" + (
             f", {guaranteed:,.0f} Hz guaranteed (its worst case)" if guaranteed else "")
-        parts.append(f"{row.backend} on {row.target}: {_si(h['latency_s'], 's')} per step "
-                     f"({rate}), {_si(h['energy_j'], 'J')} per inference")
+        parts.append(f"{row.backend} on {row.target}: {si(h['latency_s'], 's')} per step "
+                     f"({rate}), {si(h['energy_j'], 'J')} per inference")
     return parts
 
 
@@ -111,7 +112,7 @@ def _against_the_ann(rows) -> str:
         if parts:
             lines.append(f"{policy} {' and '.join(parts)}")
     return (f"Against the ANN on the Cortex-M7 ({best.target}, "
-            f"{_si(base, 'J')} per inference): " + "; ".join(lines) + ". (Loihi: dynamic "
+            f"{si(base, 'J')} per inference): " + "; ".join(lines) + ". (Loihi: dynamic "
             "energy only, no static power; loihi2 priced with Loihi 1's figures, an estimate. "
             "The MCU: the whole CPU at 0.85 nJ per cycle, an estimate.)")
 
@@ -133,8 +134,8 @@ def cost_table(rows) -> list[str]:
                if "instructions" in h else "-")
         rate = h.get("guaranteed_control_hz")
         lines.append(f"| {row.policy} | {row.backend} on {row.target} | {ins} | "
-                     f"{_si(h['latency_s'], 's')} | {f'{rate:,.0f} Hz' if rate else '-'} | "
-                     f"{_si(h['energy_j'], 'J')} | {h['energy_j'] / base:.3g}x |")
+                     f"{si(h['latency_s'], 's')} | {f'{rate:,.0f} Hz' if rate else '-'} | "
+                     f"{si(h['energy_j'], 'J')} | {h['energy_j'] / base:.3g}x |")
     return ["### What each costs, against the int8 ANN on the Cortex-M7\n", *lines, ""]
 
 
